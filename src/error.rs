@@ -1,0 +1,76 @@
+//! The crate's error type. Every variant names what went wrong with the values involved;
+//! paths come last in the message.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in linemap.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Reading or writing a file failed.
+    #[error("{action}: {source}: {}", path.display())]
+    Io {
+        /// What was being done ("reading", "writing", ...).
+        action: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+        /// The file.
+        path: PathBuf,
+    },
+    /// A line of an input file could not be parsed.
+    #[error("line {line}, field {field}: {reason}: {}", path.display())]
+    Parse {
+        /// 1-based line number.
+        line: usize,
+        /// The field that failed (name or 1-based position).
+        field: String,
+        /// What was expected and what was found.
+        reason: String,
+        /// The file.
+        path: PathBuf,
+    },
+    /// The input holds nothing usable.
+    #[error("{reason}: {}", path.display())]
+    EmptyInput {
+        /// What was missing.
+        reason: String,
+        /// The file.
+        path: PathBuf,
+    },
+    /// The input cannot be read as any supported format.
+    #[error("unsupported input: {reason}: {}", path.display())]
+    Unsupported {
+        /// Why.
+        reason: String,
+        /// The file.
+        path: PathBuf,
+    },
+    /// A configuration file or value is invalid.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// A method cannot run on this input.
+    #[error("method {method}: {reason}")]
+    Method {
+        /// The method's name.
+        method: &'static str,
+        /// Why it cannot run.
+        reason: String,
+    },
+    /// A stage ran out of a configured limit.
+    #[error("{what}: {got} exceeds the limit of {limit} (raise {setting} in the config)")]
+    Limit {
+        /// What was counted.
+        what: &'static str,
+        /// The value needed.
+        got: u64,
+        /// The configured limit.
+        limit: u64,
+        /// The config key to change.
+        setting: &'static str,
+    },
+    /// Rendering or encoding an image failed.
+    #[error("image: {0}")]
+    Image(String),
+}
+
+/// The crate's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

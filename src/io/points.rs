@@ -1,0 +1,1 @@
+//! Plain point files: `x y` per line, metres, world frame.

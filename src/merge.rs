@@ -1,0 +1,281 @@
+//! Merge and extend (001 s2.2, last two steps), shared by every method.
+//!
+//! Parameters ([`MergeConfig`], defaults in brackets):
+//! - `distance_m` [0.10]: two segments are collinear when both end points of the shorter
+//!   lie this close to the longer one's line (the incremental method's 10 cm test).
+//! - `max_gap_m` [0.05]: they must overlap along the longer one's line, or leave a gap of
+//!   at most this much (a door, 0.8 m, stays open).
+//! - `extend_m` [0.30]: an end point moves to the intersection with a neighbouring
+//!   segment's line when that corner is this close to the end point and to the
+//!   neighbour's extent.
+//! - `min_corner_deg` [30]: only lines meeting at this angle or more form a corner
+//!   (nearly parallel lines intersect far away).
+//!
+//! Merge: segments are taken by support, largest first. Each absorbs every collinear,
+//! overlapping neighbour (found in an R*-tree), refitting its line exactly from the
+//! points' combined moments; this repeats until a full pass merges nothing, so the result
+//! is a fixed point (running merge again changes nothing).
+//!
+//! Extend: every end point's move is computed against the merged segments as they are,
+//! then all moves are applied at once, so the result does not depend on order. An end
+//! point only moves along its own line, so lines (and the error figure's fits) are
+//! unchanged; segments grow into corners and overshoots past a corner are trimmed.
+
+use serde::{Deserialize, Serialize};
+
+use crate::extract::incremental::{SegmentIndex, combine, overlap_along};
+use crate::geom::line_angle_between;
+use crate::segment::{Segment, sort_segments};
+
+/// Parameters of merging and extending.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MergeConfig {
+    /// Whether to merge collinear segments. Default true.
+    pub merge: bool,
+    /// End-point distance for collinearity, metres. Default 0.10.
+    pub distance_m: f64,
+    /// Largest gap bridged between collinear segments, metres. Default 0.05.
+    pub max_gap_m: f64,
+    /// Whether to extend segments into corners. Default true.
+    pub extend: bool,
+    /// Largest end-point move when extending, metres. Default 0.30.
+    pub extend_m: f64,
+    /// Smallest angle between lines that meet in a corner, degrees. Default 30.
+    pub min_corner_deg: f64,
+    /// Noise floor of the refitted covariance, metres. Default 0.01.
+    pub sigma_floor_m: f64,
+}
+
+impl Default for MergeConfig {
+    fn default() -> Self {
+        MergeConfig {
+            merge: true,
+            distance_m: 0.10,
+            max_gap_m: 0.05,
+            extend: true,
+            extend_m: 0.30,
+            min_corner_deg: 30.0,
+            sigma_floor_m: 0.01,
+        }
+    }
+}
+
+/// What merging and extending did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MergeStats {
+    /// Segments before merging.
+    pub segments_in: usize,
+    /// Segments absorbed into others.
+    pub merged: usize,
+    /// End points moved into corners.
+    pub extended_ends: usize,
+    /// Segments after merging.
+    pub segments_out: usize,
+}
+
+/// Merges collinear overlapping segments, then extends end points into corners. The
+/// output is sorted.
+pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, MergeStats) {
+    let mut stats = MergeStats {
+        segments_in: segments.len(),
+        ..MergeStats::default()
+    };
+    let mut out = if cfg.merge {
+        let (m, n) = merge_collinear(segments, cfg);
+        stats.merged = n;
+        m
+    } else {
+        segments
+    };
+    if cfg.extend {
+        stats.extended_ends = extend_to_corners(&mut out, cfg);
+    }
+    sort_segments(&mut out);
+    stats.segments_out = out.len();
+    (out, stats)
+}
+
+/// True when `short` may be merged into `long`.
+fn mergeable(long: &Segment, short: &Segment, cfg: &MergeConfig) -> bool {
+    long.line.distance(&short.start) <= cfg.distance_m
+        && long.line.distance(&short.end) <= cfg.distance_m
+        && overlap_along(long, short) >= -cfg.max_gap_m
+}
+
+fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, usize) {
+    // Largest support first, ties by position, so the order is canonical.
+    sort_segments(&mut segments);
+    segments.sort_by(|a, b| b.support.cmp(&a.support));
+    let mut index = SegmentIndex::new();
+    for s in segments {
+        index.insert(s);
+    }
+    let margin = cfg.distance_m + cfg.max_gap_m;
+    let mut merged = 0;
+    loop {
+        let mut changed = false;
+        for slot in 0..index.slots.len() {
+            loop {
+                let Some(me) = index.slots[slot].clone() else {
+                    break;
+                };
+                let partner = index.candidates(&me, margin).into_iter().find(|&o| {
+                    o != slot
+                        && index.slots[o].as_ref().is_some_and(|other| {
+                            let (long, short) = if other.length() > me.length() {
+                                (other, &me)
+                            } else {
+                                (&me, other)
+                            };
+                            mergeable(long, short, cfg)
+                        })
+                });
+                let Some(o) = partner else { break };
+                let Some(other) = index.remove(o) else { break };
+                match combine(&me, &other, cfg.sigma_floor_m) {
+                    Some(new) => index.replace(slot, new),
+                    None => {
+                        index.insert(other);
+                        break;
+                    }
+                }
+                merged += 1;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    (index.into_segments(), merged)
+}
+
+fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
+    let mut index = SegmentIndex::new();
+    for s in segments.iter() {
+        index.insert(s.clone());
+    }
+    let min_angle = cfg.min_corner_deg.to_radians();
+    let mut moves: Vec<(usize, bool, crate::geom::Point2)> = Vec::new();
+    for (i, s) in segments.iter().enumerate() {
+        for at_start in [true, false] {
+            let e = if at_start { s.start } else { s.end };
+            let mut best: Option<(f64, crate::geom::Point2)> = None;
+            let probe = Segment {
+                start: e,
+                end: e,
+                ..s.clone()
+            };
+            for j in index.candidates(&probe, cfg.extend_m) {
+                if j == i {
+                    continue;
+                }
+                let o = &segments[j];
+                if line_angle_between(s.line.alpha_rad, o.line.alpha_rad) < min_angle {
+                    continue;
+                }
+                let Some(x) = s.line.intersection(&o.line) else {
+                    continue;
+                };
+                let d = (x - e).norm();
+                if d > cfg.extend_m || o.distance(&x) > cfg.extend_m {
+                    continue;
+                }
+                // The move must not flip the segment or eat most of it.
+                let other_end = if at_start { s.end } else { s.start };
+                if (x - other_end).norm() < 0.5 * s.length() {
+                    continue;
+                }
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, x));
+                }
+            }
+            if let Some((d, x)) = best {
+                if d > 1e-9 {
+                    moves.push((i, at_start, x));
+                }
+            }
+        }
+    }
+    for &(i, at_start, x) in &moves {
+        if at_start {
+            segments[i].start = x;
+        } else {
+            segments[i].end = x;
+        }
+    }
+    moves.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Moments, Point2};
+
+    fn seg(a: (f64, f64), b: (f64, f64), n: usize) -> Segment {
+        let pa = Point2::new(a.0, a.1);
+        let pb = Point2::new(b.0, b.1);
+        let pts: Vec<Point2> = (0..n)
+            .map(|i| pa + (pb - pa) * (i as f64 / (n - 1) as f64))
+            .collect();
+        Segment::fit(Moments::of_points(&pts), &pts, 0.01).unwrap()
+    }
+
+    #[test]
+    fn overlapping_collinear_pieces_merge_and_gaps_stay() {
+        let segs = vec![
+            seg((0.0, 0.0), (2.0, 0.0), 50),
+            seg((1.5, 0.02), (4.0, 0.02), 60),
+            // A door gap of 0.8 m: stays separate.
+            seg((4.8, 0.0), (6.0, 0.0), 30),
+        ];
+        let cfg = MergeConfig {
+            extend: false,
+            ..MergeConfig::default()
+        };
+        let (out, stats) = merge_and_extend(segs, &cfg);
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert_eq!(stats.merged, 1);
+        assert_eq!(out[0].support, 110);
+        assert!(
+            out[0].start.x.abs() < 0.01 && (out[0].end.x - 4.0).abs() < 0.01,
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn merge_is_idempotent() {
+        let segs = vec![
+            seg((0.0, 0.0), (2.0, 0.0), 50),
+            seg((1.9, 0.03), (3.0, 0.03), 30),
+            seg((2.9, -0.02), (5.0, 0.0), 40),
+            seg((0.0, 0.0), (0.0, 3.0), 40),
+        ];
+        let cfg = MergeConfig::default();
+        let (once, _) = merge_and_extend(segs, &cfg);
+        let (twice, stats) = merge_and_extend(once.clone(), &cfg);
+        assert_eq!(stats.merged, 0);
+        assert_eq!(once.len(), twice.len());
+        for (a, b) in once.iter().zip(&twice) {
+            assert!((a.start - b.start).norm() < 1e-9 && (a.end - b.end).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn extend_closes_a_corner() {
+        let segs = vec![
+            seg((0.2, 0.0), (3.0, 0.0), 60),
+            seg((0.0, 0.15), (0.0, 3.0), 60),
+        ];
+        let (out, stats) = merge_and_extend(segs, &MergeConfig::default());
+        assert_eq!(stats.extended_ends, 2);
+        let corner = Point2::new(0.0, 0.0);
+        for s in &out {
+            assert!(
+                (s.start - corner).norm() < 1e-6 || (s.end - corner).norm() < 1e-6,
+                "{s:?}"
+            );
+        }
+    }
+}

@@ -1,0 +1,178 @@
+//! The pipeline: load, filter, extract, merge and extend, evaluate, (render). Each stage
+//! is timed; the report records what each stage did and the effective config.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::extract::{Method, MethodStats};
+use crate::grid::FilterStats;
+use crate::io::{Input, LoadStats};
+use crate::merge::MergeStats;
+use crate::point_map::PointMap;
+use crate::report::{ErrorStats, SegmentStats, StageTimings};
+use crate::segment::{LineMapJson, Segment};
+
+/// Everything needed to judge and reproduce a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// linemap's version.
+    pub tool_version: &'static str,
+    /// The method run.
+    pub method: Method,
+    /// What loading found.
+    pub input: LoadStats,
+    /// What the dynamic-beam filter did, when it ran.
+    pub filter: Option<FilterStats>,
+    /// Points handed to the method.
+    pub points: u64,
+    /// The method's own figures.
+    pub method_stats: MethodStats,
+    /// What merging and extending did.
+    pub merge: MergeStats,
+    /// Segment count and length.
+    pub segments: SegmentStats,
+    /// 001's per-point error against the points handed to the method.
+    pub error: ErrorStats,
+    /// Wall-clock seconds per stage.
+    pub timings_secs: StageTimings,
+    /// The effective configuration.
+    pub config: Config,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct Output {
+    /// The final segments, sorted.
+    pub segments: Vec<Segment>,
+    /// The points the method saw (after filtering).
+    pub map: PointMap,
+    /// The report.
+    pub report: Report,
+}
+
+impl Output {
+    /// The map in its JSON form.
+    pub fn line_map(&self) -> LineMapJson {
+        LineMapJson {
+            frame: "world".into(),
+            units: "m".into(),
+            method: Some(self.report.method.name().into()),
+            segments: self.segments.iter().map(Segment::to_json).collect(),
+        }
+    }
+}
+
+/// Runs the pipeline on the file at `path`.
+pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
+    let t0 = Instant::now();
+    // Load the log (or point file).
+    let (input, load_stats) = crate::io::load(path, &cfg.io)?;
+    let load = t0.elapsed().as_secs_f64();
+    let mut out = run_input(input, load_stats, cfg)?;
+    out.report.timings_secs.load = load;
+    out.report.timings_secs.total = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Runs the pipeline from filtering on, on an already loaded input.
+pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Output> {
+    let t0 = Instant::now();
+    let mut timings = StageTimings::default();
+
+    // 001 s2.2: occupancy grid over all scans, drop beams ending in free space.
+    let t = Instant::now();
+    let (map, filter) = match input {
+        Input::Scans(scans) if cfg.grid.enabled => {
+            let f = crate::grid::filter_dynamic(&scans, &cfg.grid)?;
+            (f.map, Some(f.stats))
+        }
+        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None),
+        Input::Points(map) => (map, None),
+    };
+    timings.filter = t.elapsed().as_secs_f64();
+    if map.points.is_empty() {
+        return Err(Error::EmptyInput {
+            reason: "no points left after filtering".into(),
+            path: load_stats.path.clone(),
+        });
+    }
+
+    // Extract segments with the configured method.
+    let t = Instant::now();
+    let mut method_stats = MethodStats::new();
+    let raw = cfg.extract.extractor().extract(&map, &mut method_stats)?;
+    timings.extract = t.elapsed().as_secs_f64();
+
+    // 001 s2.2: merge collinear segments, extend them to meet at corners.
+    let t = Instant::now();
+    let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
+    timings.merge = t.elapsed().as_secs_f64();
+
+    // 001 Fig. 3: per-point approximation error.
+    let t = Instant::now();
+    let error = crate::report::evaluate(&map.points, &segments, &cfg.report);
+    timings.evaluate = t.elapsed().as_secs_f64();
+    timings.total = t0.elapsed().as_secs_f64();
+
+    let report = Report {
+        tool_version: env!("CARGO_PKG_VERSION"),
+        method: cfg.extract.method,
+        input: load_stats,
+        filter,
+        points: map.points.len() as u64,
+        method_stats,
+        merge,
+        segments: SegmentStats::of(&segments),
+        error,
+        timings_secs: timings,
+        config: cfg.clone(),
+    };
+    Ok(Output {
+        segments,
+        map,
+        report,
+    })
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, renamed
+/// into place, so a failed run never leaves a half-written output.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let io_err = |source| Error::Io {
+        action: "writing",
+        source,
+        path: path.to_path_buf(),
+    };
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io_err)?;
+    tmp.write_all(bytes).map_err(io_err)?;
+    tmp.as_file().sync_all().map_err(io_err)?;
+    tmp.persist(path).map_err(|e| io_err(e.error))?;
+    Ok(())
+}
+
+/// The output file stem of an input path: its file name without `.gz`, `.log`,
+/// `.txt` and `.carmen` suffixes.
+pub fn output_stem(path: &Path) -> String {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "input".into());
+    for suffix in [".gz", ".log", ".txt", ".carmen", ".xy"] {
+        if let Some(s) = name.strip_suffix(suffix) {
+            name = s.to_string();
+        }
+    }
+    if name.is_empty() {
+        "input".into()
+    } else {
+        name
+    }
+}

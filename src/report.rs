@@ -1,0 +1,186 @@
+//! The run report and 001's per-point approximation error.
+//!
+//! The error figure of Sack & Burgard (Fig. 3, right): "the average distance of a data
+//! point from a line segment ... we only considered points that were at most 1m away from
+//! a line segment". Each point's nearest segment comes from an R*-tree over the segments
+//! (rstar's line primitive), queried in parallel; distances are collected in point order
+//! and reduced sequentially, so the figure does not depend on the number of threads.
+
+use rayon::prelude::*;
+use rstar::{RTree, primitives::GeomWithData, primitives::Line as RLine};
+use serde::{Deserialize, Serialize};
+
+use crate::geom::Point2;
+use crate::segment::Segment;
+
+/// Parameters of the evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReportConfig {
+    /// Points farther than this from every segment are left out of the error, metres
+    /// (001: 1 m). Default 1.0.
+    pub max_distance_m: f64,
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        ReportConfig {
+            max_distance_m: 1.0,
+        }
+    }
+}
+
+/// 001's per-point approximation error.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ErrorStats {
+    /// Points evaluated.
+    pub points: u64,
+    /// Points within `max_distance_m` of a segment.
+    pub points_within: u64,
+    /// `points_within / points`.
+    pub fraction_within: f64,
+    /// Mean distance of the points within `max_distance_m` (001's figure), metres.
+    pub mean_m: f64,
+    /// Median of the same distances, metres.
+    pub median_m: f64,
+    /// 95th percentile of the same distances, metres.
+    pub p95_m: f64,
+    /// The cut-off, metres.
+    pub max_distance_m: f64,
+}
+
+type SegEntry = GeomWithData<RLine<[f64; 2]>, ()>;
+
+/// Distance from each point to its nearest segment, `f64::INFINITY` when there are no
+/// segments. In point order.
+pub fn nearest_segment_distances(points: &[Point2], segments: &[Segment]) -> Vec<f64> {
+    let tree: RTree<SegEntry> = RTree::bulk_load(
+        segments
+            .iter()
+            .map(|s| GeomWithData::new(RLine::new([s.start.x, s.start.y], [s.end.x, s.end.y]), ()))
+            .collect(),
+    );
+    points
+        .par_iter()
+        .with_min_len(4096)
+        .map(|p| {
+            let q = [p.x, p.y];
+            tree.nearest_neighbor(&q)
+                .map(|e| rstar::PointDistance::distance_2(e, &q).sqrt())
+                .unwrap_or(f64::INFINITY)
+        })
+        .collect()
+}
+
+/// 001's error of `segments` against `points`.
+pub fn evaluate(points: &[Point2], segments: &[Segment], cfg: &ReportConfig) -> ErrorStats {
+    let d = nearest_segment_distances(points, segments);
+    error_stats(&d, cfg.max_distance_m)
+}
+
+/// Summarises point distances into [`ErrorStats`].
+pub fn error_stats(distances: &[f64], max_distance_m: f64) -> ErrorStats {
+    let mut within: Vec<f64> = distances
+        .iter()
+        .copied()
+        .filter(|d| *d <= max_distance_m)
+        .collect();
+    let n = within.len();
+    let mean = if n > 0 {
+        within.iter().sum::<f64>() / n as f64
+    } else {
+        0.0
+    };
+    let mut quantile = |q: f64| {
+        if n == 0 {
+            return 0.0;
+        }
+        let k = ((n - 1) as f64 * q).round() as usize;
+        *within.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    let median = quantile(0.5);
+    let p95 = quantile(0.95);
+    ErrorStats {
+        points: distances.len() as u64,
+        points_within: n as u64,
+        fraction_within: if distances.is_empty() {
+            0.0
+        } else {
+            n as f64 / distances.len() as f64
+        },
+        mean_m: mean,
+        median_m: median,
+        p95_m: p95,
+        max_distance_m,
+    }
+}
+
+/// Segment count and length.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SegmentStats {
+    /// Number of segments.
+    pub count: usize,
+    /// Total length, metres.
+    pub total_length_m: f64,
+    /// Mean length, metres.
+    pub mean_length_m: f64,
+}
+
+impl SegmentStats {
+    /// Statistics of `segments`.
+    pub fn of(segments: &[Segment]) -> SegmentStats {
+        let total = crate::segment::total_length(segments);
+        SegmentStats {
+            count: segments.len(),
+            total_length_m: total,
+            mean_length_m: if segments.is_empty() {
+                0.0
+            } else {
+                total / segments.len() as f64
+            },
+        }
+    }
+}
+
+/// Wall-clock time of each stage, seconds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// Loading and parsing the input.
+    pub load: f64,
+    /// Occupancy grid and dynamic-beam filter.
+    pub filter: f64,
+    /// Line extraction.
+    pub extract: f64,
+    /// Merging and extending.
+    pub merge: f64,
+    /// Error evaluation.
+    pub evaluate: f64,
+    /// PNG rendering.
+    pub render: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Moments;
+
+    #[test]
+    fn error_of_points_near_a_wall() {
+        let wall: Vec<Point2> = (0..11).map(|i| Point2::new(i as f64 * 0.1, 0.0)).collect();
+        let seg = Segment::fit(Moments::of_points(&wall), &wall, 0.01).unwrap();
+        let pts = vec![
+            Point2::new(0.5, 0.02),
+            Point2::new(0.5, -0.04),
+            Point2::new(1.3, 0.0), // 0.3 m past the end
+            Point2::new(0.5, 5.0), // outside 1 m: left out
+        ];
+        let e = evaluate(&pts, &[seg], &ReportConfig::default());
+        assert_eq!(e.points, 4);
+        assert_eq!(e.points_within, 3);
+        assert!((e.mean_m - (0.02 + 0.04 + 0.3) / 3.0).abs() < 1e-9, "{e:?}");
+        assert!((e.median_m - 0.04).abs() < 1e-9);
+        assert!((e.fraction_within - 0.75).abs() < 1e-12);
+    }
+}
