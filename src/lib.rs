@@ -18,6 +18,7 @@
 pub mod cli;
 pub mod config;
 pub mod error;
+pub mod eval;
 pub mod extract;
 pub mod geom;
 pub mod grid;
