@@ -1,0 +1,348 @@
+//! The Hough accumulator over `(α, r)`: `α ∈ [0, π)` in rows, signed `r` in columns,
+//! relative to the centre of the points' bounding box (which keeps `|r|` at most half
+//! the diagonal).
+//!
+//! Each point votes, in each angle row of its window, into the `2k + 1` r-bins centred
+//! on its own `r = x cos α + y sin α`: the accumulator holds box-filtered counts, so a
+//! wall whose noise spreads its points over a few centimetres still peaks in one cell.
+//! The window of a point is recomputed from the point whenever it is needed, so removing
+//! a point's votes subtracts exactly what it added, at the cost of its votes alone.
+//!
+//! Voting runs in parallel over blocks of angle rows; every block sees all points (bucketed
+//! by their window's centre row) and adds integers, so the counts do not depend on the
+//! number of threads.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use rayon::prelude::*;
+
+use crate::geom::{Line, Point2};
+
+/// The angle rows a point votes in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Window {
+    /// Rows `c - w ..= c + w` (mod the row count) around the normal's row `c`.
+    Around(u16),
+    /// Every row.
+    All,
+    /// No row: the point takes part in segments but casts no vote.
+    None,
+}
+
+/// The accumulator and its geometry.
+pub(crate) struct Accumulator {
+    /// Counts, row-major: `cells[a * n_r + b]`.
+    pub cells: Vec<u32>,
+    /// Angle rows.
+    pub n_a: usize,
+    /// r columns.
+    pub n_r: usize,
+    /// Row half-width of an `Around` window.
+    pub w: usize,
+    /// r half-width of a vote, bins.
+    pub k: usize,
+    /// r bin size, metres.
+    pub dr: f64,
+    /// Largest `|r|` covered, metres.
+    pub r_max: f64,
+    /// Centre of the points' bounding box, world frame.
+    pub centre: Point2,
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+}
+
+impl Accumulator {
+    /// An empty accumulator. `dr`, `da` the bin sizes (metres, radians), `k` the r
+    /// half-width of a vote in bins, `w` the row half-width of a windowed vote.
+    pub fn new(centre: Point2, radius: f64, dr: f64, n_a: usize, k: usize, w: usize) -> Self {
+        let r_max = radius + (k as f64 + 1.0) * dr;
+        let n_r = (2.0 * r_max / dr).ceil() as usize + 1;
+        let da = std::f64::consts::PI / n_a as f64;
+        let (cos, sin) = (0..n_a)
+            .map(|a| {
+                let t = (a as f64 + 0.5) * da;
+                (t.cos(), t.sin())
+            })
+            .unzip();
+        Accumulator {
+            cells: vec![0; n_a * n_r],
+            n_a,
+            n_r,
+            w: w.min(n_a.saturating_sub(1) / 2),
+            k,
+            dr,
+            r_max,
+            centre,
+            cos,
+            sin,
+        }
+    }
+
+    /// Cells the accumulator would need, for the memory limit, before allocating.
+    pub fn cells_needed(radius: f64, dr: f64, n_a: usize, k: usize) -> u64 {
+        let r_max = radius + (k as f64 + 1.0) * dr;
+        ((2.0 * r_max / dr).ceil() as u64 + 1) * n_a as u64
+    }
+
+    /// The row holding normal angle `alpha_rad` (any value; taken modulo π).
+    pub fn row_of(&self, alpha_rad: f64) -> u16 {
+        let a = alpha_rad.rem_euclid(std::f64::consts::PI);
+        let da = std::f64::consts::PI / self.n_a as f64;
+        ((a / da).floor() as usize).min(self.n_a - 1) as u16
+    }
+
+    /// The r-bin range `lo..hi` point `q` (centred) votes in, in row `a`.
+    #[inline]
+    fn bins(&self, a: usize, q: &Point2) -> (usize, usize) {
+        let r = q.x * self.cos[a] + q.y * self.sin[a];
+        let b = ((r + self.r_max) / self.dr).floor() as isize;
+        let lo = (b - self.k as isize).max(0) as usize;
+        let hi = ((b + self.k as isize + 1).max(0) as usize).min(self.n_r);
+        (lo, hi)
+    }
+
+    /// Calls `f(row)` for each row of window `win`, each once.
+    fn rows(&self, win: Window, mut f: impl FnMut(usize)) {
+        match win {
+            Window::None => {}
+            Window::All => (0..self.n_a).for_each(f),
+            Window::Around(c) => {
+                let n = self.n_a as isize;
+                for d in -(self.w as isize)..=self.w as isize {
+                    f((c as isize + d).rem_euclid(n) as usize);
+                }
+            }
+        }
+    }
+
+    /// Casts every point's votes. `points` in the world frame; `windows[i]` is point
+    /// `i`'s window. Returns the number of increments.
+    pub fn vote_all(&mut self, points: &[Point2], windows: &[Window]) -> u64 {
+        // Bucket the windowed points by centre row (stable counting sort); `All` points
+        // go to every block.
+        let mut start = vec![0u32; self.n_a + 1];
+        for win in windows {
+            if let Window::Around(c) = win {
+                start[*c as usize + 1] += 1;
+            }
+        }
+        for a in 0..self.n_a {
+            start[a + 1] += start[a];
+        }
+        let mut fill = start.clone();
+        let mut bucketed = vec![0u32; start[self.n_a] as usize];
+        let mut all = Vec::new();
+        for (i, win) in windows.iter().enumerate() {
+            match win {
+                Window::Around(c) => {
+                    let slot = &mut fill[*c as usize];
+                    bucketed[*slot as usize] = i as u32;
+                    *slot += 1;
+                }
+                Window::All => all.push(i as u32),
+                Window::None => {}
+            }
+        }
+        let centred: Vec<Point2> = points
+            .iter()
+            .map(|p| Point2::from(p - self.centre))
+            .collect();
+        const BLOCK: usize = 8;
+        let n_r = self.n_r;
+        let mut cells = std::mem::take(&mut self.cells);
+        let this = &*self;
+        let votes: u64 = cells
+            .par_chunks_mut(BLOCK * n_r)
+            .enumerate()
+            .map(|(blk, chunk)| {
+                let a0 = blk * BLOCK;
+                let a1 = (a0 + BLOCK).min(this.n_a);
+                let mut votes = 0u64;
+                let mut vote_row = |a: usize, q: &Point2| {
+                    let (lo, hi) = this.bins(a, q);
+                    let row = &mut chunk[(a - a0) * n_r..(a - a0 + 1) * n_r];
+                    for c in &mut row[lo..hi] {
+                        *c += 1;
+                    }
+                    votes += (hi - lo) as u64;
+                };
+                // Windowed points whose centre row lies within w of the block.
+                let n = this.n_a as isize;
+                let w = this.w as isize;
+                let span = (a1 - a0) as isize + 2 * w;
+                let centre_rows: Vec<usize> = if span >= n {
+                    (0..this.n_a).collect()
+                } else {
+                    (a0 as isize - w..a1 as isize + w)
+                        .map(|c| c.rem_euclid(n) as usize)
+                        .collect()
+                };
+                for c in centre_rows {
+                    for &i in &bucketed[start[c] as usize..start[c + 1] as usize] {
+                        let q = &centred[i as usize];
+                        this.rows(Window::Around(c as u16), |a| {
+                            if (a0..a1).contains(&a) {
+                                vote_row(a, q);
+                            }
+                        });
+                    }
+                }
+                for &i in &all {
+                    let q = &centred[i as usize];
+                    for a in a0..a1 {
+                        vote_row(a, q);
+                    }
+                }
+                votes
+            })
+            .sum();
+        self.cells = cells;
+        votes
+    }
+
+    /// Removes the votes of world point `p` with window `win`. Cells already zeroed
+    /// (rejected peaks) stay at zero.
+    pub fn unvote(&mut self, p: &Point2, win: Window) {
+        let q = Point2::from(p - self.centre);
+        let n_r = self.n_r;
+        let mut rows = Vec::with_capacity(2 * self.w + 1);
+        self.rows(win, |a| rows.push(a));
+        for a in rows {
+            let (lo, hi) = self.bins(a, &q);
+            for c in &mut self.cells[a * n_r + lo..a * n_r + hi] {
+                *c = c.saturating_sub(1);
+            }
+        }
+    }
+
+    /// The line of cell `cell`, world frame.
+    pub fn line_of(&self, cell: usize) -> Line {
+        let a = cell / self.n_r;
+        let b = cell % self.n_r;
+        let r = (b as f64 + 0.5) * self.dr - self.r_max;
+        let theta = (a as f64 + 0.5) * std::f64::consts::PI / self.n_a as f64;
+        let (c, s) = (self.cos[a], self.sin[a]);
+        Line::new(r + self.centre.x * c + self.centre.y * s, theta)
+    }
+
+    /// A lazy max-heap over all cells with at least `min` votes.
+    pub fn peaks(&self, min: u32) -> Peaks {
+        let entries: Vec<(u32, Reverse<u32>)> = self
+            .cells
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c >= min)
+            .map(|(i, c)| (*c, Reverse(i as u32)))
+            .collect();
+        Peaks {
+            heap: BinaryHeap::from(entries),
+            min,
+        }
+    }
+}
+
+/// The accumulator's maximum, found without rescanning: a max-heap of `(count, cell)`
+/// entries that may be stale. Counts only ever fall, so an entry whose count still
+/// equals its cell's is the true maximum; a stale one is pushed back with the cell's
+/// current count (or dropped below the minimum). Ties go to the lowest cell index.
+pub(crate) struct Peaks {
+    heap: BinaryHeap<(u32, Reverse<u32>)>,
+    min: u32,
+}
+
+impl Peaks {
+    /// The current maximum `(count, cell)` of `cells` with at least the minimum count.
+    pub fn next(&mut self, cells: &[u32]) -> Option<(u32, usize)> {
+        while let Some((count, Reverse(cell))) = self.heap.pop() {
+            let now = cells[cell as usize];
+            if now == count {
+                return Some((count, cell as usize));
+            }
+            if now >= self.min {
+                self.heap.push((now, Reverse(cell)));
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn acc_for(points: &[Point2], w: usize) -> Accumulator {
+        Accumulator::new(Point2::new(0.0, 0.0), 10.0, 0.01, 360, 2, w)
+            .tap_vote(points, &vec![Window::All; points.len()])
+    }
+
+    impl Accumulator {
+        fn tap_vote(mut self, points: &[Point2], windows: &[Window]) -> Self {
+            self.vote_all(points, windows);
+            self
+        }
+    }
+
+    #[test]
+    fn peak_of_a_line_is_its_cell() {
+        // y = 2: α = 90°, r = 2.
+        let pts: Vec<Point2> = (0..100)
+            .map(|i| Point2::new(-2.0 + i as f64 * 0.04, 2.0))
+            .collect();
+        let acc = acc_for(&pts, 0);
+        let mut peaks = acc.peaks(1);
+        let (count, cell) = peaks.next(&acc.cells).unwrap();
+        assert_eq!(count, 100);
+        let line = acc.line_of(cell);
+        assert!((line.r_m - 2.0).abs() <= 0.02, "{line:?}");
+        assert!(
+            (line.alpha_rad - std::f64::consts::FRAC_PI_2).abs() <= 0.01,
+            "{line:?}"
+        );
+    }
+
+    #[test]
+    fn unvote_restores_zero_and_windows_agree() {
+        let pts: Vec<Point2> = (0..50)
+            .map(|i| Point2::new(1.0 + i as f64 * 0.03, -3.0 + i as f64 * 0.01))
+            .collect();
+        let mut acc = Accumulator::new(Point2::new(0.5, -2.0), 8.0, 0.01, 360, 2, 6);
+        let windows: Vec<Window> = (0..pts.len())
+            .map(|i| match i % 3 {
+                0 => Window::All,
+                1 => Window::Around((i * 7 % 360) as u16),
+                _ => Window::Around(358),
+            })
+            .collect();
+        let votes = acc.vote_all(&pts, &windows);
+        assert_eq!(votes, acc.cells.iter().map(|&c| c as u64).sum::<u64>());
+        for (p, w) in pts.iter().zip(&windows) {
+            acc.unvote(p, *w);
+        }
+        assert!(acc.cells.iter().all(|&c| c == 0));
+    }
+
+    #[test]
+    fn lazy_heap_tracks_falling_counts() {
+        let mut cells = vec![5, 9, 3, 9, 7];
+        let mut peaks = Peaks {
+            heap: cells
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c >= 4)
+                .map(|(i, &c)| (c, Reverse(i as u32)))
+                .collect(),
+            min: 4,
+        };
+        assert_eq!(peaks.next(&cells), Some((9, 1)));
+        cells[1] = 0;
+        cells[3] = 6;
+        assert_eq!(peaks.next(&cells), Some((7, 4)));
+        cells[4] = 0;
+        assert_eq!(peaks.next(&cells), Some((6, 3)));
+        cells[3] = 0;
+        assert_eq!(peaks.next(&cells), Some((5, 0)));
+        cells[0] = 0;
+        assert_eq!(peaks.next(&cells), None);
+    }
+}

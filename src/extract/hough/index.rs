@@ -1,0 +1,203 @@
+//! A uniform grid over the points, for "all live points within `h` of this line" without
+//! scanning every point.
+//!
+//! Point indices are stored cell by cell (a counting sort, CSR layout). A band query walks
+//! the grid along the line's steeper axis: for each row (or column) it computes the
+//! interval of cells the band `|signed distance| <= h` crosses inside that row, so it
+//! visits only the cells the band touches, O(cells on the line + points in them).
+
+use crate::geom::{Line, Point2};
+
+/// Uniform grid over a point set.
+pub(crate) struct PointGrid {
+    origin: Point2,
+    cell_m: f64,
+    nx: usize,
+    ny: usize,
+    /// `start[c]..start[c + 1]` indexes `items` for cell `c = iy * nx + ix`.
+    start: Vec<u32>,
+    /// Point indices, cell by cell, ascending within a cell.
+    items: Vec<u32>,
+}
+
+/// Largest number of grid cells; the cell grows beyond the configured size to stay below.
+const MAX_CELLS: f64 = 4.0e6;
+
+impl PointGrid {
+    /// Builds the grid over `points` with cells of at least `cell_m` metres.
+    pub fn new(points: &[Point2], lo: Point2, hi: Point2, cell_m: f64) -> PointGrid {
+        let w = (hi.x - lo.x).max(0.0);
+        let h = (hi.y - lo.y).max(0.0);
+        let cell_m = cell_m.max(((w * h) / MAX_CELLS).sqrt()).max(1e-3);
+        let nx = ((w / cell_m).floor() as usize + 1).max(1);
+        let ny = ((h / cell_m).floor() as usize + 1).max(1);
+        let mut grid = PointGrid {
+            origin: lo,
+            cell_m,
+            nx,
+            ny,
+            start: vec![0; nx * ny + 1],
+            items: vec![0; points.len()],
+        };
+        let cells: Vec<u32> = points.iter().map(|p| grid.cell_of(p) as u32).collect();
+        for &c in &cells {
+            grid.start[c as usize + 1] += 1;
+        }
+        for c in 0..nx * ny {
+            grid.start[c + 1] += grid.start[c];
+        }
+        let mut fill = grid.start.clone();
+        for (i, &c) in cells.iter().enumerate() {
+            let slot = &mut fill[c as usize];
+            grid.items[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        grid
+    }
+
+    fn cell_of(&self, p: &Point2) -> usize {
+        let ix = (((p.x - self.origin.x) / self.cell_m).floor().max(0.0) as usize).min(self.nx - 1);
+        let iy = (((p.y - self.origin.y) / self.cell_m).floor().max(0.0) as usize).min(self.ny - 1);
+        iy * self.nx + ix
+    }
+
+    /// Calls `f(index)` for every point in a cell the band of half-width `h` around `line`
+    /// touches, restricted to the box `[lo, hi]` (world frame). The caller tests the exact
+    /// distance; cells are visited in a fixed order.
+    pub fn for_each_near_line(
+        &self,
+        line: &Line,
+        h: f64,
+        lo: Point2,
+        hi: Point2,
+        mut f: impl FnMut(usize),
+    ) {
+        let (c, s) = (line.alpha_rad.cos(), line.alpha_rad.sin());
+        // Walk rows when the line is steep (|cos α| >= |sin α|: the normal is mostly
+        // along x), columns otherwise. In a row y ∈ [y0, y1] the band is
+        // x ∈ [(r - h - y s) / c, (r + h - y s) / c], linear in y.
+        let steep = c.abs() >= s.abs();
+        let (n_rows, n_cols) = if steep {
+            (self.ny, self.nx)
+        } else {
+            (self.nx, self.ny)
+        };
+        // Coordinates of the walked axis (v) and the crossed axis (u).
+        let (v_org, u_org) = if steep {
+            (self.origin.y, self.origin.x)
+        } else {
+            (self.origin.x, self.origin.y)
+        };
+        let (v_lo, v_hi, u_lo, u_hi) = if steep {
+            (lo.y, hi.y, lo.x, hi.x)
+        } else {
+            (lo.x, hi.x, lo.y, hi.y)
+        };
+        // u = (r ± h - v * b) / a with a the normal component along u.
+        let (a, b) = if steep { (c, s) } else { (s, c) };
+        let cell = self.cell_m;
+        let row_from = ((v_lo - v_org) / cell).floor().max(0.0) as usize;
+        let row_to = (((v_hi - v_org) / cell).floor().max(0.0) as usize).min(n_rows - 1);
+        if v_hi < v_org || row_from >= n_rows {
+            return;
+        }
+        for row in row_from..=row_to {
+            let y0 = (v_org + row as f64 * cell).max(v_lo);
+            let y1 = (v_org + (row + 1) as f64 * cell).min(v_hi);
+            let us = [
+                (line.r_m - h - y0 * b) / a,
+                (line.r_m + h - y0 * b) / a,
+                (line.r_m - h - y1 * b) / a,
+                (line.r_m + h - y1 * b) / a,
+            ];
+            let umin = us.iter().copied().fold(f64::INFINITY, f64::min).max(u_lo);
+            let umax = us
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max)
+                .min(u_hi);
+            if !(umin <= umax) {
+                continue;
+            }
+            let c0 = ((umin - u_org) / cell).floor();
+            let c1 = ((umax - u_org) / cell).floor();
+            if c1 < 0.0 || c0 >= n_cols as f64 {
+                continue;
+            }
+            let c0 = c0.max(0.0) as usize;
+            let c1 = (c1 as usize).min(n_cols - 1);
+            for col in c0..=c1 {
+                let idx = if steep {
+                    row * self.nx + col
+                } else {
+                    col * self.nx + row
+                };
+                let (s0, s1) = (self.start[idx] as usize, self.start[idx + 1] as usize);
+                for &i in &self.items[s0..s1] {
+                    f(i as usize);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Splitmix64, for seeded test points.
+    fn rng(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn band_query_finds_exactly_the_brute_force_set() {
+        let mut seed = 7;
+        let pts: Vec<Point2> = (0..5000)
+            .map(|_| Point2::new(rng(&mut seed) * 20.0 - 5.0, rng(&mut seed) * 10.0 + 3.0))
+            .collect();
+        let lo = Point2::new(-5.0, 3.0);
+        let hi = Point2::new(15.0, 13.0);
+        let grid = PointGrid::new(&pts, lo, hi, 0.25);
+        for k in 0..40 {
+            let alpha = -3.1 + k as f64 * 0.157;
+            let line = Line::new(rng(&mut seed) * 12.0, alpha);
+            let h = 0.07;
+            let mut got = Vec::new();
+            grid.for_each_near_line(&line, h, lo, hi, |i| {
+                if line.distance(&pts[i]) <= h {
+                    got.push(i);
+                }
+            });
+            got.sort_unstable();
+            let want: Vec<usize> = (0..pts.len())
+                .filter(|&i| line.distance(&pts[i]) <= h)
+                .collect();
+            assert_eq!(got, want, "line {line:?}");
+        }
+    }
+
+    #[test]
+    fn box_restriction_keeps_only_points_inside() {
+        let pts: Vec<Point2> = (0..100).map(|i| Point2::new(i as f64 * 0.1, 1.0)).collect();
+        let grid = PointGrid::new(&pts, Point2::new(0.0, 1.0), Point2::new(9.9, 1.0), 0.25);
+        let line = Line::new(1.0, std::f64::consts::FRAC_PI_2);
+        let mut got = Vec::new();
+        grid.for_each_near_line(
+            &line,
+            0.05,
+            Point2::new(2.0, 0.9),
+            Point2::new(3.0, 1.1),
+            |i| got.push(i),
+        );
+        // Whole cells are visited; every point of the box must be among them.
+        for i in 20..=30 {
+            assert!(got.contains(&i), "{i} missing from {got:?}");
+        }
+        assert!(got.len() < 30, "{got:?}");
+    }
+}

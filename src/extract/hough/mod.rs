@@ -1,0 +1,553 @@
+//! The offline method (001 s2.2, Fig. 1): a global iterative Hough transform over all
+//! (filtered) points.
+//!
+//! Parameters ([`HoughConfig`], defaults in brackets):
+//! - `r_resolution_m` [0.01], `angle_resolution_deg` [0.5]: accumulator bins. 000 used
+//!   1 cm and 0.9°; 0.5° matches the beam spacing of the 360-beam logs and puts the end of
+//!   a 10 m wall at most 4.4 cm off a cell's line, which the refit below removes.
+//! - `vote_half_width_m` [0.02]: each point votes into the r-bins within this distance of
+//!   its own r (5 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
+//!   (σ ≈ 1 cm, 000's SICK) and registration blur do not split a wall's votes over
+//!   neighbouring cells. A 4 cm window holds ~95 % of a wall's points at σ = 1 cm.
+//! - `accu_min` [9]: 001's ACCU_MIN, the smallest peak examined. A segment needs
+//!   `min_points` points and nearly all of a wall's points vote in its cell, so a lower
+//!   peak could not yield a segment; a higher one would lose short, sparsely seen walls.
+//! - `inlier_distance_m` [0.05]: the band around a peak's line whose points the segment
+//!   takes. 3σ of the combined noise: σ_sensor = 1 cm (000) and ~1.5 cm of registration
+//!   blur in the SLAM-corrected logs give σ ≈ 1.8 cm, 3σ ≈ 5 cm. It is also the truth
+//!   tolerance of the evaluation.
+//! - `gap_m` [0.30]: the points on a line are split into segments at gaps larger than
+//!   this. Larger than the spacing of neighbouring beams on a wall seen from up to ~30 m
+//!   (0.5° × 30 m = 26 cm at normal incidence; a global map is much denser), smaller than
+//!   a door (≥ 0.7 m), so doors stay open. The same value as the incremental method's
+//!   cluster gap.
+//! - `min_points` [9], `min_length_m` [0.4]: 000's MinNumPoints and MinLength.
+//! - `refine_iterations` [3]: TLS refits of the band (step 4c).
+//! - `use_normals` [true], `normal_neighbours` [3], `normal_max_spacing_m` [0.30],
+//!   `normal_max_rms_m` [0.02], `normal_window_deg` [5.0]: the local-normal restriction
+//!   (step 1), see below.
+//! - `index_cell_m` [0.25]: cell of the point grid used for band queries.
+//! - `sigma_floor_m` [0.01]: noise floor of the (r, α) covariance (000's σ_sensor).
+//! - `max_accumulator_cells` [200 M]: memory limit (4 bytes a cell).
+//!
+//! Algorithm (001 Fig. 1):
+//! 1. *Normals (optional).* With `use_normals` and per-scan beam order, each point's
+//!    normal is the TLS line of its ±`normal_neighbours` beams in the same scan that lie
+//!    within `normal_max_spacing_m` of it. A point with fewer than 3 such beams or an rms
+//!    residual above `normal_max_rms_m` (a corner, clutter, a person's legs) has no
+//!    reliable normal and casts no vote, though it can still join segments in step 4.
+//!    Points with a normal vote only in the rows within `normal_window_deg` of it (the TLS
+//!    normal of 7 beams on a 30 cm stretch with 1 cm noise has σ ≈ 2.5°). Plain point
+//!    files have no beam order: every point votes in every row.
+//! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
+//!    centre of the map's bounding box (see [`accumulator`]).
+//! 3. *Maximum.* The next maximum comes from a lazy max-heap over the cells (counts only
+//!    fall, so stale entries are re-pushed when popped); stop when it is below `accu_min`.
+//! 4. *Segment.* a) Collect the live points within `inlier_distance_m` of the peak cell's
+//!    line through the point grid (only cells the band crosses are visited). b) Order
+//!    them along the line, split at gaps larger than `gap_m`, take the run with the most
+//!    points. c) Refit its line by total least squares (001 eq. 1-2) and collect again
+//!    around the refitted line, within the run's extent grown by `gap_m`; repeat b-c up
+//!    to `refine_iterations` times or until the run no longer changes. The refit is
+//!    what makes the result independent of the accumulator's quantisation.
+//! 5. *Reject or keep.* With fewer than `min_points` points or shorter than
+//!    `min_length_m`, the peak cell is set to zero (001: "we simply set the corresponding
+//!    accumulator cell to zero"). Otherwise the segment is the TLS fit of the run with its
+//!    covariance, end points the extreme projections of its points; its points are marked
+//!    used and their votes subtracted (cost: the points × their rows). Go to 3.
+//! 6. Merging and extending (001: "as in the incremental approach but without
+//!    sub-sampling") is the shared [`crate::merge`] stage: segments carry their points'
+//!    exact moments, so no subsampling is needed.
+//!
+//! Every loop terminates: each iteration zeroes a cell or uses up at least `min_points`
+//! points. Everything after voting is sequential, and voting adds integers, so the
+//! output is identical for any number of threads.
+//!
+//! Choices where 001 is vague: the accumulator is box-filtered along r (above); the
+//! "points close to the line" are a fixed band, not a vote-cell membership, so a point
+//! whose own votes fell in a neighbouring cell still joins its wall; the segment is
+//! refitted around its own TLS line before it is kept (step 4c).
+
+mod accumulator;
+mod index;
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{LineExtractor, MethodStats};
+use crate::error::{Error, Result};
+use crate::geom::{Line, Moments, Point2};
+use crate::point_map::PointMap;
+use crate::segment::Segment;
+use accumulator::{Accumulator, Window};
+use index::PointGrid;
+
+/// Parameters of the offline Hough method.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HoughConfig {
+    /// Accumulator r bin, metres (000: 1 cm). Default 0.01.
+    pub r_resolution_m: f64,
+    /// Accumulator angle bin, degrees (000: 0.9). Default 0.5.
+    pub angle_resolution_deg: f64,
+    /// Each vote covers the r-bins within this distance of the point's r, metres.
+    /// Default 0.02.
+    pub vote_half_width_m: f64,
+    /// 001's ACCU_MIN: stop when the accumulator maximum is below this. Default 9.
+    pub accu_min: u32,
+    /// Half-width of the band of points a peak's segment takes, metres (3σ). Default 0.05.
+    pub inlier_distance_m: f64,
+    /// Points along a line split into segments at gaps larger than this, metres.
+    /// Default 0.30.
+    pub gap_m: f64,
+    /// Minimum points per segment (000's MinNumPoints). Default 9.
+    pub min_points: usize,
+    /// Minimum segment length, metres (000's MinLength). Default 0.4.
+    pub min_length_m: f64,
+    /// TLS refits of a peak's band before its segment is kept. Default 3.
+    pub refine_iterations: usize,
+    /// Restrict each point's votes to angles near its local normal. Default true.
+    pub use_normals: bool,
+    /// Beams on each side of a point in its scan used for its normal. Default 3.
+    pub normal_neighbours: usize,
+    /// Neighbouring beams farther than this from the point are not used, metres.
+    /// Default 0.30.
+    pub normal_max_spacing_m: f64,
+    /// A normal fit with a larger rms residual is unreliable (no vote), metres.
+    /// Default 0.02.
+    pub normal_max_rms_m: f64,
+    /// Points with a normal vote within this angle of it, degrees. Default 5.
+    pub normal_window_deg: f64,
+    /// Cell of the point grid for band queries, metres. Default 0.25.
+    pub index_cell_m: f64,
+    /// Noise floor of the (r, α) covariance, metres (000's σ_sensor). Default 0.01.
+    pub sigma_floor_m: f64,
+    /// Largest accumulator, cells (4 bytes each). Default 200,000,000.
+    pub max_accumulator_cells: u64,
+}
+
+impl Default for HoughConfig {
+    fn default() -> Self {
+        HoughConfig {
+            r_resolution_m: 0.01,
+            angle_resolution_deg: 0.5,
+            vote_half_width_m: 0.02,
+            accu_min: 9,
+            inlier_distance_m: 0.05,
+            gap_m: 0.30,
+            min_points: 9,
+            min_length_m: 0.4,
+            refine_iterations: 3,
+            use_normals: true,
+            normal_neighbours: 3,
+            normal_max_spacing_m: 0.30,
+            normal_max_rms_m: 0.02,
+            normal_window_deg: 5.0,
+            index_cell_m: 0.25,
+            sigma_floor_m: 0.01,
+            max_accumulator_cells: 200_000_000,
+        }
+    }
+}
+
+/// Counters of one run, reported in the method stats.
+#[derive(Debug, Default)]
+struct Counters {
+    peaks_taken: u64,
+    peaks_rejected: u64,
+    band_queries: u64,
+    band_points: u64,
+}
+
+impl HoughConfig {
+    fn validate(&self) -> Result<()> {
+        let positive = [
+            ("extract.offline.r_resolution_m", self.r_resolution_m),
+            (
+                "extract.offline.angle_resolution_deg",
+                self.angle_resolution_deg,
+            ),
+            ("extract.offline.inlier_distance_m", self.inlier_distance_m),
+            ("extract.offline.gap_m", self.gap_m),
+            ("extract.offline.index_cell_m", self.index_cell_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!("{name} must be > 0, got {v}")));
+            }
+        }
+        let non_negative = [
+            ("extract.offline.vote_half_width_m", self.vote_half_width_m),
+            ("extract.offline.min_length_m", self.min_length_m),
+            (
+                "extract.offline.normal_max_spacing_m",
+                self.normal_max_spacing_m,
+            ),
+            ("extract.offline.normal_max_rms_m", self.normal_max_rms_m),
+            ("extract.offline.normal_window_deg", self.normal_window_deg),
+            ("extract.offline.sigma_floor_m", self.sigma_floor_m),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        if self.accu_min == 0 {
+            return Err(Error::Config(
+                "extract.offline.accu_min must be >= 1".into(),
+            ));
+        }
+        if self.min_points < 2 {
+            return Err(Error::Config(format!(
+                "extract.offline.min_points must be >= 2, got {}",
+                self.min_points
+            )));
+        }
+        if self.angle_resolution_deg > 90.0 {
+            return Err(Error::Config(format!(
+                "extract.offline.angle_resolution_deg must be <= 90, got {}",
+                self.angle_resolution_deg
+            )));
+        }
+        Ok(())
+    }
+
+    /// Step 1: the normal angle of each point from its neighbouring beams, `None` when
+    /// unreliable. In point order.
+    fn normals(&self, map: &PointMap) -> Vec<Option<f64>> {
+        let k = self.normal_neighbours;
+        let max_sq = self.normal_max_spacing_m * self.normal_max_spacing_m;
+        let per_scan: Vec<Vec<Option<f64>>> = map
+            .scans
+            .par_iter()
+            .map(|span| {
+                let pts = &map.points[span.range()];
+                (0..pts.len())
+                    .map(|i| {
+                        let p = pts[i];
+                        let lo = i.saturating_sub(k);
+                        let hi = (i + k + 1).min(pts.len());
+                        let mut m = Moments::default();
+                        for q in &pts[lo..hi] {
+                            if (q - p).norm_squared() <= max_sq {
+                                m.push(q, 1.0);
+                            }
+                        }
+                        if m.weight < 3.0 {
+                            return None;
+                        }
+                        let fit = m.fit(0.0)?;
+                        (fit.rms_residual_m <= self.normal_max_rms_m).then_some(fit.line.alpha_rad)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut out: Vec<Option<f64>> = vec![None; map.points.len()];
+        for (span, normals) in map.scans.iter().zip(per_scan) {
+            out[span.range()].copy_from_slice(&normals);
+        }
+        out
+    }
+
+    /// Live points within the band of `line`, inside the box `[lo, hi]` and (when given)
+    /// the interval `t` along the line, as `(t, index)` sorted by `t` then index.
+    #[allow(clippy::too_many_arguments)]
+    fn band(
+        &self,
+        points: &[Point2],
+        used: &[bool],
+        grid: &PointGrid,
+        line: &Line,
+        lo: Point2,
+        hi: Point2,
+        t: Option<(f64, f64)>,
+        counters: &mut Counters,
+    ) -> Vec<(f64, usize)> {
+        let h = self.inlier_distance_m;
+        let mut out = Vec::new();
+        grid.for_each_near_line(line, h, lo, hi, |i| {
+            if used[i] {
+                return;
+            }
+            let p = &points[i];
+            if line.distance(p) > h {
+                return;
+            }
+            let ti = line.along(p);
+            if let Some((t0, t1)) = t {
+                if ti < t0 || ti > t1 {
+                    return;
+                }
+            }
+            out.push((ti, i));
+        });
+        out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        counters.band_queries += 1;
+        counters.band_points += out.len() as u64;
+        out
+    }
+
+    /// Step 4b: the run (between gaps larger than `gap_m`) with the most points; ties go
+    /// to the first along the line.
+    fn largest_run(&self, sorted: &[(f64, usize)]) -> Vec<usize> {
+        let mut best = (0usize, 0usize);
+        let mut start = 0;
+        for i in 1..=sorted.len() {
+            if i == sorted.len() || sorted[i].0 - sorted[i - 1].0 > self.gap_m {
+                if i - start > best.1 - best.0 {
+                    best = (start, i);
+                }
+                start = i;
+            }
+        }
+        sorted[best.0..best.1].iter().map(|&(_, i)| i).collect()
+    }
+
+    /// Steps 4-5 for the peak line `line`: the kept segment and its points, or `None`.
+    fn segment_at(
+        &self,
+        points: &[Point2],
+        used: &[bool],
+        grid: &PointGrid,
+        bounds: (Point2, Point2),
+        line: Line,
+        counters: &mut Counters,
+    ) -> Option<(Segment, Vec<usize>)> {
+        let band = self.band(
+            points, used, grid, &line, bounds.0, bounds.1, None, counters,
+        );
+        let mut run = self.largest_run(&band);
+        for _ in 0..self.refine_iterations {
+            if run.len() < self.min_points {
+                return None;
+            }
+            let m = Moments::of_points(run.iter().map(|&i| &points[i]));
+            let fitted = m.fit_line()?;
+            let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
+            let (mut lo, mut hi) = (points[run[0]], points[run[0]]);
+            for &i in &run {
+                let p = &points[i];
+                let t = fitted.along(p);
+                t0 = t0.min(t);
+                t1 = t1.max(t);
+                lo = lo.inf(p);
+                hi = hi.sup(p);
+            }
+            let grow = self.gap_m + self.inlier_distance_m;
+            let lo = Point2::new(lo.x - grow, lo.y - grow);
+            let hi = Point2::new(hi.x + grow, hi.y + grow);
+            let band = self.band(
+                points,
+                used,
+                grid,
+                &fitted,
+                lo,
+                hi,
+                Some((t0 - self.gap_m, t1 + self.gap_m)),
+                counters,
+            );
+            let next = self.largest_run(&band);
+            if next == run {
+                break;
+            }
+            run = next;
+        }
+        if run.len() < self.min_points {
+            return None;
+        }
+        let m = Moments::of_points(run.iter().map(|&i| &points[i]));
+        let seg = Segment::fit(m, run.iter().map(|&i| &points[i]), self.sigma_floor_m)?;
+        if seg.length() < self.min_length_m {
+            return None;
+        }
+        Some((seg, run))
+    }
+}
+
+impl LineExtractor for HoughConfig {
+    fn name(&self) -> &'static str {
+        "offline"
+    }
+
+    fn extract(&self, map: &PointMap, stats: &mut MethodStats) -> Result<Vec<Segment>> {
+        self.validate()?;
+        let points = &map.points;
+        let Some((lo, hi)) = map.bounds() else {
+            return Ok(Vec::new());
+        };
+        if !(lo.x.is_finite() && lo.y.is_finite() && hi.x.is_finite() && hi.y.is_finite()) {
+            return Err(Error::Method {
+                method: "offline",
+                reason: "the point map holds non-finite coordinates".into(),
+            });
+        }
+        let t_start = Instant::now();
+
+        // Step 1: normals and vote windows.
+        let n_a = ((180.0 / self.angle_resolution_deg).round() as usize).max(1);
+        let k = (self.vote_half_width_m / self.r_resolution_m).round() as usize;
+        let w = (self.normal_window_deg / self.angle_resolution_deg).round() as usize;
+        let centre = Point2::from((lo.coords + hi.coords) * 0.5);
+        let radius = 0.5 * (hi - lo).norm();
+        let needed = Accumulator::cells_needed(radius, self.r_resolution_m, n_a, k);
+        if needed > self.max_accumulator_cells {
+            return Err(Error::Limit {
+                what: "offline accumulator cells",
+                got: needed,
+                limit: self.max_accumulator_cells,
+                setting: "extract.offline.max_accumulator_cells",
+            });
+        }
+        let mut acc = Accumulator::new(centre, radius, self.r_resolution_m, n_a, k, w);
+        let normals_used = self.use_normals && map.has_scans();
+        let windows: Vec<Window> = if normals_used {
+            self.normals(map)
+                .into_iter()
+                .map(|a| a.map_or(Window::None, |a| Window::Around(acc.row_of(a))))
+                .collect()
+        } else {
+            vec![Window::All; points.len()]
+        };
+        let t_normals = t_start.elapsed().as_secs_f64();
+
+        // Step 2: vote.
+        let t = Instant::now();
+        let votes = acc.vote_all(points, &windows);
+        let voting = windows.iter().filter(|w| **w != Window::None).count();
+        let grid = PointGrid::new(points, lo, hi, self.index_cell_m);
+        let t_vote = t.elapsed().as_secs_f64();
+
+        // Steps 3-5: the iterative search.
+        let t = Instant::now();
+        let mut peaks = acc.peaks(self.accu_min);
+        let mut used = vec![false; points.len()];
+        let mut segments = Vec::new();
+        let mut counters = Counters::default();
+        while let Some((count, cell)) = peaks.next(&acc.cells) {
+            let line = acc.line_of(cell);
+            match self.segment_at(points, &used, &grid, (lo, hi), line, &mut counters) {
+                Some((seg, run)) => {
+                    for &i in &run {
+                        used[i] = true;
+                        acc.unvote(&points[i], windows[i]);
+                    }
+                    // The run's points may not have voted in this cell; never examine
+                    // the same count twice.
+                    if acc.cells[cell] == count {
+                        acc.cells[cell] = 0;
+                    }
+                    segments.push(seg);
+                    counters.peaks_taken += 1;
+                }
+                None => {
+                    acc.cells[cell] = 0;
+                    counters.peaks_rejected += 1;
+                }
+            }
+        }
+        let t_search = t.elapsed().as_secs_f64();
+
+        let used_points = used.iter().filter(|u| **u).count();
+        let entries = [
+            ("points", points.len() as u64),
+            ("voting_points", voting as u64),
+            ("votes", votes),
+            ("accumulator_angle_bins", acc.n_a as u64),
+            ("accumulator_r_bins", acc.n_r as u64),
+            ("peaks_taken", counters.peaks_taken),
+            ("peaks_rejected", counters.peaks_rejected),
+            ("band_queries", counters.band_queries),
+            ("band_points", counters.band_points),
+            ("points_in_segments", used_points as u64),
+        ];
+        for (key, v) in entries {
+            stats.insert(key.into(), v.into());
+        }
+        stats.insert("normals_used".into(), normals_used.into());
+        let mut timings = serde_json::Map::new();
+        timings.insert("normals".into(), t_normals.into());
+        timings.insert("vote".into(), t_vote.into());
+        timings.insert("search".into(), t_search.into());
+        stats.insert("timings_secs".into(), timings.into());
+        Ok(segments)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall(a: (f64, f64), b: (f64, f64), n: usize, noise: f64) -> Vec<Point2> {
+        let pa = Point2::new(a.0, a.1);
+        let pb = Point2::new(b.0, b.1);
+        let d = (pb - pa).normalize();
+        let nrm = crate::geom::Vector2::new(-d.y, d.x);
+        (0..n)
+            .map(|i| {
+                let f = i as f64 / (n - 1) as f64;
+                // Deterministic zig-zag noise.
+                let e = noise * ((i * 7919 % 13) as f64 / 6.0 - 1.0);
+                pa + (pb - pa) * f + nrm * e
+            })
+            .collect()
+    }
+
+    fn run(points: Vec<Point2>, cfg: &HoughConfig) -> Vec<Segment> {
+        let map = PointMap {
+            points,
+            scans: Vec::new(),
+        };
+        cfg.extract(&map, &mut MethodStats::new()).unwrap()
+    }
+
+    #[test]
+    fn finds_a_single_wall_with_tls_endpoints() {
+        let pts = wall((0.0, 1.0), (4.0, 1.5), 200, 0.01);
+        let segs = run(pts, &HoughConfig::default());
+        assert_eq!(segs.len(), 1, "{segs:?}");
+        let s = &segs[0];
+        assert_eq!(s.support, 200);
+        let (a, b) = if s.start.x < s.end.x {
+            (s.start, s.end)
+        } else {
+            (s.end, s.start)
+        };
+        assert!((a - Point2::new(0.0, 1.0)).norm() < 0.02, "{s:?}");
+        assert!((b - Point2::new(4.0, 1.5)).norm() < 0.02, "{s:?}");
+    }
+
+    #[test]
+    fn splits_a_line_at_a_door_gap() {
+        let mut pts = wall((0.0, 0.0), (3.0, 0.0), 150, 0.005);
+        pts.extend(wall((3.8, 0.0), (6.0, 0.0), 110, 0.005));
+        let segs = run(pts, &HoughConfig::default());
+        assert_eq!(segs.len(), 2, "{segs:?}");
+        let mut supports: Vec<u32> = segs.iter().map(|s| s.support).collect();
+        supports.sort_unstable();
+        assert_eq!(supports, vec![110, 150]);
+    }
+
+    #[test]
+    fn too_few_points_give_nothing() {
+        let pts = wall((0.0, 0.0), (1.0, 0.0), 8, 0.0);
+        assert!(run(pts, &HoughConfig::default()).is_empty());
+    }
+
+    #[test]
+    fn bad_config_is_an_error() {
+        let cfg = HoughConfig {
+            r_resolution_m: 0.0,
+            ..HoughConfig::default()
+        };
+        let map = PointMap {
+            points: vec![Point2::new(0.0, 0.0); 3],
+            scans: Vec::new(),
+        };
+        assert!(matches!(
+            cfg.extract(&map, &mut MethodStats::new()),
+            Err(Error::Config(_))
+        ));
+    }
+}
