@@ -216,7 +216,7 @@ fn normals_and_full_voting_agree_on_quality() {
     assert_eq!(with.report.method_stats["normals_used"], true);
     assert_eq!(without.report.method_stats["normals_used"], false);
     let votes = |o: &linemap::Output| o.report.method_stats["votes"].as_u64().unwrap();
-    // The normal window (±5° of 180°) cuts the votes by an order of magnitude.
+    // The normal window (±3° of 180°) cuts the votes by an order of magnitude.
     assert!(
         votes(&with) * 8 < votes(&without),
         "{} vs {}",

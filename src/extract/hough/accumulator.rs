@@ -12,9 +12,6 @@
 //! by their window's centre row) and adds integers, so the counts do not depend on the
 //! number of threads.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use rayon::prelude::*;
 
 use crate::geom::{Line, Point2};
@@ -50,7 +47,20 @@ pub(crate) struct Accumulator {
     pub centre: Point2,
     cos: Vec<f64>,
     sin: Vec<f64>,
+    /// Per row, the largest count and the lowest r-bin holding it; valid unless dirty.
+    row_max: Vec<(u32, u32)>,
+    /// Rows whose counts changed since their maximum was computed.
+    row_dirty: Vec<bool>,
+    /// Per block of [`BLOCK`] r-bins of a row (`a * n_blocks + j`), the largest count.
+    block_max: Vec<u32>,
+    /// Blocks changed since their maximum was computed (listed once each).
+    dirty_blocks: Vec<u32>,
+    block_dirty: Vec<bool>,
+    n_blocks: usize,
 }
+
+/// r-bins per block of the two-level maxima.
+const BLOCK: usize = 64;
 
 impl Accumulator {
     /// An empty accumulator. `dr`, `da` the bin sizes (metres, radians), `k` the r
@@ -76,6 +86,44 @@ impl Accumulator {
             centre,
             cos,
             sin,
+            row_max: vec![(0, 0); n_a],
+            row_dirty: vec![true; n_a],
+            block_max: Vec::new(),
+            dirty_blocks: Vec::new(),
+            block_dirty: Vec::new(),
+            n_blocks: n_r.div_ceil(BLOCK),
+        }
+    }
+
+    /// Recomputes every maximum from scratch (after voting).
+    fn init_maxima(&mut self) {
+        let nb = self.n_blocks;
+        self.block_max = vec![0; self.n_a * nb];
+        self.block_dirty = vec![false; self.n_a * nb];
+        self.dirty_blocks.clear();
+        for a in 0..self.n_a {
+            let row = &self.cells[a * self.n_r..(a + 1) * self.n_r];
+            for (j, chunk) in row.chunks(BLOCK).enumerate() {
+                self.block_max[a * nb + j] = chunk.iter().copied().max().unwrap_or(0);
+            }
+            self.row_dirty[a] = true;
+        }
+    }
+
+    /// Marks r-bins `lo..hi` of row `a` changed.
+    #[inline]
+    fn touch(&mut self, a: usize, lo: usize, hi: usize) {
+        // Before the first `max` nothing is cached yet.
+        if lo >= hi || self.block_max.is_empty() {
+            return;
+        }
+        let nb = self.n_blocks;
+        for j in lo / BLOCK..=(hi - 1) / BLOCK {
+            let id = a * nb + j;
+            if !self.block_dirty[id] {
+                self.block_dirty[id] = true;
+                self.dirty_blocks.push(id as u32);
+            }
         }
     }
 
@@ -206,14 +254,76 @@ impl Accumulator {
     pub fn unvote(&mut self, p: &Point2, win: Window) {
         let q = Point2::from(p - self.centre);
         let n_r = self.n_r;
-        let mut rows = Vec::with_capacity(2 * self.w + 1);
-        self.rows(win, |a| rows.push(a));
-        for a in rows {
+        let (n, w) = (self.n_a as isize, self.w as isize);
+        let (first, count) = match win {
+            Window::None => return,
+            Window::All => (0, n),
+            Window::Around(c) => (c as isize - w, 2 * w + 1),
+        };
+        for d in 0..count {
+            let a = (first + d).rem_euclid(n) as usize;
             let (lo, hi) = self.bins(a, &q);
             for c in &mut self.cells[a * n_r + lo..a * n_r + hi] {
                 *c = c.saturating_sub(1);
             }
+            self.touch(a, lo, hi);
         }
+    }
+
+    /// Sets cell `cell` to zero (a rejected peak).
+    pub fn zero(&mut self, cell: usize) {
+        self.cells[cell] = 0;
+        let (a, b) = (cell / self.n_r, cell % self.n_r);
+        self.touch(a, b, b + 1);
+    }
+
+    /// The accumulator maximum `(count, cell)`, ties to the lowest cell index, or `None`
+    /// when it is below `min`. Only rows changed since the last call are rescanned, so
+    /// a call costs the rows one segment's removal touched, not the whole accumulator.
+    pub fn max(&mut self, min: u32) -> Option<(u32, usize)> {
+        let (n_r, nb) = (self.n_r, self.n_blocks);
+        if self.block_max.is_empty() {
+            self.init_maxima();
+        }
+        for id in std::mem::take(&mut self.dirty_blocks) {
+            let id = id as usize;
+            let (a, j) = (id / nb, id % nb);
+            let lo = a * n_r + j * BLOCK;
+            let hi = a * n_r + ((j + 1) * BLOCK).min(n_r);
+            self.block_max[id] = self.cells[lo..hi].iter().copied().max().unwrap_or(0);
+            self.block_dirty[id] = false;
+            self.row_dirty[a] = true;
+        }
+        for a in 0..self.n_a {
+            if self.row_dirty[a] {
+                let blocks = &self.block_max[a * nb..(a + 1) * nb];
+                let mut best = (0u32, 0u32);
+                // The first block holding the row's maximum, then its first bin.
+                let (mut bj, mut bc) = (0usize, 0u32);
+                for (j, &c) in blocks.iter().enumerate() {
+                    if c > bc {
+                        (bj, bc) = (j, c);
+                    }
+                }
+                if bc > 0 {
+                    let lo = bj * BLOCK;
+                    let row = &self.cells[a * n_r..(a + 1) * n_r];
+                    let hi = (lo + BLOCK).min(n_r);
+                    if let Some(off) = row[lo..hi].iter().position(|&c| c == bc) {
+                        best = (bc, (lo + off) as u32);
+                    }
+                }
+                self.row_max[a] = best;
+                self.row_dirty[a] = false;
+            }
+        }
+        let mut best: Option<(u32, usize)> = None;
+        for (a, &(c, b)) in self.row_max.iter().enumerate() {
+            if c >= min && best.is_none_or(|(bc, _)| c > bc) {
+                best = Some((c, a * n_r + b as usize));
+            }
+        }
+        best
     }
 
     /// The line of cell `cell`, world frame.
@@ -224,46 +334,6 @@ impl Accumulator {
         let theta = (a as f64 + 0.5) * std::f64::consts::PI / self.n_a as f64;
         let (c, s) = (self.cos[a], self.sin[a]);
         Line::new(r + self.centre.x * c + self.centre.y * s, theta)
-    }
-
-    /// A lazy max-heap over all cells with at least `min` votes.
-    pub fn peaks(&self, min: u32) -> Peaks {
-        let entries: Vec<(u32, Reverse<u32>)> = self
-            .cells
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| **c >= min)
-            .map(|(i, c)| (*c, Reverse(i as u32)))
-            .collect();
-        Peaks {
-            heap: BinaryHeap::from(entries),
-            min,
-        }
-    }
-}
-
-/// The accumulator's maximum, found without rescanning: a max-heap of `(count, cell)`
-/// entries that may be stale. Counts only ever fall, so an entry whose count still
-/// equals its cell's is the true maximum; a stale one is pushed back with the cell's
-/// current count (or dropped below the minimum). Ties go to the lowest cell index.
-pub(crate) struct Peaks {
-    heap: BinaryHeap<(u32, Reverse<u32>)>,
-    min: u32,
-}
-
-impl Peaks {
-    /// The current maximum `(count, cell)` of `cells` with at least the minimum count.
-    pub fn next(&mut self, cells: &[u32]) -> Option<(u32, usize)> {
-        while let Some((count, Reverse(cell))) = self.heap.pop() {
-            let now = cells[cell as usize];
-            if now == count {
-                return Some((count, cell as usize));
-            }
-            if now >= self.min {
-                self.heap.push((now, Reverse(cell)));
-            }
-        }
-        None
     }
 }
 
@@ -289,9 +359,8 @@ mod tests {
         let pts: Vec<Point2> = (0..100)
             .map(|i| Point2::new(-2.0 + i as f64 * 0.04, 2.0))
             .collect();
-        let acc = acc_for(&pts, 0);
-        let mut peaks = acc.peaks(1);
-        let (count, cell) = peaks.next(&acc.cells).unwrap();
+        let mut acc = acc_for(&pts, 0);
+        let (count, cell) = acc.max(1).unwrap();
         assert_eq!(count, 100);
         let line = acc.line_of(cell);
         assert!((line.r_m - 2.0).abs() <= 0.02, "{line:?}");
@@ -323,26 +392,23 @@ mod tests {
     }
 
     #[test]
-    fn lazy_heap_tracks_falling_counts() {
-        let mut cells = vec![5, 9, 3, 9, 7];
-        let mut peaks = Peaks {
-            heap: cells
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| **c >= 4)
-                .map(|(i, &c)| (c, Reverse(i as u32)))
-                .collect(),
-            min: 4,
-        };
-        assert_eq!(peaks.next(&cells), Some((9, 1)));
-        cells[1] = 0;
-        cells[3] = 6;
-        assert_eq!(peaks.next(&cells), Some((7, 4)));
-        cells[4] = 0;
-        assert_eq!(peaks.next(&cells), Some((6, 3)));
-        cells[3] = 0;
-        assert_eq!(peaks.next(&cells), Some((5, 0)));
-        cells[0] = 0;
-        assert_eq!(peaks.next(&cells), None);
+    fn row_maxima_track_falling_counts() {
+        let mut acc = Accumulator::new(Point2::new(0.0, 0.0), 0.05, 0.01, 4, 0, 0);
+        let n_r = acc.n_r;
+        acc.cells.fill(0);
+        acc.cells[2] = 5;
+        acc.cells[n_r + 1] = 9;
+        acc.cells[3 * n_r + 4] = 9;
+        acc.cells[2 * n_r] = 7;
+        assert_eq!(acc.max(4), Some((9, n_r + 1)));
+        acc.zero(n_r + 1);
+        assert_eq!(acc.max(4), Some((9, 3 * n_r + 4)));
+        acc.zero(3 * n_r + 4);
+        assert_eq!(acc.max(4), Some((7, 2 * n_r)));
+        acc.zero(2 * n_r);
+        assert_eq!(acc.max(4), Some((5, 2)));
+        assert_eq!(acc.max(6), None);
+        acc.zero(2);
+        assert_eq!(acc.max(1), None);
     }
 }

@@ -18,6 +18,8 @@ pub(crate) struct PointGrid {
     start: Vec<u32>,
     /// Point indices, cell by cell, ascending within a cell.
     items: Vec<u32>,
+    /// The points' coordinates in the same order, so a query reads memory in sequence.
+    coords: Vec<[f64; 2]>,
 }
 
 /// Largest number of grid cells; the cell grows beyond the configured size to stay below.
@@ -25,7 +27,20 @@ const MAX_CELLS: f64 = 4.0e6;
 
 impl PointGrid {
     /// Builds the grid over `points` with cells of at least `cell_m` metres.
+    #[cfg(test)]
     pub fn new(points: &[Point2], lo: Point2, hi: Point2, cell_m: f64) -> PointGrid {
+        PointGrid::with_filter(points, lo, hi, cell_m, |_| true)
+    }
+
+    /// Builds the grid over the points `i` of `points` with `keep(i)`, cells of at least
+    /// `cell_m` metres.
+    pub fn with_filter(
+        points: &[Point2],
+        lo: Point2,
+        hi: Point2,
+        cell_m: f64,
+        keep: impl Fn(usize) -> bool,
+    ) -> PointGrid {
         let w = (hi.x - lo.x).max(0.0);
         let h = (hi.y - lo.y).max(0.0);
         let cell_m = cell_m.max(((w * h) / MAX_CELLS).sqrt()).max(1e-3);
@@ -37,22 +52,35 @@ impl PointGrid {
             nx,
             ny,
             start: vec![0; nx * ny + 1],
-            items: vec![0; points.len()],
+            items: Vec::new(),
+            coords: Vec::new(),
         };
-        let cells: Vec<u32> = points.iter().map(|p| grid.cell_of(p) as u32).collect();
-        for &c in &cells {
+        let kept: Vec<(u32, u32)> = (0..points.len())
+            .filter(|&i| keep(i))
+            .map(|i| (i as u32, grid.cell_of(&points[i]) as u32))
+            .collect();
+        for &(_, c) in &kept {
             grid.start[c as usize + 1] += 1;
         }
         for c in 0..nx * ny {
             grid.start[c + 1] += grid.start[c];
         }
         let mut fill = grid.start.clone();
-        for (i, &c) in cells.iter().enumerate() {
+        grid.items = vec![0; kept.len()];
+        grid.coords = vec![[0.0; 2]; kept.len()];
+        for &(i, c) in &kept {
             let slot = &mut fill[c as usize];
-            grid.items[*slot as usize] = i as u32;
+            grid.items[*slot as usize] = i;
+            let p = &points[i as usize];
+            grid.coords[*slot as usize] = [p.x, p.y];
             *slot += 1;
         }
         grid
+    }
+
+    /// Points held.
+    pub fn len(&self) -> usize {
+        self.items.len()
     }
 
     fn cell_of(&self, p: &Point2) -> usize {
@@ -61,16 +89,16 @@ impl PointGrid {
         iy * self.nx + ix
     }
 
-    /// Calls `f(index)` for every point in a cell the band of half-width `h` around `line`
-    /// touches, restricted to the box `[lo, hi]` (world frame). The caller tests the exact
-    /// distance; cells are visited in a fixed order.
+    /// Calls `f(index, [x, y])` for every point in a cell the band of half-width `h`
+    /// around `line` touches, restricted to the box `[lo, hi]` (world frame). The caller
+    /// tests the exact distance; cells are visited in a fixed order.
     pub fn for_each_near_line(
         &self,
         line: &Line,
         h: f64,
         lo: Point2,
         hi: Point2,
-        mut f: impl FnMut(usize),
+        mut f: impl FnMut(usize, [f64; 2]),
     ) {
         let (c, s) = (line.alpha_rad.cos(), line.alpha_rad.sin());
         // Walk rows when the line is steep (|cos α| >= |sin α|: the normal is mostly
@@ -133,8 +161,8 @@ impl PointGrid {
                     col * self.nx + row
                 };
                 let (s0, s1) = (self.start[idx] as usize, self.start[idx + 1] as usize);
-                for &i in &self.items[s0..s1] {
-                    f(i as usize);
+                for (&i, &q) in self.items[s0..s1].iter().zip(&self.coords[s0..s1]) {
+                    f(i as usize, q);
                 }
             }
         }
@@ -168,7 +196,7 @@ mod tests {
             let line = Line::new(rng(&mut seed) * 12.0, alpha);
             let h = 0.07;
             let mut got = Vec::new();
-            grid.for_each_near_line(&line, h, lo, hi, |i| {
+            grid.for_each_near_line(&line, h, lo, hi, |i, _| {
                 if line.distance(&pts[i]) <= h {
                     got.push(i);
                 }
@@ -192,7 +220,7 @@ mod tests {
             0.05,
             Point2::new(2.0, 0.9),
             Point2::new(3.0, 1.1),
-            |i| got.push(i),
+            |i, _| got.push(i),
         );
         // Whole cells are visited; every point of the box must be among them.
         for i in 20..=30 {

@@ -5,10 +5,12 @@
 //! - `r_resolution_m` [0.01], `angle_resolution_deg` [0.5]: accumulator bins. 000 used
 //!   1 cm and 0.9°; 0.5° matches the beam spacing of the 360-beam logs and puts the end of
 //!   a 10 m wall at most 4.4 cm off a cell's line, which the refit below removes.
-//! - `vote_half_width_m` [0.02]: each point votes into the r-bins within this distance of
-//!   its own r (5 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
+//! - `vote_half_width_m` [0.01]: each point votes into the r-bins within this distance of
+//!   its own r (3 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
 //!   (σ ≈ 1 cm, 000's SICK) and registration blur do not split a wall's votes over
-//!   neighbouring cells. A 4 cm window holds ~95 % of a wall's points at σ = 1 cm.
+//!   neighbouring cells. The 3-bin window (±1.5 cm) holds ~87 % of a wall's points at
+//!   σ = 1 cm; on fr079 a 5-bin window cost 3x the votes for 15 % more (shorter)
+//!   segments and a 0.2 mm lower mean error.
 //! - `accu_min` [9]: 001's ACCU_MIN, the smallest peak examined. A segment needs
 //!   `min_points` points and nearly all of a wall's points vote in its cell, so a lower
 //!   peak could not yield a segment; a higher one would lose short, sparsely seen walls.
@@ -23,10 +25,11 @@
 //!   cluster gap.
 //! - `min_points` [9], `min_length_m` [0.4]: 000's MinNumPoints and MinLength.
 //! - `refine_iterations` [3]: TLS refits of the band (step 4c).
-//! - `use_normals` [true], `normal_neighbours` [3], `normal_max_spacing_m` [0.30],
-//!   `normal_max_rms_m` [0.02], `normal_window_deg` [5.0]: the local-normal restriction
+//! - `use_normals` [true], `normal_neighbours` [5], `normal_max_spacing_m` [0.30],
+//!   `normal_max_rms_m` [0.02], `normal_window_deg` [3.0]: the local-normal restriction
 //!   (step 1), see below.
-//! - `index_cell_m` [0.25]: cell of the point grid used for band queries.
+//! - `index_cell_m` [0.10]: cell of the point grid used for band queries (twice the band
+//!   width: a query visits ~2 cells a row).
 //! - `sigma_floor_m` [0.01]: noise floor of the (r, α) covariance (000's σ_sensor).
 //! - `max_accumulator_cells` [200 M]: memory limit (4 bytes a cell).
 //!
@@ -37,12 +40,14 @@
 //!    residual above `normal_max_rms_m` (a corner, clutter, a person's legs) has no
 //!    reliable normal and casts no vote, though it can still join segments in step 4.
 //!    Points with a normal vote only in the rows within `normal_window_deg` of it (the TLS
-//!    normal of 7 beams on a 30 cm stretch with 1 cm noise has σ ≈ 2.5°). Plain point
-//!    files have no beam order: every point votes in every row.
+//!    normal of 11 beams spread over ~0.5 m with 1 cm noise has σ ≈ 1°, so ±3° keeps
+//!    nearly every vote of a wall in its own row). Plain point files have no beam
+//!    order: every point votes in every row.
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
 //!    centre of the map's bounding box (see [`accumulator`]).
-//! 3. *Maximum.* The next maximum comes from a lazy max-heap over the cells (counts only
-//!    fall, so stale entries are re-pushed when popped); stop when it is below `accu_min`.
+//! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
+//!    changed since the last round (the rows the removed points voted in, the row of a
+//!    zeroed cell) are rescanned. Stop when the maximum is below `accu_min`.
 //! 4. *Segment.* a) Collect the live points within `inlier_distance_m` of the peak cell's
 //!    line through the point grid (only cells the band crosses are visited). b) Order
 //!    them along the line, split at gaps larger than `gap_m`, take the run with the most
@@ -93,7 +98,7 @@ pub struct HoughConfig {
     /// Accumulator angle bin, degrees (000: 0.9). Default 0.5.
     pub angle_resolution_deg: f64,
     /// Each vote covers the r-bins within this distance of the point's r, metres.
-    /// Default 0.02.
+    /// Default 0.01.
     pub vote_half_width_m: f64,
     /// 001's ACCU_MIN: stop when the accumulator maximum is below this. Default 9.
     pub accu_min: u32,
@@ -110,7 +115,7 @@ pub struct HoughConfig {
     pub refine_iterations: usize,
     /// Restrict each point's votes to angles near its local normal. Default true.
     pub use_normals: bool,
-    /// Beams on each side of a point in its scan used for its normal. Default 3.
+    /// Beams on each side of a point in its scan used for its normal. Default 5.
     pub normal_neighbours: usize,
     /// Neighbouring beams farther than this from the point are not used, metres.
     /// Default 0.30.
@@ -118,9 +123,9 @@ pub struct HoughConfig {
     /// A normal fit with a larger rms residual is unreliable (no vote), metres.
     /// Default 0.02.
     pub normal_max_rms_m: f64,
-    /// Points with a normal vote within this angle of it, degrees. Default 5.
+    /// Points with a normal vote within this angle of it, degrees. Default 3.
     pub normal_window_deg: f64,
-    /// Cell of the point grid for band queries, metres. Default 0.25.
+    /// Cell of the point grid for band queries, metres. Default 0.10.
     pub index_cell_m: f64,
     /// Noise floor of the (r, α) covariance, metres (000's σ_sensor). Default 0.01.
     pub sigma_floor_m: f64,
@@ -133,7 +138,7 @@ impl Default for HoughConfig {
         HoughConfig {
             r_resolution_m: 0.01,
             angle_resolution_deg: 0.5,
-            vote_half_width_m: 0.02,
+            vote_half_width_m: 0.01,
             accu_min: 9,
             inlier_distance_m: 0.05,
             gap_m: 0.30,
@@ -141,11 +146,11 @@ impl Default for HoughConfig {
             min_length_m: 0.4,
             refine_iterations: 3,
             use_normals: true,
-            normal_neighbours: 3,
+            normal_neighbours: 5,
             normal_max_spacing_m: 0.30,
             normal_max_rms_m: 0.02,
-            normal_window_deg: 5.0,
-            index_cell_m: 0.25,
+            normal_window_deg: 3.0,
+            index_cell_m: 0.10,
             sigma_floor_m: 0.01,
             max_accumulator_cells: 200_000_000,
         }
@@ -159,6 +164,9 @@ struct Counters {
     peaks_rejected: u64,
     band_queries: u64,
     band_points: u64,
+    band_visited: u64,
+    grid_rebuilds: u64,
+    early_rejects: u64,
 }
 
 impl HoughConfig {
@@ -256,7 +264,6 @@ impl HoughConfig {
     #[allow(clippy::too_many_arguments)]
     fn band(
         &self,
-        points: &[Point2],
         used: &[bool],
         grid: &PointGrid,
         line: &Line,
@@ -266,16 +273,15 @@ impl HoughConfig {
         counters: &mut Counters,
     ) -> Vec<(f64, usize)> {
         let h = self.inlier_distance_m;
+        let (c, s) = (line.alpha_rad.cos(), line.alpha_rad.sin());
         let mut out = Vec::new();
-        grid.for_each_near_line(line, h, lo, hi, |i| {
-            if used[i] {
+        let mut visited = 0u64;
+        grid.for_each_near_line(line, h, lo, hi, |i, [x, y]| {
+            visited += 1;
+            if (x * c + y * s - line.r_m).abs() > h || used[i] {
                 return;
             }
-            let p = &points[i];
-            if line.distance(p) > h {
-                return;
-            }
-            let ti = line.along(p);
+            let ti = c * y - s * x;
             if let Some((t0, t1)) = t {
                 if ti < t0 || ti > t1 {
                     return;
@@ -286,6 +292,7 @@ impl HoughConfig {
         out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         counters.band_queries += 1;
         counters.band_points += out.len() as u64;
+        counters.band_visited += visited;
         out
     }
 
@@ -315,12 +322,16 @@ impl HoughConfig {
         line: Line,
         counters: &mut Counters,
     ) -> Option<(Segment, Vec<usize>)> {
-        let band = self.band(
-            points, used, grid, &line, bounds.0, bounds.1, None, counters,
-        );
+        let band = self.band(used, grid, &line, bounds.0, bounds.1, None, counters);
         let mut run = self.largest_run(&band);
+        let mut query_line = line;
         for _ in 0..self.refine_iterations {
-            if run.len() < self.min_points {
+            // A run this short or sparse cannot make a segment: refitting tilts the line
+            // by about an angle bin, which does not double a run's extent.
+            if run.len() < self.min_points
+                || self.extent(points, &run, &query_line) < self.min_length_m
+            {
+                counters.early_rejects += 1;
                 return None;
             }
             let m = Moments::of_points(run.iter().map(|&i| &points[i]));
@@ -335,11 +346,18 @@ impl HoughConfig {
                 lo = lo.inf(p);
                 hi = hi.sup(p);
             }
+            // Converged: the refitted line is within a few millimetres of the line the
+            // run was collected around, over the run's whole extent.
+            let moved = query_line
+                .distance(&fitted.point_at(t0))
+                .max(query_line.distance(&fitted.point_at(t1)));
+            if moved < CONVERGED_M {
+                break;
+            }
             let grow = self.gap_m + self.inlier_distance_m;
             let lo = Point2::new(lo.x - grow, lo.y - grow);
             let hi = Point2::new(hi.x + grow, hi.y + grow);
             let band = self.band(
-                points,
                 used,
                 grid,
                 &fitted,
@@ -349,6 +367,7 @@ impl HoughConfig {
                 counters,
             );
             let next = self.largest_run(&band);
+            query_line = fitted;
             if next == run {
                 break;
             }
@@ -364,7 +383,21 @@ impl HoughConfig {
         }
         Some((seg, run))
     }
+
+    /// Extent of the points `run` along `line`, metres.
+    fn extent(&self, points: &[Point2], run: &[usize], line: &Line) -> f64 {
+        let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &i in run {
+            let t = line.along(&points[i]);
+            t0 = t0.min(t);
+            t1 = t1.max(t);
+        }
+        t1 - t0
+    }
 }
+
+/// A refit that moves the line by less than this over its extent has converged, metres.
+const CONVERGED_M: f64 = 0.002;
 
 impl LineExtractor for HoughConfig {
     fn name(&self) -> &'static str {
@@ -416,16 +449,16 @@ impl LineExtractor for HoughConfig {
         let t = Instant::now();
         let votes = acc.vote_all(points, &windows);
         let voting = windows.iter().filter(|w| **w != Window::None).count();
-        let grid = PointGrid::new(points, lo, hi, self.index_cell_m);
+        let mut grid = PointGrid::with_filter(points, lo, hi, self.index_cell_m, |_| true);
         let t_vote = t.elapsed().as_secs_f64();
 
         // Steps 3-5: the iterative search.
         let t = Instant::now();
-        let mut peaks = acc.peaks(self.accu_min);
         let mut used = vec![false; points.len()];
+        let mut live = points.len();
         let mut segments = Vec::new();
         let mut counters = Counters::default();
-        while let Some((count, cell)) = peaks.next(&acc.cells) {
+        while let Some((count, cell)) = acc.max(self.accu_min) {
             let line = acc.line_of(cell);
             match self.segment_at(points, &used, &grid, (lo, hi), line, &mut counters) {
                 Some((seg, run)) => {
@@ -433,16 +466,24 @@ impl LineExtractor for HoughConfig {
                         used[i] = true;
                         acc.unvote(&points[i], windows[i]);
                     }
+                    live -= run.len();
                     // The run's points may not have voted in this cell; never examine
                     // the same count twice.
                     if acc.cells[cell] == count {
-                        acc.cells[cell] = 0;
+                        acc.zero(cell);
                     }
                     segments.push(seg);
                     counters.peaks_taken += 1;
+                    // Drop used points from the grid once they are half of it, so band
+                    // queries do not wade through them (O(N) each time, O(N log N) in all).
+                    if 2 * live < grid.len() {
+                        grid =
+                            PointGrid::with_filter(points, lo, hi, self.index_cell_m, |i| !used[i]);
+                        counters.grid_rebuilds += 1;
+                    }
                 }
                 None => {
-                    acc.cells[cell] = 0;
+                    acc.zero(cell);
                     counters.peaks_rejected += 1;
                 }
             }
@@ -460,6 +501,9 @@ impl LineExtractor for HoughConfig {
             ("peaks_rejected", counters.peaks_rejected),
             ("band_queries", counters.band_queries),
             ("band_points", counters.band_points),
+            ("band_visited", counters.band_visited),
+            ("grid_rebuilds", counters.grid_rebuilds),
+            ("early_rejects", counters.early_rejects),
             ("points_in_segments", used_points as u64),
         ];
         for (key, v) in entries {
