@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::extract::Method;
 
 /// The bundled default input, relative to the repository root.
-pub const DEFAULT_INPUT: &str = "data/office.log";
+pub const DEFAULT_INPUT: &str = "data/office.log.gz";
 
 /// linemap: global line maps from registered 2-D laser logs.
 #[derive(Debug, Parser)]
@@ -36,7 +36,7 @@ pub enum Command {
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {
     /// Input: a CARMEN log (plain or .gz) or an `x y` point file. Default: the bundled
-    /// simulated office log, data/office.log.
+    /// simulated office log, data/office.log.gz.
     pub input: Option<PathBuf>,
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
@@ -73,9 +73,12 @@ pub struct SynthArgs {
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Folder for `<world>.log`, `<world>.truth.json` (and labels when present).
+    /// Folder for `<world>.log.gz`, `<world>.truth.json` and `<world>.labels.json`.
     #[arg(long, default_value = "data")]
     pub out_dir: PathBuf,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// Runs a parsed command line.
@@ -176,7 +179,32 @@ fn build(args: BuildArgs) -> Result<()> {
 }
 
 fn synth(args: SynthArgs) -> Result<()> {
-    crate::synth::write_world(args.world, args.seed, &args.out_dir)
+    let sim = crate::synth::simulate(args.world, args.seed);
+    crate::synth::write_sim(&sim, &args.out_dir)?;
+    if !args.quiet {
+        let s = sim.stats();
+        println!(
+            "{} (seed {}): {} scans, {} returns, {} no-returns, {} dynamic, {} truth walls ({:.1} m), \
+             path {:.1} m in {:.1} s",
+            args.world,
+            args.seed,
+            s.scans,
+            s.returns,
+            s.no_returns,
+            s.dynamic_returns,
+            s.truth_walls,
+            s.truth_length_m,
+            s.path_length_m,
+            s.duration_s
+        );
+        for ext in ["log.gz", "truth.json", "labels.json"] {
+            println!(
+                "wrote {}",
+                args.out_dir.join(format!("{}.{ext}", args.world)).display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Serialises `value` as pretty JSON and writes it atomically.
