@@ -246,11 +246,11 @@ impl Moments {
     /// Total-least-squares line (Lu & Milios, 001 eq. 1-2), or `None` for fewer than two
     /// points' worth of weight or a degenerate (all coincident) set.
     pub fn fit_line(&self) -> Option<Line> {
-        if !(self.weight > 0.0) {
+        if self.weight.is_nan() || self.weight <= 0.0 {
             return None;
         }
         let (l1, _) = self.eigenvalues();
-        if !(l1 > 0.0) {
+        if l1.is_nan() || l1 <= 0.0 {
             return None;
         }
         // 001 eq. 1 with sums centred on the mean: tan 2φ = -2 sxy / (syy - sxx).

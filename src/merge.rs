@@ -106,7 +106,7 @@ fn mergeable(long: &Segment, short: &Segment, cfg: &MergeConfig) -> bool {
 fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, usize) {
     // Largest support first, ties by position, so the order is canonical.
     sort_segments(&mut segments);
-    segments.sort_by(|a, b| b.support.cmp(&a.support));
+    segments.sort_by_key(|s| std::cmp::Reverse(s.support));
     let mut index = SegmentIndex::new();
     for s in segments {
         index.insert(s);
@@ -116,10 +116,7 @@ fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segmen
     loop {
         let mut changed = false;
         for slot in 0..index.slots.len() {
-            loop {
-                let Some(me) = index.slots[slot].clone() else {
-                    break;
-                };
+            while let Some(me) = index.slots[slot].clone() {
                 let partner = index.candidates(&me, margin).into_iter().find(|&o| {
                     o != slot
                         && index.slots[o].as_ref().is_some_and(|other| {

@@ -37,7 +37,7 @@ impl Segment {
             lo = lo.min(t);
             hi = hi.max(t);
         }
-        if !(lo <= hi) {
+        if lo.is_nan() || hi.is_nan() || lo > hi {
             return None;
         }
         Some(Segment {

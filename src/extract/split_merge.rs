@@ -201,8 +201,8 @@ fn split_and_merge(
             // Step 3: two adjacent same-side points beyond the threshold.
             let mut best: Option<(usize, f64)> = None;
             let mut prev = dist(&local[s]);
-            for i in s + 1..e {
-                let cur = dist(&local[i]);
+            for (i, q) in local.iter().enumerate().take(e).skip(s + 1) {
+                let cur = dist(q);
                 if prev.abs() > thr && cur.abs() > thr && prev.signum() == cur.signum() {
                     let (idx, v) = if cur.abs() >= prev.abs() {
                         (i, cur.abs())
