@@ -25,7 +25,7 @@
 //! The integration is sequential in log order, as in the paper, so the result does not
 //! depend on the number of threads.
 
-use rstar::{AABB, RTree, primitives::GeomWithData, primitives::Rectangle};
+use rstar::{AABB, Envelope, RTree, primitives::GeomWithData, primitives::Rectangle};
 use serde::{Deserialize, Serialize};
 
 use super::split_merge::{Scratch, SplitMergeConfig, extract_scan};
@@ -93,47 +93,69 @@ pub(crate) fn overlap_along(target: &Segment, s: &Segment) -> f64 {
     hi.min(b) - lo.max(a)
 }
 
-/// The global segment map under construction: slots plus an R*-tree over their boxes.
+/// The global segment map under construction: slots plus an R*-tree over boxes that
+/// contain each live segment. A slot's box only grows (a refit segment that stays inside
+/// its old box keeps the tree untouched), so candidate look-ups stay conservative and
+/// most updates cost nothing.
 pub(crate) struct SegmentIndex {
     pub slots: Vec<Option<Segment>>,
-    pub tree: RTree<BoxEntry>,
+    boxes: Vec<BoxEntry>,
+    tree: RTree<BoxEntry>,
+}
+
+fn contains(outer: &BoxEntry, inner: &AABB<[f64; 2]>) -> bool {
+    let o = outer.geom();
+    let (lo, hi) = (o.lower(), o.upper());
+    let (ilo, ihi) = (inner.lower(), inner.upper());
+    lo[0] <= ilo[0] && lo[1] <= ilo[1] && hi[0] >= ihi[0] && hi[1] >= ihi[1]
 }
 
 impl SegmentIndex {
     pub fn new() -> SegmentIndex {
         SegmentIndex {
             slots: Vec::new(),
+            boxes: Vec::new(),
             tree: RTree::new(),
         }
     }
 
     pub fn insert(&mut self, s: Segment) -> usize {
         let slot = self.slots.len();
-        self.tree.insert(box_entry(&s, slot));
+        let entry = box_entry(&s, slot);
+        self.tree.insert(entry.clone());
+        self.boxes.push(entry);
         self.slots.push(Some(s));
         slot
     }
 
     pub fn replace(&mut self, slot: usize, s: Segment) {
-        if let Some(old) = &self.slots[slot] {
-            self.tree.remove(&box_entry(old, slot));
+        let b = grown_box(&s, 0.0);
+        if !contains(&self.boxes[slot], &b) {
+            self.tree.remove(&self.boxes[slot]);
+            let old = self.boxes[slot].geom();
+            let merged = AABB::from_corners(old.lower(), old.upper()).merged(&b);
+            let entry = GeomWithData::new(
+                Rectangle::from_corners(merged.lower(), merged.upper()),
+                slot,
+            );
+            self.tree.insert(entry.clone());
+            self.boxes[slot] = entry;
         }
-        self.tree.insert(box_entry(&s, slot));
         self.slots[slot] = Some(s);
     }
 
+    /// Empties `slot`; its box stays in the tree and is skipped by look-ups.
     pub fn remove(&mut self, slot: usize) -> Option<Segment> {
-        let old = self.slots[slot].take()?;
-        self.tree.remove(&box_entry(&old, slot));
-        Some(old)
+        self.slots[slot].take()
     }
 
-    /// Slots whose boxes meet `s`'s box grown by `margin`, sorted.
+    /// Live slots whose boxes meet `s`'s box grown by `margin`, sorted.
     pub fn candidates(&self, s: &Segment, margin: f64) -> Vec<usize> {
         let mut v: Vec<usize> = self
             .tree
             .locate_in_envelope_intersecting(&grown_box(s, margin))
             .map(|e| e.data)
+            .filter(|&i| self.slots[i].is_some())
             .collect();
         v.sort_unstable();
         v

@@ -66,60 +66,44 @@ impl Default for SplitMergeConfig {
     }
 }
 
-/// Prefix sums of raw moments of points relative to a local origin.
+/// Prefix sums of raw moments `[Σx, Σy, Σxx, Σxy, Σyy]` of points relative to a local
+/// origin.
+#[derive(Default)]
 struct Prefix {
-    sx: Vec<f64>,
-    sy: Vec<f64>,
-    sxx: Vec<f64>,
-    sxy: Vec<f64>,
-    syy: Vec<f64>,
+    sums: Vec<[f64; 5]>,
 }
 
 impl Prefix {
-    fn new(local: &[Point2]) -> Prefix {
-        let n = local.len() + 1;
-        let mut p = Prefix {
-            sx: Vec::with_capacity(n),
-            sy: Vec::with_capacity(n),
-            sxx: Vec::with_capacity(n),
-            sxy: Vec::with_capacity(n),
-            syy: Vec::with_capacity(n),
-        };
-        let (mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        p.sx.push(0.0);
-        p.sy.push(0.0);
-        p.sxx.push(0.0);
-        p.sxy.push(0.0);
-        p.syy.push(0.0);
+    fn fill(&mut self, local: &[Point2]) {
+        self.sums.clear();
+        self.sums.reserve(local.len() + 1);
+        let mut acc = [0.0; 5];
+        self.sums.push(acc);
         for q in local {
-            sx += q.x;
-            sy += q.y;
-            sxx += q.x * q.x;
-            sxy += q.x * q.y;
-            syy += q.y * q.y;
-            p.sx.push(sx);
-            p.sy.push(sy);
-            p.sxx.push(sxx);
-            p.sxy.push(sxy);
-            p.syy.push(syy);
+            acc[0] += q.x;
+            acc[1] += q.y;
+            acc[2] += q.x * q.x;
+            acc[3] += q.x * q.y;
+            acc[4] += q.y * q.y;
+            self.sums.push(acc);
         }
-        p
     }
 
     /// Centred moments of local points `a..b`, shifted back by `origin`.
     fn moments(&self, a: usize, b: usize, origin: &Point2) -> Moments {
+        let (pa, pb) = (&self.sums[a], &self.sums[b]);
         let n = (b - a) as f64;
-        let sx = self.sx[b] - self.sx[a];
-        let sy = self.sy[b] - self.sy[a];
+        let sx = pb[0] - pa[0];
+        let sy = pb[1] - pa[1];
         let mx = sx / n;
         let my = sy / n;
         Moments {
             weight: n,
             mean_x: mx + origin.x,
             mean_y: my + origin.y,
-            sxx: (self.sxx[b] - self.sxx[a] - sx * mx).max(0.0),
-            sxy: self.sxy[b] - self.sxy[a] - sx * my,
-            syy: (self.syy[b] - self.syy[a] - sy * my).max(0.0),
+            sxx: (pb[2] - pa[2] - sx * mx).max(0.0),
+            sxy: pb[3] - pa[3] - sx * my,
+            syy: (pb[4] - pa[4] - sy * my).max(0.0),
         }
     }
 }
@@ -128,6 +112,7 @@ impl Prefix {
 #[derive(Default)]
 pub struct Scratch {
     local: Vec<Point2>,
+    prefix: Prefix,
     stack: Vec<(usize, usize)>,
     done: Vec<(usize, usize)>,
 }
@@ -147,7 +132,8 @@ pub fn extract_scan(
     let mut local = std::mem::take(&mut scratch.local);
     local.clear();
     local.extend(points.iter().map(|p| Point2::from(p - origin)));
-    let prefix = Prefix::new(&local);
+    let mut prefix = std::mem::take(&mut scratch.prefix);
+    prefix.fill(&local);
 
     // Clustering at range jumps (000 s IV).
     let mut start = 0;
@@ -165,6 +151,7 @@ pub fn extract_scan(
         }
     }
     scratch.local = local;
+    scratch.prefix = prefix;
 }
 
 /// 000 Algorithm 1 on local points `a..b`.
