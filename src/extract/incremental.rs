@@ -122,7 +122,7 @@ impl SegmentIndex {
     pub fn insert(&mut self, s: Segment) -> usize {
         let slot = self.slots.len();
         let entry = box_entry(&s, slot);
-        self.tree.insert(entry.clone());
+        self.tree.insert(entry);
         self.boxes.push(entry);
         self.slots.push(Some(s));
         slot
@@ -138,7 +138,7 @@ impl SegmentIndex {
                 Rectangle::from_corners(merged.lower(), merged.upper()),
                 slot,
             );
-            self.tree.insert(entry.clone());
+            self.tree.insert(entry);
             self.boxes[slot] = entry;
         }
         self.slots[slot] = Some(s);
