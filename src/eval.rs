@@ -235,10 +235,9 @@ pub fn evaluate_truth(
         if let Some(&(wi, n)) = votes
             .iter()
             .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
+            && 2 * n > pts.len()
         {
-            if 2 * n > pts.len() {
-                walls[wi].segments += 1;
-            }
+            walls[wi].segments += 1;
         }
     }
 

@@ -188,10 +188,10 @@ fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
                     best = Some((d, x));
                 }
             }
-            if let Some((d, x)) = best {
-                if d > 1e-9 {
-                    moves.push((i, at_start, x));
-                }
+            if let Some((d, x)) = best
+                && d > 1e-9
+            {
+                moves.push((i, at_start, x));
             }
         }
     }

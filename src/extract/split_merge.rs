@@ -234,10 +234,10 @@ fn split_and_merge(
         let m = prefix.moments(s, e, origin);
         let first = Point2::from(local[s].coords + origin.coords);
         let last = Point2::from(local[e - 1].coords + origin.coords);
-        if let Some(seg) = Segment::fit(m, [&first, &last], cfg.sigma_floor_m) {
-            if seg.length() >= cfg.min_length_m {
-                out.push(seg);
-            }
+        if let Some(seg) = Segment::fit(m, [&first, &last], cfg.sigma_floor_m)
+            && seg.length() >= cfg.min_length_m
+        {
+            out.push(seg);
         }
     }
 }
