@@ -1,14 +1,14 @@
 //! Merge and extend (001 s2.2, last two steps), shared by every method.
 //!
-//! Parameters ([`MergeConfig`], defaults in brackets):
-//! - `distance_m` [0.10]: two segments are collinear when both end points of the shorter
+//! Parameters ([`MergeConfig`], defaults in parentheses):
+//! - `distance_m` (default 0.10): two segments are collinear when both end points of the shorter
 //!   lie this close to the longer one's line (the incremental method's 10 cm test).
-//! - `max_gap_m` [0.05]: they must overlap along the longer one's line, or leave a gap of
+//! - `max_gap_m` (default 0.05): they must overlap along the longer one's line, or leave a gap of
 //!   at most this much (a door, 0.8 m, stays open).
-//! - `extend_m` [0.30]: an end point moves to the intersection with a neighbouring
+//! - `extend_m` (default 0.30): an end point moves to the intersection with a neighbouring
 //!   segment's line when that corner is this close to the end point and to the
 //!   neighbour's extent.
-//! - `min_corner_deg` [30]: only lines meeting at this angle or more form a corner
+//! - `min_corner_deg` (default 30): only lines meeting at this angle or more form a corner
 //!   (nearly parallel lines intersect far away).
 //!
 //! Merge: segments are taken by support, largest first. Each absorbs every collinear,

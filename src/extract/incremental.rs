@@ -1,11 +1,11 @@
 //! The incremental method (001 s2.1): split-and-merge on each scan, each scan's segments
 //! integrated into a global map as they come.
 //!
-//! Parameters ([`IncrementalConfig`], defaults in brackets):
+//! Parameters ([`IncrementalConfig`], defaults in parentheses):
 //! - `split_merge`: the per-scan extractor, see [`super::split_merge`].
-//! - `combine_distance_m` [0.10]: both end points of a scan segment must lie this close to
+//! - `combine_distance_m` (default 0.10): both end points of a scan segment must lie this close to
 //!   the line of the map segment it joins (001: "10cm in our current system").
-//! - `combine_overlap_m` [0.0]: the two must overlap along the map segment's line by at
+//! - `combine_overlap_m` (default 0.0): the two must overlap along the map segment's line by at
 //!   least this much (001: "if s_l partly overlaps with s*"); negative values allow a gap.
 //!
 //! Algorithm, for each scan in log order:

@@ -1,13 +1,13 @@
 //! Per-scan line extraction: clustering at range jumps, then split-and-merge.
 //!
-//! Parameters ([`SplitMergeConfig`], defaults in brackets):
-//! - `cluster_gap_m` [0.30] + `cluster_gap_per_m` [0.03] × range: a gap between
+//! Parameters ([`SplitMergeConfig`], defaults in parentheses):
+//! - `cluster_gap_m` (default 0.30) + `cluster_gap_per_m` (default 0.03) × range: a gap between
 //!   consecutive points larger than this breaks the scan into clusters (000's clustering,
 //!   "successive edge following"). A door in a wall (0.8 m) is larger than the gap at
 //!   any range below 16 m, so walls are not bridged across doors.
-//! - `split_threshold_m` [0.05]: the split distance of Algorithm 1.
-//! - `min_points` [9], `min_length_m` [0.4]: 000's MinNumPoints and MinLength.
-//! - `sigma_floor_m` [0.01]: the point noise floor of the (r, α) covariance (000's
+//! - `split_threshold_m` (default 0.05): the split distance of Algorithm 1.
+//! - `min_points` (default 9), `min_length_m` (default 0.4): 000's MinNumPoints and MinLength.
+//! - `sigma_floor_m` (default 0.01): the point noise floor of the (r, α) covariance (000's
 //!   σ_sensor = 1 cm).
 //!
 //! Algorithm (000 Algorithm 1, per cluster):
