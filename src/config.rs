@@ -48,3 +48,47 @@ impl Config {
         parsed.map_err(|e| Error::Config(format!("{e}: {}", path.display())))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        (dir, p)
+    }
+
+    #[test]
+    fn json_and_toml_override_only_what_they_name() {
+        let (_d, p) = write(
+            "c.json",
+            r#"{"extract": {"method": "offline", "incremental": {"combine_distance_m": 0.2}}}"#,
+        );
+        let c = Config::from_file(&p).unwrap();
+        assert_eq!(c.extract.method, crate::Method::Offline);
+        assert_eq!(c.extract.incremental.combine_distance_m, 0.2);
+        assert_eq!(c.merge, crate::merge::MergeConfig::default());
+
+        let (_d, p) = write("c.toml", "threads = 1\n[merge]\nextend_m = 0.5\n");
+        let c = Config::from_file(&p).unwrap();
+        assert_eq!(c.threads, 1);
+        assert_eq!(c.merge.extend_m, 0.5);
+        assert!(c.merge.merge);
+    }
+
+    #[test]
+    fn unknown_keys_are_errors_naming_the_file() {
+        let (_d, p) = write("c.json", r#"{"merge": {"extend_metres": 0.5}}"#);
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(e.contains("extend_metres") && e.contains("c.json"), "{e}");
+    }
+
+    #[test]
+    fn defaults_round_trip_through_json() {
+        let text = serde_json::to_string(&Config::default()).unwrap();
+        let back: Config = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, Config::default());
+    }
+}
