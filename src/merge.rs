@@ -1,14 +1,14 @@
 //! Merge and extend (001 s2.2, last two steps), shared by every method.
 //!
-//! Parameters ([`MergeConfig`], defaults in brackets):
-//! - `distance_m` [0.10]: two segments are collinear when both end points of the shorter
+//! Parameters ([`MergeConfig`], defaults in parentheses):
+//! - `distance_m` (default 0.10): two segments are collinear when both end points of the shorter
 //!   lie this close to the longer one's line (the incremental method's 10 cm test).
-//! - `max_gap_m` [0.05]: they must overlap along the longer one's line, or leave a gap of
+//! - `max_gap_m` (default 0.05): they must overlap along the longer one's line, or leave a gap of
 //!   at most this much (a door, 0.8 m, stays open).
-//! - `extend_m` [0.30]: an end point moves to the intersection with a neighbouring
+//! - `extend_m` (default 0.30): an end point moves to the intersection with a neighbouring
 //!   segment's line when that corner is this close to the end point and to the
 //!   neighbour's extent.
-//! - `min_corner_deg` [30]: only lines meeting at this angle or more form a corner
+//! - `min_corner_deg` (default 30): only lines meeting at this angle or more form a corner
 //!   (nearly parallel lines intersect far away).
 //!
 //! Merge: segments are taken by support, largest first. Each absorbs every collinear,
@@ -106,7 +106,7 @@ fn mergeable(long: &Segment, short: &Segment, cfg: &MergeConfig) -> bool {
 fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, usize) {
     // Largest support first, ties by position, so the order is canonical.
     sort_segments(&mut segments);
-    segments.sort_by(|a, b| b.support.cmp(&a.support));
+    segments.sort_by_key(|s| std::cmp::Reverse(s.support));
     let mut index = SegmentIndex::new();
     for s in segments {
         index.insert(s);
@@ -116,10 +116,7 @@ fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segmen
     loop {
         let mut changed = false;
         for slot in 0..index.slots.len() {
-            loop {
-                let Some(me) = index.slots[slot].clone() else {
-                    break;
-                };
+            while let Some(me) = index.slots[slot].clone() {
                 let partner = index.candidates(&me, margin).into_iter().find(|&o| {
                     o != slot
                         && index.slots[o].as_ref().is_some_and(|other| {
@@ -191,10 +188,10 @@ fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
                     best = Some((d, x));
                 }
             }
-            if let Some((d, x)) = best {
-                if d > 1e-9 {
-                    moves.push((i, at_start, x));
-                }
+            if let Some((d, x)) = best
+                && d > 1e-9
+            {
+                moves.push((i, at_start, x));
             }
         }
     }
