@@ -1,20 +1,47 @@
 //! Input: CARMEN logs (plain or gzipped) and plain point files.
 //!
-//! [`load`] picks the format from the file's content (a CARMEN log has message keywords
-//! such as `FLASER` or `ROBOTLASER1` at line starts; a point file has two numbers per
-//! line) after transparently gunzipping `.gz` files.
+//! [`load`] reads the whole file, gunzips it when it starts with the gzip magic bytes
+//! `1f 8b` (whatever its name), then picks the format from the content:
+//!
+//! 1. a **CARMEN log** when one of the first [`DETECT_LINES`] data lines (not blank, not a
+//!    `#` comment) starts with a CARMEN message keyword ([`carmen::KEYWORDS`]: `FLASER`,
+//!    `ROBOTLASER1`, `ODOM`, `PARAM`, `NEFF`, `SYNC`, `RLASER`, ...); read by
+//!    [`carmen::read`];
+//! 2. else a **point file** when the first data line is two numbers; read by
+//!    [`points::read`];
+//! 3. else [`Error::Unsupported`].
+//!
+//! Lines are split on `\n` and fields on ASCII whitespace, so CRLF line ends and tabs are
+//! accepted. Both readers parse fixed-size chunks of lines in parallel (rayon) and join
+//! the chunks in file order, so results and the reported first error do not depend on the
+//! thread count.
+//!
+//! Errors name the file, the 1-based line and the field ([`Error::Parse`]); with
+//! [`IoConfig::lenient`] broken lines are skipped and counted in
+//! [`LoadStats::skipped_broken_lines`] instead. An empty file, or one with no valid point,
+//! is [`Error::EmptyInput`]. Memory stays proportional to the (decompressed) input: no
+//! allocation is sized by a count the file declares before that count is checked against
+//! [`IoConfig::max_beams_per_scan`].
 
 pub mod carmen;
 pub mod points;
 
 use std::collections::BTreeMap;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::point_map::PointMap;
 use crate::scan::Scan;
+
+/// Data lines looked at when detecting the format.
+pub const DETECT_LINES: usize = 16;
+
+/// Broken lines kept as examples in [`LoadStats::broken_line_examples`].
+pub const BROKEN_LINE_EXAMPLES: usize = 5;
 
 /// Parameters of loading.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,18 +49,24 @@ use crate::scan::Scan;
 pub struct IoConfig {
     /// Skip broken lines (counting them in the report) instead of failing. Default false.
     pub lenient: bool,
-    /// A reading within this distance below a detected no-return sentinel (the file's
-    /// largest value, see `sentinel_min_count`) is a no-return, metres. Default 1.0
-    /// (the datasets' SOURCE.md: readings "at or near the file's largest value").
+    /// Readings within this distance below the file's largest reading are no-returns when
+    /// that largest reading is a detected sentinel (see `sentinel_min_count`), metres.
+    /// Default 1.0 (the datasets' SOURCE.md: readings "at or near the file's largest
+    /// value").
     pub sentinel_margin_m: f64,
-    /// The file's largest reading is a no-return sentinel when at least this many
-    /// readings equal it exactly. Default 10.
+    /// The file's largest reading `M` is a no-return sentinel when at least this many
+    /// readings equal one value within `sentinel_margin_m` below `M` exactly (a sensor
+    /// writes its no-return code over and over; real returns near the top are all
+    /// different). The value need not be `M` itself: acapulco's code is 51.14-51.16 m
+    /// with single stray readings up to 51.25 m. Only scans without a max range of their
+    /// own (FLASER) take part in the search and are subject to the sentinel; ROBOTLASER1
+    /// scans use their declared max range. Default 10.
     pub sentinel_min_count: u64,
-    /// Readings at or above this range are no-returns, metres; `None` = only the file's
-    /// own max range (ROBOTLASER1) and the sentinel. Default none.
+    /// Readings at or above this range are no-returns, metres, in addition to the file's
+    /// own max range (ROBOTLASER1) and the sentinel; `None` = only those. Default none.
     pub max_range_m: Option<f64>,
-    /// Largest beam count accepted in one message (bounds memory whatever the file
-    /// claims). Default 100,000.
+    /// Largest beam (or remission) count accepted in one message (bounds memory whatever
+    /// the file claims). Default 100,000.
     pub max_beams_per_scan: usize,
 }
 
@@ -98,11 +131,370 @@ pub enum Input {
     Points(PointMap),
 }
 
-/// Loads `path`, detecting the format.
+/// Loads `path`, detecting the format (see the module docs).
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let _ = (path, cfg);
-    Err(crate::error::Error::Unsupported {
-        reason: "loader not written yet".into(),
+    let (buf, gzip) = read_input(path)?;
+    let mut out = load_bytes(&buf, path, cfg)?;
+    out.1.gzip = gzip;
+    Ok(out)
+}
+
+/// Parses an already read (and decompressed) input; `path` is only used in messages
+/// and stats.
+pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    match detect(buf) {
+        Format::Carmen => {
+            let (scans, stats) = carmen::read(buf, path, cfg)?;
+            Ok((Input::Scans(scans), stats))
+        }
+        Format::Points => {
+            let (map, stats) = points::read(buf, path, cfg)?;
+            Ok((Input::Points(map), stats))
+        }
+        Format::Empty => Err(Error::EmptyInput {
+            reason: if buf.is_empty() {
+                "empty file".into()
+            } else {
+                "no data lines (only blank lines and comments)".into()
+            },
+            path: path.to_path_buf(),
+        }),
+        Format::Unknown(first) => Err(Error::Unsupported {
+            reason: format!(
+                "line {first}: expected a CARMEN message keyword (FLASER, ROBOTLASER1, ...) \
+                 or two numbers `x y`"
+            ),
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Reads `path` whole, gunzipping it when it starts with the gzip magic `1f 8b`.
+/// Returns the bytes and whether they were gzipped.
+pub fn read_input(path: &Path) -> Result<(Vec<u8>, bool)> {
+    let meta = std::fs::metadata(path).map_err(|source| Error::Io {
+        action: "reading input",
+        source,
         path: path.to_path_buf(),
-    })
+    })?;
+    if meta.is_dir() {
+        return Err(Error::Unsupported {
+            reason: "is a directory; expected a CARMEN log or a point file".into(),
+            path: path.to_path_buf(),
+        });
+    }
+    let raw = std::fs::read(path).map_err(|source| Error::Io {
+        action: "reading input",
+        source,
+        path: path.to_path_buf(),
+    })?;
+    if !raw.starts_with(&[0x1f, 0x8b]) {
+        return Ok((raw, false));
+    }
+    let mut out = Vec::with_capacity(raw.len().saturating_mul(4));
+    flate2::read::MultiGzDecoder::new(raw.as_slice())
+        .read_to_end(&mut out)
+        .map_err(|source| Error::Io {
+            action: "decompressing gzip input (corrupt or truncated?)",
+            source,
+            path: path.to_path_buf(),
+        })?;
+    Ok((out, true))
+}
+
+/// The detected format of an input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Format {
+    Carmen,
+    Points,
+    /// No data line at all.
+    Empty,
+    /// Neither; the 1-based line number of the first data line.
+    Unknown(usize),
+}
+
+fn detect(buf: &[u8]) -> Format {
+    let mut first: Option<(usize, &[u8])> = None;
+    let mut seen = 0;
+    for (i, line) in buf.split(|&b| b == b'\n').enumerate() {
+        let mut fields = fields(line);
+        let Some(f0) = fields.next() else { continue };
+        if f0.starts_with(b"#") {
+            continue;
+        }
+        if carmen::is_keyword(f0) {
+            return Format::Carmen;
+        }
+        if first.is_none() {
+            first = Some((i + 1, line));
+        }
+        seen += 1;
+        if seen >= DETECT_LINES {
+            break;
+        }
+    }
+    match first {
+        None => Format::Empty,
+        Some((line_no, line)) => {
+            let f: Vec<&[u8]> = fields(line).take(3).collect();
+            if f.len() == 2 && f.iter().all(|t| parse_f64(t).is_some()) {
+                Format::Points
+            } else {
+                Format::Unknown(line_no)
+            }
+        }
+    }
+}
+
+/// The whitespace-separated fields of one line.
+pub(crate) fn fields(line: &[u8]) -> impl Iterator<Item = &[u8]> {
+    line.split(u8::is_ascii_whitespace)
+        .filter(|t| !t.is_empty())
+}
+
+/// Parses a field as `f64`; `None` when it is not a number (NaN and inf are numbers).
+pub(crate) fn parse_f64(t: &[u8]) -> Option<f64> {
+    std::str::from_utf8(t).ok()?.parse().ok()
+}
+
+/// Parses a field as `f32`; `None` when it is not a number (NaN and inf are numbers).
+pub(crate) fn parse_f32(t: &[u8]) -> Option<f32> {
+    std::str::from_utf8(t).ok()?.parse().ok()
+}
+
+/// A field shown in a message: lossy UTF-8, cut to 40 characters.
+pub(crate) fn show(t: &[u8]) -> String {
+    let s = String::from_utf8_lossy(t);
+    if s.chars().count() > 40 {
+        let cut: String = s.chars().take(40).collect();
+        format!("'{cut}...'")
+    } else {
+        format!("'{s}'")
+    }
+}
+
+/// A broken line, before the file name is attached.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct LineError {
+    /// 1-based line number.
+    pub line: usize,
+    /// Field name or 1-based position.
+    pub field: String,
+    /// Expected vs got.
+    pub reason: String,
+}
+
+impl LineError {
+    pub(crate) fn new(field: impl Into<String>, reason: impl Into<String>) -> LineError {
+        LineError {
+            line: 0,
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    pub(crate) fn into_error(self, path: &Path) -> Error {
+        Error::Parse {
+            line: self.line,
+            field: self.field,
+            reason: self.reason,
+            path: path.to_path_buf(),
+        }
+    }
+}
+
+/// What a line parser made of one line.
+pub(crate) enum Parsed<T> {
+    /// A record.
+    Record(T),
+    /// A line skipped on purpose, by kind (`comment`, `empty`, `ODOM`, ...).
+    Skipped(&'static str),
+    /// A skipped line of a kind named by the file (unknown keyword).
+    SkippedOther(String),
+}
+
+/// The lines of a whole input, parsed.
+pub(crate) struct ParsedLines<T> {
+    pub records: Vec<T>,
+    pub lines: u64,
+    pub skipped: BTreeMap<String, u64>,
+    pub broken: u64,
+    pub broken_examples: Vec<String>,
+}
+
+/// Bytes per parallel chunk (lines are never split).
+const CHUNK_BYTES: usize = 256 * 1024;
+
+/// Splits `buf` into chunks of whole lines, about [`CHUNK_BYTES`] each.
+fn chunks(buf: &[u8]) -> Vec<&[u8]> {
+    let mut out = Vec::with_capacity(buf.len() / CHUNK_BYTES + 1);
+    let mut rest = buf;
+    while !rest.is_empty() {
+        if rest.len() <= CHUNK_BYTES {
+            out.push(rest);
+            break;
+        }
+        let cut = match memchr_newline(&rest[CHUNK_BYTES..]) {
+            Some(i) => CHUNK_BYTES + i + 1,
+            None => rest.len(),
+        };
+        let (a, b) = rest.split_at(cut);
+        out.push(a);
+        rest = b;
+    }
+    out
+}
+
+fn memchr_newline(b: &[u8]) -> Option<usize> {
+    b.iter().position(|&c| c == b'\n')
+}
+
+struct ChunkOut<T> {
+    records: Vec<T>,
+    lines: usize,
+    skipped: BTreeMap<String, u64>,
+    broken: u64,
+    examples: Vec<LineError>,
+    error: Option<LineError>,
+}
+
+/// Parses every line of `buf` with `parse_line` (given the line's fields), in parallel
+/// over chunks, joined in file order. Strict mode returns the first broken line (in
+/// file order) as an error; lenient mode counts broken lines.
+pub(crate) fn parse_lines<T, F>(
+    buf: &[u8],
+    path: &Path,
+    lenient: bool,
+    parse_line: F,
+) -> Result<ParsedLines<T>>
+where
+    T: Send,
+    F: Fn(&[&[u8]]) -> std::result::Result<Parsed<T>, LineError> + Sync,
+{
+    let parts: Vec<ChunkOut<T>> = chunks(buf)
+        .into_par_iter()
+        .map(|chunk| {
+            let mut out = ChunkOut {
+                records: Vec::new(),
+                lines: 0,
+                skipped: BTreeMap::new(),
+                broken: 0,
+                examples: Vec::new(),
+                error: None,
+            };
+            let mut toks: Vec<&[u8]> = Vec::new();
+            // A chunk ends with '\n' (except maybe the last): don't count an empty tail.
+            let body = chunk.strip_suffix(b"\n").unwrap_or(chunk);
+            for (i, line) in body.split(|&b| b == b'\n').enumerate() {
+                out.lines = i + 1;
+                toks.clear();
+                toks.extend(fields(line));
+                let parsed = if toks.is_empty() {
+                    Ok(Parsed::Skipped("empty"))
+                } else if toks[0].starts_with(b"#") {
+                    Ok(Parsed::Skipped("comment"))
+                } else {
+                    parse_line(&toks)
+                };
+                match parsed {
+                    Ok(Parsed::Record(r)) => out.records.push(r),
+                    Ok(Parsed::Skipped(kind)) => {
+                        *out.skipped.entry(kind.to_string()).or_default() += 1;
+                    }
+                    Ok(Parsed::SkippedOther(kind)) => {
+                        *out.skipped.entry(kind).or_default() += 1;
+                    }
+                    Err(mut e) => {
+                        e.line = i + 1;
+                        if !lenient {
+                            out.error = Some(e);
+                            break;
+                        }
+                        out.broken += 1;
+                        if out.examples.len() < BROKEN_LINE_EXAMPLES {
+                            out.examples.push(e);
+                        }
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+
+    let mut all = ParsedLines {
+        records: Vec::with_capacity(parts.iter().map(|p| p.records.len()).sum()),
+        lines: 0,
+        skipped: BTreeMap::new(),
+        broken: 0,
+        broken_examples: Vec::new(),
+    };
+    let mut line0 = 0usize;
+    for part in parts {
+        if let Some(mut e) = part.error {
+            e.line += line0;
+            return Err(e.into_error(path));
+        }
+        for mut e in part.examples {
+            if all.broken_examples.len() < BROKEN_LINE_EXAMPLES {
+                e.line += line0;
+                all.broken_examples.push(e.into_error(path).to_string());
+            }
+        }
+        all.broken += part.broken;
+        for (k, v) in part.skipped {
+            *all.skipped.entry(k).or_default() += v;
+        }
+        all.records.extend(part.records);
+        line0 += part.lines;
+    }
+    all.lines = line0 as u64;
+    Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_cover_the_buffer_on_line_boundaries() {
+        let mut buf = Vec::new();
+        for i in 0..100_000 {
+            buf.extend_from_slice(format!("{i} {}\n", i * 2).as_bytes());
+        }
+        let parts = chunks(&buf);
+        assert!(parts.len() > 1);
+        assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), buf.len());
+        for p in &parts {
+            assert_eq!(p.last(), Some(&b'\n'));
+        }
+    }
+
+    #[test]
+    fn detect_formats() {
+        assert_eq!(detect(b"# c\n\nFLASER 1 1.0 0 0 0 0 0 0\n"), Format::Carmen);
+        assert_eq!(detect(b"# c\n1.0 2.0\n3 4\n"), Format::Points);
+        assert_eq!(detect(b"1.0 2.0 3.0\n"), Format::Unknown(1));
+        assert_eq!(detect(b"hello world\n"), Format::Unknown(1));
+        assert_eq!(detect(b"# only\n\n  \r\n"), Format::Empty);
+        assert_eq!(detect(b""), Format::Empty);
+        // A keyword on a later line still makes it CARMEN.
+        assert_eq!(detect(b"garbage\nODOM 0 0 0\n"), Format::Carmen);
+    }
+
+    #[test]
+    fn line_numbers_are_global_across_chunks() {
+        let mut buf = Vec::new();
+        for i in 0..60_000 {
+            buf.extend_from_slice(format!("{i} 1\n").as_bytes());
+        }
+        buf.extend_from_slice(b"x 1\n");
+        let err = parse_lines(&buf, Path::new("f"), false, |t| {
+            parse_f64(t[0])
+                .map(Parsed::Record)
+                .ok_or_else(|| LineError::new("x", "not a number"))
+        })
+        .err()
+        .map(|e| e.to_string());
+        assert_eq!(err.as_deref(), Some("line 60001, field x: not a number: f"));
+    }
 }
