@@ -1,1 +1,82 @@
-//! Integration tests: pipeline.
+//! Integration tests: the whole pipeline on simulated worlds, against their truth.
+
+use linemap::eval::{EvalConfig, evaluate_truth, segment_between};
+use linemap::io::{Input, LoadStats};
+use linemap::synth::{World, simulate};
+use linemap::{Config, Method, Segment};
+
+/// Runs `method` on a simulated world; returns the output and the truth as segments.
+pub fn run_sim(world: World, seed: u64, cfg: &Config) -> (linemap::Output, Vec<Segment>) {
+    let sim = simulate(world, seed);
+    let truth = sim
+        .truth
+        .iter()
+        .map(|w| segment_between(w.start, w.end))
+        .collect();
+    let out = linemap::pipeline::run_input(Input::Scans(sim.scans), LoadStats::default(), cfg)
+        .expect("pipeline runs");
+    (out, truth)
+}
+
+fn config(method: Method) -> Config {
+    let mut cfg = Config::default();
+    cfg.extract.method = method;
+    cfg
+}
+
+/// Issue 2, must show: on the office world without people every observed truth wall
+/// longer than 1 m has an extracted segment within 5 cm and 5 degrees over at least
+/// 90 % of its observed length, no extracted segment lies farther than 10 cm from a
+/// truth wall, and there are fewer than 2 segments per truth wall on average.
+#[test]
+fn incremental_office_matches_truth() {
+    let (out, truth) = run_sim(World::Office, 1, &config(Method::Incremental));
+    let cfg = EvalConfig {
+        match_angle_deg: 5.0,
+        ..EvalConfig::default()
+    };
+    let e = evaluate_truth(&out.segments, &truth, Some(&out.map.points), &cfg);
+    eprintln!(
+        "office/incremental: {} segments, coverage {:.3}, precision {:.3}, {:.2} segments/wall, max dist {:.3} m",
+        e.segments, e.coverage, e.precision, e.segments_per_observed_wall, e.max_segment_distance_m
+    );
+    for w in &e.walls {
+        // Observed: at least 0.5 m of it seen (a segment needs 0.4 m, 000's MinLength).
+        if w.length_m > 1.0 && w.observed_m >= 0.5 {
+            assert!(
+                w.coverage() >= 0.9,
+                "truth wall {} ({:.2} m, {:.2} m observed) covered {:.3}",
+                w.wall,
+                w.length_m,
+                w.observed_m,
+                w.coverage()
+            );
+        }
+    }
+    for (i, d) in e.segment_max_distance_m.iter().enumerate() {
+        assert!(
+            *d <= 0.10,
+            "segment {i} {:?} lies {d:.3} m from the truth",
+            out.segments[i]
+        );
+    }
+    assert!(
+        e.segments_per_observed_wall < 2.0,
+        "{:.2} segments per observed wall",
+        e.segments_per_observed_wall
+    );
+}
+
+/// The map does not depend on the number of threads.
+#[test]
+fn incremental_is_thread_count_independent() {
+    let cfg = config(Method::Incremental);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run_sim(World::Office, 3, &cfg).0.segments)
+    };
+    assert_eq!(run(1), run(2));
+}
