@@ -325,3 +325,92 @@ fn segment_lines_are_refitted_not_quantised() {
     );
     assert!((main.line.r_m - 3.0).abs() < 0.005, "{main:?}");
 }
+
+/// The simulator's world, run through the whole pipeline with `method`.
+fn run_world(
+    world: linemap::synth::World,
+    seed: u64,
+    cfg: &Config,
+) -> (linemap::Output, Vec<Segment>) {
+    let sim = linemap::synth::simulate(world, seed);
+    let truth = sim
+        .truth
+        .iter()
+        .map(|w| segment_between(w.start, w.end))
+        .collect();
+    (run(sim.scans, cfg), truth)
+}
+
+fn judge_truth(out: &linemap::Output, truth: &[Segment]) -> TruthEval {
+    let cfg = EvalConfig {
+        match_angle_deg: 5.0,
+        ..EvalConfig::default()
+    };
+    evaluate_truth(&out.segments, truth, Some(&out.map.points), &cfg)
+}
+
+/// Issue 4, must show: on the simulator's office world (no people) the offline map covers
+/// at least 95 % of the observed truth length by segments within 5 cm and 5 degrees, at
+/// least 98 % of the extracted length lies within 5 cm of a truth wall, at most 1.5
+/// segments per observed truth wall, and fewer segments per wall than the incremental
+/// method on the same world.
+#[test]
+fn offline_office_world_against_truth_and_incremental() {
+    use linemap::synth::World;
+    for seed in [1, 2] {
+        let (off, truth) = run_world(World::Office, seed, &config(Method::Offline));
+        let (inc, _) = run_world(World::Office, seed, &config(Method::Incremental));
+        let e = judge_truth(&off, &truth);
+        let i = judge_truth(&inc, &truth);
+        eprintln!(
+            "office seed {seed}: offline {} segments, coverage {:.4}, precision {:.4}, {:.3} segments/wall; \
+             incremental {} segments, coverage {:.4}, precision {:.4}, {:.3} segments/wall",
+            e.segments,
+            e.coverage,
+            e.precision,
+            e.segments_per_observed_wall,
+            i.segments,
+            i.coverage,
+            i.precision,
+            i.segments_per_observed_wall
+        );
+        assert!(e.observed_walls > 10, "{e:#?}");
+        assert!(
+            e.coverage >= 0.95,
+            "seed {seed}: coverage {:.4}",
+            e.coverage
+        );
+        assert!(
+            e.precision >= 0.98,
+            "seed {seed}: precision {:.4}",
+            e.precision
+        );
+        assert!(
+            e.segments_per_observed_wall <= 1.5,
+            "seed {seed}: {:.3} segments per observed wall",
+            e.segments_per_observed_wall
+        );
+        assert!(
+            e.segments_per_observed_wall < i.segments_per_observed_wall,
+            "seed {seed}: offline {:.3} vs incremental {:.3} segments per wall",
+            e.segments_per_observed_wall,
+            i.segments_per_observed_wall
+        );
+    }
+}
+
+/// The offline map of a simulated world does not depend on the number of threads.
+#[test]
+fn offline_office_world_is_thread_count_independent() {
+    let cfg = config(Method::Offline);
+    let segments = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| run_world(linemap::synth::World::Office, 3, &cfg).0.segments)
+    };
+    let one = segments(1);
+    assert!(!one.is_empty());
+    assert_eq!(one, segments(2));
+}
