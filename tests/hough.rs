@@ -414,3 +414,48 @@ fn offline_office_world_is_thread_count_independent() {
     assert!(!one.is_empty());
     assert_eq!(one, segments(2));
 }
+
+/// Incremental and offline side by side on every CARMEN log in ../shared/data: points,
+/// segments, 001's mean error and extraction time. Prints a Markdown table; slow, so
+/// ignored by default: `cargo test compare_methods_on_shared_logs -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn compare_methods_on_shared_logs() {
+    let data = crate::support::shared_data();
+    let Ok(dirs) = std::fs::read_dir(&data) else {
+        eprintln!("skipping: {} not found", data.display());
+        return;
+    };
+    let mut logs: Vec<std::path::PathBuf> = dirs
+        .flatten()
+        .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten().flatten())
+        .map(|f| f.path())
+        .filter(|p| {
+            let n = p.to_string_lossy();
+            n.ends_with(".log") || n.ends_with(".log.gz")
+        })
+        .collect();
+    logs.sort();
+    println!("| log | points | method | segments | mean error cm | extract s | total s |");
+    println!("|---|---:|---|---:|---:|---:|---:|");
+    for log in &logs {
+        for method in [Method::Incremental, Method::Offline] {
+            let name = log
+                .parent()
+                .and_then(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            match linemap::run(log, &config(method)) {
+                Ok(out) => println!(
+                    "| {name} | {} | {method} | {} | {:.2} | {:.2} | {:.2} |",
+                    out.report.points,
+                    out.segments.len(),
+                    out.report.error.mean_m * 100.0,
+                    out.report.timings_secs.extract,
+                    out.report.timings_secs.total
+                ),
+                Err(e) => println!("| {name} | - | {method} | error: {e} | | | |"),
+            }
+        }
+    }
+}
