@@ -144,7 +144,7 @@ impl PointGrid {
                 .copied()
                 .fold(f64::NEG_INFINITY, f64::max)
                 .min(u_hi);
-            if !(umin <= umax) {
+            if umin.partial_cmp(&umax).is_none_or(|o| o.is_gt()) {
                 continue;
             }
             let c0 = ((umin - u_org) / cell).floor();

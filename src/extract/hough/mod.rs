@@ -1,37 +1,37 @@
 //! The offline method (001 s2.2, Fig. 1): a global iterative Hough transform over all
 //! (filtered) points.
 //!
-//! Parameters ([`HoughConfig`], defaults in brackets):
-//! - `r_resolution_m` [0.01], `angle_resolution_deg` [0.5]: accumulator bins. 000 used
+//! Parameters ([`HoughConfig`], defaults in parentheses):
+//! - `r_resolution_m` (0.01), `angle_resolution_deg` (0.5): accumulator bins. 000 used
 //!   1 cm and 0.9°; 0.5° matches the beam spacing of the 360-beam logs and puts the end of
 //!   a 10 m wall at most 4.4 cm off a cell's line, which the refit below removes.
-//! - `vote_half_width_m` [0.01]: each point votes into the r-bins within this distance of
+//! - `vote_half_width_m` (0.01): each point votes into the r-bins within this distance of
 //!   its own r (3 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
 //!   (σ ≈ 1 cm, 000's SICK) and registration blur do not split a wall's votes over
 //!   neighbouring cells. The 3-bin window (±1.5 cm) holds ~87 % of a wall's points at
 //!   σ = 1 cm; on fr079 a 5-bin window cost 3x the votes for 15 % more (shorter)
 //!   segments and a 0.2 mm lower mean error.
-//! - `accu_min` [9]: 001's ACCU_MIN, the smallest peak examined. A segment needs
+//! - `accu_min` (9): 001's ACCU_MIN, the smallest peak examined. A segment needs
 //!   `min_points` points and nearly all of a wall's points vote in its cell, so a lower
 //!   peak could not yield a segment; a higher one would lose short, sparsely seen walls.
-//! - `inlier_distance_m` [0.05]: the band around a peak's line whose points the segment
+//! - `inlier_distance_m` (0.05): the band around a peak's line whose points the segment
 //!   takes. 3σ of the combined noise: σ_sensor = 1 cm (000) and ~1.5 cm of registration
 //!   blur in the SLAM-corrected logs give σ ≈ 1.8 cm, 3σ ≈ 5 cm. It is also the truth
 //!   tolerance of the evaluation.
-//! - `gap_m` [0.30]: the points on a line are split into segments at gaps larger than
+//! - `gap_m` (0.30): the points on a line are split into segments at gaps larger than
 //!   this. Larger than the spacing of neighbouring beams on a wall seen from up to ~30 m
 //!   (0.5° × 30 m = 26 cm at normal incidence; a global map is much denser), smaller than
 //!   a door (≥ 0.7 m), so doors stay open. The same value as the incremental method's
 //!   cluster gap.
-//! - `min_points` [9], `min_length_m` [0.4]: 000's MinNumPoints and MinLength.
-//! - `refine_iterations` [3]: TLS refits of the band (step 4c).
-//! - `use_normals` [true], `normal_neighbours` [5], `normal_max_spacing_m` [0.30],
-//!   `normal_max_rms_m` [0.02], `normal_window_deg` [3.0]: the local-normal restriction
+//! - `min_points` (9), `min_length_m` (0.4): 000's MinNumPoints and MinLength.
+//! - `refine_iterations` (3): TLS refits of the band (step 4c).
+//! - `use_normals` (true), `normal_neighbours` (5), `normal_max_spacing_m` (0.30),
+//!   `normal_max_rms_m` (0.02), `normal_window_deg` (3.0): the local-normal restriction
 //!   (step 1), see below.
-//! - `index_cell_m` [0.10]: cell of the point grid used for band queries (twice the band
+//! - `index_cell_m` (0.10): cell of the point grid used for band queries (twice the band
 //!   width: a query visits ~2 cells a row).
-//! - `sigma_floor_m` [0.01]: noise floor of the (r, α) covariance (000's σ_sensor).
-//! - `max_accumulator_cells` [200 M]: memory limit (4 bytes a cell).
+//! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (000's σ_sensor).
+//! - `max_accumulator_cells` (200 M): memory limit (4 bytes a cell).
 //!
 //! Algorithm (001 Fig. 1):
 //! 1. *Normals (optional).* With `use_normals` and per-scan beam order, each point's
@@ -44,7 +44,7 @@
 //!    nearly every vote of a wall in its own row). Plain point files have no beam
 //!    order: every point votes in every row.
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
-//!    centre of the map's bounding box (see [`accumulator`]).
+//!    centre of the map's bounding box (the `accumulator` submodule).
 //! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
 //!    changed since the last round (the rows the removed points voted in, the row of a
 //!    zeroed cell) are rescanned. Stop when the maximum is below `accu_min`.
@@ -282,10 +282,10 @@ impl HoughConfig {
                 return;
             }
             let ti = c * y - s * x;
-            if let Some((t0, t1)) = t {
-                if ti < t0 || ti > t1 {
-                    return;
-                }
+            if let Some((t0, t1)) = t
+                && (ti < t0 || ti > t1)
+            {
+                return;
             }
             out.push((ti, i));
         });
