@@ -144,24 +144,12 @@ impl Accumulator {
     #[inline]
     fn bins(&self, a: usize, q: &Point2) -> (usize, usize) {
         let r = q.x * self.cos[a] + q.y * self.sin[a];
-        let b = ((r + self.r_max) / self.dr).floor() as isize;
+        // |r| <= r_max - (k + 1) dr for every point, so the quotient is positive and the
+        // cast truncates like floor.
+        let b = ((r + self.r_max) / self.dr) as isize;
         let lo = (b - self.k as isize).max(0) as usize;
         let hi = ((b + self.k as isize + 1).max(0) as usize).min(self.n_r);
         (lo, hi)
-    }
-
-    /// Calls `f(row)` for each row of window `win`, each once.
-    fn rows(&self, win: Window, mut f: impl FnMut(usize)) {
-        match win {
-            Window::None => {}
-            Window::All => (0..self.n_a).for_each(f),
-            Window::Around(c) => {
-                let n = self.n_a as isize;
-                for d in -(self.w as isize)..=self.w as isize {
-                    f((c as isize + d).rem_euclid(n) as usize);
-                }
-            }
-        }
     }
 
     /// Casts every point's votes. `points` in the world frame; `windows[i]` is point
@@ -227,13 +215,23 @@ impl Accumulator {
                         .collect()
                 };
                 for c in centre_rows {
+                    // The rows of window c (taken mod n) that fall in this block: the
+                    // window and its copies shifted by ±n, each clipped to [a0, a1).
+                    let mut ranges = [(0usize, 0usize); 3];
+                    for (slot, shift) in [-n, 0, n].into_iter().enumerate() {
+                        let lo = (c as isize - w + shift).max(a0 as isize);
+                        let hi = (c as isize + w + 1 + shift).min(a1 as isize);
+                        if lo < hi {
+                            ranges[slot] = (lo as usize, hi as usize);
+                        }
+                    }
                     for &i in &bucketed[start[c] as usize..start[c + 1] as usize] {
                         let q = &centred[i as usize];
-                        this.rows(Window::Around(c as u16), |a| {
-                            if (a0..a1).contains(&a) {
+                        for &(lo, hi) in &ranges {
+                            for a in lo..hi {
                                 vote_row(a, q);
                             }
-                        });
+                        }
                     }
                 }
                 for &i in &all {

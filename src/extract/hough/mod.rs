@@ -167,6 +167,7 @@ struct Counters {
     band_visited: u64,
     grid_rebuilds: u64,
     early_rejects: u64,
+    first_band_points: u64,
 }
 
 impl HoughConfig {
@@ -289,7 +290,9 @@ impl HoughConfig {
             }
             out.push((ti, i));
         });
-        out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // The grid walk yields the points nearly in order along the line (row by row), so
+        // the stable merge sort, which exploits existing runs, is the faster one here.
+        out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         counters.band_queries += 1;
         counters.band_points += out.len() as u64;
         counters.band_visited += visited;
@@ -323,6 +326,7 @@ impl HoughConfig {
         counters: &mut Counters,
     ) -> Option<(Segment, Vec<usize>)> {
         let band = self.band(used, grid, &line, bounds.0, bounds.1, None, counters);
+        counters.first_band_points += band.len() as u64;
         let mut run = self.largest_run(&band);
         let mut query_line = line;
         for _ in 0..self.refine_iterations {
@@ -504,6 +508,7 @@ impl LineExtractor for HoughConfig {
             ("band_visited", counters.band_visited),
             ("grid_rebuilds", counters.grid_rebuilds),
             ("early_rejects", counters.early_rejects),
+            ("first_band_points", counters.first_band_points),
             ("points_in_segments", used_points as u64),
         ];
         for (key, v) in entries {
