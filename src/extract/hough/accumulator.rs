@@ -259,7 +259,14 @@ impl Accumulator {
             Window::Around(c) => (c as isize - w, 2 * w + 1),
         };
         for d in 0..count {
-            let a = (first + d).rem_euclid(n) as usize;
+            // first + d lies in (-n, 2n): wrap without a division.
+            let mut a = first + d;
+            if a < 0 {
+                a += n;
+            } else if a >= n {
+                a -= n;
+            }
+            let a = a as usize;
             let (lo, hi) = self.bins(a, &q);
             for c in &mut self.cells[a * n_r + lo..a * n_r + hi] {
                 *c = c.saturating_sub(1);

@@ -261,7 +261,8 @@ impl HoughConfig {
     }
 
     /// Live points within the band of `line`, inside the box `[lo, hi]` and (when given)
-    /// the interval `t` along the line, as `(t, index)` sorted by `t` then index.
+    /// the interval `t` along the line, as [`sort_key`]s in ascending order (by `t` to
+    /// 10 µm, then index).
     #[allow(clippy::too_many_arguments)]
     fn band(
         &self,
@@ -272,7 +273,7 @@ impl HoughConfig {
         hi: Point2,
         t: Option<(f64, f64)>,
         counters: &mut Counters,
-    ) -> Vec<(f64, usize)> {
+    ) -> Vec<u64> {
         let h = self.inlier_distance_m;
         let (c, s) = (line.alpha_rad.cos(), line.alpha_rad.sin());
         let mut out = Vec::new();
@@ -288,11 +289,9 @@ impl HoughConfig {
             {
                 return;
             }
-            out.push((ti, i));
+            out.push(sort_key(ti, i));
         });
-        // The grid walk yields the points nearly in order along the line (row by row), so
-        // the stable merge sort, which exploits existing runs, is the faster one here.
-        out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        out.sort_unstable();
         counters.band_queries += 1;
         counters.band_points += out.len() as u64;
         counters.band_visited += visited;
@@ -301,18 +300,21 @@ impl HoughConfig {
 
     /// Step 4b: the run (between gaps larger than `gap_m`) with the most points; ties go
     /// to the first along the line.
-    fn largest_run(&self, sorted: &[(f64, usize)]) -> Vec<usize> {
+    fn largest_run(&self, sorted: &[u64]) -> Vec<usize> {
         let mut best = (0usize, 0usize);
         let mut start = 0;
         for i in 1..=sorted.len() {
-            if i == sorted.len() || sorted[i].0 - sorted[i - 1].0 > self.gap_m {
+            if i == sorted.len() || key_t(sorted[i]) - key_t(sorted[i - 1]) > self.gap_m {
                 if i - start > best.1 - best.0 {
                     best = (start, i);
                 }
                 start = i;
             }
         }
-        sorted[best.0..best.1].iter().map(|&(_, i)| i).collect()
+        sorted[best.0..best.1]
+            .iter()
+            .map(|&k| (k & 0xFFFF_FFFF) as usize)
+            .collect()
     }
 
     /// Steps 4-5 for the peak line `line`: the kept segment and its points, or `None`.
@@ -400,6 +402,24 @@ impl HoughConfig {
     }
 }
 
+/// Resolution of the along-line coordinate in band sort keys, metres.
+const KEY_T_M: f64 = 1e-5;
+
+/// Sort key of point `i` at coordinate `t` along a line: `t` quantised to [`KEY_T_M`]
+/// (±21 km) in the high 32 bits, the index in the low 32, so one integer sort orders a
+/// band by position with ties broken by index.
+fn sort_key(t: f64, i: usize) -> u64 {
+    let q = (t / KEY_T_M)
+        .round()
+        .clamp(i32::MIN as f64, i32::MAX as f64) as i64;
+    (((q - i32::MIN as i64) as u64) << 32) | i as u64
+}
+
+/// The coordinate along the line of a [`sort_key`], metres.
+fn key_t(k: u64) -> f64 {
+    ((k >> 32) as i64 + i32::MIN as i64) as f64 * KEY_T_M
+}
+
 /// A refit that moves the line by less than this over its extent has converged, metres.
 const CONVERGED_M: f64 = 0.002;
 
@@ -418,6 +438,14 @@ impl LineExtractor for HoughConfig {
             return Err(Error::Method {
                 method: "offline",
                 reason: "the point map holds non-finite coordinates".into(),
+            });
+        }
+        if points.len() > u32::MAX as usize {
+            return Err(Error::Limit {
+                what: "offline points",
+                got: points.len() as u64,
+                limit: u32::MAX as u64,
+                setting: "(none: split the input)",
             });
         }
         let t_start = Instant::now();
