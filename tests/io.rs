@@ -11,14 +11,14 @@ use crate::support::shared_data;
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     let p = dir.join(name);
-    std::fs::write(&p, bytes).unwrap();
+    std::fs::write(&p, bytes).expect("writing a fixture");
     p
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-    enc.write_all(bytes).unwrap();
-    enc.finish().unwrap()
+    enc.write_all(bytes).expect("gzip");
+    enc.finish().expect("gzip")
 }
 
 fn strict() -> IoConfig {
@@ -55,7 +55,7 @@ fn load_text(
     text: &str,
     cfg: &IoConfig,
 ) -> (linemap::Result<(Input, LoadStats)>, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tempfile::tempdir().expect("tempdir");
     let p = write(dir.path(), name, text.as_bytes());
     let r = load(&p, cfg);
     (r, p)
@@ -68,7 +68,7 @@ fn assert_parse_error(
     line: usize,
     field: &str,
 ) -> String {
-    let e = r.err().expect("expected an error");
+    let e = r.expect_err("expected an error");
     let msg = e.to_string();
     match &e {
         Error::Parse { line: l, .. } => assert_eq!(*l, line, "{msg}"),
@@ -542,7 +542,7 @@ fn empty_file_and_no_valid_points_are_empty_input() {
         ("odom.log", "ODOM 0 0 0 0 0 0 1 h 1\n"),
     ] {
         let (r, p) = load_text(name, text, &strict());
-        let e = r.err().expect(name);
+        let e = r.expect_err(name);
         assert!(matches!(e, Error::EmptyInput { .. }), "{name}: {e:?}");
         assert!(e.to_string().contains(&p.display().to_string()), "{e}");
     }
@@ -556,7 +556,7 @@ fn corrupt_and_truncated_gzip_are_errors() {
         "bad.log.gz",
         &[0x1f, 0x8b, 8, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9],
     );
-    let e = load(&p, &strict()).err().expect("corrupt gzip");
+    let e = load(&p, &strict()).expect_err("corrupt gzip");
     assert!(matches!(e, Error::Io { .. }), "{e:?}");
     assert!(e.to_string().contains("bad.log.gz"), "{e}");
 
@@ -567,7 +567,7 @@ fn corrupt_and_truncated_gzip_are_errors() {
     let gz = gzip(text.as_bytes());
     for cut in [gz.len() / 2, gz.len() - 4, 12] {
         let p = write(dir.path(), "cut.log.gz", &gz[..cut]);
-        let e = load(&p, &strict()).err().expect("truncated gzip");
+        let e = load(&p, &strict()).expect_err("truncated gzip");
         assert!(matches!(e, Error::Io { .. } | Error::Parse { .. }), "{e:?}");
         assert!(e.to_string().contains("cut.log.gz"), "{e}");
     }
@@ -576,12 +576,10 @@ fn corrupt_and_truncated_gzip_are_errors() {
 #[test]
 fn directory_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
-    let e = load(dir.path(), &strict()).err().expect("directory");
+    let e = load(dir.path(), &strict()).expect_err("directory");
     assert!(matches!(e, Error::Unsupported { .. }), "{e:?}");
     assert!(e.to_string().contains("directory"), "{e}");
-    let e = load(&dir.path().join("missing.log"), &strict())
-        .err()
-        .expect("missing");
+    let e = load(&dir.path().join("missing.log"), &strict()).expect_err("missing");
     assert!(
         matches!(e, Error::Io { .. }) && e.to_string().contains("missing.log"),
         "{e}"
@@ -591,7 +589,7 @@ fn directory_is_a_clear_error() {
 #[test]
 fn unsupported_content_names_the_line() {
     let (r, p) = load_text("x.csv", "# header\nx,y\n1,2\n", &strict());
-    let e = r.err().expect("unsupported");
+    let e = r.expect_err("unsupported");
     assert!(matches!(e, Error::Unsupported { .. }), "{e:?}");
     let msg = e.to_string();
     assert!(
