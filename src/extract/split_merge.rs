@@ -1,13 +1,13 @@
 //! Per-scan line extraction: clustering at range jumps, then split-and-merge.
 //!
-//! Parameters ([`SplitMergeConfig`], defaults in brackets):
-//! - `cluster_gap_m` [0.30] + `cluster_gap_per_m` [0.03] × range: a gap between
+//! Parameters ([`SplitMergeConfig`], defaults in parentheses):
+//! - `cluster_gap_m` (default 0.30) + `cluster_gap_per_m` (default 0.03) × range: a gap between
 //!   consecutive points larger than this breaks the scan into clusters (000's clustering,
 //!   "successive edge following"). A door in a wall (0.8 m) is larger than the gap at
 //!   any range below 16 m, so walls are not bridged across doors.
-//! - `split_threshold_m` [0.05]: the split distance of Algorithm 1.
-//! - `min_points` [9], `min_length_m` [0.4]: 000's MinNumPoints and MinLength.
-//! - `sigma_floor_m` [0.01]: the point noise floor of the (r, α) covariance (000's
+//! - `split_threshold_m` (default 0.05): the split distance of Algorithm 1.
+//! - `min_points` (default 9), `min_length_m` (default 0.4): 000's MinNumPoints and MinLength.
+//! - `sigma_floor_m` (default 0.01): the point noise floor of the (r, α) covariance (000's
 //!   σ_sensor = 1 cm).
 //!
 //! Algorithm (000 Algorithm 1, per cluster):
@@ -66,60 +66,44 @@ impl Default for SplitMergeConfig {
     }
 }
 
-/// Prefix sums of raw moments of points relative to a local origin.
+/// Prefix sums of raw moments `[Σx, Σy, Σxx, Σxy, Σyy]` of points relative to a local
+/// origin.
+#[derive(Default)]
 struct Prefix {
-    sx: Vec<f64>,
-    sy: Vec<f64>,
-    sxx: Vec<f64>,
-    sxy: Vec<f64>,
-    syy: Vec<f64>,
+    sums: Vec<[f64; 5]>,
 }
 
 impl Prefix {
-    fn new(local: &[Point2]) -> Prefix {
-        let n = local.len() + 1;
-        let mut p = Prefix {
-            sx: Vec::with_capacity(n),
-            sy: Vec::with_capacity(n),
-            sxx: Vec::with_capacity(n),
-            sxy: Vec::with_capacity(n),
-            syy: Vec::with_capacity(n),
-        };
-        let (mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        p.sx.push(0.0);
-        p.sy.push(0.0);
-        p.sxx.push(0.0);
-        p.sxy.push(0.0);
-        p.syy.push(0.0);
+    fn fill(&mut self, local: &[Point2]) {
+        self.sums.clear();
+        self.sums.reserve(local.len() + 1);
+        let mut acc = [0.0; 5];
+        self.sums.push(acc);
         for q in local {
-            sx += q.x;
-            sy += q.y;
-            sxx += q.x * q.x;
-            sxy += q.x * q.y;
-            syy += q.y * q.y;
-            p.sx.push(sx);
-            p.sy.push(sy);
-            p.sxx.push(sxx);
-            p.sxy.push(sxy);
-            p.syy.push(syy);
+            acc[0] += q.x;
+            acc[1] += q.y;
+            acc[2] += q.x * q.x;
+            acc[3] += q.x * q.y;
+            acc[4] += q.y * q.y;
+            self.sums.push(acc);
         }
-        p
     }
 
     /// Centred moments of local points `a..b`, shifted back by `origin`.
     fn moments(&self, a: usize, b: usize, origin: &Point2) -> Moments {
+        let (pa, pb) = (&self.sums[a], &self.sums[b]);
         let n = (b - a) as f64;
-        let sx = self.sx[b] - self.sx[a];
-        let sy = self.sy[b] - self.sy[a];
+        let sx = pb[0] - pa[0];
+        let sy = pb[1] - pa[1];
         let mx = sx / n;
         let my = sy / n;
         Moments {
             weight: n,
             mean_x: mx + origin.x,
             mean_y: my + origin.y,
-            sxx: (self.sxx[b] - self.sxx[a] - sx * mx).max(0.0),
-            sxy: self.sxy[b] - self.sxy[a] - sx * my,
-            syy: (self.syy[b] - self.syy[a] - sy * my).max(0.0),
+            sxx: (pb[2] - pa[2] - sx * mx).max(0.0),
+            sxy: pb[3] - pa[3] - sx * my,
+            syy: (pb[4] - pa[4] - sy * my).max(0.0),
         }
     }
 }
@@ -128,6 +112,7 @@ impl Prefix {
 #[derive(Default)]
 pub struct Scratch {
     local: Vec<Point2>,
+    prefix: Prefix,
     stack: Vec<(usize, usize)>,
     done: Vec<(usize, usize)>,
 }
@@ -147,7 +132,8 @@ pub fn extract_scan(
     let mut local = std::mem::take(&mut scratch.local);
     local.clear();
     local.extend(points.iter().map(|p| Point2::from(p - origin)));
-    let prefix = Prefix::new(&local);
+    let mut prefix = std::mem::take(&mut scratch.prefix);
+    prefix.fill(&local);
 
     // Clustering at range jumps (000 s IV).
     let mut start = 0;
@@ -165,6 +151,7 @@ pub fn extract_scan(
         }
     }
     scratch.local = local;
+    scratch.prefix = prefix;
 }
 
 /// 000 Algorithm 1 on local points `a..b`.
@@ -201,8 +188,8 @@ fn split_and_merge(
             // Step 3: two adjacent same-side points beyond the threshold.
             let mut best: Option<(usize, f64)> = None;
             let mut prev = dist(&local[s]);
-            for i in s + 1..e {
-                let cur = dist(&local[i]);
+            for (i, q) in local.iter().enumerate().take(e).skip(s + 1) {
+                let cur = dist(q);
                 if prev.abs() > thr && cur.abs() > thr && prev.signum() == cur.signum() {
                     let (idx, v) = if cur.abs() >= prev.abs() {
                         (i, cur.abs())
@@ -247,10 +234,10 @@ fn split_and_merge(
         let m = prefix.moments(s, e, origin);
         let first = Point2::from(local[s].coords + origin.coords);
         let last = Point2::from(local[e - 1].coords + origin.coords);
-        if let Some(seg) = Segment::fit(m, [&first, &last], cfg.sigma_floor_m) {
-            if seg.length() >= cfg.min_length_m {
-                out.push(seg);
-            }
+        if let Some(seg) = Segment::fit(m, [&first, &last], cfg.sigma_floor_m)
+            && seg.length() >= cfg.min_length_m
+        {
+            out.push(seg);
         }
     }
 }
