@@ -254,12 +254,14 @@ pub(crate) fn fields(line: &[u8]) -> impl Iterator<Item = &[u8]> {
 
 /// Parses a field as `f64`; `None` when it is not a number (NaN and inf are numbers).
 pub(crate) fn parse_f64(t: &[u8]) -> Option<f64> {
-    std::str::from_utf8(t).ok()?.parse().ok()
+    fast_float2::parse(t).ok()
 }
 
 /// Parses a field as `f32`; `None` when it is not a number (NaN and inf are numbers).
+/// `fast-float2` parses the bytes directly (no UTF-8 check), correctly rounded like
+/// `str::parse`; the whole field must be a number.
 pub(crate) fn parse_f32(t: &[u8]) -> Option<f32> {
-    std::str::from_utf8(t).ok()?.parse().ok()
+    fast_float2::parse(t).ok()
 }
 
 /// A field shown in a message: lossy UTF-8, cut to 40 characters.
@@ -466,6 +468,24 @@ mod tests {
         assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), buf.len());
         for p in &parts {
             assert_eq!(p.last(), Some(&b'\n'));
+        }
+    }
+
+    #[test]
+    fn float_fields_parse_like_std() {
+        for t in [
+            "1", "-2.5", "+3", ".5", "1e3", "81.91", "0.000", "nan", "NaN", "inf", "-inf",
+        ] {
+            let want: f32 = t.parse().unwrap();
+            let got = parse_f32(t.as_bytes()).unwrap();
+            assert!(got == want || (got.is_nan() && want.is_nan()), "{t}");
+            let want: f64 = t.parse().unwrap();
+            let got = parse_f64(t.as_bytes()).unwrap();
+            assert!(got == want || (got.is_nan() && want.is_nan()), "{t}");
+        }
+        for t in ["", "abc", "1.0x", "1,5", "--1", "1e", "0x10"] {
+            assert_eq!(parse_f32(t.as_bytes()), None, "{t}");
+            assert_eq!(parse_f64(t.as_bytes()), None, "{t}");
         }
     }
 
