@@ -260,6 +260,9 @@ fn write_world_writes_log_truth_and_labels() {
     assert_eq!((labels.world, labels.seed), (World::Hall, 4));
 }
 
+// With the loader of wt/io (3a5051d) office and hall load back; circle does not: its
+// log has no no-returns and the loader's sentinel rule takes the longest readings
+// (within 1 m of the maximum, where millimetre values repeat) for a sentinel.
 #[test]
 #[ignore = "needs the io loader"]
 fn written_logs_load_back() {
@@ -314,4 +317,40 @@ fn bundled_data_is_what_the_simulator_writes() {
         .unwrap()
         .len();
     assert!(office < 1_000_000, "data/office.log.gz is {office} bytes");
+}
+
+#[test]
+fn places_where_people_were_are_seen_empty_at_other_times() {
+    // What a grid filter needs: nearly every dynamic endpoint lies on a beam of some
+    // other scan that passed through it and ended well behind it.
+    let sim = synth::simulate(World::Hall, 1);
+    let (mut seen_through, mut total) = (0, 0);
+    for (k, (scan, labels)) in sim.scans.iter().zip(&sim.dynamic).enumerate() {
+        for (i, _) in labels.iter().enumerate().filter(|(_, d)| **d) {
+            let p = scan
+                .endpoint_in_world(i)
+                .expect("dynamic beams are returns");
+            total += 1;
+            let through = sim.scans.iter().enumerate().any(|(j, other)| {
+                let o = other.world_from_sensor.origin();
+                let v = p - o;
+                let rel = v.y.atan2(v.x) - other.world_from_sensor.theta_rad - other.angle_min_rad;
+                let rel = rel.rem_euclid(std::f64::consts::TAU);
+                let b = (rel / other.angle_increment_rad).round() as usize;
+                if j == k || b >= other.ranges_m.len() {
+                    return false;
+                }
+                let a = other.beam_angle_in_world(b);
+                let off = (v.x * a.sin() - v.y * a.cos()).abs();
+                let r = f64::from(other.ranges_m[b]);
+                off < 0.05 && r > v.norm() + 0.5
+            });
+            seen_through += usize::from(through);
+        }
+    }
+    assert!(total > 1000);
+    assert!(
+        seen_through * 100 >= total * 90,
+        "{seen_through} of {total}"
+    );
 }

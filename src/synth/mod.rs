@@ -30,8 +30,8 @@
 //!
 //! Choices: the scan is instantaneous (no motion during a sweep), so every return lies
 //! within 4σ of the truth along its beam; walls have no thickness (both faces are one
-//! truth segment); a person the sensor stands in is not seen (it cannot be hit from
-//! inside); the round wall's truth is a polygon of 180 inscribed chords (at most 0.8 mm
+//! truth segment); people step aside rather than touch the sensor (above); the round
+//! wall's truth is a polygon of 180 inscribed chords (at most 0.8 mm
 //! from the circle), while the data is cast against the exact circle, so it is truly
 //! curved. The office corridor is open at its east end, so beams leaving through it are
 //! no-returns.
@@ -195,6 +195,16 @@ fn people_seed(seed: u64) -> u64 {
 }
 
 /// Simulates `world` with `seed`; the same seed gives the same run, bit for bit.
+///
+/// ```
+/// use linemap::synth::{World, simulate};
+///
+/// let sim = simulate(World::Circle, 1);
+/// assert_eq!(sim, simulate(World::Circle, 1));
+/// // Every beam of the round room returns, close to the 5 m wall.
+/// let p = sim.scans[0].endpoint_in_world(180).expect("a return");
+/// assert!((p.coords.norm() - 5.0).abs() < 0.05);
+/// ```
 pub fn simulate(world: World, seed: u64) -> Sim {
     // 1. The layout; 2. the people's lanes.
     let layout = worlds::layout(world);
