@@ -260,40 +260,47 @@ fn write_world_writes_log_truth_and_labels() {
     assert_eq!((labels.world, labels.seed), (World::Hall, 4));
 }
 
-// With the loader of wt/io (3a5051d) office and hall load back; circle does not: its
-// log has no no-returns and the loader's sentinel rule takes the longest readings
-// (within 1 m of the maximum, where millimetre values repeat) for a sentinel.
-#[test]
-#[ignore = "needs the io loader"]
-fn written_logs_load_back() {
+fn load_back(world: World) {
     let dir = tempfile::tempdir().unwrap();
-    for world in World::ALL {
-        synth::write_world(world, 1, dir.path()).unwrap();
-        let sim = synth::simulate(world, 1);
-        let path = dir.path().join(format!("{world}.log.gz"));
-        let (input, stats) = linemap::io::load(&path, &Default::default()).unwrap();
-        let linemap::io::Input::Scans(scans) = input else {
-            panic!("{world}: a log loads as scans");
-        };
-        assert_eq!(scans.len(), sim.scans.len());
-        assert_eq!(stats.scans as usize, sim.scans.len());
-        for (a, b) in scans.iter().zip(&sim.scans) {
-            assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
-            assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
-            assert!((a.world_from_sensor.theta_rad - b.world_from_sensor.theta_rad).abs() < 1e-6);
-            for (ra, rb) in a.ranges_m.iter().zip(&b.ranges_m) {
-                if rb.is_finite() {
-                    assert!((ra - rb).abs() <= 0.0006, "{world}: {ra} vs {rb}");
-                } else {
-                    assert!(
-                        !a.is_return(0) || !ra.is_finite(),
-                        "{world}: no-return lost"
-                    );
-                }
+    synth::write_world(world, 1, dir.path()).unwrap();
+    let sim = synth::simulate(world, 1);
+    let path = dir.path().join(format!("{world}.log.gz"));
+    let (input, stats) = linemap::io::load(&path, &Default::default()).unwrap();
+    let linemap::io::Input::Scans(scans) = input else {
+        panic!("{world}: a log loads as scans");
+    };
+    assert_eq!(scans.len(), sim.scans.len());
+    assert_eq!(stats.scans as usize, sim.scans.len());
+    for (a, b) in scans.iter().zip(&sim.scans) {
+        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
+        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
+        let (pa, pb) = (a.world_from_sensor, b.world_from_sensor);
+        assert!((pa.x_m - pb.x_m).abs() < 1e-6 && (pa.y_m - pb.y_m).abs() < 1e-6);
+        assert!((pa.theta_rad - pb.theta_rad).abs() < 1e-6);
+        assert_eq!(a.ranges_m.len(), b.ranges_m.len());
+        for (ra, rb) in a.ranges_m.iter().zip(&b.ranges_m) {
+            if rb.is_finite() {
+                assert!((ra - rb).abs() <= 0.0006, "{world}: {ra} vs {rb}");
+            } else {
+                assert!(!ra.is_finite(), "{world}: no-return loaded as {ra}");
             }
-            assert_eq!(a.return_count(), b.return_count(), "{world}");
         }
     }
+}
+
+#[test]
+fn office_and_hall_logs_load_back() {
+    load_back(World::Office);
+    load_back(World::Hall);
+}
+
+// The circle log has no no-returns, and the loader's sentinel rule (at least 10 equal
+// readings within 1 m below the file's maximum) fires on its longest ranges, where
+// millimetre values repeat: beams 7.5-8.5 m long are dropped as no-returns.
+#[test]
+#[ignore = "io: false no-return sentinel in a log without no-returns"]
+fn circle_log_loads_back() {
+    load_back(World::Circle);
 }
 
 #[test]
