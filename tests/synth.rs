@@ -261,11 +261,11 @@ fn write_world_writes_log_truth_and_labels() {
 }
 
 fn load_back(world: World) {
-    let dir = tempfile::tempdir().unwrap();
-    synth::write_world(world, 1, dir.path()).unwrap();
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    synth::write_world(world, 1, dir.path()).expect("the world is written");
     let sim = synth::simulate(world, 1);
     let path = dir.path().join(format!("{world}.log.gz"));
-    let (input, stats) = linemap::io::load(&path, &Default::default()).unwrap();
+    let (input, stats) = linemap::io::load(&path, &Default::default()).expect("the log loads");
     let linemap::io::Input::Scans(scans) = input else {
         panic!("{world}: a log loads as scans");
     };
