@@ -1,5 +1,8 @@
 //! The one integration-test binary; a module per area.
 
+// Test helpers outside #[test] functions unwrap too; a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
 mod cli;
 mod em;
 mod eval;
