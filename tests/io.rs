@@ -394,6 +394,28 @@ fn sentinel_rule() {
     assert_eq!(stats.sentinel_m, None);
     assert_eq!(stats.dropped.max_range, 0);
 
+    // Many distinct quantised values near the top, none a large share: no sentinel,
+    // though some values repeat 10 times (linemap's simulated circle log).
+    let mut text = String::new();
+    for k in 0..24 {
+        let mut r: Vec<f32> = (0..50)
+            .map(|i| 8.0 + (i as f32) * 0.01 + (k % 2) as f32 * 0.005)
+            .collect();
+        r.push(2.0);
+        text += &flaser(&r, 0.0, 0.0, 0.0, 1.0);
+    }
+    let (r, _) = load_text("s7.log", &text, &strict());
+    let (_, stats) = r.unwrap();
+    assert_eq!(stats.sentinel_m, None);
+    assert_eq!(stats.valid_points, 24 * 51);
+    // ... but the same file passes with a tiny share required.
+    let cfg = IoConfig {
+        sentinel_min_share: 0.001,
+        ..strict()
+    };
+    let (r, _) = load_text("s7.log", &text, &cfg);
+    assert!(r.unwrap().1.sentinel_m.is_some());
+
     // Acapulco's shape: the code (51.15) repeats, a stray 51.25 tops it once.
     let mut text = flaser(&[51.25, 2.0], 0.0, 0.0, 0.0, 1.0);
     for _ in 0..10 {

@@ -294,11 +294,9 @@ fn office_and_hall_logs_load_back() {
     load_back(World::Hall);
 }
 
-// The circle log has no no-returns, and the loader's sentinel rule (at least 10 equal
-// readings within 1 m below the file's maximum) fires on its longest ranges, where
-// millimetre values repeat: beams 7.5-8.5 m long are dropped as no-returns.
+// The circle log has no no-returns; its longest ranges repeat millimetre values, which
+// the loader's sentinel rule must not take for a no-return code (io.sentinel_min_share).
 #[test]
-#[ignore = "io: false no-return sentinel in a log without no-returns"]
 fn circle_log_loads_back() {
     load_back(World::Circle);
 }

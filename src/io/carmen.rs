@@ -365,7 +365,8 @@ fn over_declared_max(r: f32, scan_max: Option<f32>, cfg_max: Option<f64>) -> boo
 /// Finds the file's no-return sentinel (rule in [`IoConfig::sentinel_min_count`]): the
 /// largest finite positive reading `M` of the scans without a declared max range
 /// (FLASER), when at least `sentinel_min_count` of their readings equal one value in
-/// `[M - sentinel_margin_m, M]`. Scans with their own max range (ROBOTLASER1) take no
+/// `[M - sentinel_margin_m, M]` and at least `sentinel_min_share` of the readings in
+/// that window. Scans with their own max range (ROBOTLASER1) take no
 /// part: they mark no-returns themselves, and the top of their real returns must not
 /// be mistaken for a code.
 pub fn find_sentinel(scans: &[RawScan], cfg: &IoConfig) -> Option<f32> {
@@ -404,7 +405,8 @@ pub fn find_sentinel(scans: &[RawScan], cfg: &IoConfig) -> Option<f32> {
         best_run = best_run.max((j - i) as u64);
         i = j;
     }
-    (best_run >= cfg.sentinel_min_count.max(1)).then_some(top)
+    let share_ok = best_run as f64 >= cfg.sentinel_min_share * near.len() as f64;
+    (best_run >= cfg.sentinel_min_count.max(1) && share_ok).then_some(top)
 }
 
 /// Classifies the readings of `raw` in place (see the module docs) and returns the

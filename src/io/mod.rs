@@ -58,10 +58,17 @@ pub struct IoConfig {
     /// readings equal one value within `sentinel_margin_m` below `M` exactly (a sensor
     /// writes its no-return code over and over; real returns near the top are all
     /// different). The value need not be `M` itself: acapulco's code is 51.14-51.16 m
-    /// with single stray readings up to 51.25 m. Only scans without a max range of their
-    /// own (FLASER) take part in the search and are subject to the sentinel; ROBOTLASER1
-    /// scans use their declared max range. Default 10.
+    /// with single stray readings up to 51.25 m. The value must also hold at least
+    /// `sentinel_min_share` of the readings in that window. Only scans without a max
+    /// range of their own (FLASER) take part in the search and are subject to the
+    /// sentinel; ROBOTLASER1 scans use their declared max range. Default 10.
     pub sentinel_min_count: u64,
+    /// Share of the readings within `sentinel_margin_m` below the file's largest reading
+    /// that the repeated value must hold to be a sentinel, 0..1. Default 0.25: the real
+    /// codes hold 47 % (orebro, 32.763 m next to 32.767 m) to 100 % of that window, while
+    /// millimetre-quantised real returns at the top of a log without no-returns spread
+    /// over hundreds of values (linemap's simulated circle log: 36 of 6,026, 0.6 %).
+    pub sentinel_min_share: f64,
     /// Readings at or above this range are no-returns, metres, in addition to the file's
     /// own max range (ROBOTLASER1) and the sentinel; `None` = only those. Default none.
     pub max_range_m: Option<f64>,
@@ -76,6 +83,7 @@ impl Default for IoConfig {
             lenient: false,
             sentinel_margin_m: 1.0,
             sentinel_min_count: 10,
+            sentinel_min_share: 0.25,
             max_range_m: None,
             max_beams_per_scan: 100_000,
         }
