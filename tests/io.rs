@@ -666,3 +666,28 @@ fn many_chunks_give_the_same_result_as_one() {
     let (r, p) = load_text("big.log", &text, &strict());
     assert_parse_error(r, &p, 1201, "range 1 of 1");
 }
+
+#[test]
+fn binary_file_is_unsupported() {
+    // An MRPT simplemap (binary) next to its CARMEN conversion; gzipped too.
+    for name in [
+        "mrpt-gh25-real/gh25_real_top_laser.simplemap",
+        "mrpt-malaga-csfac/malaga-cs-fac-building.simplemap.gz",
+    ] {
+        let p = shared_data().join(name);
+        if !p.exists() {
+            eprintln!("skipping: {} missing", p.display());
+            continue;
+        }
+        let e = load(&p, &strict()).expect_err(name);
+        assert!(
+            matches!(e, Error::Unsupported { .. } | Error::EmptyInput { .. }),
+            "{name}: {e:?}"
+        );
+        assert!(
+            e.to_string()
+                .contains(name.rsplit('/').next().unwrap_or(name)),
+            "{e}"
+        );
+    }
+}
