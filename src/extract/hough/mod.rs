@@ -43,6 +43,13 @@
 //!    normal of 11 beams spread over ~0.5 m with 1 cm noise has σ ≈ 1°, so ±3° keeps
 //!    nearly every vote of a wall in its own row). Plain point files have no beam
 //!    order: every point votes in every row.
+//!
+//!    Measured (kept because it helps both): on fr079 (1.69 M points) the restriction
+//!    casts 48 M votes instead of 1.8 G, the whole run takes 2.3 s of CPU instead of
+//!    20.9 s, and gives 827 segments instead of 1,242 at a mean point error of 2.60 cm
+//!    instead of 2.47 cm (fewer, longer segments: clutter without a consistent normal no
+//!    longer raises peaks). On the simulated office world coverage (0.995), precision
+//!    (1.0) and segments per wall (1.09) are identical and extraction is 9x faster.
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
 //!    centre of the map's bounding box (the `accumulator` submodule).
 //! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
