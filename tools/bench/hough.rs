@@ -7,6 +7,12 @@
 //!
 //! Run: `cargo bench --bench hough`. The split of one build by stage is printed first
 //! (from the pipeline report and the method's own `timings_secs`).
+//!
+//! Measured 2026-12-13 on the 2-core project machine (load average ~2 from other jobs),
+//! with the placeholder dynamic-beam filter: `pipeline/offline/fr079` 1.73 s
+//! [1.59, 1.88], `extract/hough/fr079_points` 1.33 s; one build split as load 0.086 s,
+//! filter 0.033 s, extract 1.365 s (normals 0.17, voting and point grid 0.29, iterative
+//! search 0.89), merge 0.007 s, evaluate 0.085 s.
 
 // criterion_group! and criterion_main! generate undocumented functions.
 #![allow(missing_docs)]
