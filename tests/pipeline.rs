@@ -80,3 +80,63 @@ fn incremental_is_thread_count_independent() {
     };
     assert_eq!(run(1), run(2));
 }
+
+/// Issue 2, must show: every CARMEN log in ../shared/data loads and builds a map with
+/// the incremental method (filter on); the map explains its points (001's error).
+#[test]
+fn every_shared_log_builds_an_incremental_map() {
+    let mut logs: Vec<std::path::PathBuf> = std::fs::read_dir(crate::support::shared_data())
+        .expect("../shared/data exists")
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .flat_map(|d| std::fs::read_dir(d.path()).unwrap().flatten())
+        .map(|e| e.path())
+        .filter(|p| {
+            let n = p.to_string_lossy();
+            n.ends_with(".log") || n.ends_with(".log.gz")
+        })
+        .collect();
+    logs.sort();
+    assert!(logs.len() >= 14, "found only {} logs", logs.len());
+    let cfg = config(Method::Incremental);
+    for log in &logs {
+        let out = linemap::run(log, &cfg).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+        let r = &out.report;
+        eprintln!(
+            "{}: {} points, {} segments, error {:.2} cm, within 1 m {:.3}, {:.2} s",
+            log.display(),
+            r.points,
+            r.segments.count,
+            r.error.mean_m * 100.0,
+            r.error.fraction_within,
+            r.timings_secs.total
+        );
+        if std::env::var_os("LINEMAP_NO_ASSERT").is_some() {
+            continue;
+        }
+        assert!(
+            r.segments.count >= 20,
+            "{}: {} segments",
+            log.display(),
+            r.segments.count
+        );
+        assert!(
+            (r.segments.count as u64) * 50 < r.points,
+            "{}: a segment per {} points is no simplification",
+            log.display(),
+            r.points / r.segments.count as u64
+        );
+        assert!(
+            r.error.mean_m < 0.15,
+            "{}: error {} m",
+            log.display(),
+            r.error.mean_m
+        );
+        assert!(
+            r.error.fraction_within > 0.75,
+            "{}: only {:.3} of the points within 1 m of a segment (sparse long-range returns form no segment)",
+            log.display(),
+            r.error.fraction_within
+        );
+    }
+}
