@@ -30,6 +30,10 @@ pub enum Command {
     Synth(SynthArgs),
     /// Print the full default configuration as JSON.
     Config,
+    /// Score a map against truth walls; prints JSON.
+    Eval(EvalArgs),
+    /// Run the methods on datasets; write a Markdown report with PNG plots.
+    Compare(CompareArgs),
 }
 
 /// Arguments of `linemap build`.
@@ -47,6 +51,12 @@ pub struct BuildArgs {
     /// Also render a PNG of the map over its points.
     #[arg(long)]
     pub png: bool,
+    /// Also export the map as SVG (metres, y up).
+    #[arg(long)]
+    pub svg: bool,
+    /// Also export the map as DXF (R12 ASCII, LINE entities on layer WALLS, metres).
+    #[arg(long)]
+    pub dxf: bool,
     /// A JSON or TOML config file; keys not given keep their defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -78,11 +88,76 @@ pub struct SynthArgs {
     pub out_dir: PathBuf,
 }
 
+/// Arguments of `linemap eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// The map to score (a `.lines.json` written by `linemap build`).
+    pub map: PathBuf,
+    /// The truth: the simulator's `<world>.truth.json` or any map JSON whose segments
+    /// have `start` and `end`.
+    #[arg(long)]
+    pub truth: PathBuf,
+    /// The log the map was built from: its static points decide which truth was
+    /// observed, and give 001's per-point error.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// A JSON or TOML config file (for loading and filtering the log, and `eval`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Do not filter dynamic beams of the log.
+    #[arg(long)]
+    pub no_filter: bool,
+    /// Leave the per-wall and per-segment lists out of the JSON.
+    #[arg(long)]
+    pub brief: bool,
+}
+
+/// Arguments of `linemap compare`.
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// Logs or point files, or folders searched (recursively) for `*.log`, `*.log.gz`,
+    /// `*.clf`, `*.clf.gz`, `*.carmen`, `*.carmen.gz`.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Methods to run, comma-separated.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "incremental,offline,em"
+    )]
+    pub methods: Vec<Method>,
+    /// Folder for the report (`README.md`, `compare.json`, PNGs).
+    #[arg(long, default_value = "maps")]
+    pub out_dir: PathBuf,
+    /// A JSON or TOML config file for every run.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Skip the error-versus-segments sweep.
+    #[arg(long)]
+    pub no_sweep: bool,
+    /// Override a method's sweep: `METHOD:CONFIG.PATH=V1,V2,...`, e.g.
+    /// `em:extract.em.penalty_scale=0.5,1,2` (repeatable).
+    #[arg(long)]
+    pub sweep: Vec<String>,
+    /// Width of each map in the side-by-side PNGs, pixels.
+    #[arg(long, default_value_t = 640)]
+    pub map_width_px: u32,
+    /// Worker threads (0 = one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Build(args) => build(args),
         Command::Synth(args) => synth(args),
+        Command::Eval(args) => eval(args),
+        Command::Compare(args) => compare(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -150,6 +225,14 @@ fn build(args: BuildArgs) -> Result<()> {
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
     }
+    let svg_path = args.out_dir.join(format!("{stem}.svg"));
+    let dxf_path = args.out_dir.join(format!("{stem}.dxf"));
+    if args.svg {
+        crate::pipeline::write_atomic(&svg_path, crate::export::to_svg(&out.segments).as_bytes())?;
+    }
+    if args.dxf {
+        crate::pipeline::write_atomic(&dxf_path, crate::export::to_dxf(&out.segments).as_bytes())?;
+    }
     let map_path = args.out_dir.join(format!("{stem}.lines.json"));
     let report_path = args.out_dir.join(format!("{stem}.report.json"));
     write_json(&map_path, &out.line_map())?;
@@ -171,6 +254,104 @@ fn build(args: BuildArgs) -> Result<()> {
         if args.png {
             println!("wrote {}", png_path.display());
         }
+        if args.svg {
+            println!("wrote {}", svg_path.display());
+        }
+        if args.dxf {
+            println!("wrote {}", dxf_path.display());
+        }
+    }
+    Ok(())
+}
+
+/// What `linemap eval` prints.
+#[derive(Debug, serde::Serialize)]
+pub struct EvalOutput {
+    /// The map scored.
+    pub map: PathBuf,
+    /// The truth file.
+    pub truth: PathBuf,
+    /// The log, when given.
+    pub log: Option<PathBuf>,
+    /// Static points of the log used for observed-ness and the per-point error.
+    pub points: Option<u64>,
+    /// The truth-based figures (coverage, precision, phantom length, segments per
+    /// wall, 000's TruePos/FalsePos).
+    #[serde(flatten)]
+    pub truth_eval: crate::eval::TruthEval,
+    /// 001's per-point error against the log's static points, when the log is given.
+    pub error: Option<crate::report::ErrorStats>,
+}
+
+fn eval(args: EvalArgs) -> Result<()> {
+    let mut cfg = match &args.config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    if args.no_filter {
+        cfg.grid.enabled = false;
+    }
+    let (_, segments) = crate::eval::read_line_map(&args.map)?;
+    let (_, truth) = crate::eval::read_line_map(&args.truth)?;
+    let points = match &args.log {
+        Some(log) => {
+            let (input, _) = crate::io::load(log, &cfg.io)?;
+            Some(crate::eval::static_map(input, &cfg.grid)?.0.points)
+        }
+        None => None,
+    };
+    let mut truth_eval =
+        crate::eval::evaluate_truth(&segments, &truth, points.as_deref(), &cfg.eval);
+    if args.brief {
+        truth_eval.walls.clear();
+        truth_eval.segment_max_distance_m.clear();
+        truth_eval.lines.pairs.clear();
+    }
+    let error = points
+        .as_deref()
+        .map(|p| crate::report::evaluate(p, &segments, &cfg.report));
+    let out = EvalOutput {
+        map: args.map,
+        truth: args.truth,
+        log: args.log,
+        points: points.as_ref().map(|p| p.len() as u64),
+        truth_eval,
+        error,
+    };
+    let text = serde_json::to_string_pretty(&out).map_err(|e| Error::Config(e.to_string()))?;
+    println!("{text}");
+    Ok(())
+}
+
+fn compare(args: CompareArgs) -> Result<()> {
+    let mut cfg = match &args.config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    if let Some(t) = args.threads {
+        cfg.threads = t;
+    }
+    let mut sweeps = crate::compare::default_sweeps();
+    for spec in &args.sweep {
+        let s = crate::compare::Sweep::parse(spec)?;
+        sweeps.retain(|x| x.method != s.method);
+        sweeps.push(s);
+    }
+    if args.no_sweep {
+        sweeps.clear();
+    }
+    let opts = crate::compare::CompareOptions {
+        inputs: args.inputs,
+        methods: args.methods,
+        out_dir: args.out_dir,
+        config: cfg.clone(),
+        sweeps,
+        map_width_px: args.map_width_px,
+        quiet: args.quiet,
+    };
+    let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
+    if !args.quiet {
+        println!("wrote {}", report.display());
     }
     Ok(())
 }

@@ -24,6 +24,8 @@ pub struct Config {
     pub report: crate::report::ReportConfig,
     /// PNG rendering.
     pub render: crate::render::RenderConfig,
+    /// Truth-based evaluation (`linemap eval`, `linemap compare`).
+    pub eval: crate::eval::EvalConfig,
     /// Worker threads; 0 = one per core. Results do not depend on it.
     pub threads: usize,
 }

@@ -17,13 +17,24 @@
 //! - per wall: observed length and coverage; per extracted segment: the largest
 //!   distance of its samples from the truth.
 //!
+//! - **000's figures** ([`match_lines`]): TruePos = matches / truth lines, FalsePos =
+//!   (extracted - matches) / extracted, with extracted lines matched one-to-one to
+//!   truth lines by a chi-square test on `(r, α)` (truth σ_r = 0.03 m, σ_α = 0.03 rad,
+//!   gate 2.77), and the unbiased σ of `Δr`, `Δα` over the matches.
+//!
 //! Nearest-segment look-ups use R*-trees over the segments and the points.
 
 use rstar::{RTree, primitives::GeomWithData, primitives::Line as RLine};
 use serde::{Deserialize, Serialize};
 
-use crate::geom::{Point2, line_angle_between};
-use crate::segment::Segment;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::geom::{Point2, line_angle_between, wrap_angle};
+use crate::grid::{FilterStats, GridConfig};
+use crate::io::Input;
+use crate::point_map::PointMap;
+use crate::segment::{LineMapJson, Segment};
 
 /// Parameters of the truth-based evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,6 +55,15 @@ pub struct EvalConfig {
     /// A truth wall counts as observed when this much of it is observed, metres.
     /// Default 0.2.
     pub min_observed_wall_m: f64,
+    /// Standard deviation of the truth lines' r in the chi-square match, metres
+    /// (000 s4: 0.03). Default 0.03.
+    pub truth_sigma_r_m: f64,
+    /// Standard deviation of the truth lines' α in the chi-square match, radians
+    /// (000 s4: 0.03). Default 0.03.
+    pub truth_sigma_alpha_rad: f64,
+    /// Chi-square gate of a line match, 2 degrees of freedom (000 s4: 2.77, the 75 %
+    /// quantile). Default 2.77.
+    pub chi2_gate: f64,
 }
 
 impl Default for EvalConfig {
@@ -56,6 +76,9 @@ impl Default for EvalConfig {
             precision_distance_m: 0.05,
             phantom_distance_m: 0.20,
             min_observed_wall_m: 0.2,
+            truth_sigma_r_m: 0.03,
+            truth_sigma_alpha_rad: 0.03,
+            chi2_gate: 2.77,
         }
     }
 }
@@ -113,6 +136,164 @@ pub struct TruthEval {
     pub walls: Vec<WallCoverage>,
     /// Per extracted segment (in input order), its largest distance from the truth.
     pub segment_max_distance_m: Vec<f64>,
+    /// 000's line-matching figures.
+    pub lines: LineMatchStats,
+}
+
+/// One chi-square match of an extracted segment to a truth line.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LineMatch {
+    /// Index of the extracted segment.
+    pub segment: usize,
+    /// Index of the truth line.
+    pub truth: usize,
+    /// `dᵀ S⁻¹ d`.
+    pub chi2: f64,
+    /// `r - r_T` (after resolving the `(r, α)` / `(-r, α + π)` ambiguity), metres.
+    pub dr_m: f64,
+    /// `wrap(α - α_T)` (same), radians.
+    pub dalpha_rad: f64,
+}
+
+/// 000's figures (Nguyen et al., s4): extracted lines matched one-to-one to truth lines
+/// by a chi-square test on `(r, α)`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct LineMatchStats {
+    /// Truth lines.
+    pub truth_lines: usize,
+    /// Extracted segments.
+    pub extracted: usize,
+    /// Matched pairs.
+    pub matches: usize,
+    /// `matches / truth_lines` (000's TruePos).
+    pub true_pos: f64,
+    /// `(extracted - matches) / extracted` (000's FalsePos).
+    pub false_pos: f64,
+    /// Unbiased standard deviation of `r - r_T` over the matches, metres (`None` below
+    /// two matches).
+    pub sigma_dr_m: Option<f64>,
+    /// Unbiased standard deviation of `α - α_T` over the matches, radians.
+    pub sigma_dalpha_rad: Option<f64>,
+    /// Mean of `r - r_T`, metres (`None` without matches).
+    pub mean_dr_m: Option<f64>,
+    /// Mean of `α - α_T`, radians.
+    pub mean_dalpha_rad: Option<f64>,
+    /// The matches, by increasing chi-square.
+    pub pairs: Vec<LineMatch>,
+}
+
+/// The difference `(dr, dα)` of `s`'s line from `t`'s and `s`'s covariance in the same
+/// parametrisation, choosing between `(r, α)` and the equivalent `(-r, α + π)` the one
+/// whose angle is closer to `t`'s. (Lines through the origin's neighbourhood flip `α` by
+/// π for a small change; without this they would never match.)
+fn line_difference(s: &Segment, t: &Segment) -> ([f64; 2], [[f64; 2]; 2]) {
+    let da = wrap_angle(s.line.alpha_rad - t.line.alpha_rad);
+    if da.abs() <= std::f64::consts::FRAC_PI_2 {
+        ([s.line.r_m - t.line.r_m, da], s.cov)
+    } else {
+        // (r, α) -> (-r, α + π): Jacobian diag(-1, 1) flips the cross term.
+        let c = s.cov;
+        (
+            [
+                -s.line.r_m - t.line.r_m,
+                wrap_angle(s.line.alpha_rad + std::f64::consts::PI - t.line.alpha_rad),
+            ],
+            [[c[0][0], -c[0][1]], [-c[1][0], c[1][1]]],
+        )
+    }
+}
+
+/// `dᵀ S⁻¹ d` for a 2x2 `S`; infinite when `S` is singular or not finite.
+fn mahalanobis2(d: [f64; 2], s: [[f64; 2]; 2]) -> f64 {
+    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+    if !(det.is_finite() && det > 0.0) {
+        return f64::INFINITY;
+    }
+    let q = d[0] * d[0] * s[1][1] - d[0] * d[1] * (s[0][1] + s[1][0]) + d[1] * d[1] * s[0][0];
+    q / det
+}
+
+/// Matches extracted segments to truth lines (000 s4):
+///
+/// 1. for every pair, `d = [r - r_T, wrap(α - α_T)]` (resolving the `(-r, α + π)`
+///    ambiguity) and `S = cov_seg + diag(σ_r², σ_α²)`, with the truth's σ from `cfg`;
+/// 2. the pair is a candidate when `dᵀ S⁻¹ d <= chi2_gate` and, since a global map has
+///    many collinear walls that share one infinite line (000 matched per scan, where
+///    this does not arise), when the segment's end points projected onto the truth
+///    line overlap the truth segment;
+/// 3. candidates are taken greedily by increasing chi-square, each truth line and each
+///    segment at most once.
+pub fn match_lines(extracted: &[Segment], truth: &[Segment], cfg: &EvalConfig) -> LineMatchStats {
+    let sr2 = cfg.truth_sigma_r_m.powi(2);
+    let sa2 = cfg.truth_sigma_alpha_rad.powi(2);
+    let mut cands: Vec<LineMatch> = Vec::new();
+    for (ti, t) in truth.iter().enumerate() {
+        let (t_lo, t_hi) = t.interval();
+        for (si, s) in extracted.iter().enumerate() {
+            let (s_lo, s_hi) = s.interval_on(&t.line);
+            if s_hi.min(t_hi) <= s_lo.max(t_lo) {
+                continue;
+            }
+            let (d, c) = line_difference(s, t);
+            let cov = [[c[0][0] + sr2, c[0][1]], [c[1][0], c[1][1] + sa2]];
+            let chi2 = mahalanobis2(d, cov);
+            if chi2 <= cfg.chi2_gate {
+                cands.push(LineMatch {
+                    segment: si,
+                    truth: ti,
+                    chi2,
+                    dr_m: d[0],
+                    dalpha_rad: d[1],
+                });
+            }
+        }
+    }
+    cands.sort_by(|a, b| {
+        a.chi2
+            .total_cmp(&b.chi2)
+            .then(a.truth.cmp(&b.truth))
+            .then(a.segment.cmp(&b.segment))
+    });
+    let mut truth_used = vec![false; truth.len()];
+    let mut seg_used = vec![false; extracted.len()];
+    let mut pairs = Vec::new();
+    for m in cands {
+        if !truth_used[m.truth] && !seg_used[m.segment] {
+            truth_used[m.truth] = true;
+            seg_used[m.segment] = true;
+            pairs.push(m);
+        }
+    }
+    let n = pairs.len();
+    let mean = |f: fn(&LineMatch) -> f64| -> Option<f64> {
+        (n > 0).then(|| pairs.iter().map(f).sum::<f64>() / n as f64)
+    };
+    let sd = |f: fn(&LineMatch) -> f64| -> Option<f64> {
+        (n > 1).then(|| {
+            let m = pairs.iter().map(f).sum::<f64>() / n as f64;
+            (pairs.iter().map(|p| (f(p) - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+        })
+    };
+    LineMatchStats {
+        truth_lines: truth.len(),
+        extracted: extracted.len(),
+        matches: n,
+        true_pos: if truth.is_empty() {
+            0.0
+        } else {
+            n as f64 / truth.len() as f64
+        },
+        false_pos: if extracted.is_empty() {
+            0.0
+        } else {
+            (extracted.len() - n) as f64 / extracted.len() as f64
+        },
+        sigma_dr_m: sd(|p| p.dr_m),
+        sigma_dalpha_rad: sd(|p| p.dalpha_rad),
+        mean_dr_m: mean(|p| p.dr_m),
+        mean_dalpha_rad: mean(|p| p.dalpha_rad),
+        pairs,
+    }
 }
 
 type SegEntry = GeomWithData<RLine<[f64; 2]>, usize>;
@@ -274,7 +455,54 @@ pub fn evaluate_truth(
         max_segment_distance_m: seg_max.iter().copied().fold(0.0, f64::max),
         walls,
         segment_max_distance_m: seg_max,
+        lines: match_lines(extracted, truth, cfg),
     }
+}
+
+/// Reads a map JSON file ([`LineMapJson`]: a linemap map, the simulator's truth, or
+/// any file with `segments` of `start` and `end`) into segments. Segments without a
+/// covariance get a zero one. Errors name the file, line and column.
+pub fn read_line_map(path: &Path) -> Result<(LineMapJson, Vec<Segment>)> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        action: "reading map",
+        source,
+        path: path.to_path_buf(),
+    })?;
+    let map: LineMapJson = serde_json::from_str(&text).map_err(|e| Error::Parse {
+        line: e.line(),
+        field: format!("column {}", e.column()),
+        reason: format!("not a line map (expected {{\"segments\": [{{\"start\": [x, y], \"end\": [x, y]}}, ...]}}): {e}"),
+        path: path.to_path_buf(),
+    })?;
+    for (i, s) in map.segments.iter().enumerate() {
+        if !s.start.iter().chain(&s.end).all(|v| v.is_finite()) {
+            return Err(Error::Parse {
+                line: 0,
+                field: format!("segments[{i}]"),
+                reason: "end points must be finite numbers".into(),
+                path: path.to_path_buf(),
+            });
+        }
+    }
+    let segs = map
+        .segments
+        .iter()
+        .map(|s| s.to_segment([[0.0; 2]; 2]))
+        .collect();
+    Ok((map, segs))
+}
+
+/// The static points of a loaded input: the dynamic-beam filter when `grid.enabled`
+/// and the input has scans (as [`crate::pipeline::run_input`] does), else all points.
+pub fn static_map(input: Input, grid: &GridConfig) -> Result<(PointMap, Option<FilterStats>)> {
+    Ok(match input {
+        Input::Scans(scans) if grid.enabled => {
+            let f = crate::grid::filter_dynamic(&scans, grid)?;
+            (f.map, Some(f.stats))
+        }
+        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None),
+        Input::Points(map) => (map, None),
+    })
 }
 
 /// A segment between two points (for truth walls and tests).
@@ -376,5 +604,62 @@ mod tests {
             e.observed_length_m
         );
         assert!(e.coverage > 0.97, "{}", e.coverage);
+    }
+
+    #[test]
+    fn chi_square_matches_truth_one_to_one() {
+        let t = room();
+        let e = match_lines(&t, &t, &EvalConfig::default());
+        assert_eq!(e.matches, 4);
+        assert!((e.true_pos - 1.0).abs() < 1e-12);
+        assert_eq!(e.false_pos, 0.0);
+        assert!(e.sigma_dr_m.unwrap() < 1e-9);
+
+        // 2 cm off: chi2 = (0.02 / 0.03)^2 = 0.44, a match; 10 cm: 11.1, none.
+        let near = vec![seg((0.0, 0.02), (5.0, 0.02))];
+        let e = match_lines(&near, &t, &EvalConfig::default());
+        assert_eq!(e.matches, 1);
+        assert!((e.pairs[0].dr_m - 0.02).abs() < 1e-9, "{:?}", e.pairs);
+        let far = vec![seg((0.0, 0.1), (5.0, 0.1))];
+        let e = match_lines(&far, &t, &EvalConfig::default());
+        assert_eq!(e.matches, 0);
+        assert_eq!(e.false_pos, 1.0);
+        assert_eq!(e.true_pos, 0.0);
+    }
+
+    #[test]
+    fn chi_square_resolves_the_r_alpha_ambiguity() {
+        // A wall just above the origin and an estimate just below it: alpha differs by
+        // pi, but (-r, alpha + pi) is 2 cm from the truth.
+        let t = vec![seg((-1.0, 0.01), (1.0, 0.01))];
+        let e = vec![seg((-1.0, -0.01), (1.0, -0.01))];
+        assert!(line_angle_between(t[0].line.alpha_rad, e[0].line.alpha_rad) < 1e-9);
+        assert!(wrap_angle(t[0].line.alpha_rad - e[0].line.alpha_rad).abs() > 3.0);
+        let m = match_lines(&e, &t, &EvalConfig::default());
+        assert_eq!(m.matches, 1);
+        assert!((m.pairs[0].dr_m.abs() - 0.02).abs() < 1e-9);
+        assert!(m.pairs[0].dalpha_rad.abs() < 1e-9);
+    }
+
+    #[test]
+    fn chi_square_needs_overlap_along_the_line() {
+        // Two truth walls on one infinite line; the segment lies beside the second.
+        let t = vec![seg((0.0, 0.0), (2.0, 0.0)), seg((10.0, 0.0), (12.0, 0.0))];
+        let e = vec![seg((10.0, 0.0), (12.0, 0.0))];
+        let m = match_lines(&e, &t, &EvalConfig::default());
+        assert_eq!(m.matches, 1);
+        assert_eq!(m.pairs[0].truth, 1);
+        assert!((m.true_pos - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sigma_of_matched_differences_is_unbiased() {
+        let t = vec![seg((0.0, 1.0), (5.0, 1.0)), seg((0.0, 3.0), (5.0, 3.0))];
+        let e = vec![seg((0.0, 1.01), (5.0, 1.01)), seg((0.0, 2.99), (5.0, 2.99))];
+        let m = match_lines(&e, &t, &EvalConfig::default());
+        assert_eq!(m.matches, 2);
+        // dr = +0.01, -0.01: mean 0, unbiased sd = sqrt(2 * 0.01^2 / 1).
+        assert!((m.sigma_dr_m.unwrap() - (2.0f64).sqrt() * 0.01).abs() < 1e-9);
+        assert!(m.mean_dr_m.unwrap().abs() < 1e-9);
     }
 }

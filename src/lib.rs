@@ -16,9 +16,11 @@
 //! [`pipeline::run`] does all of it.
 
 pub mod cli;
+pub mod compare;
 pub mod config;
 pub mod error;
 pub mod eval;
+pub mod export;
 pub mod extract;
 pub mod geom;
 pub mod grid;

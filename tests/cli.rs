@@ -1,1 +1,154 @@
-//! Integration tests: cli.
+//! Integration tests: cli (the `linemap` binary: eval, exit codes, error messages).
+
+use std::path::Path;
+use std::process::Command;
+
+fn linemap() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_linemap"))
+}
+
+fn write(path: &Path, text: &str) {
+    std::fs::write(path, text).expect("writing a test file");
+}
+
+const ROOM: &str = r#"{"segments": [
+  {"start": [0, 0], "end": [5, 0]},
+  {"start": [5, 0], "end": [5, 4]},
+  {"start": [5, 4], "end": [0, 4]},
+  {"start": [0, 4], "end": [0, 0]}
+]}"#;
+
+#[test]
+fn eval_of_truth_against_itself_prints_perfect_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = dir.path().join("room.truth.json");
+    write(&truth, ROOM);
+    let out = linemap()
+        .args(["eval"])
+        .arg(&truth)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let near = |k: &str, want: f64| (v[k].as_f64().unwrap() - want).abs() < 1e-9;
+    assert!(near("coverage", 1.0), "{v}");
+    assert!(near("precision", 1.0));
+    assert_eq!(v["phantom_length_m"].as_f64(), Some(0.0));
+    assert_eq!(v["lines"]["true_pos"].as_f64(), Some(1.0));
+    assert_eq!(v["lines"]["false_pos"].as_f64(), Some(0.0));
+    assert!(v["error"].is_null(), "no log, no per-point error");
+}
+
+#[test]
+fn eval_of_shifted_map_and_brief_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = dir.path().join("t.json");
+    let map = dir.path().join("m.json");
+    write(&truth, ROOM);
+    write(
+        &map,
+        r#"{"frame": "world", "units": "m", "method": "hand",
+            "segments": [{"start": [0, 0.1], "end": [5, 0.1]},
+                         {"start": [1, 2], "end": [3, 2]}]}"#,
+    );
+    let out = linemap()
+        .arg("eval")
+        .arg(&map)
+        .arg("--truth")
+        .arg(&truth)
+        .arg("--brief")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["coverage"].as_f64(), Some(0.0), "{v}");
+    assert!((v["phantom_length_m"].as_f64().unwrap() - 2.0).abs() < 1e-6);
+    assert_eq!(v["lines"]["matches"].as_u64(), Some(0));
+    assert_eq!(v["walls"].as_array().map(Vec::len), Some(0));
+}
+
+#[test]
+fn eval_errors_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = dir.path().join("t.json");
+    write(&truth, ROOM);
+    // Missing map file: exit 1, the path in the message.
+    let missing = dir.path().join("nope.json");
+    let out = linemap()
+        .arg("eval")
+        .arg(&missing)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("nope.json") && err.contains("reading map"),
+        "{err}"
+    );
+    // Broken JSON: the file and the line.
+    let bad = dir.path().join("bad.json");
+    write(&bad, "{\"segments\": [\n  {\"start\": [0, 0]}\n]}");
+    let out = linemap()
+        .arg("eval")
+        .arg(&bad)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.json") && err.contains("line 2"), "{err}");
+    // No --truth: a usage error, exit 2.
+    let out = linemap().arg("eval").arg(&truth).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn compare_reports_failures_without_crashing() {
+    // A folder without logs is an error; a broken log is reported as failed.
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let out = linemap().arg("compare").arg(&empty).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+
+    let data = dir.path().join("data");
+    std::fs::create_dir(&data).unwrap();
+    write(&data.join("broken.log"), "FLASER not a number\n");
+    let out_dir = dir.path().join("report");
+    let out = linemap()
+        .arg("compare")
+        .arg(&data)
+        .arg("--out-dir")
+        .arg(&out_dir)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(out_dir.join("README.md")).unwrap();
+    assert!(
+        md.contains("| broken |") && md.contains("failed: load"),
+        "{md}"
+    );
+    assert!(out_dir.join("figures.png").is_file());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("compare.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["datasets"].as_array().map(Vec::len), Some(1));
+}
