@@ -2,9 +2,9 @@
 //! in the manner of Sack & Burgard's Fig. 3 (001).
 //!
 //! Parameters ([`CompareOptions`]): the inputs (files, or folders searched recursively
-//! for logs), the methods [incremental, offline, em], the output folder [maps], the
+//! for logs), the methods (default incremental, offline, em), the output folder (default maps), the
 //! config of every run, the threshold sweeps ([`default_sweeps`]) and the width of each
-//! map panel [640 px].
+//! map panel (default 640 px).
 //!
 //! Per dataset:
 //!

@@ -1,8 +1,8 @@
 //! PNG rendering of a line map over its points, and the small raster toolkit (bitmap
 //! font, anti-aliased lines) the comparison plots share.
 //!
-//! Parameters ([`RenderConfig`], defaults in brackets): scale `metres_per_pixel` [0.05],
-//! `margin_px` [20], `line_width_px` [2, accepted 0.5-8], `max_pixels` [50 M],
+//! Parameters ([`RenderConfig`]): scale `metres_per_pixel` (default 0.05),
+//! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels` (default 50 M),
 //! `scale_bar` [true].
 //!
 //! Algorithm:
