@@ -978,16 +978,16 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
         "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for d in &cmp.datasets {
-        if let Some(f) = &d.failed {
-            if d.runs.is_empty() {
-                let _ = writeln!(
-                    s,
-                    "| {} | - | all | failed: {} | | | | | | | | | | | |",
-                    d.name,
-                    md_escape(f)
-                );
-                continue;
-            }
+        if let Some(f) = &d.failed
+            && d.runs.is_empty()
+        {
+            let _ = writeln!(
+                s,
+                "| {} | - | all | failed: {} | | | | | | | | | | | |",
+                d.name,
+                md_escape(f)
+            );
+            continue;
         }
         for r in &d.runs {
             match (&r.figures, &r.failed) {
@@ -1028,6 +1028,11 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
                     );
                 }
             }
+        }
+    }
+    for d in cmp.datasets.iter().filter(|d| !d.runs.is_empty()) {
+        if let Some(f) = &d.failed {
+            let _ = writeln!(s, "\n{}: {}", d.name, md_escape(f));
         }
     }
     let _ = writeln!(s, "\n## Maps\n");
