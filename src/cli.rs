@@ -348,6 +348,10 @@ fn compare(args: CompareArgs) -> Result<()> {
         sweeps,
         map_width_px: args.map_width_px,
         quiet: args.quiet,
+        command: std::iter::once("linemap".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
     };
     let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
     if !args.quiet {

@@ -143,6 +143,8 @@ pub struct CompareOptions {
     pub map_width_px: u32,
     /// Print no progress.
     pub quiet: bool,
+    /// The command line that regenerates the report, quoted in it.
+    pub command: String,
 }
 
 /// Truth figures of one run.
@@ -241,11 +243,31 @@ pub struct DatasetResult {
     pub maps_png: Option<String>,
 }
 
+impl DatasetResult {
+    /// An empty result for dataset `name` read from `input`.
+    pub fn new(name: &str, input: &Path) -> DatasetResult {
+        DatasetResult {
+            name: name.to_string(),
+            input: input.to_path_buf(),
+            truth: None,
+            points: 0,
+            load_s: 0.0,
+            filter_s: 0.0,
+            failed: None,
+            runs: Vec::new(),
+            sweeps: Vec::new(),
+            maps_png: None,
+        }
+    }
+}
+
 /// The whole comparison.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Comparison {
     /// linemap's version.
     pub tool_version: &'static str,
+    /// The command line that regenerates the report.
+    pub command: String,
     /// The methods.
     pub methods: Vec<Method>,
     /// Per dataset.
@@ -328,7 +350,7 @@ fn guarded<T>(f: impl FnOnce() -> Result<T>) -> std::result::Result<T, String> {
 }
 
 /// Each method's segments (`None` when it failed).
-type MethodMaps = Vec<(Method, Option<Vec<Segment>>)>;
+pub type MethodMaps = Vec<(Method, Option<Vec<Segment>>)>;
 
 /// Runs one method on a static map.
 fn run_method(
@@ -351,18 +373,7 @@ fn compare_one(
     opts: &CompareOptions,
 ) -> (DatasetResult, MethodMaps, PointMap) {
     let cfg = &opts.config;
-    let mut ds = DatasetResult {
-        name: name.to_string(),
-        input: input.to_path_buf(),
-        truth: None,
-        points: 0,
-        load_s: 0.0,
-        filter_s: 0.0,
-        failed: None,
-        runs: Vec::new(),
-        sweeps: Vec::new(),
-        maps_png: None,
-    };
+    let mut ds = DatasetResult::new(name, input);
     let t = Instant::now();
     let loaded = guarded(|| crate::io::load(input, &cfg.io));
     ds.load_s = t.elapsed().as_secs_f64();
@@ -400,6 +411,20 @@ fn compare_one(
         None
     };
 
+    let maps = compare_map(&mut ds, &map, truth.as_deref(), opts);
+    (ds, maps, map)
+}
+
+/// Runs every method (and the sweeps) on one static map, filling `ds.runs` and
+/// `ds.sweeps`; returns each method's segments.
+pub fn compare_map(
+    ds: &mut DatasetResult,
+    map: &PointMap,
+    truth: Option<&[Segment]>,
+    opts: &CompareOptions,
+) -> MethodMaps {
+    let cfg = &opts.config;
+    let name = ds.name.clone();
     let mut maps = Vec::new();
     for &method in &opts.methods {
         let mut c = cfg.clone();
@@ -407,9 +432,9 @@ fn compare_one(
         if !opts.quiet {
             eprintln!("compare: {name}: {method}");
         }
-        match run_method(&map, &c) {
+        match run_method(map, &c) {
             Ok(out) => {
-                let te = truth.as_ref().map(|t| {
+                let te = truth.map(|t| {
                     let e =
                         crate::eval::evaluate_truth(&out.segments, t, Some(&map.points), &cfg.eval);
                     TruthSummary {
@@ -459,7 +484,7 @@ fn compare_one(
             c.extract.method = sweep.method;
             let r = with_setting(&c, &sweep.path, value)
                 .map_err(|e| e.to_string())
-                .and_then(|c| run_method(&map, &c));
+                .and_then(|c| run_method(map, &c));
             points.push(match r {
                 Ok(out) => SweepPoint {
                     value,
@@ -481,7 +506,7 @@ fn compare_one(
             points,
         });
     }
-    (ds, maps, map)
+    maps
 }
 
 /// Runs the comparison and writes the report; returns the Markdown file's path.
@@ -511,17 +536,25 @@ pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
     }
     let cmp = Comparison {
         tool_version: env!("CARGO_PKG_VERSION"),
+        command: opts.command.clone(),
         methods: opts.methods.clone(),
         datasets,
     };
-    crate::cli::write_json(&opts.out_dir.join("compare.json"), &cmp)?;
-    write_png(&opts.out_dir.join("figures.png"), &figures_plot(&cmp))?;
+    write_report(&cmp, &opts.out_dir)
+}
+
+/// Writes `compare.json`, `figures.png`, `sweep.png` (when there are sweeps) and
+/// `README.md` into `out_dir`; returns the Markdown file's path.
+pub fn write_report(cmp: &Comparison, out_dir: &Path) -> Result<PathBuf> {
+    let opts_out = out_dir;
+    crate::cli::write_json(&opts_out.join("compare.json"), cmp)?;
+    write_png(&opts_out.join("figures.png"), &figures_plot(cmp))?;
     let has_sweep = cmp.datasets.iter().any(|d| !d.sweeps.is_empty());
     if has_sweep {
-        write_png(&opts.out_dir.join("sweep.png"), &sweep_plot(&cmp))?;
+        write_png(&opts_out.join("sweep.png"), &sweep_plot(cmp))?;
     }
-    let md = markdown(&cmp, has_sweep);
-    let path = opts.out_dir.join("README.md");
+    let md = markdown(cmp, has_sweep);
+    let path = opts_out.join("README.md");
     crate::pipeline::write_atomic(&path, md.as_bytes())?;
     Ok(path)
 }
@@ -550,7 +583,7 @@ fn paste(dst: &mut RgbImage, src: &RgbImage, x: u32, y: u32) {
 }
 
 /// The methods' maps of one dataset side by side at one scale, each under a title.
-fn side_by_side(
+pub fn side_by_side(
     map: &PointMap,
     maps: &[(Method, Option<Vec<Segment>>)],
     opts: &CompareOptions,
@@ -574,7 +607,7 @@ fn side_by_side(
         line_width_px: base.line_width_px.min(2.0),
         ..base.clone()
     };
-    let title_h = 24u32;
+    let title_h = 34u32;
     let gap = 12u32;
     let mut panels = Vec::new();
     for (method, segs) in maps {
@@ -585,24 +618,22 @@ fn side_by_side(
         };
         m.points.push(lo);
         m.points.push(hi);
-        let (img, title) = match segs {
+        let (img, sub) = match segs {
             Some(s) => (
                 crate::render::render(&m, s, &rcfg)?,
-                format!("{}: {} SEGMENTS", method.name().to_uppercase(), s.len()),
+                format!("{} SEGMENTS", s.len()),
             ),
-            None => (
-                crate::render::render(&m, &[], &rcfg)?,
-                format!("{}: FAILED", method.name().to_uppercase()),
-            ),
+            None => (crate::render::render(&m, &[], &rcfg)?, "FAILED".to_string()),
         };
-        panels.push((img, title));
+        panels.push((img, method.name().to_uppercase(), sub));
     }
-    let w: u32 = panels.iter().map(|(p, _)| p.width() + gap).sum::<u32>() + gap;
-    let h: u32 = panels.iter().map(|(p, _)| p.height()).max().unwrap_or(1) + title_h;
+    let w: u32 = panels.iter().map(|(p, _, _)| p.width() + gap).sum::<u32>() + gap;
+    let h: u32 = panels.iter().map(|(p, _, _)| p.height()).max().unwrap_or(1) + title_h;
     let mut out = RgbImage::from_pixel(w.max(1), h, image::Rgb(WHITE));
     let mut x = gap;
-    for (p, title) in &panels {
-        draw_text(&mut out, i64::from(x), 6, title, 2, BLACK);
+    for (p, title, sub) in &panels {
+        draw_text(&mut out, i64::from(x), 4, title, 2, BLACK);
+        draw_text(&mut out, i64::from(x), 22, sub, 1, BLACK);
         paste(&mut out, p, x, title_h);
         x += p.width() + gap;
     }
@@ -686,12 +717,12 @@ fn figures_plot(cmp: &Comparison) -> RgbImage {
             values: get(&|f| f.segments as f64),
         },
         Metric {
-            title: "RUNTIME (s, LOG)",
+            title: "RUNTIME, s (LOG AXIS)",
             log: true,
             values: get(&|f| f.runtime_s),
         },
         Metric {
-            title: "ERROR PER POINT (cm)",
+            title: "ERROR PER POINT, cm",
             log: false,
             values: get(&|f| f.error.mean_m * 100.0),
         },
@@ -730,7 +761,7 @@ fn bar_chart(labels: &[String], methods: &[Method], metrics: &[Metric]) -> RgbIm
     // Dataset labels.
     for (k, l) in labels.iter().enumerate() {
         let y = top + k as u32 * row_h + (row_h - GLYPH_HEIGHT as u32) / 2;
-        draw_text(&mut img, 6, i64::from(y), l, 1, BLACK);
+        draw_text(&mut img, 6, i64::from(y), &l.to_uppercase(), 1, BLACK);
     }
     for (pi, metric) in metrics.iter().enumerate() {
         let x0 = f64::from(label_w + pi as u32 * (panel_w + panel_gap));
@@ -834,7 +865,7 @@ fn sweep_plot(cmp: &Comparison) -> RgbImage {
     let (pw, ph) = (320u32, 230u32);
     let cols = 3u32.min(panels.len().max(1) as u32);
     let rows = (panels.len() as u32).div_ceil(cols).max(1);
-    let legend_h = 26u32;
+    let legend_h = 40u32;
     let mut img = RgbImage::from_pixel(cols * pw, rows * ph + legend_h, image::Rgb(WHITE));
     let mut lx = 10i64;
     for (i, m) in cmp.methods.iter().enumerate() {
@@ -842,8 +873,8 @@ fn sweep_plot(cmp: &Comparison) -> RgbImage {
         draw_text(&mut img, lx + 14, 9, &m.name().to_uppercase(), 1, BLACK);
         lx += 14 + text_width(m.name(), 1) + 20;
     }
-    let label = "X: SEGMENTS (LOG)   Y: ERROR PER POINT (cm)";
-    draw_text(&mut img, lx + 20, 9, label, 1, BLACK);
+    let label = "X: SEGMENTS (LOG AXIS)  Y: ERROR PER POINT, cm";
+    draw_text(&mut img, 10, 24, label, 1, BLACK);
     for (k, d) in panels.iter().enumerate() {
         let ox = f64::from((k as u32 % cols) * pw);
         let oy = f64::from(legend_h + (k as u32 / cols) * ph);
@@ -857,7 +888,7 @@ fn sweep_plot(cmp: &Comparison) -> RgbImage {
             &mut img,
             (ox + 44.0) as i64,
             (oy + 6.0) as i64,
-            &d.name,
+            &d.name.to_uppercase(),
             1,
             BLACK,
         );
@@ -956,14 +987,14 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
     let _ = writeln!(s, "# Line-extraction methods compared\n");
     let _ = writeln!(
         s,
-        "Generated by `linemap compare` (linemap {}): every method on the same static \
+        "Generated by `{}` (linemap {}), run from the repository root: every method on the same static \
          points of each dataset (after the dynamic-beam filter), followed by the shared \
          merge-and-extend stage. Runtime = extraction + merge, seconds. Error = 001's mean \
          distance of the points within 1 m of a segment. Truth columns only for simulated \
          logs with a `<stem>.truth.json`: coverage, precision and phantom length as in \
          `linemap eval`; TruePos/FalsePos and σΔr, σΔα are 000's chi-square line-matching \
          figures.\n",
-        cmp.tool_version
+        cmp.command, cmp.tool_version
     );
     let _ = writeln!(
         s,
@@ -995,14 +1026,14 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
                     let t = f.truth.as_ref();
                     let _ = writeln!(
                         s,
-                        "| {} | {} | {} | {} | {:.1} | {:.2} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                        "| {} | {} | {} | {} | {:.1} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                         d.name,
                         d.points,
                         r.method,
                         f.segments,
                         f.length_m,
                         f.error.mean_m * 100.0,
-                        f.runtime_s,
+                        fmt_secs(f.runtime_s),
                         fmt_opt(t.map(|t| t.coverage), 1.0, 3),
                         fmt_opt(t.map(|t| t.precision), 1.0, 3),
                         fmt_opt(t.map(|t| t.phantom_length_m), 1.0, 2),
@@ -1081,6 +1112,17 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
     s
 }
 
+/// Seconds with three significant digits.
+fn fmt_secs(v: f64) -> String {
+    if v >= 10.0 {
+        format!("{v:.1}")
+    } else if v >= 0.01 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 /// Keeps a message on one table cell.
 fn md_escape(s: &str) -> String {
     s.replace('|', "\\|").replace('\n', " ")
@@ -1127,5 +1169,111 @@ mod tests {
             truth_path(Path::new("d/office.log.gz")),
             PathBuf::from("d/office.truth.json")
         );
+    }
+
+    /// Scans of a 10 m x 6 m room with a divider, from six poses.
+    fn room_map() -> (PointMap, Vec<Segment>) {
+        use crate::eval::segment_between;
+        let p = |x: f64, y: f64| crate::geom::Point2::new(x, y);
+        let walls = vec![
+            segment_between(p(0.0, 0.0), p(10.0, 0.0)),
+            segment_between(p(10.0, 0.0), p(10.0, 6.0)),
+            segment_between(p(10.0, 6.0), p(0.0, 6.0)),
+            segment_between(p(0.0, 6.0), p(0.0, 0.0)),
+            segment_between(p(5.0, 0.0), p(5.0, 4.0)),
+        ];
+        let scans: Vec<crate::scan::Scan> = [(2.0, 2.0), (3.0, 4.5), (7.0, 4.5), (8.0, 2.0)]
+            .iter()
+            .map(|&(x, y)| {
+                let n = 720;
+                let inc = std::f64::consts::TAU / n as f64;
+                let ranges = (0..n)
+                    .map(|i| {
+                        let a = -std::f64::consts::PI + i as f64 * inc;
+                        let (c, s) = (a.cos(), a.sin());
+                        walls
+                            .iter()
+                            .filter_map(|w| {
+                                let (ex, ey) = (w.end.x - w.start.x, w.end.y - w.start.y);
+                                let det = -c * ey + s * ex;
+                                if det.abs() < 1e-12 {
+                                    return None;
+                                }
+                                let (wx, wy) = (w.start.x - x, w.start.y - y);
+                                let t = (-wx * ey + wy * ex) / det;
+                                let u = (c * wy - s * wx) / det;
+                                (t > 1e-9 && (0.0..=1.0).contains(&u)).then_some(t)
+                            })
+                            .min_by(f64::total_cmp)
+                            .map(|r| r as f32)
+                            .unwrap_or(crate::scan::NO_RETURN)
+                    })
+                    .collect();
+                crate::scan::Scan {
+                    stamp_s: 0.0,
+                    world_from_sensor: crate::scan::Pose2 {
+                        x_m: x,
+                        y_m: y,
+                        theta_rad: 0.0,
+                    },
+                    angle_min_rad: -std::f64::consts::PI,
+                    angle_increment_rad: inc,
+                    ranges_m: ranges,
+                }
+            })
+            .collect();
+        (PointMap::from_scans(&scans, |_, _| true), walls)
+    }
+
+    #[test]
+    fn report_of_an_in_memory_room() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = std::env::var_os("LINEMAP_TEST_KEEP")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| dir.path().to_path_buf());
+        std::fs::create_dir_all(&out).unwrap();
+        let (map, truth) = room_map();
+        let mut sweeps = default_sweeps();
+        sweeps[0].values = vec![0.02, 0.05, 0.2];
+        let opts = CompareOptions {
+            inputs: vec![],
+            methods: vec![Method::Incremental, Method::Offline, Method::Em],
+            out_dir: out.clone(),
+            config: Config::default(),
+            sweeps,
+            map_width_px: 400,
+            quiet: true,
+            command: String::new(),
+        };
+        let mut ds = DatasetResult::new("room", Path::new("room.log"));
+        ds.points = map.points.len() as u64;
+        let maps = compare_map(&mut ds, &map, Some(&truth), &opts);
+        assert_eq!(ds.runs.len(), 3);
+        let inc = ds.runs[0].figures.as_ref().expect("incremental runs");
+        assert!(inc.segments >= 5, "{inc:?}");
+        assert!(inc.truth.as_ref().unwrap().coverage > 0.9);
+        // Every run either has figures or says why it failed.
+        for r in &ds.runs {
+            assert!(r.figures.is_some() != r.failed.is_some());
+        }
+        assert_eq!(ds.sweeps[0].points.len(), 3);
+        let img = side_by_side(&map, &maps, &opts).unwrap();
+        assert!(img.width() > 3 * 100 && img.width() <= 3 * 400 + 4 * 12);
+        write_png(&out.join("room.maps.png"), &img).unwrap();
+        ds.maps_png = Some("room.maps.png".into());
+        let cmp = Comparison {
+            tool_version: "test",
+            command: "linemap compare room.log".into(),
+            methods: opts.methods.clone(),
+            datasets: vec![ds],
+        };
+        let md_path = write_report(&cmp, &out).unwrap();
+        let md = std::fs::read_to_string(md_path).unwrap();
+        assert!(md.contains("| room | "), "{md}");
+        // Three method rows, then one row per sweep value (3 + 6 + 6).
+        assert_eq!(md.matches("| room | ").count(), 3 + 3 + 6 + 6, "{md}");
+        for f in ["figures.png", "sweep.png", "compare.json"] {
+            assert!(out.join(f).is_file(), "{f}");
+        }
     }
 }
