@@ -2,8 +2,9 @@
 //!
 //! - **SVG**: one `<line>` per segment inside a `<g>` that carries the stroke. SVG's y
 //!   axis points down, so every y is written negated (`y_svg = -y_world`); the `viewBox`
-//!   is the map's extent in metres, grown by `margin_m` [0.5 m] on every side. The stroke
-//!   is `stroke_m` [0.05 m] wide, in metres like everything else.
+//!   is the map's extent in metres, grown by [`SVG_MARGIN_M`] (0.5 m) on every side. The
+//!   stroke is [`SVG_STROKE_M`] (0.05 m) wide, in metres like everything else; the
+//!   default display size is [`SVG_PIXELS_PER_M`] (20) pixels per metre.
 //! - **DXF**: AutoCAD R12 ASCII (`$ACADVER AC1009`, the version every CAD program
 //!   reads): a header, a `LTYPE` table with `CONTINUOUS`, a `LAYER` table with the layer
 //!   `WALLS`, and one `LINE` entity per segment on `WALLS`, with world coordinates in
@@ -20,6 +21,9 @@ use crate::segment::Segment;
 pub const SVG_MARGIN_M: f64 = 0.5;
 /// SVG stroke width, metres.
 pub const SVG_STROKE_M: f64 = 0.05;
+/// Default display size of the SVG, pixels per metre (CSS has no metre unit; the
+/// `viewBox`, and so every coordinate, stays in metres).
+pub const SVG_PIXELS_PER_M: f64 = 20.0;
 /// The DXF layer of the walls.
 pub const DXF_LAYER: &str = "WALLS";
 
@@ -48,7 +52,9 @@ pub fn to_svg(segments: &[Segment]) -> String {
     let _ = writeln!(s, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{vw:.6}m" height="{vh:.6}m" viewBox="{vx:.6} {vy:.6} {vw:.6} {vh:.6}">"#
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}" viewBox="{vx:.6} {vy:.6} {vw:.6} {vh:.6}">"#,
+        (vw * SVG_PIXELS_PER_M).ceil(),
+        (vh * SVG_PIXELS_PER_M).ceil()
     );
     let _ = writeln!(
         s,
