@@ -211,3 +211,66 @@ fn directory_input_exits_non_zero() {
     assert!(String::from_utf8_lossy(&res.stderr).contains("is a directory"));
     assert!(!dir.path().join("out").exists());
 }
+
+/// `linemap build data/office.log.gz --png --svg --dxf`, then `linemap eval` of the map
+/// against the office truth with the log: the exports hold the map's segments, the
+/// scores are those of a good map.
+#[test]
+fn build_exports_and_eval_of_the_office_log() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let log = root.join("data/office.log.gz");
+    let truth = root.join("data/office.truth.json");
+    let dir = tempfile::tempdir().unwrap();
+    let out = linemap()
+        .arg("build")
+        .arg(&log)
+        .args(["--png", "--svg", "--dxf", "--quiet", "--out-dir"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let file = |ext: &str| dir.path().join(format!("office.incremental.{ext}"));
+    let map_path = file("lines.json");
+    let map: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&map_path).unwrap()).unwrap();
+    let segs = map["segments"].as_array().unwrap();
+    assert!(segs.len() > 10);
+
+    let svg = std::fs::read_to_string(file("svg")).unwrap();
+    assert_eq!(svg.matches("<line ").count(), segs.len());
+    let first = svg.lines().find(|l| l.starts_with("<line")).unwrap();
+    let x1 = segs[0]["start"][0].as_f64().unwrap();
+    let y1 = segs[0]["start"][1].as_f64().unwrap();
+    assert!(first.contains(&format!("x1=\"{x1:.6}\"")), "{first}");
+    assert!(first.contains(&format!("y1=\"{:.6}\"", -y1)), "{first}");
+    let dxf = std::fs::read_to_string(file("dxf")).unwrap();
+    assert_eq!(dxf.matches("\n  0\nLINE\n  8\nWALLS\n").count(), segs.len());
+    let png = image::open(file("png")).unwrap();
+    assert!(png.width() > 100 && png.height() > 100);
+
+    let out = linemap()
+        .arg("eval")
+        .arg(&map_path)
+        .arg("--truth")
+        .arg(&truth)
+        .arg("--log")
+        .arg(&log)
+        .arg("--brief")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["coverage"].as_f64().unwrap() > 0.8, "{v}");
+    assert!(v["precision"].as_f64().unwrap() > 0.8, "{v}");
+    assert!(v["lines"]["true_pos"].as_f64().unwrap() > 0.5, "{v}");
+    assert!(v["error"]["mean_m"].as_f64().unwrap() < 0.03, "{v}");
+    assert!(v["points"].as_u64().unwrap() > 1000);
+}
