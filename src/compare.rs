@@ -162,6 +162,8 @@ pub struct TruthSummary {
     pub true_pos: f64,
     /// 000's FalsePos.
     pub false_pos: f64,
+    /// TruePos over the observed truth walls only.
+    pub true_pos_observed: Option<f64>,
     /// σ of Δr over the matches, metres.
     pub sigma_dr_m: Option<f64>,
     /// σ of Δα over the matches, radians.
@@ -444,6 +446,7 @@ pub fn compare_map(
                         segments_per_observed_wall: e.segments_per_observed_wall,
                         true_pos: e.lines.true_pos,
                         false_pos: e.lines.false_pos,
+                        true_pos_observed: e.lines.true_pos_observed,
                         sigma_dr_m: e.lines.sigma_dr_m,
                         sigma_dalpha_rad: e.lines.sigma_dalpha_rad,
                     }
@@ -1002,7 +1005,7 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
     );
     let _ = writeln!(
         s,
-        "| dataset | points | method | segments | length (m) | error (cm) | runtime (s) | coverage | precision | phantom (m) | seg/wall | TruePos | FalsePos | σΔr (cm) | σΔα (deg) |"
+        "| dataset | points | method | segments | length (m) | error (cm) | runtime (s) | coverage | precision | phantom (m) | seg/wall | TruePos (observed) | FalsePos | σΔr (cm) | σΔα (deg) |"
     );
     let _ = writeln!(
         s,
@@ -1038,7 +1041,12 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
                         fmt_opt(t.map(|t| t.precision), 1.0, 3),
                         fmt_opt(t.map(|t| t.phantom_length_m), 1.0, 2),
                         fmt_opt(t.map(|t| t.segments_per_observed_wall), 1.0, 2),
-                        fmt_opt(t.map(|t| t.true_pos), 1.0, 3),
+                        t.map(|t| format!(
+                            "{:.3} ({})",
+                            t.true_pos,
+                            fmt_opt(t.true_pos_observed, 1.0, 3)
+                        ))
+                        .unwrap_or_else(|| "-".into()),
                         fmt_opt(t.map(|t| t.false_pos), 1.0, 3),
                         fmt_opt(t.and_then(|t| t.sigma_dr_m), 100.0, 2),
                         fmt_opt(

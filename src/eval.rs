@@ -169,6 +169,9 @@ pub struct LineMatchStats {
     pub true_pos: f64,
     /// `(extracted - matches) / extracted` (000's FalsePos).
     pub false_pos: f64,
+    /// Matches of observed truth walls over observed truth walls (TruePos restricted to
+    /// what the data saw; set by [`evaluate_truth`], `None` from [`match_lines`]).
+    pub true_pos_observed: Option<f64>,
     /// Unbiased standard deviation of `r - r_T` over the matches, metres (`None` below
     /// two matches).
     pub sigma_dr_m: Option<f64>,
@@ -288,6 +291,7 @@ pub fn match_lines(extracted: &[Segment], truth: &[Segment], cfg: &EvalConfig) -
         } else {
             (extracted.len() - n) as f64 / extracted.len() as f64
         },
+        true_pos_observed: None,
         sigma_dr_m: sd(|p| p.dr_m),
         sigma_dalpha_rad: sd(|p| p.dalpha_rad),
         mean_dr_m: mean(|p| p.dr_m),
@@ -422,6 +426,15 @@ pub fn evaluate_truth(
         }
     }
 
+    let mut lines = match_lines(extracted, truth, cfg);
+    let is_observed = |w: &WallCoverage| w.observed_m >= cfg.min_observed_wall_m;
+    let n_obs = walls.iter().filter(|w| is_observed(w)).count();
+    let matched_obs = lines
+        .pairs
+        .iter()
+        .filter(|p| is_observed(&walls[p.truth]))
+        .count();
+    lines.true_pos_observed = (n_obs > 0).then(|| matched_obs as f64 / n_obs as f64);
     let observed: Vec<&WallCoverage> = walls
         .iter()
         .filter(|w| w.observed_m >= cfg.min_observed_wall_m)
@@ -454,7 +467,7 @@ pub fn evaluate_truth(
         max_segment_distance_m: seg_max.iter().copied().fold(0.0, f64::max),
         walls,
         segment_max_distance_m: seg_max,
-        lines: match_lines(extracted, truth, cfg),
+        lines,
     }
 }
 

@@ -277,3 +277,22 @@ fn render_draws_points_and_segments_where_they_are() {
     let (x, y) = frame.pixel_from_world(&Point2::new(7.5, 4.0));
     assert_eq!(img.get_pixel(x as u32, y as u32).0, [255, 255, 255]);
 }
+
+#[test]
+fn true_pos_observed_counts_only_walls_the_data_saw() {
+    let t = room();
+    // Points only along the bottom wall and the divider; the map has exactly those.
+    let mut pts: Vec<Point2> = (0..500)
+        .map(|i| Point2::new(i as f64 * 0.02, 0.005))
+        .collect();
+    pts.extend((0..200).map(|i| Point2::new(5.005, i as f64 * 0.02)));
+    let ext = vec![t[0].clone(), t[4].clone()];
+    let e = evaluate_truth(&ext, &t, Some(&pts), &EvalConfig::default());
+    assert_eq!(e.observed_walls, 2, "{:?}", e.walls);
+    assert!((e.coverage - 1.0).abs() < 0.02, "{}", e.coverage);
+    assert!((e.lines.true_pos - 2.0 / 5.0).abs() < 1e-12);
+    assert_eq!(e.lines.true_pos_observed, Some(1.0));
+    // Without points every wall counts as observed.
+    let e = evaluate_truth(&ext, &t, None, &EvalConfig::default());
+    assert_eq!(e.lines.true_pos_observed, Some(2.0 / 5.0));
+}
