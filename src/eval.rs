@@ -52,8 +52,8 @@ pub struct EvalConfig {
     pub precision_distance_m: f64,
     /// Extracted length farther than this from the truth is phantom, metres. Default 0.20.
     pub phantom_distance_m: f64,
-    /// A truth wall counts as observed when this much of it is observed, metres.
-    /// Default 0.2.
+    /// A truth wall counts as observed when this much of it (or half of a shorter
+    /// wall) is observed, metres. Default 0.2.
     pub min_observed_wall_m: f64,
     /// Standard deviation of the truth lines' r in the chi-square match, metres
     /// (000 s4: 0.03). Default 0.03.
@@ -114,7 +114,7 @@ impl WallCoverage {
 pub struct TruthEval {
     /// Truth walls.
     pub truth_walls: usize,
-    /// Truth walls with at least `min_observed_wall_m` observed.
+    /// Truth walls with at least `min_observed_wall_m` (or half their length) observed.
     pub observed_walls: usize,
     /// Observed truth length, metres.
     pub observed_length_m: f64,
@@ -427,7 +427,10 @@ pub fn evaluate_truth(
     }
 
     let mut lines = match_lines(extracted, truth, cfg);
-    let is_observed = |w: &WallCoverage| w.observed_m >= cfg.min_observed_wall_m;
+    // Short walls (a circle's polygon pieces) count when half of them is observed.
+    let is_observed = |w: &WallCoverage| {
+        w.observed_m > 0.0 && w.observed_m >= cfg.min_observed_wall_m.min(0.5 * w.length_m)
+    };
     let n_obs = walls.iter().filter(|w| is_observed(w)).count();
     let matched_obs = lines
         .pairs
@@ -435,10 +438,7 @@ pub fn evaluate_truth(
         .filter(|p| is_observed(&walls[p.truth]))
         .count();
     lines.true_pos_observed = (n_obs > 0).then(|| matched_obs as f64 / n_obs as f64);
-    let observed: Vec<&WallCoverage> = walls
-        .iter()
-        .filter(|w| w.observed_m >= cfg.min_observed_wall_m)
-        .collect();
+    let observed: Vec<&WallCoverage> = walls.iter().filter(|w| is_observed(w)).collect();
     let observed_length: f64 = walls.iter().map(|w| w.observed_m).sum();
     let covered_length: f64 = walls.iter().map(|w| w.covered_m).sum();
     let assigned: usize = observed.iter().map(|w| w.segments).sum();
@@ -673,5 +673,21 @@ mod tests {
         // dr = +0.01, -0.01: mean 0, unbiased sd = sqrt(2 * 0.01^2 / 1).
         assert!((m.sigma_dr_m.unwrap() - (2.0f64).sqrt() * 0.01).abs() < 1e-9);
         assert!(m.mean_dr_m.unwrap().abs() < 1e-9);
+    }
+
+    #[test]
+    fn short_truth_pieces_count_as_observed_walls() {
+        // A circle of radius 2 m as 120 pieces of about 0.1 m: each is shorter than
+        // min_observed_wall_m but fully observed.
+        let n = 120;
+        let pt = |k: usize| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            (2.0 * a.cos(), 2.0 * a.sin())
+        };
+        let t: Vec<Segment> = (0..n).map(|k| seg(pt(k), pt(k + 1))).collect();
+        let e = evaluate_truth(&t, &t, None, &EvalConfig::default());
+        assert_eq!(e.observed_walls, n);
+        assert!((e.segments_per_observed_wall - 1.0).abs() < 1e-9);
+        assert_eq!(e.lines.true_pos_observed, Some(1.0));
     }
 }
