@@ -118,7 +118,7 @@ impl Frame {
                     u64::MAX
                 },
                 limit: cfg.max_pixels,
-                setting: "render.max_pixels (or raise render.metres_per_pixel)",
+                setting: "render.max_pixels or render.metres_per_pixel",
             });
         }
         Ok(Frame {
