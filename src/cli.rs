@@ -53,6 +53,12 @@ pub struct BuildArgs {
     /// Do not filter dynamic beams.
     #[arg(long)]
     pub no_filter: bool,
+    /// Also write `<stem>.grid.png`: the filter's occupancy grid (needs the filter on).
+    #[arg(long)]
+    pub grid_png: bool,
+    /// Also write `<stem>.filter.png`: removed points red over kept ones (needs the filter on).
+    #[arg(long)]
+    pub filter_png: bool,
     /// Skip broken input lines (counted in the report) instead of failing.
     #[arg(long)]
     pub lenient: bool,
@@ -150,6 +156,24 @@ fn build(args: BuildArgs) -> Result<()> {
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
     }
+    let mut extra_pngs = Vec::new();
+    if let Some(grid) = out
+        .grid
+        .as_ref()
+        .filter(|_| args.grid_png || args.filter_png)
+    {
+        if args.grid_png {
+            let path = args.out_dir.join(format!("{stem}.grid.png"));
+            crate::pipeline::write_atomic(&path, &encode_png(&crate::grid::render_grid(grid))?)?;
+            extra_pngs.push(path);
+        }
+        if let (true, Some(removed)) = (args.filter_png, out.removed.as_ref()) {
+            let img = crate::grid::render_filter(&out.map, removed, grid);
+            let path = args.out_dir.join(format!("{stem}.filter.png"));
+            crate::pipeline::write_atomic(&path, &encode_png(&img)?)?;
+            extra_pngs.push(path);
+        }
+    }
     let map_path = args.out_dir.join(format!("{stem}.lines.json"));
     let report_path = args.out_dir.join(format!("{stem}.report.json"));
     write_json(&map_path, &out.line_map())?;
@@ -170,6 +194,21 @@ fn build(args: BuildArgs) -> Result<()> {
         println!("wrote {}", report_path.display());
         if args.png {
             println!("wrote {}", png_path.display());
+        }
+        if let Some(f) = &r.filter {
+            println!(
+                "filter: {} of {} returns dynamic ({:.2} %), grid {}x{} cells at {} m, {:.3} s",
+                f.dynamic_beams,
+                f.returns,
+                f.dynamic_fraction * 100.0,
+                f.grid_width_cells,
+                f.grid_height_cells,
+                f.resolution_m,
+                f.time_s
+            );
+        }
+        for p in &extra_pngs {
+            println!("wrote {}", p.display());
         }
     }
     Ok(())

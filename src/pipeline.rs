@@ -52,6 +52,10 @@ pub struct Output {
     pub map: PointMap,
     /// The report.
     pub report: Report,
+    /// The occupancy grid of the dynamic-beam filter, when it ran.
+    pub grid: Option<crate::grid::OccupancyGrid>,
+    /// The points the filter removed, when it ran.
+    pub removed: Option<PointMap>,
 }
 
 impl Output {
@@ -85,13 +89,13 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
 
     // 001 s2.2: occupancy grid over all scans, drop beams ending in free space.
     let t = Instant::now();
-    let (map, filter) = match input {
+    let (map, filter, grid, removed) = match input {
         Input::Scans(scans) if cfg.grid.enabled => {
             let f = crate::grid::filter_dynamic(&scans, &cfg.grid)?;
-            (f.map, Some(f.stats))
+            (f.map, Some(f.stats), Some(f.grid), Some(f.removed))
         }
-        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None),
-        Input::Points(map) => (map, None),
+        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None, None, None),
+        Input::Points(map) => (map, None, None, None),
     };
     timings.filter = t.elapsed().as_secs_f64();
     if map.points.is_empty() {
@@ -135,6 +139,8 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         segments,
         map,
         report,
+        grid,
+        removed,
     })
 }
 

@@ -13,9 +13,10 @@
 //!   sensor.
 //! - `no_return_clear_m` [10.0]: a no-return beam marks cells free up to this range.
 //! - `stop_short_m` [0.10]: free-space marking stops this far before a return's end point.
-//! - `l_occ` [0.85], `l_free` [0.40]: log-odds added per hit / subtracted per miss.
-//! - `occupied_threshold` [0.0], `free_threshold` [-2.0]: log-odds bounds of "occupied"
-//!   and "free".
+//! - `occupied_ratio` [0.25]: a cell is occupied when at least this fraction of the beams
+//!   that reached it ended in it.
+//! - `free_ratio` [0.10], `min_observations` [10]: a cell is free when at most this
+//!   fraction of at least `min_observations` beams ended in it.
 //! - `neighbourhood_cells` [1]: the neighbourhood radius of the classification (1 = 3x3).
 //!
 //! # Algorithm
@@ -32,12 +33,10 @@
 //! 3. **Counts.** Every free segment is walked with the exact Amanatides-Woo traversal
 //!    ([`raycast::traverse`]); each cell it visits (start and end cell included) gets one
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.
-//! 4. **Log-odds.** `L(c) = hits(c) l_occ - misses(c) l_free` over the whole log (no
-//!    clamping: with the whole log at hand the counts themselves are the evidence). A cell
-//!    is *occupied* when `L > occupied_threshold` and *free* when `L < free_threshold`;
-//!    with the defaults, occupied means `misses < 2.1 hits` and free means the cell was
-//!    seen through at least `(0.85 hits + 2) / 0.4` times, i.e. 8 times for a single hit,
-//!    13 for three.
+//! 4. **Occupancy from counts.** With the whole log at hand the counts themselves are the
+//!    evidence: the hit ratio `q(c) = hits / (hits + misses)`. A cell is *occupied* when
+//!    `hits > 0` and `q >= occupied_ratio`, *free* when `hits + misses >=
+//!    min_observations` and `q <= free_ratio` (seen through at least 9 times per hit).
 //! 5. **Classification.** A return is *dynamic* (removed) when its end cell is free **and**
 //!    no cell within `neighbourhood_cells` (Chebyshev distance) of it is occupied.
 //!    No-returns and skipped readings are never removed (they have no point anyway).
@@ -50,11 +49,17 @@
 //!   neighbourhood test: a wall blurred over two cell rows (noise, a wall on a cell
 //!   boundary, small registration errors) always has an occupied row next to any of its
 //!   end points, even when the front row is crossed by grazing rays more often than hit;
-//!   (iii) the end cell must be positively free (`free_threshold`), not merely "not
+//!   (iii) the end cell must be positively free (`free_ratio`, `min_observations`), not merely "not
 //!   occupied", so rarely seen cells are never judged. A beam grazing a wall ends in a
 //!   wall cell whose neighbourhood holds the wall's occupied cells, so it is kept.
 //! - *Moving-object evidence.* The paper's grid is built from the same log it filters;
 //!   so is ours. A person standing still long enough becomes "occupied" and is kept.
+//! - *Hit ratio, not summed log-odds.* A summed log-odds `hits l_occ - misses l_free`
+//!   with a fixed "free" bound tends, for cells seen many times, to the ratio bound
+//!   `l_free / (l_occ + l_free)` (32 % with the usual 0.85 / 0.4): on fr079 that removed
+//!   10 % of all returns, mostly chair and table legs hit by a third of the beams that
+//!   pass their cell. A person's trail is hit by a few scans and seen through by hundreds
+//!   (q of a few %), so a ratio bound well below the occupied one separates the two.
 //! - *No-returns* clear only `no_return_clear_m`: a CARMEN no-return may be glass or a
 //!   black surface close by, so clearing to the sensor's 80 m would wrongly free walls.
 //! - *Free range* is capped (`max_free_range_m`) for cost: 1.7 M beams of fr079 at 5 cm
@@ -105,16 +110,16 @@ pub struct GridConfig {
     /// Free-space marking stops this far before a return's end point, metres. Default
     /// 0.10 (two cells: keeps beams from clearing the wall they hit).
     pub stop_short_m: f64,
-    /// Log-odds added per hit. Default 0.85 (= ln(0.7/0.3), the usual inverse sensor
-    /// model).
-    pub l_occ: f64,
-    /// Log-odds subtracted per miss. Default 0.40 (= -ln(0.4/0.6)).
-    pub l_free: f64,
-    /// A cell is occupied when its log-odds exceed this. Default 0.0 (p > 0.5).
-    pub occupied_threshold: f64,
-    /// A cell is free when its log-odds are below this. Default -2.0 (p < 0.12: seen
-    /// through at least 8 times per hit).
-    pub free_threshold: f64,
+    /// A cell is occupied when at least this fraction of the beams reaching it ended in
+    /// it. Default 0.25 (below the ~1/3 of beams a chair leg stops in a 5 cm cell, above
+    /// the few per cent of a person's trail; chosen on fr079 and the hall world).
+    pub occupied_ratio: f64,
+    /// A cell is free when at most this fraction of the beams reaching it ended in it.
+    /// Default 0.10 (issue 3: "seen through far more often than hit").
+    pub free_ratio: f64,
+    /// A cell is judged free only after this many beams reached it (hits + misses).
+    /// Default 10 (rarely seen cells are never judged).
+    pub min_observations: u32,
     /// Chebyshev radius of the neighbourhood that must hold no occupied cell, cells.
     /// Default 1 (3x3; tolerates the half-cell blur at walls).
     pub neighbourhood_cells: u32,
@@ -129,10 +134,9 @@ impl Default for GridConfig {
             max_free_range_m: 20.0,
             no_return_clear_m: 10.0,
             stop_short_m: 0.10,
-            l_occ: 0.85,
-            l_free: 0.40,
-            occupied_threshold: 0.0,
-            free_threshold: -2.0,
+            occupied_ratio: 0.25,
+            free_ratio: 0.10,
+            min_observations: 10,
             neighbourhood_cells: 1,
         }
     }
@@ -150,8 +154,6 @@ impl GridConfig {
             }
         };
         positive(self.resolution_m, "resolution_m")?;
-        positive(self.l_occ, "l_occ")?;
-        positive(self.l_free, "l_free")?;
         for (v, key) in [
             (self.max_free_range_m, "max_free_range_m"),
             (self.no_return_clear_m, "no_return_clear_m"),
@@ -163,13 +165,13 @@ impl GridConfig {
                 )));
             }
         }
-        if !(self.free_threshold.is_finite()
-            && self.occupied_threshold.is_finite()
-            && self.free_threshold <= self.occupied_threshold)
+        if !(0.0 <= self.free_ratio
+            && self.free_ratio < self.occupied_ratio
+            && self.occupied_ratio <= 1.0)
         {
             return Err(Error::Config(format!(
-                "grid.free_threshold ({}) must be finite and <= grid.occupied_threshold ({})",
-                self.free_threshold, self.occupied_threshold
+                "need 0 <= grid.free_ratio ({}) < grid.occupied_ratio ({}) <= 1",
+                self.free_ratio, self.occupied_ratio
             )));
         }
         Ok(())
@@ -209,7 +211,7 @@ pub struct FilterStats {
     pub time_s: f64,
 }
 
-/// Hit and miss counts over the whole log, with the log-odds model that reads them.
+/// Hit and miss counts over the whole log, with the thresholds that read them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OccupancyGrid {
     /// World position of the lower-left corner of cell (0, 0), metres.
@@ -224,14 +226,12 @@ pub struct OccupancyGrid {
     pub hits: Vec<u32>,
     /// Beams passing through each cell (free-space marks), row-major.
     pub misses: Vec<u32>,
-    /// Log-odds per hit.
-    pub l_occ: f64,
-    /// Log-odds per miss (subtracted).
-    pub l_free: f64,
-    /// Occupied above this log-odds.
-    pub occupied_threshold: f64,
-    /// Free below this log-odds.
-    pub free_threshold: f64,
+    /// Occupied at or above this hit ratio.
+    pub occupied_ratio: f64,
+    /// Free at or below this hit ratio.
+    pub free_ratio: f64,
+    /// Free only with at least this many observations.
+    pub min_observations: u32,
 }
 
 impl OccupancyGrid {
@@ -250,19 +250,22 @@ impl OccupancyGrid {
         j * self.width + i
     }
 
-    /// The log-odds of cell `idx`: `hits l_occ - misses l_free`.
-    pub fn log_odds(&self, idx: usize) -> f64 {
-        f64::from(self.hits[idx]) * self.l_occ - f64::from(self.misses[idx]) * self.l_free
+    /// The hit ratio `hits / (hits + misses)` of cell `idx`; `None` when unknown.
+    pub fn hit_ratio(&self, idx: usize) -> Option<f64> {
+        let (h, m) = (u64::from(self.hits[idx]), u64::from(self.misses[idx]));
+        (h + m > 0).then(|| h as f64 / (h + m) as f64)
     }
 
     /// True when cell `idx` is occupied.
     pub fn is_occupied(&self, idx: usize) -> bool {
-        self.log_odds(idx) > self.occupied_threshold
+        let (h, m) = (f64::from(self.hits[idx]), f64::from(self.misses[idx]));
+        h > 0.0 && h >= self.occupied_ratio * (h + m)
     }
 
     /// True when cell `idx` is free: seen through far more often than hit.
     pub fn is_free(&self, idx: usize) -> bool {
-        self.log_odds(idx) < self.free_threshold
+        let (h, m) = (u64::from(self.hits[idx]), u64::from(self.misses[idx]));
+        h + m >= u64::from(self.min_observations) && h as f64 <= self.free_ratio * (h + m) as f64
     }
 
     /// True when no beam touched cell `idx`.
@@ -393,7 +396,8 @@ fn extent(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 4]> {
     (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
 }
 
-/// Builds the occupancy grid of `scans` (steps 1-4).
+/// Builds the occupancy grid of `scans` (steps 1-4); also returns the number of count
+/// grids used.
 pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, usize)> {
     cfg.validate()?;
     let res = cfg.resolution_m;
@@ -405,7 +409,7 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
     let w = ((b[2] - origin_m[0]) / res).floor() + 1.0 + margin;
     let h = ((b[3] - origin_m[1]) / res).floor() + 1.0 + margin;
     let cells_f = w * h;
-    if !(cells_f <= cfg.max_cells as f64) {
+    if cells_f.is_nan() || cells_f > cfg.max_cells as f64 {
         return Err(Error::Limit {
             what: "occupancy grid cells (extent of the log at grid.resolution_m)",
             got: if cells_f.is_finite() {
@@ -479,10 +483,9 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
             height,
             hits,
             misses,
-            l_occ: cfg.l_occ,
-            l_free: cfg.l_free,
-            occupied_threshold: cfg.occupied_threshold,
-            free_threshold: cfg.free_threshold,
+            occupied_ratio: cfg.occupied_ratio,
+            free_ratio: cfg.free_ratio,
+            min_observations: cfg.min_observations,
         },
         n_chunks,
     ))
@@ -524,12 +527,7 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
     let dynamic_beams = removed.points.len() as u64;
     let (occupied_cells, free_cells) = (0..grid.hits.len())
         .into_par_iter()
-        .map(|c| {
-            (
-                u64::from(grid.is_occupied(c)),
-                u64::from(grid.is_free(c) && !grid.is_unknown(c)),
-            )
-        })
+        .map(|c| (u64::from(grid.is_occupied(c)), u64::from(grid.is_free(c))))
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     let cell_visits = grid.misses.par_iter().map(|m| u64::from(*m)).sum();
     let stats = FilterStats {

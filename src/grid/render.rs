@@ -14,8 +14,8 @@ const KEPT: Rgb<u8> = Rgb([70, 70, 70]);
 /// Removed (dynamic) points.
 const REMOVED: Rgb<u8> = Rgb([230, 20, 20]);
 
-/// Renders the grid in grey levels: white = free, black = occupied (the occupancy
-/// probability `1 / (1 + e^-L)` mapped to darkness), light blue-grey = unknown.
+/// Renders the grid in grey levels: white = never hit, black = occupied (hit ratio at or
+/// above `occupied_ratio`), grey in between; light blue-grey = unknown.
 pub fn render_grid(grid: &OccupancyGrid) -> RgbImage {
     let mut img = RgbImage::new(grid.width as u32, grid.height as u32);
     for j in 0..grid.height {
@@ -24,7 +24,9 @@ pub fn render_grid(grid: &OccupancyGrid) -> RgbImage {
             let px = if grid.is_unknown(idx) {
                 UNKNOWN
             } else {
-                let p = 1.0 / (1.0 + (-grid.log_odds(idx).clamp(-30.0, 30.0)).exp());
+                // Darkness grows with the hit ratio; occupied cells are black.
+                let q = grid.hit_ratio(idx).unwrap_or(0.0);
+                let p = (q / grid.occupied_ratio).min(1.0);
                 let v = (255.0 * (1.0 - p)).round() as u8;
                 Rgb([v, v, v])
             };

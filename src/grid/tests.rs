@@ -288,7 +288,8 @@ fn a_cell_hit_once_and_seen_through_often_is_free() {
     assert!(f.dynamic[10][0], "the short beam ends in free space");
     assert!(f.dynamic[..10].iter().all(|m| !m[0]), "the wall beams stay");
     assert_eq!(f.stats.dynamic_beams, 1);
-    // With only five beams seen through it, the cell is not yet free: kept.
+    // With only five beams seen through it (6 observations < min_observations), the
+    // cell is not yet free: kept.
     let mut few: Vec<Scan> = (0..5).map(|_| mk(3.0)).collect();
     few.push(mk(1.5));
     let f = filter_dynamic(&few, &GridConfig::default()).unwrap();
@@ -322,7 +323,7 @@ fn invalid_config_is_an_error() {
             ..GridConfig::default()
         },
         GridConfig {
-            free_threshold: 1.0,
+            free_ratio: 0.5,
             ..GridConfig::default()
         },
         GridConfig {

@@ -1,0 +1,58 @@
+//! Benchmark of the occupancy grid and dynamic-beam filter on ../shared/data/fr079-gfs
+//! (4,791 scans, 1.69 M returns): `grid/filter/fr079` = [`linemap::grid::filter_dynamic`]
+//! with the default config (grid build + classification + filtered point maps) on the
+//! default thread pool. Loading is not timed.
+//!
+//! Run: `cargo bench --bench grid` (set `RAYON_NUM_THREADS=2` for the 2-core figure).
+
+// criterion_group! and criterion_main! generate undocumented functions.
+#![allow(missing_docs)]
+
+use std::path::PathBuf;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use linemap::grid::{GridConfig, filter_dynamic};
+use linemap::io::{Input, IoConfig};
+
+fn fr079() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/fr079-gfs/freiburg-079-corrected.log.gz");
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} not found", p.display());
+        None
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let Some(path) = fr079() else { return };
+    let (input, _) = linemap::io::load(&path, &IoConfig::default()).expect("fr079 loads");
+    let Input::Scans(scans) = input else {
+        panic!("fr079 is a scan log")
+    };
+    let cfg = GridConfig::default();
+    let f = filter_dynamic(&scans, &cfg).expect("fr079 filters");
+    eprintln!(
+        "fr079: {} returns, {} dynamic ({:.3} %), grid {}x{} at {} m, {} cell visits, {} threads",
+        f.stats.returns,
+        f.stats.dynamic_beams,
+        f.stats.dynamic_fraction * 100.0,
+        f.stats.grid_width_cells,
+        f.stats.grid_height_cells,
+        f.stats.resolution_m,
+        f.stats.cell_visits,
+        rayon::current_num_threads()
+    );
+
+    let mut g = c.benchmark_group("grid/filter");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(f.stats.beams));
+    g.bench_function("fr079", |b| {
+        b.iter(|| filter_dynamic(&scans, &cfg).expect("fr079 filters"))
+    });
+    g.finish();
+}
+
+criterion_group!(grid, benches);
+criterion_main!(grid);
