@@ -3,21 +3,21 @@
 //! covered by obstacles. These beams are regarded as reflected by dynamic objects and
 //! filtered out before the line extraction.").
 //!
-//! # Parameters ([`GridConfig`], defaults in brackets)
+//! # Parameters (see [`GridConfig`])
 //!
-//! - `enabled` [true]: run the filter (`--no-filter` turns it off).
-//! - `resolution_m` [0.05]: cell side.
-//! - `max_cells` [50,000,000]: largest grid accepted; it also bounds the memory of the
+//! - `enabled` (default true): run the filter (`--no-filter` turns it off).
+//! - `resolution_m` (default 0.05): cell side.
+//! - `max_cells` (default 50,000,000): largest grid accepted; it also bounds the memory of the
 //!   per-worker count grids (8 bytes per cell in all of them together).
-//! - `max_free_range_m` [20.0]: free-space marking along a return stops this far from the
+//! - `max_free_range_m` (default 20.0): free-space marking along a return stops this far from the
 //!   sensor.
-//! - `no_return_clear_m` [10.0]: a no-return beam marks cells free up to this range.
-//! - `stop_short_m` [0.10]: free-space marking stops this far before a return's end point.
-//! - `occupied_ratio` [0.25]: a cell is occupied when at least this fraction of the beams
+//! - `no_return_clear_m` (default 10.0): a no-return beam marks cells free up to this range.
+//! - `stop_short_m` (default 0.10): free-space marking stops this far before a return's end point.
+//! - `occupied_ratio` (default 0.25): a cell is occupied when at least this fraction of the beams
 //!   that reached it ended in it.
-//! - `free_ratio` [0.10], `min_observations` [10]: a cell is free when at most this
+//! - `free_ratio` (default 0.10), `min_observations` (default 10): a cell is free when at most this
 //!   fraction of at least `min_observations` beams ended in it.
-//! - `neighbourhood_cells` [1]: the neighbourhood radius of the classification (1 = 3x3).
+//! - `neighbourhood_cells` (default 1): the neighbourhood radius of the classification (1 = 3x3).
 //!
 //! # Algorithm
 //!
