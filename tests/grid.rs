@@ -1,1 +1,203 @@
-//! Integration tests: grid.
+//! Integration tests: grid. The dynamic-beam filter against the simulator's per-beam
+//! labels, its effect on the incremental map of the hall world, and the real CARMEN logs.
+
+use linemap::Config;
+use linemap::grid::{Filtered, GridConfig, filter_dynamic};
+use linemap::io::{Input, IoConfig, LoadStats};
+use linemap::synth::{Sim, World, simulate};
+
+/// (dynamic returns, dynamic removed, static returns, static removed).
+fn confusion(sim: &Sim, f: &Filtered) -> (usize, usize, usize, usize) {
+    let mut c = (0, 0, 0, 0);
+    for (s, scan) in sim.scans.iter().enumerate() {
+        for b in 0..scan.ranges_m.len() {
+            if !scan.is_return(b) {
+                continue;
+            }
+            let removed = usize::from(f.dynamic[s][b]);
+            if sim.dynamic[s][b] {
+                c.0 += 1;
+                c.1 += removed;
+            } else {
+                c.2 += 1;
+                c.3 += removed;
+            }
+        }
+    }
+    c
+}
+
+#[test]
+fn hall_with_people_removes_the_people_and_keeps_the_walls() {
+    for seed in [1, 2] {
+        let sim = simulate(World::Hall, seed);
+        let f = filter_dynamic(&sim.scans, &GridConfig::default()).unwrap();
+        let (d, d_removed, s, s_removed) = confusion(&sim, &f);
+        assert!(
+            d > 1000,
+            "seed {seed}: the hall has people: {d} dynamic returns"
+        );
+        let recall = d_removed as f64 / d as f64;
+        let false_rate = s_removed as f64 / s as f64;
+        eprintln!(
+            "hall seed {seed}: removed {d_removed}/{d} dynamic ({:.2} %), {s_removed}/{s} static ({:.3} %)",
+            recall * 100.0,
+            false_rate * 100.0
+        );
+        assert!(
+            recall >= 0.95,
+            "seed {seed}: {d_removed} of {d} dynamic removed"
+        );
+        assert!(
+            false_rate <= 0.01,
+            "seed {seed}: {s_removed} of {s} static removed"
+        );
+        assert_eq!(f.stats.dynamic_beams as usize, d_removed + s_removed);
+    }
+}
+
+#[test]
+fn office_without_people_loses_almost_nothing() {
+    let sim = simulate(World::Office, 1);
+    assert!(
+        sim.dynamic.iter().flatten().all(|d| !d),
+        "no people in the office"
+    );
+    let f = filter_dynamic(&sim.scans, &GridConfig::default()).unwrap();
+    eprintln!(
+        "office: removed {} of {} returns ({:.3} %)",
+        f.stats.dynamic_beams,
+        f.stats.returns,
+        f.stats.dynamic_fraction * 100.0
+    );
+    assert!(f.stats.returns > 10_000);
+    assert!(
+        f.stats.dynamic_fraction <= 0.005,
+        "removed {} of {}",
+        f.stats.dynamic_beams,
+        f.stats.returns
+    );
+}
+
+#[test]
+fn hall_filter_is_identical_for_any_thread_count() {
+    let sim = simulate(World::Hall, 3);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| filter_dynamic(&sim.scans, &GridConfig::default()).unwrap())
+    };
+    let one = run(1);
+    let two = run(2);
+    assert_eq!(one.grid, two.grid);
+    assert_eq!(one.dynamic, two.dynamic);
+    assert_eq!(one.map, two.map);
+}
+
+/// Largest distance of a segment from the nearest truth wall, sampled every ~2 cm.
+fn distance_from_truth(seg: &linemap::Segment, sim: &Sim) -> f64 {
+    let len = (seg.end - seg.start).norm();
+    let n = ((len / 0.02).ceil() as usize).max(1);
+    (0..=n)
+        .map(|k| {
+            let p = seg.start + (seg.end - seg.start) * (k as f64 / n as f64);
+            sim.truth
+                .iter()
+                .map(|w| w.distance(&p))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max)
+}
+
+fn hall_map(sim: &Sim, filter: bool) -> Vec<(f64, f64)> {
+    let mut cfg = Config::default();
+    cfg.extract.method = linemap::Method::Incremental;
+    cfg.grid.enabled = filter;
+    let out =
+        linemap::pipeline::run_input(Input::Scans(sim.scans.clone()), LoadStats::default(), &cfg)
+            .unwrap();
+    assert_eq!(out.report.filter.is_some(), filter);
+    out.segments
+        .iter()
+        .map(|s| (distance_from_truth(s, sim), (s.end - s.start).norm()))
+        .collect()
+}
+
+#[test]
+fn hall_incremental_map_has_no_phantom_walls_with_the_filter() {
+    let sim = simulate(World::Hall, 1);
+    let on = hall_map(&sim, true);
+    let worst = on.iter().map(|d| d.0).fold(0.0, f64::max);
+    assert!(!on.is_empty());
+    assert!(
+        worst <= 0.20,
+        "with the filter a segment lies {worst:.3} m from every truth wall"
+    );
+    // Without the filter the people's trails become segments away from every wall.
+    let off = hall_map(&sim, false);
+    let phantoms: Vec<_> = off.iter().filter(|d| d.0 > 0.20).collect();
+    eprintln!(
+        "hall: {} segments with the filter (worst {worst:.3} m); without: {} segments, {} phantoms ({:.1} m)",
+        on.len(),
+        off.len(),
+        phantoms.len(),
+        phantoms.iter().map(|d| d.1).sum::<f64>()
+    );
+    assert!(
+        !phantoms.is_empty(),
+        "without the filter the people should leave phantom segments"
+    );
+}
+
+/// Every CARMEN log under ../shared/data: the filter runs, removes a small fraction,
+/// and the counts are printed for the README table (`cargo test grid::real -- --nocapture`).
+#[test]
+fn real_logs_filter_counts() {
+    let data = crate::support::shared_data();
+    let Ok(dirs) = std::fs::read_dir(&data) else {
+        eprintln!("skipping: {} not found", data.display());
+        return;
+    };
+    let mut logs: Vec<_> = dirs
+        .flatten()
+        .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten().flatten())
+        .map(|e| e.path())
+        .filter(|p| {
+            let n = p.to_string_lossy();
+            n.ends_with(".log") || n.ends_with(".log.gz") || n.ends_with(".carmen")
+        })
+        .collect();
+    logs.sort();
+    assert!(!logs.is_empty());
+    for path in logs {
+        let (input, _) = linemap::io::load(&path, &IoConfig::default()).unwrap();
+        let Input::Scans(scans) = input else {
+            panic!("{} is a scan log", path.display())
+        };
+        let f = filter_dynamic(&scans, &GridConfig::default()).unwrap();
+        let s = &f.stats;
+        eprintln!(
+            "{}: {} scans, {} returns, {} dynamic ({:.3} %), grid {}x{} at {} m, {:.3} s",
+            path.strip_prefix(&data).unwrap_or(&path).display(),
+            scans.len(),
+            s.returns,
+            s.dynamic_beams,
+            s.dynamic_fraction * 100.0,
+            s.grid_width_cells,
+            s.grid_height_cells,
+            s.resolution_m,
+            s.time_s
+        );
+        assert!(s.returns > 10_000, "{}", path.display());
+        assert!(
+            s.dynamic_beams > 0,
+            "{}: real logs have people",
+            path.display()
+        );
+        // No labels here: the bound catches a filter gone wrong. The defaults remove 1-3 %
+        // indoors; fr-campus (outdoor: foliage is seen through, cars and people) ~9 %.
+        assert!(s.dynamic_fraction < 0.12, "{}", path.display());
+    }
+}

@@ -13,11 +13,12 @@
 //!   sensor.
 //! - `no_return_clear_m` (default 10.0): a no-return beam marks cells free up to this range.
 //! - `stop_short_m` (default 0.10): free-space marking stops this far before a return's end point.
-//! - `occupied_ratio` (default 0.25): a cell is occupied when at least this fraction of the beams
+//! - `occupied_ratio` (default 0.15): a cell is occupied when at least this fraction of the beams
 //!   that reached it ended in it.
 //! - `free_ratio` (default 0.10), `min_observations` (default 10): a cell is free when at most this
 //!   fraction of at least `min_observations` beams ended in it.
-//! - `neighbourhood_cells` (default 1): the neighbourhood radius of the classification (1 = 3x3).
+//! - `neighbourhood_cells` (default 2): the neighbourhood radius of the classification (2 =
+//!   5x5 cells, +-10 cm).
 //!
 //! # Algorithm
 //!
@@ -45,10 +46,11 @@
 //!
 //! - *Half-cell blur at walls.* Three measures keep a beam that ends at a real wall:
 //!   (i) free marking stops `stop_short_m` (two cells) before the end point, so a beam
-//!   does not clear the wall cells just in front of where it hits; (ii) the 3x3
-//!   neighbourhood test: a wall blurred over two cell rows (noise, a wall on a cell
-//!   boundary, small registration errors) always has an occupied row next to any of its
-//!   end points, even when the front row is crossed by grazing rays more often than hit;
+//!   does not clear the wall cells just in front of where it hits; (ii) the neighbourhood
+//!   test (5x5 by default): a wall blurred over two or three cell rows (noise, a wall on
+//!   a cell boundary, registration errors of a few cm in SLAM-corrected logs) always has
+//!   an occupied row within two cells of any of its end points, even when the front rows
+//!   are crossed by grazing rays more often than hit;
 //!   (iii) the end cell must be positively free (`free_ratio`, `min_observations`), not merely "not
 //!   occupied", so rarely seen cells are never judged. A beam grazing a wall ends in a
 //!   wall cell whose neighbourhood holds the wall's occupied cells, so it is kept.
@@ -60,6 +62,18 @@
 //!   10 % of all returns, mostly chair and table legs hit by a third of the beams that
 //!   pass their cell. A person's trail is hit by a few scans and seen through by hundreds
 //!   (q of a few %), so a ratio bound well below the occupied one separates the two.
+//! - *Defaults* were chosen on the hall world (labels) and four real logs (fraction
+//!   removed; no labels, so lower is safer once the hall recall holds):
+//!
+//!   | neighbourhood, occupied_ratio, free_ratio | hall dynamic removed | hall static removed | fr079 | acapulco | intel | fr101 |
+//!   |---|---:|---:|---:|---:|---:|---:|
+//!   | 3x3, 0.25, 0.10 | 99.18 % | 0 | 6.46 % | 7.02 % | 2.42 % | 3.24 % |
+//!   | 5x5, 0.25, 0.10 | 99.18 % | 0 | 3.74 % | 4.15 % | 1.45 % | 2.14 % |
+//!   | 3x3, 0.25, 0.05 | 95.36 % | 0 | 4.62 % | 2.38 % | 1.42 % | 1.76 % |
+//!   | **5x5, 0.15, 0.10** | **99.18 %** | **0** | **2.76 %** | **3.01 %** | **0.96 %** | **1.37 %** |
+//!
+//!   A tighter `free_ratio` (0.05) lowers the real-log figures further but brings the
+//!   hall recall down to the issue's 95 % bound, so it was not taken.
 //! - *No-returns* clear only `no_return_clear_m`: a CARMEN no-return may be glass or a
 //!   black surface close by, so clearing to the sensor's 80 m would wrongly free walls.
 //! - *Free range* is capped (`max_free_range_m`) for cost: 1.7 M beams of fr079 at 5 cm
@@ -111,8 +125,9 @@ pub struct GridConfig {
     /// 0.10 (two cells: keeps beams from clearing the wall they hit).
     pub stop_short_m: f64,
     /// A cell is occupied when at least this fraction of the beams reaching it ended in
-    /// it. Default 0.25 (below the ~1/3 of beams a chair leg stops in a 5 cm cell, above
-    /// the few per cent of a person's trail; chosen on fr079 and the hall world).
+    /// it. Default 0.15 (well below the ~1/3 of beams a chair leg stops in a 5 cm cell,
+    /// above the few per cent of a person's trail; chosen on fr079 and the hall world,
+    /// see the module docs).
     pub occupied_ratio: f64,
     /// A cell is free when at most this fraction of the beams reaching it ended in it.
     /// Default 0.10 (issue 3: "seen through far more often than hit").
@@ -121,7 +136,8 @@ pub struct GridConfig {
     /// Default 10 (rarely seen cells are never judged).
     pub min_observations: u32,
     /// Chebyshev radius of the neighbourhood that must hold no occupied cell, cells.
-    /// Default 1 (3x3; tolerates the half-cell blur at walls).
+    /// Default 2 (5x5; tolerates the blur of walls over 2-3 cells in registered logs;
+    /// chosen on the hall world and fr079, see the module docs).
     pub neighbourhood_cells: u32,
 }
 
@@ -134,10 +150,10 @@ impl Default for GridConfig {
             max_free_range_m: 20.0,
             no_return_clear_m: 10.0,
             stop_short_m: 0.10,
-            occupied_ratio: 0.25,
+            occupied_ratio: 0.15,
             free_ratio: 0.10,
             min_observations: 10,
-            neighbourhood_cells: 1,
+            neighbourhood_cells: 2,
         }
     }
 }
@@ -498,15 +514,32 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
     let t0 = Instant::now();
     let (grid, count_grids) = build_grid(scans, cfg)?;
 
-    // Step 5: classify every return, scans in parallel, collected in order.
+    // Step 5: classify every return, scans in parallel, collected in order. Cell states
+    // first (bit 0 occupied, bit 1 free), so the neighbourhood test reads bytes.
+    let state: Vec<u8> = (0..grid.hits.len())
+        .into_par_iter()
+        .map(|c| u8::from(grid.is_occupied(c)) | (u8::from(grid.is_free(c)) << 1))
+        .collect();
+    let r = cfg.neighbourhood_cells as usize;
+    let is_dynamic = |p: &Point2| {
+        let Some((i, j)) = grid.cell_of(p) else {
+            return false;
+        };
+        if state[grid.index(i, j)] & 2 == 0 {
+            return false;
+        }
+        let (i0, i1) = (i.saturating_sub(r), (i + r).min(grid.width - 1));
+        let (j0, j1) = (j.saturating_sub(r), (j + r).min(grid.height - 1));
+        (j0..=j1).all(|jj| {
+            let row = &state[grid.index(i0, jj)..=grid.index(i1, jj)];
+            row.iter().all(|s| s & 1 == 0)
+        })
+    };
     let dynamic: Vec<Vec<bool>> = scans
         .par_iter()
         .map(|scan| {
             (0..scan.ranges_m.len())
-                .map(|i| {
-                    scan.endpoint_in_world(i)
-                        .is_some_and(|p| grid.ends_in_free_space(&p, cfg.neighbourhood_cells))
-                })
+                .map(|i| scan.endpoint_in_world(i).is_some_and(|p| is_dynamic(&p)))
                 .collect()
         })
         .collect();
@@ -525,10 +558,8 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
         .sum();
     let returns = (map.points.len() + removed.points.len()) as u64;
     let dynamic_beams = removed.points.len() as u64;
-    let (occupied_cells, free_cells) = (0..grid.hits.len())
-        .into_par_iter()
-        .map(|c| (u64::from(grid.is_occupied(c)), u64::from(grid.is_free(c))))
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let occupied_cells = state.par_iter().filter(|s| **s & 1 != 0).count() as u64;
+    let free_cells = state.par_iter().filter(|s| **s & 2 != 0).count() as u64;
     let cell_visits = grid.misses.par_iter().map(|m| u64::from(*m)).sum();
     let stats = FilterStats {
         beams,
