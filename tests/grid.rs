@@ -201,3 +201,56 @@ fn real_logs_filter_counts() {
         assert!(s.dynamic_fraction < 0.12, "{}", path.display());
     }
 }
+
+/// `linemap build hall.log.gz --grid-png --filter-png`: both pictures written, the report
+/// carries the filter's figures; with `--no-filter` neither picture nor figures.
+#[test]
+fn cli_writes_grid_and_filter_pngs() {
+    let dir = tempfile::tempdir().unwrap();
+    linemap::synth::write_world(World::Hall, 1, dir.path()).unwrap();
+    let input = dir.path().join("hall.log.gz");
+    let run = |out: &std::path::Path, extra: &[&str]| {
+        let res = std::process::Command::new(env!("CARGO_BIN_EXE_linemap"))
+            .arg("build")
+            .arg(&input)
+            .arg("--out-dir")
+            .arg(out)
+            .args(["--grid-png", "--filter-png", "--quiet"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            res.status.success(),
+            "{}",
+            String::from_utf8_lossy(&res.stderr)
+        );
+    };
+    let on = dir.path().join("on");
+    run(&on, &[]);
+    let grid = image::open(on.join("hall.incremental.grid.png")).unwrap();
+    let filter = image::open(on.join("hall.incremental.filter.png"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(
+        (grid.width(), grid.height()),
+        (filter.width(), filter.height())
+    );
+    assert!(
+        filter.pixels().any(|p| p.0 == [230, 20, 20]),
+        "red removed points"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(on.join("hall.incremental.report.json")).unwrap())
+            .unwrap();
+    assert!(report["filter"]["dynamic_beams"].as_u64().unwrap() > 1000);
+    assert!(report["filter"]["dynamic_fraction"].as_f64().unwrap() < 0.2);
+
+    let off = dir.path().join("off");
+    run(&off, &["--no-filter"]);
+    assert!(!off.join("hall.incremental.grid.png").exists());
+    assert!(!off.join("hall.incremental.filter.png").exists());
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(off.join("hall.incremental.report.json")).unwrap())
+            .unwrap();
+    assert!(report["filter"].is_null());
+}

@@ -32,7 +32,7 @@
 //!    `neighbourhood_cells + 1` cells of margin (and half a cell on the low side). More than `max_cells` cells is an
 //!    [`Error::Limit`] naming `grid.max_cells`.
 //! 3. **Counts.** Every free segment is walked with the exact Amanatides-Woo traversal
-//!    ([`raycast::traverse`]); each cell it visits (start and end cell included) gets one
+//!    ([`raycast::traverse`], in its branch-free flat-index form [`raycast::count_cells`]); each cell it visits (start and end cell included) gets one
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.
 //! 4. **Occupancy from counts.** With the whole log at hand the counts themselves are the
 //!    evidence: the hit ratio `q(c) = hits / (hits + misses)`. A cell is *occupied* when
@@ -466,9 +466,7 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
                     continue;
                 };
                 if let Some(e) = r.free_end {
-                    raycast::traverse(to_grid(r.origin), to_grid(e), |ci, cj| {
-                        misses[cj as usize * width + ci as usize] += 1;
-                    });
+                    raycast::count_cells(&mut misses, width, to_grid(r.origin), to_grid(e));
                 }
                 if let Some(p) = r.hit {
                     let g = to_grid(p);

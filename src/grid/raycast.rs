@@ -55,6 +55,41 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
     }
 }
 
+/// [`traverse`] for a row-major grid of `width` columns: adds one to `counts[j * width
+/// + i]` for every visited cell, visiting exactly the cells `traverse` visits. Both end
+/// points must lie in the grid (non-negative cell coordinates, inside `width` columns
+/// and `counts.len() / width` rows); a cell outside panics through the slice index,
+/// which callers rule out by construction.
+///
+/// The loop is branch-free: the step axis is a data-dependent select (a near-random
+/// branch for diagonal rays, mispredicted about half the time), and the cell moves as a
+/// flat index by `±1` or `±width`.
+#[inline]
+pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) {
+    // Non-negative coordinates: truncation is floor.
+    let (i, j) = (a[0] as i64, a[1] as i64);
+    let (ei, ej) = (b[0] as i64, b[1] as i64);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let (sx, t_delta_x, mut t_max_x) = axis(a[0], dx, i);
+    let (sy, t_delta_y, mut t_max_y) = axis(a[1], dy, j);
+    let mut idx = j as usize * width + i as usize;
+    counts[idx] += 1;
+    // Remaining x and y steps; the walk takes exactly these, like `traverse`'s guards.
+    let mut nx = (ei - i).unsigned_abs();
+    let mut ny = (ej - j).unsigned_abs();
+    let step_i = sx as isize;
+    let step_j = sy as isize * width as isize;
+    for _ in 0..nx + ny {
+        let step_x = nx != 0 && (ny == 0 || t_max_x < t_max_y);
+        idx = idx.wrapping_add_signed(if step_x { step_i } else { step_j });
+        t_max_x += if step_x { t_delta_x } else { 0.0 };
+        t_max_y += if step_x { 0.0 } else { t_delta_y };
+        nx -= u64::from(step_x);
+        ny -= u64::from(!step_x);
+        counts[idx] += 1;
+    }
+}
+
 /// Step sign, parameter step between boundaries and parameter of the first boundary for
 /// one axis starting at `p` in cell `c` and moving by `d` over the whole segment.
 #[inline]
@@ -146,6 +181,38 @@ mod tests {
             let set: std::collections::BTreeSet<_> = c.iter().copied().collect();
             assert_eq!(set.len(), c.len(), "no cell visited twice");
             assert_eq!(set, sampled(a, b), "{a:?} -> {b:?}");
+        }
+    }
+
+    #[test]
+    fn count_cells_matches_traverse() {
+        let mut s = 0x9876_5432_u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 60.0
+        };
+        let w = 61;
+        for k in 0..3000 {
+            // Every fourth segment starts on a cell boundary or runs along an axis.
+            let mut a = [rnd(), rnd()];
+            let mut b = [rnd(), rnd()];
+            match k % 4 {
+                1 => a[0] = a[0].floor(),
+                2 => b[1] = a[1],
+                3 => b[0] = a[0].floor() + 0.5,
+                _ => {}
+            }
+            if k % 8 == 7 {
+                a = [a[0].floor(), a[1].floor()];
+                b = [b[0].floor(), b[1].floor()];
+            }
+            let mut want = vec![0u32; w * w];
+            traverse(a, b, |i, j| want[j as usize * w + i as usize] += 1);
+            let mut got = vec![0u32; w * w];
+            count_cells(&mut got, w, a, b);
+            assert_eq!(got, want, "{a:?} -> {b:?}");
         }
     }
 
