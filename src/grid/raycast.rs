@@ -61,9 +61,10 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
 /// and `counts.len() / width` rows); a cell outside panics through the slice index,
 /// which callers rule out by construction.
 ///
-/// The loop is branch-free: the step axis is a data-dependent select (a near-random
-/// branch for diagonal rays, mispredicted about half the time), and the cell moves as a
-/// flat index by `±1` or `±width`.
+/// The cell moves as a flat index by `±1` or `±width` (no multiply per cell). The step
+/// choice stays a branch: a branch-free select was 25 % slower on 1.7 M random rays
+/// (it turns the `t_max` comparison into a serial dependency chain); this form ran as
+/// fast as the closure over [`traverse`], memory being the limit.
 #[inline]
 pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) {
     // Non-negative coordinates: truncation is floor.
@@ -80,12 +81,15 @@ pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) {
     let step_i = sx as isize;
     let step_j = sy as isize * width as isize;
     for _ in 0..nx + ny {
-        let step_x = nx != 0 && (ny == 0 || t_max_x < t_max_y);
-        idx = idx.wrapping_add_signed(if step_x { step_i } else { step_j });
-        t_max_x += if step_x { t_delta_x } else { 0.0 };
-        t_max_y += if step_x { 0.0 } else { t_delta_y };
-        nx -= u64::from(step_x);
-        ny -= u64::from(!step_x);
+        if nx != 0 && (ny == 0 || t_max_x < t_max_y) {
+            idx = idx.wrapping_add_signed(step_i);
+            t_max_x += t_delta_x;
+            nx -= 1;
+        } else {
+            idx = idx.wrapping_add_signed(step_j);
+            t_max_y += t_delta_y;
+            ny -= 1;
+        }
         counts[idx] += 1;
     }
 }
