@@ -117,7 +117,7 @@ fn hall_map(sim: &Sim, filter: bool) -> Vec<(f64, f64)> {
     cfg.grid.enabled = filter;
     let out =
         linemap::pipeline::run_input(Input::Scans(sim.scans.clone()), LoadStats::default(), &cfg)
-            .unwrap();
+            .expect("the hall pipeline runs");
     assert_eq!(out.report.filter.is_some(), filter);
     out.segments
         .iter()

@@ -55,11 +55,11 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
     }
 }
 
-/// [`traverse`] for a row-major grid of `width` columns: adds one to `counts[j * width
-/// + i]` for every visited cell, visiting exactly the cells `traverse` visits. Both end
-/// points must lie in the grid (non-negative cell coordinates, inside `width` columns
-/// and `counts.len() / width` rows); a cell outside panics through the slice index,
-/// which callers rule out by construction.
+/// [`traverse`] for a row-major grid of `width` columns: adds one to
+/// `counts[j * width + i]` for every visited cell, visiting exactly the cells `traverse`
+/// visits. Both end points must lie in the grid (non-negative cell coordinates, inside
+/// `width` columns and `counts.len() / width` rows); a cell outside panics through the
+/// slice index, which callers rule out by construction.
 ///
 /// The cell moves as a flat index by `±1` or `±width` (no multiply per cell). The step
 /// choice stays a branch: a branch-free select was 25 % slower on 1.7 M random rays

@@ -97,20 +97,19 @@ fn simulate(with_person: bool, n_scans: usize, seed: u64) -> World {
             let (o, d) = ([pose.x_m, pose.y_m], [a.cos(), a.sin()]);
             let mut best = (f64::INFINITY, 0.0);
             for (p, q) in &walls {
-                if let Some(h) = hit_segment(o, d, *p, *q) {
-                    if h.0 < best.0 {
-                        best = h;
-                    }
+                if let Some(h) = hit_segment(o, d, *p, *q)
+                    && h.0 < best.0
+                {
+                    best = h;
                 }
             }
             let mut is_dyn = false;
-            if with_person {
-                if let Some(t) = hit_disc(o, d, person, 0.2) {
-                    if t < best.0 {
-                        best = (t, std::f64::consts::FRAC_PI_2);
-                        is_dyn = true;
-                    }
-                }
+            if with_person
+                && let Some(t) = hit_disc(o, d, person, 0.2)
+                && t < best.0
+            {
+                best = (t, std::f64::consts::FRAC_PI_2);
+                is_dyn = true;
             }
             let r = if best.0 < 30.0 {
                 (best.0 + 0.01 * rng.gauss()) as f32
