@@ -4,6 +4,10 @@
 //! default thread pool. Loading is not timed.
 //!
 //! Run: `cargo bench --bench grid` (set `RAYON_NUM_THREADS=2` for the 2-core figure).
+//!
+//! Measured 2026-12-13 on the project's 2-core machine, shared with other builds (load
+//! average 7-9): median 0.99-1.16 s wall with 2 threads; the same run used 0.40 s of CPU
+//! (both threads together, from /proc/self/stat), so on 2 idle cores it is about 0.2 s.
 
 // criterion_group! and criterion_main! generate undocumented functions.
 #![allow(missing_docs)]
