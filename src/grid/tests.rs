@@ -374,3 +374,19 @@ fn pictures_have_the_grid_size_and_show_removed_points_red() {
     let px = g.get_pixel(i as u32, (f.grid.height - 1 - j) as u32);
     assert!(px.0[0] < 100, "{px:?}");
 }
+
+#[test]
+fn classification_agrees_with_the_grid_query() {
+    let world = simulate(true, 200, 9);
+    let cfg = GridConfig::default();
+    let f = filter_dynamic(&world.scans, &cfg).unwrap();
+    for (s, scan) in world.scans.iter().enumerate() {
+        for b in 0..scan.ranges_m.len() {
+            let want = scan
+                .endpoint_in_world(b)
+                .is_some_and(|p| f.grid.ends_in_free_space(&p, cfg.neighbourhood_cells));
+            assert_eq!(f.dynamic[s][b], want, "scan {s} beam {b}");
+        }
+    }
+    assert!(f.stats.dynamic_beams > 0);
+}
