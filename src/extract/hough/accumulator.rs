@@ -275,6 +275,21 @@ impl Accumulator {
         }
     }
 
+    /// Sets the cells within `k` r-bins of `cell` in its row to zero when they hold at
+    /// most `count` votes (a rejected peak and its r-neighbours, whose bands hold nearly
+    /// the same points).
+    pub fn zero_around(&mut self, cell: usize, k: usize, count: u32) {
+        let (a, b) = (cell / self.n_r, cell % self.n_r);
+        let lo = b.saturating_sub(k);
+        let hi = (b + k + 1).min(self.n_r);
+        for c in &mut self.cells[a * self.n_r + lo..a * self.n_r + hi] {
+            if *c <= count {
+                *c = 0;
+            }
+        }
+        self.touch(a, lo, hi);
+    }
+
     /// Sets cell `cell` to zero (a rejected peak).
     pub fn zero(&mut self, cell: usize) {
         self.cells[cell] = 0;

@@ -28,6 +28,8 @@
 //! - `use_normals` (true), `normal_neighbours` (5), `normal_max_spacing_m` (0.30),
 //!   `normal_max_rms_m` (0.02), `normal_window_deg` (3.0): the local-normal restriction
 //!   (step 1), see below.
+//! - `reject_neighbours` (2): a rejected peak zeroes its cell and the cells within this
+//!   many r-bins of it in its row that hold no more votes (see step 5).
 //! - `index_cell_m` (0.10): cell of the point grid used for band queries (twice the band
 //!   width: a query visits ~2 cells a row).
 //! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (000's σ_sensor).
@@ -44,8 +46,8 @@
 //!    nearly every vote of a wall in its own row). Plain point files have no beam
 //!    order: every point votes in every row.
 //!
-//!    Measured (kept because it helps both): on fr079 (1.69 M points) the restriction
-//!    casts 48 M votes instead of 1.8 G, the whole run takes 2.3 s of CPU instead of
+//!    Measured (kept because it helps both): on fr079 (1.69 M points, no beam filter) the
+//!    restriction casts 48 M votes instead of 1.8 G, the whole run takes 2.3 s of CPU instead of
 //!    20.9 s, and gives 827 segments instead of 1,242 at a mean point error of 2.60 cm
 //!    instead of 2.47 cm (fewer, longer segments: clutter without a consistent normal no
 //!    longer raises peaks). On the simulated office world coverage (0.995), precision
@@ -64,7 +66,12 @@
 //!    what makes the result independent of the accumulator's quantisation.
 //! 5. *Reject or keep.* With fewer than `min_points` points or shorter than
 //!    `min_length_m`, the peak cell is set to zero (001: "we simply set the corresponding
-//!    accumulator cell to zero"). Otherwise the segment is the TLS fit of the run with its
+//!    accumulator cell to zero"), and with it its r-neighbours within
+//!    `reject_neighbours` bins that hold no more votes: their lines lie within 2 cm of
+//!    the rejected one, so their 5 cm bands hold nearly the same points and would be
+//!    rejected in turn. On fr079 (grid filter on) this cuts the rejected peaks from
+//!    30,000 to 10,700 and the search from 2.1 s to 1.3 s for the same 683 segments and
+//!    mean error (3.19 cm). Otherwise the segment is the TLS fit of the run with its
 //!    covariance, end points the extreme projections of its points; its points are marked
 //!    used and their votes subtracted (cost: the points × their rows). Go to 3.
 //! 6. Merging and extending (001: "as in the incremental approach but without
@@ -132,6 +139,9 @@ pub struct HoughConfig {
     pub normal_max_rms_m: f64,
     /// Points with a normal vote within this angle of it, degrees. Default 3.
     pub normal_window_deg: f64,
+    /// A rejected peak also zeroes the cells within this many r-bins of it in its row
+    /// that hold no more votes. Default 2.
+    pub reject_neighbours: usize,
     /// Cell of the point grid for band queries, metres. Default 0.10.
     pub index_cell_m: f64,
     /// Noise floor of the (r, α) covariance, metres (000's σ_sensor). Default 0.01.
@@ -157,6 +167,7 @@ impl Default for HoughConfig {
             normal_max_spacing_m: 0.30,
             normal_max_rms_m: 0.02,
             normal_window_deg: 3.0,
+            reject_neighbours: 2,
             index_cell_m: 0.10,
             sigma_floor_m: 0.01,
             max_accumulator_cells: 200_000_000,
@@ -522,7 +533,7 @@ impl LineExtractor for HoughConfig {
                     }
                 }
                 None => {
-                    acc.zero(cell);
+                    acc.zero_around(cell, self.reject_neighbours, count);
                     counters.peaks_rejected += 1;
                 }
             }
