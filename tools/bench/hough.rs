@@ -8,11 +8,11 @@
 //! Run: `cargo bench --bench hough`. The split of one build by stage is printed first
 //! (from the pipeline report and the method's own `timings_secs`).
 //!
-//! Measured 2026-12-13 on the 2-core project machine (load average ~2 from other jobs),
-//! with the placeholder dynamic-beam filter: `pipeline/offline/fr079` 1.73 s
-//! [1.59, 1.88], `extract/hough/fr079_points` 1.33 s; one build split as load 0.086 s,
-//! filter 0.033 s, extract 1.365 s (normals 0.17, voting and point grid 0.29, iterative
-//! search 0.89), merge 0.007 s, evaluate 0.085 s.
+//! Measured 2026-12-13 on the 2-core project machine (load average ~3 from other jobs),
+//! occupancy-grid filter on: `pipeline/offline/fr079` 1.68 s [1.66, 1.70];
+//! `extract/hough/fr079_points` (unfiltered map) 1.15 s. One build split as load
+//! 0.057 s, filter 0.225 s, extract 1.409 s (normals 0.12, voting and point grid 0.18,
+//! iterative search 1.10), merge 0.005 s, evaluate 0.056 s.
 
 // criterion_group! and criterion_main! generate undocumented functions.
 #![allow(missing_docs)]
