@@ -1,1 +1,181 @@
-//! Integration tests: em.
+//! Integration tests: em (fuzzy-k-means EM, issue 5).
+
+use linemap::extract::em::{EmConfig, EmDistance};
+use linemap::extract::{LineExtractor, MethodStats};
+use linemap::geom::{Point2, Vector2};
+use linemap::merge::{MergeConfig, merge_and_extend};
+use linemap::report::nearest_segment_distances;
+use linemap::{PointMap, Segment};
+
+/// SplitMix64 for the hand-built point sets.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Approximately normal (sum of 4 uniforms), unit variance.
+    fn normal(&mut self) -> f64 {
+        (self.unit() + self.unit() + self.unit() + self.unit() - 2.0) * 3f64.sqrt()
+    }
+}
+
+/// Points along a wall at `spacing`, Gaussian noise `sigma` across it.
+fn wall(a: (f64, f64), b: (f64, f64), spacing: f64, sigma: f64, rng: &mut Rng) -> Vec<Point2> {
+    let pa = Point2::new(a.0, a.1);
+    let pb = Point2::new(b.0, b.1);
+    let len = (pb - pa).norm();
+    let d = (pb - pa) / len;
+    let n = Vector2::new(-d.y, d.x);
+    let k = (len / spacing) as usize;
+    (0..=k)
+        .map(|_| pa + d * (len * rng.unit()) + n * (sigma * rng.normal()))
+        .collect()
+}
+
+/// A 6 m x 4 m room, 1 cm noise, `clutter` uniform points inside.
+fn room(clutter: usize, seed: u64) -> PointMap {
+    let mut rng = Rng(seed);
+    let mut pts = Vec::new();
+    let c = [(0.0, 0.0), (6.0, 0.0), (6.0, 4.0), (0.0, 4.0)];
+    for i in 0..4 {
+        pts.extend(wall(c[i], c[(i + 1) % 4], 0.005, 0.01, &mut rng));
+    }
+    for _ in 0..clutter {
+        pts.push(Point2::new(0.5 + 5.0 * rng.unit(), 0.5 + 3.0 * rng.unit()));
+    }
+    PointMap {
+        points: pts,
+        scans: Vec::new(),
+    }
+}
+
+fn run(cfg: &EmConfig, map: &PointMap) -> (Vec<Segment>, MethodStats) {
+    let mut st = MethodStats::new();
+    let raw = cfg.extract(map, &mut st).expect("em runs");
+    let (segs, _) = merge_and_extend(raw, &MergeConfig::default());
+    (segs, st)
+}
+
+#[test]
+fn stops_adding_lines_on_four_walls() {
+    for distance in [EmDistance::Segment, EmDistance::Line] {
+        let cfg = EmConfig {
+            distance,
+            ..EmConfig::default()
+        };
+        let (segs, st) = run(&cfg, &room(300, 7));
+        assert!(
+            (4..=6).contains(&segs.len()),
+            "{distance:?}: {} segments: {segs:?}\n{st:?}",
+            segs.len()
+        );
+        let rounds = st["rounds"].as_array().expect("rounds recorded");
+        assert!(rounds.len() < cfg.max_rounds, "never converged: {st:?}");
+        let last = rounds.last().expect("a round");
+        assert_eq!(last["added"], 0, "{st:?}");
+        assert_eq!(last["removed"], 0, "{st:?}");
+        // Each wall found to within a few cm.
+        let walls = [
+            (Point2::new(3.0, 0.0), 0.0),
+            (Point2::new(6.0, 2.0), 90.0),
+            (Point2::new(3.0, 4.0), 0.0),
+            (Point2::new(0.0, 2.0), 90.0),
+        ];
+        for (mid, deg) in walls {
+            let hit = segs.iter().any(|s| {
+                s.distance(&mid) < 0.02
+                    && linemap::geom::line_angle_between(
+                        s.line.alpha_rad,
+                        (deg as f64 + 90.0_f64).to_radians(),
+                    ) < 1f64.to_radians()
+            });
+            assert!(hit, "{distance:?}: no segment at {mid:?}: {segs:?}");
+        }
+    }
+}
+
+#[test]
+fn clutter_does_not_drag_a_wall() {
+    let mut rng = Rng(11);
+    let mut pts = wall((0.0, 0.0), (8.0, 0.0), 0.01, 0.01, &mut rng);
+    // A dense blob of clutter 15 cm off the wall, beside its middle.
+    for _ in 0..400 {
+        pts.push(Point2::new(3.5 + rng.unit(), 0.15 + 0.3 * rng.unit()));
+    }
+    let map = PointMap {
+        points: pts,
+        scans: Vec::new(),
+    };
+    let (segs, st) = run(&EmConfig::default(), &map);
+    let on_wall: Vec<&Segment> = segs
+        .iter()
+        .filter(|s| s.distance(&Point2::new(4.0, 0.0)) < 0.05 && s.length() > 6.0)
+        .collect();
+    assert_eq!(on_wall.len(), 1, "{segs:?} {st:?}");
+    let s = on_wall[0];
+    for p in [s.start, s.end] {
+        assert!(p.y.abs() < 0.01, "wall dragged: {s:?}");
+    }
+}
+
+#[test]
+fn identical_for_any_thread_count() {
+    let map = room(500, 3);
+    let cfg = EmConfig::default();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool")
+        .install(|| run(&cfg, &map).0);
+    let three = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .expect("pool")
+        .install(|| run(&cfg, &map).0);
+    assert_eq!(one, three);
+}
+
+#[test]
+fn arc_is_approximated_closely() {
+    // A quarter circle of radius 3 m, 1 cm noise: EM's polygon stays within the noise.
+    let mut rng = Rng(5);
+    let pts: Vec<Point2> = (0..6000)
+        .map(|_| {
+            let a = std::f64::consts::FRAC_PI_2 * rng.unit();
+            let r = 3.0 + 0.01 * rng.normal();
+            Point2::new(r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let map = PointMap {
+        points: pts,
+        scans: Vec::new(),
+    };
+    let (segs, st) = run(&EmConfig::default(), &map);
+    let d = nearest_segment_distances(&map.points, &segs);
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    assert!(segs.len() >= 4 && segs.len() <= 30, "{} {st:?}", segs.len());
+    assert!(
+        mean < 0.02,
+        "mean error {mean} with {} segments",
+        segs.len()
+    );
+}
+
+#[test]
+fn bad_config_is_an_error() {
+    let cfg = EmConfig {
+        sigma_m: 0.0,
+        ..EmConfig::default()
+    };
+    let mut st = MethodStats::new();
+    let err = cfg.extract(&room(0, 1), &mut st).unwrap_err();
+    assert!(err.to_string().contains("sigma_m"), "{err}");
+}
