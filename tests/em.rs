@@ -159,7 +159,7 @@ fn arc_is_approximated_closely() {
         scans: Vec::new(),
     };
     let (segs, st) = run(&EmConfig::default(), &map);
-    let d = nearest_segment_distances(&map.points, &segs);
+    let d = nearest_segment_distances(&map.points, &segs, 1.0);
     let mean = d.iter().sum::<f64>() / d.len() as f64;
     assert!(segs.len() >= 4 && segs.len() <= 30, "{} {st:?}", segs.len());
     assert!(
@@ -178,4 +178,166 @@ fn bad_config_is_an_error() {
     let mut st = MethodStats::new();
     let err = cfg.extract(&room(0, 1), &mut st).unwrap_err();
     assert!(err.to_string().contains("sigma_m"), "{err}");
+}
+
+mod sim {
+    use linemap::config::Config;
+    use linemap::eval::{EvalConfig, TruthEval, evaluate_truth};
+    use linemap::extract::Method;
+    use linemap::extract::em::EmConfig;
+    use linemap::io::{Input, LoadStats};
+    use linemap::synth::{World, simulate, truth_json};
+    use linemap::{Output, Segment};
+
+    pub fn run(world: World, seed: u64, cfg: &Config) -> (Output, Vec<Segment>) {
+        let sim = simulate(world, seed);
+        let truth: Vec<Segment> = truth_json(&sim)
+            .segments
+            .iter()
+            .map(|s| s.to_segment([[0.0; 2]; 2]))
+            .collect();
+        let out = linemap::pipeline::run_input(Input::Scans(sim.scans), LoadStats::default(), cfg)
+            .expect("pipeline runs");
+        (out, truth)
+    }
+
+    pub fn config(method: Method, em: EmConfig) -> Config {
+        let mut cfg = Config::default();
+        cfg.extract.method = method;
+        cfg.extract.em = em;
+        cfg
+    }
+
+    pub fn truth_eval(out: &Output, truth: &[Segment]) -> TruthEval {
+        evaluate_truth(
+            &out.segments,
+            truth,
+            Some(&out.map.points),
+            &EvalConfig {
+                match_angle_deg: 5.0,
+                ..EvalConfig::default()
+            },
+        )
+    }
+}
+
+#[test]
+#[ignore = "exploration: prints figures of both variants on the simulator's worlds"]
+fn explore_sim_worlds() {
+    use linemap::extract::Method;
+    use linemap::synth::World;
+    for world in [World::Circle, World::Office, World::Hall] {
+        let (inc, truth) = sim::run(
+            world,
+            1,
+            &sim::config(Method::Incremental, EmConfig::default()),
+        );
+        let t = sim::truth_eval(&inc, &truth);
+        println!(
+            "{world:?} incremental: {} segs err {:.4} cov {:.3} prec {:.3}",
+            inc.segments.len(),
+            inc.report.error.mean_m,
+            t.coverage,
+            t.precision
+        );
+        for distance in [EmDistance::Segment, EmDistance::Line] {
+            for sigma in [0.01, 0.015, 0.03] {
+                let em = EmConfig {
+                    distance,
+                    sigma_m: sigma,
+                    ..EmConfig::default()
+                };
+                let (o, truth) = sim::run(world, 1, &sim::config(Method::Em, em));
+                let t = sim::truth_eval(&o, &truth);
+                println!(
+                    "{world:?} em {distance:?} sigma {sigma}: {} segs err {:.4} cov {:.3} prec {:.3} rounds {} extract {:.2}s",
+                    o.segments.len(),
+                    o.report.error.mean_m,
+                    t.coverage,
+                    t.precision,
+                    o.report.method_stats["rounds"]
+                        .as_array()
+                        .map_or(0, Vec::len),
+                    o.report.timings_secs.extract
+                );
+            }
+        }
+    }
+}
+
+/// EM on the simulator's worlds: sigma is the simulator's range noise (1 cm), which is
+/// known there; the default (3 cm) is for registered real logs.
+fn sim_em() -> EmConfig {
+    EmConfig {
+        sigma_m: linemap::synth::RANGE_SIGMA_M,
+        ..EmConfig::default()
+    }
+}
+
+/// Protocol for "at a comparable number of segments": each other method runs with its
+/// defaults and EM's final segment count must lie within 20 % of that method's; then
+/// EM's mean point-to-segment error (001 Fig. 3) must be the lower.
+fn assert_em_beats_on_circle(other: linemap::extract::Method) {
+    use linemap::extract::Method;
+    use linemap::synth::World;
+    for seed in [1, 2] {
+        let (o, _) = sim::run(
+            World::Circle,
+            seed,
+            &sim::config(other, EmConfig::default()),
+        );
+        let (em, _) = sim::run(World::Circle, seed, &sim::config(Method::Em, sim_em()));
+        let (n_o, n_em) = (o.segments.len() as f64, em.segments.len() as f64);
+        assert!(
+            (n_em - n_o).abs() <= 0.2 * n_o,
+            "seed {seed}: {other} {n_o} segments, EM {n_em}: not comparable"
+        );
+        assert!(
+            em.report.error.mean_m < o.report.error.mean_m,
+            "seed {seed}: EM error {:.5} m ({n_em} segments) not below {other}'s {:.5} m ({n_o})",
+            em.report.error.mean_m,
+            o.report.error.mean_m
+        );
+        assert!(em.report.error.fraction_within > 0.99);
+    }
+}
+
+#[test]
+fn circle_em_error_below_incremental() {
+    assert_em_beats_on_circle(linemap::extract::Method::Incremental);
+}
+
+#[test]
+#[ignore = "needs the offline method"]
+fn circle_em_error_below_offline() {
+    assert_em_beats_on_circle(linemap::extract::Method::Offline);
+}
+
+#[test]
+fn office_coverage_and_precision() {
+    use linemap::extract::Method;
+    use linemap::synth::World;
+    for distance in [EmDistance::Segment, EmDistance::Line] {
+        for (seed, em) in [(1, sim_em()), (2, EmConfig::default())] {
+            let em = EmConfig { distance, ..em };
+            let sigma = em.sigma_m;
+            let (o, truth) = sim::run(World::Office, seed, &sim::config(Method::Em, em));
+            let t = sim::truth_eval(&o, &truth);
+            assert!(
+                t.coverage >= 0.9,
+                "{distance:?} sigma {sigma} seed {seed}: coverage {:.3}",
+                t.coverage
+            );
+            assert!(
+                t.precision >= 0.97,
+                "{distance:?} sigma {sigma} seed {seed}: precision {:.3}",
+                t.precision
+            );
+            assert!(
+                t.segments_per_observed_wall < 2.0,
+                "{distance:?}: {:.2} segments per wall",
+                t.segments_per_observed_wall
+            );
+        }
+    }
 }

@@ -18,7 +18,7 @@
 //! - `penalty_scale` [1]: multiplies the per-line BIC penalty.
 //! - `min_points` [10], `min_length_m` [0.3], `split_gap_m` [0.3]: final segments.
 //! - `seed_cell_m` [1.0], `ransac_trials` [64]: proposing new lines.
-//! - `grid_cell_m` [1.0]: the cell of the component look-up grid.
+//! - `grid_cell_m` [0.5]: the cell of the component look-up grid.
 //! - `init` [`auto`], `seed` [0].
 //!
 //! # The model
@@ -154,7 +154,7 @@ pub struct EmConfig {
     pub seed_cell_m: f64,
     /// RANSAC pairs per proposal. Default 64.
     pub ransac_trials: usize,
-    /// Cell of the component look-up grid, metres. Default 1.0.
+    /// Cell of the component look-up grid, metres. Default 0.5.
     pub grid_cell_m: f64,
     /// Seed of every random choice. Default 0.
     pub seed: u64,
@@ -177,7 +177,7 @@ impl Default for EmConfig {
             split_gap_m: 0.3,
             seed_cell_m: 1.0,
             ransac_trials: 64,
-            grid_cell_m: 1.0,
+            grid_cell_m: 0.5,
             seed: 0,
         }
     }
@@ -485,7 +485,7 @@ impl Run<'_> {
     }
 
     /// E-step (001 eq. 4-6): responsibilities, folded into per-component sums.
-    fn e_step(&mut self, model: &Model) -> EOut {
+    fn e_step(&mut self, model: &Model, utility: bool) -> EOut {
         let preps = self.prep(model);
         let grid = self.grid(&preps);
         let ctx = self.ctx(model);
@@ -520,8 +520,10 @@ impl Run<'_> {
                             a.lo = a.lo.min(t);
                             a.hi = a.hi.max(t);
                         }
-                        let rest = (total - c).max(ctx.p0);
-                        a.utility += total.ln() - rest.ln();
+                        if utility {
+                            let rest = (total - c).max(ctx.p0);
+                            a.utility += total.ln() - rest.ln();
+                        }
                     }
                 }
                 (acc, ll, w0)
@@ -579,7 +581,7 @@ impl Run<'_> {
         let mut dropped = 0;
         let mut it = 0;
         while it < self.cfg.max_iterations && !model.comps.is_empty() {
-            let e = self.e_step(model);
+            let e = self.e_step(model, false);
             dropped += self.m_step(model, &e);
             it += 1;
             if ((e.ll - prev) / self.n()).abs() < self.cfg.tolerance {
@@ -998,14 +1000,18 @@ impl LineExtractor for EmConfig {
             // Step 2.
             let (iterations, dropped) = run.converge(&mut model);
             // Step 3.
-            let e = run.e_step(&model);
+            let e = run.e_step(&model, true);
             let penalized = e.ll - run.penalty * model.comps.len() as f64;
             if best.as_ref().is_none_or(|(b, _)| penalized > *b) {
                 best = Some((penalized, model.clone()));
             }
             // Step 4.
             let merged = run.merge_duplicates(&mut model);
-            let e = if merged > 0 { run.e_step(&model) } else { e };
+            let e = if merged > 0 {
+                run.e_step(&model, true)
+            } else {
+                e
+            };
             let removed = run.remove_low_utility(&mut model, &e);
             // Step 5 (densities of the last E-step).
             let added = run.add_lines(&mut model, round);
