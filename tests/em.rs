@@ -94,7 +94,7 @@ fn stops_adding_lines_on_four_walls() {
                 s.distance(&mid) < 0.02
                     && linemap::geom::line_angle_between(
                         s.line.alpha_rad,
-                        (deg as f64 + 90.0_f64).to_radians(),
+                        (deg + 90.0_f64).to_radians(),
                     ) < 1f64.to_radians()
             });
             assert!(hit, "{distance:?}: no segment at {mid:?}: {segs:?}");

@@ -1,25 +1,25 @@
 //! Fuzzy-k-means EM over lines (001 s2.3), with an outlier component, model-size control
 //! by a BIC penalty, and an optional segment-distance variant.
 //!
-//! Parameters ([`EmConfig`], defaults in brackets):
-//! - `distance` [`segment`]: `line` measures a point's distance to the component's
+//! Parameters ([`EmConfig`], defaults in parentheses):
+//! - `distance` (`segment`): `line` measures a point's distance to the component's
 //!   infinite line (001's model), with the line's influence truncated to its extent grown
 //!   by `line_margin_m` along it; `segment` measures the distance to the segment (001's
 //!   closing question), so points beyond an end pull less the farther they are.
-//! - `sigma_m` [0.03]: the fixed point noise of eq. 3. Registered real logs carry ~1 cm of
+//! - `sigma_m` (0.03): the fixed point noise of eq. 3. Registered real logs carry ~1 cm of
 //!   range noise (SICK LMS) plus 1-3 cm of registration error between passes, so walls
 //!   are 4-6 cm thick bands; 3 cm models that band as one line.
-//! - `cutoff_sigmas` [4]: a point only takes responsibilities from components within this
+//! - `cutoff_sigmas` (4): a point only takes responsibilities from components within this
 //!   many sigmas (density e^-8 of the peak beyond); farther ones count zero.
-//! - `line_margin_m` [0.3]: `line` variant only, see above.
-//! - `max_iterations` [30], `tolerance` [1e-4]: EM per round stops when the mean
+//! - `line_margin_m` (0.3): `line` variant only, see above.
+//! - `max_iterations` (30), `tolerance` (1e-4): EM per round stops when the mean
 //!   log-likelihood per point changes by less than `tolerance` nats.
-//! - `max_rounds` [12]: add/remove rounds.
-//! - `penalty_scale` [1]: multiplies the per-line BIC penalty.
-//! - `min_points` [10], `min_length_m` [0.3], `split_gap_m` [0.3]: final segments.
-//! - `seed_cell_m` [1.0], `ransac_trials` [64]: proposing new lines.
-//! - `grid_cell_m` [0.5]: the cell of the component look-up grid.
-//! - `init` [`auto`], `seed` [0].
+//! - `max_rounds` (12): add/remove rounds.
+//! - `penalty_scale` (1): multiplies the per-line BIC penalty.
+//! - `min_points` (10), `min_length_m` (0.3), `split_gap_m` (0.3): final segments.
+//! - `seed_cell_m` (1.0), `ransac_trials` (64): proposing new lines.
+//! - `grid_cell_m` (0.5): the cell of the component look-up grid.
+//! - `init` (`auto`), `seed` (0).
 //!
 //! # The model
 //!
@@ -52,6 +52,7 @@
 //!      points give its weighted total-least-squares line ([`Moments::fit_line`]); its
 //!      extent is the span of the points it holds with responsibility >= 1/2; `πⱼ` is its
 //!      responsibility sum over N.
+//!
 //!    Points are processed in fixed chunks of 65,536 in parallel; each chunk accumulates
 //!    per-component moments sequentially, and the chunk results are combined in chunk
 //!    order, so the result is bit-identical for any number of threads.
@@ -553,7 +554,7 @@ impl Run<'_> {
         let n = self.n();
         let mut out = Vec::with_capacity(model.comps.len());
         for (c, a) in model.comps.iter().zip(&e.acc) {
-            if a.m.weight < MIN_COMPONENT_WEIGHT || !(a.lo <= a.hi) {
+            if a.m.weight < MIN_COMPONENT_WEIGHT || a.lo > a.hi || a.lo.is_nan() {
                 continue;
             }
             let Some(line) = a.m.fit_line() else { continue };
@@ -854,10 +855,10 @@ impl Run<'_> {
                             m.push(&self.pts[i as usize], assign[i as usize].1);
                         }
                         let ext = piece.iter().map(|&(_, i)| &self.pts[i as usize]);
-                        if let Some(seg) = Segment::fit(m, ext, self.cfg.sigma_m) {
-                            if seg.length() >= self.cfg.min_length_m {
-                                out.push(seg);
-                            }
+                        if let Some(seg) = Segment::fit(m, ext, self.cfg.sigma_m)
+                            && seg.length() >= self.cfg.min_length_m
+                        {
+                            out.push(seg);
                         }
                     }
                     s = e;
