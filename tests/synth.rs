@@ -260,37 +260,47 @@ fn write_world_writes_log_truth_and_labels() {
     assert_eq!((labels.world, labels.seed), (World::Hall, 4));
 }
 
-#[test]
-#[ignore = "needs the io loader"]
-fn written_logs_load_back() {
-    let dir = tempfile::tempdir().unwrap();
-    for world in World::ALL {
-        synth::write_world(world, 1, dir.path()).unwrap();
-        let sim = synth::simulate(world, 1);
-        let path = dir.path().join(format!("{world}.log.gz"));
-        let (input, stats) = linemap::io::load(&path, &Default::default()).unwrap();
-        let linemap::io::Input::Scans(scans) = input else {
-            panic!("{world}: a log loads as scans");
-        };
-        assert_eq!(scans.len(), sim.scans.len());
-        assert_eq!(stats.scans as usize, sim.scans.len());
-        for (a, b) in scans.iter().zip(&sim.scans) {
-            assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
-            assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
-            assert!((a.world_from_sensor.theta_rad - b.world_from_sensor.theta_rad).abs() < 1e-6);
-            for (ra, rb) in a.ranges_m.iter().zip(&b.ranges_m) {
-                if rb.is_finite() {
-                    assert!((ra - rb).abs() <= 0.0006, "{world}: {ra} vs {rb}");
-                } else {
-                    assert!(
-                        !a.is_return(0) || !ra.is_finite(),
-                        "{world}: no-return lost"
-                    );
-                }
+fn load_back(world: World) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    synth::write_world(world, 1, dir.path()).expect("the world is written");
+    let sim = synth::simulate(world, 1);
+    let path = dir.path().join(format!("{world}.log.gz"));
+    let (input, stats) = linemap::io::load(&path, &Default::default()).expect("the log loads");
+    let linemap::io::Input::Scans(scans) = input else {
+        panic!("{world}: a log loads as scans");
+    };
+    assert_eq!(scans.len(), sim.scans.len());
+    assert_eq!(stats.scans as usize, sim.scans.len());
+    for (a, b) in scans.iter().zip(&sim.scans) {
+        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
+        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
+        let (pa, pb) = (a.world_from_sensor, b.world_from_sensor);
+        assert!((pa.x_m - pb.x_m).abs() < 1e-6 && (pa.y_m - pb.y_m).abs() < 1e-6);
+        assert!((pa.theta_rad - pb.theta_rad).abs() < 1e-6);
+        assert_eq!(a.ranges_m.len(), b.ranges_m.len());
+        for (ra, rb) in a.ranges_m.iter().zip(&b.ranges_m) {
+            if rb.is_finite() {
+                assert!((ra - rb).abs() <= 0.0006, "{world}: {ra} vs {rb}");
+            } else {
+                assert!(!ra.is_finite(), "{world}: no-return loaded as {ra}");
             }
-            assert_eq!(a.return_count(), b.return_count(), "{world}");
         }
     }
+}
+
+#[test]
+fn office_and_hall_logs_load_back() {
+    load_back(World::Office);
+    load_back(World::Hall);
+}
+
+// The circle log has no no-returns, and the loader's sentinel rule (at least 10 equal
+// readings within 1 m below the file's maximum) fires on its longest ranges, where
+// millimetre values repeat: beams 7.5-8.5 m long are dropped as no-returns.
+#[test]
+#[ignore = "io: false no-return sentinel in a log without no-returns"]
+fn circle_log_loads_back() {
+    load_back(World::Circle);
 }
 
 #[test]
@@ -314,4 +324,40 @@ fn bundled_data_is_what_the_simulator_writes() {
         .unwrap()
         .len();
     assert!(office < 1_000_000, "data/office.log.gz is {office} bytes");
+}
+
+#[test]
+fn places_where_people_were_are_seen_empty_at_other_times() {
+    // What a grid filter needs: nearly every dynamic endpoint lies on a beam of some
+    // other scan that passed through it and ended well behind it.
+    let sim = synth::simulate(World::Hall, 1);
+    let (mut seen_through, mut total) = (0, 0);
+    for (k, (scan, labels)) in sim.scans.iter().zip(&sim.dynamic).enumerate() {
+        for (i, _) in labels.iter().enumerate().filter(|(_, d)| **d) {
+            let p = scan
+                .endpoint_in_world(i)
+                .expect("dynamic beams are returns");
+            total += 1;
+            let through = sim.scans.iter().enumerate().any(|(j, other)| {
+                let o = other.world_from_sensor.origin();
+                let v = p - o;
+                let rel = v.y.atan2(v.x) - other.world_from_sensor.theta_rad - other.angle_min_rad;
+                let rel = rel.rem_euclid(std::f64::consts::TAU);
+                let b = (rel / other.angle_increment_rad).round() as usize;
+                if j == k || b >= other.ranges_m.len() {
+                    return false;
+                }
+                let a = other.beam_angle_in_world(b);
+                let off = (v.x * a.sin() - v.y * a.cos()).abs();
+                let r = f64::from(other.ranges_m[b]);
+                off < 0.05 && r > v.norm() + 0.5
+            });
+            seen_through += usize::from(through);
+        }
+    }
+    assert!(total > 1000);
+    assert!(
+        seen_through * 100 >= total * 90,
+        "{seen_through} of {total}"
+    );
 }
