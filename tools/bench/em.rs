@@ -5,11 +5,7 @@
 //! per round), then times EM on intel-gfs with criterion. With `LINEMAP_EM_ALL=1` the
 //! report run covers every CARMEN log in `../shared/data` and prints incremental and EM
 //! side by side (segments, 001's mean error, seconds). `LINEMAP_EM_LOGS=a,b` picks logs.
-//!
-//! Until `linemap::io::load` reads CARMEN logs, a minimal FLASER reader here stands in
-//! (registered pose, 1 deg or 0.5 deg beams from -90 deg, readings >= 80 m no-return).
 
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -17,7 +13,6 @@ use criterion::Criterion;
 use linemap::config::Config;
 use linemap::extract::Method;
 use linemap::io::{Input, LoadStats};
-use linemap::scan::{NO_RETURN, Pose2, Scan};
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
@@ -41,57 +36,13 @@ fn log_of(folder: &Path) -> Option<PathBuf> {
     v.into_iter().next()
 }
 
-/// Minimal FLASER reader (stand-in for `linemap::io::load`).
-fn read_flaser(path: &Path) -> Option<Vec<Scan>> {
-    let f = std::fs::File::open(path).ok()?;
-    let r: Box<dyn BufRead> = if path.to_string_lossy().ends_with(".gz") {
-        Box::new(std::io::BufReader::new(flate2::read::GzDecoder::new(f)))
-    } else {
-        Box::new(std::io::BufReader::new(f))
-    };
-    let mut scans = Vec::new();
-    for line in r.lines() {
-        let line = line.ok()?;
-        let mut it = line.split_ascii_whitespace();
-        if it.next() != Some("FLASER") {
-            continue;
-        }
-        let f: Vec<f64> = it.map_while(|t| t.parse().ok()).collect();
-        let Some(&n) = f.first() else { continue };
-        let n = n as usize;
-        if f.len() < n + 4 {
-            continue;
-        }
-        let ranges: Vec<f32> = f[1..=n]
-            .iter()
-            .map(|&r| {
-                if r >= 80.0 || r <= 0.0 {
-                    NO_RETURN
-                } else {
-                    r as f32
-                }
-            })
-            .collect();
-        let inc = if n >= 360 { 0.5f64 } else { 1.0 }.to_radians();
-        scans.push(Scan {
-            stamp_s: 0.0,
-            world_from_sensor: Pose2 {
-                x_m: f[n + 1],
-                y_m: f[n + 2],
-                theta_rad: f[n + 3],
-            },
-            angle_min_rad: -std::f64::consts::FRAC_PI_2,
-            angle_increment_rad: inc,
-            ranges_m: ranges,
-        });
-    }
-    Some(scans)
-}
-
 fn load(path: &Path) -> Option<Input> {
     match linemap::io::load(path, &Default::default()) {
         Ok((input, _)) => Some(input),
-        Err(_) => read_flaser(path).map(Input::Scans),
+        Err(e) => {
+            println!("{e}");
+            None
+        }
     }
 }
 
