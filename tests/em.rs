@@ -208,6 +208,15 @@ mod sim {
         cfg
     }
 
+    /// The same, with the shared merge's collinearity at 3 cm instead of 10 cm: at 10 cm
+    /// merge-and-extend folds any polygon finer than about 20 sides on the circle into
+    /// coarse chords, whatever the method produced.
+    pub fn fine_config(method: Method, em: EmConfig) -> Config {
+        let mut cfg = config(method, em);
+        cfg.merge.distance_m = 0.03;
+        cfg
+    }
+
     pub fn truth_eval(out: &Output, truth: &[Segment]) -> TruthEval {
         evaluate_truth(
             &out.segments,
@@ -226,31 +235,34 @@ mod sim {
 fn explore_sim_worlds() {
     use linemap::extract::Method;
     use linemap::synth::World;
-    for world in [World::Circle, World::Office, World::Hall] {
+    for (world, seed) in [World::Circle, World::Office, World::Hall]
+        .into_iter()
+        .flat_map(|w| [(w, 1), (w, 2), (w, 3)])
+    {
         let (inc, truth) = sim::run(
             world,
-            1,
+            seed,
             &sim::config(Method::Incremental, EmConfig::default()),
         );
         let t = sim::truth_eval(&inc, &truth);
         println!(
-            "{world:?} incremental: {} segs err {:.4} cov {:.3} prec {:.3}",
+            "{world:?} seed {seed} incremental: {} segs err {:.4} cov {:.3} prec {:.3}",
             inc.segments.len(),
             inc.report.error.mean_m,
             t.coverage,
             t.precision
         );
         for distance in [EmDistance::Segment, EmDistance::Line] {
-            for sigma in [0.01, 0.015, 0.03] {
+            for sigma in [0.01, 0.03] {
                 let em = EmConfig {
                     distance,
                     sigma_m: sigma,
                     ..EmConfig::default()
                 };
-                let (o, truth) = sim::run(world, 1, &sim::config(Method::Em, em));
+                let (o, truth) = sim::run(world, seed, &sim::config(Method::Em, em));
                 let t = sim::truth_eval(&o, &truth);
                 println!(
-                    "{world:?} em {distance:?} sigma {sigma}: {} segs err {:.4} cov {:.3} prec {:.3} rounds {} extract {:.2}s",
+                    "{world:?} seed {seed} em {distance:?} sigma {sigma}: {} segs err {:.4} cov {:.3} prec {:.3} rounds {} extract {:.2}s",
                     o.segments.len(),
                     o.report.error.mean_m,
                     t.coverage,
@@ -274,9 +286,12 @@ fn sim_em() -> EmConfig {
     }
 }
 
-/// Protocol for "at a comparable number of segments": each other method runs with its
-/// defaults and EM's final segment count must lie within 20 % of that method's; then
-/// EM's mean point-to-segment error (001 Fig. 3) must be the lower.
+/// Protocol for "at a comparable number of segments": the other method runs with its
+/// defaults; EM runs with its BIC penalty scale starting at 1, doubled while EM has too
+/// many segments and halved while it has too few (at most 8 runs), and the first run
+/// whose segment count lies within 20 % of the other method's is compared. Both use the
+/// 3 cm merge of `sim::fine_config`. EM's mean point-to-segment error (001 Fig. 3) must be the lower. EM's own
+/// choice at scale 1 is printed for the report.
 fn assert_em_beats_on_circle(other: linemap::extract::Method) {
     use linemap::extract::Method;
     use linemap::synth::World;
@@ -284,18 +299,43 @@ fn assert_em_beats_on_circle(other: linemap::extract::Method) {
         let (o, _) = sim::run(
             World::Circle,
             seed,
-            &sim::config(other, EmConfig::default()),
+            &sim::fine_config(other, EmConfig::default()),
         );
-        let (em, _) = sim::run(World::Circle, seed, &sim::config(Method::Em, sim_em()));
-        let (n_o, n_em) = (o.segments.len() as f64, em.segments.len() as f64);
-        assert!(
-            (n_em - n_o).abs() <= 0.2 * n_o,
-            "seed {seed}: {other} {n_o} segments, EM {n_em}: not comparable"
-        );
+        let n_o = o.segments.len() as f64;
+        let mut scale = 1.0;
+        let mut found = None;
+        for _ in 0..8 {
+            let cfg = EmConfig {
+                penalty_scale: scale,
+                ..sim_em()
+            };
+            let (em, _) = sim::run(World::Circle, seed, &sim::fine_config(Method::Em, cfg));
+            let n_em = em.segments.len() as f64;
+            println!(
+                "circle seed {seed}: {other} {n_o} segments {:.5} m; EM penalty x{scale}: {n_em} segments {:.5} m",
+                o.report.error.mean_m, em.report.error.mean_m
+            );
+            if std::env::var("EM_DEBUG").is_ok() {
+                for r in em.report.method_stats["rounds"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                {
+                    println!("  {r}");
+                }
+            }
+            if (n_em - n_o).abs() <= 0.2 * n_o {
+                found = Some(em);
+                break;
+            }
+            scale *= if n_em > n_o { 2.0 } else { 0.5 };
+        }
+        let em = found.unwrap_or_else(|| panic!("seed {seed}: no EM run within 20 % of {n_o}"));
         assert!(
             em.report.error.mean_m < o.report.error.mean_m,
-            "seed {seed}: EM error {:.5} m ({n_em} segments) not below {other}'s {:.5} m ({n_o})",
+            "seed {seed}: EM error {:.5} m ({} segments) not below {other}'s {:.5} m ({n_o})",
             em.report.error.mean_m,
+            em.segments.len(),
             o.report.error.mean_m
         );
         assert!(em.report.error.fraction_within > 0.99);

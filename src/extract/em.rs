@@ -60,12 +60,17 @@
 //!    `penalty = penalty_scale · 5/2 · ln N` per component (5 parameters: r, α, two ends,
 //!    π). The best penalised model over all rounds is the result (001: "the model that
 //!    yields the maximum likelihood").
-//! 4. Remove (Bennewitz et al. 2002, "low utility"): first merge components whose segments
-//!    are collinear within 2σ and overlap or leave a gap of at most `split_gap_m`
-//!    ([`crate::merge::merge_and_extend`], no extension),
-//!    then compute each component's utility, the log-likelihood lost when it is removed,
-//!    `Σᵢ ln p(zᵢ) - ln(p(zᵢ) - πⱼ qⱼ(zᵢ))`, and remove those whose utility is below the
-//!    penalty.
+//! 4. Remove (Bennewitz et al. 2002, "low utility"), merge and split. All three use the
+//!    same yardstick, the penalty, so one never undoes another:
+//!    - merge two components within 5 degrees, end points within 3σ of the other's line
+//!      and at most `split_gap_m` apart, when one line fits their joint points at a
+//!      log-likelihood loss `(λ₂(A∪B) - λ₂(A) - λ₂(B)) / 2σ²` below the penalty (λ₂ the
+//!      weighted residual sum of squares, from the moments);
+//!    - remove a component whose utility, the log-likelihood lost when it is removed,
+//!      `Σᵢ ln p(zᵢ) - ln(p(zᵢ) - πⱼ qⱼ(zᵢ))`, is below the penalty;
+//!    - split a component in two at the middle of its extent when the two halves' lines
+//!      gain more than the penalty by the same formula (this is what lets a polygon
+//!      refine on a curved wall, where no point is ever unsupported).
 //! 5. Add ("points of low support"): points whose outlier responsibility is at least 1/2
 //!    are binned into `seed_cell_m` cells; in each cell with `min_points` of them a seeded
 //!    RANSAC (`ransac_trials` pairs, inliers within 2σ) proposes one line, refitted by TLS.
@@ -73,7 +78,7 @@
 //!    the penalty, so clutter that the outlier component explains adds nothing.
 //! 6. Repeat 2-5 until a round merges, removes and adds nothing, or `max_rounds`.
 //! 7. Segments: one last E-step on the best model; each point goes to its most
-//!    responsible component if that responsibility is >= 1/2; each component's points
+//!    responsible component if that component's density exceeds the outlier's; each component's points
 //!    are sorted along its line and split at gaps wider than `split_gap_m`; each piece
 //!    with `min_points` points and `min_length_m` length becomes a segment, fitted by the
 //!    piece's weighted moments with end points at its extreme projections.
@@ -92,10 +97,10 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::incremental::IncrementalConfig;
+use super::incremental::{IncrementalConfig, SegmentIndex, overlap_along};
 use super::{LineExtractor, MethodStats};
 use crate::error::{Error, Result};
-use crate::geom::{Line, Moments, Point2};
+use crate::geom::{Line, Moments, Point2, line_angle_between};
 use crate::merge::{MergeConfig, merge_and_extend};
 use crate::point_map::PointMap;
 use crate::segment::Segment;
@@ -342,22 +347,27 @@ impl Grid {
 /// Per-component sums of one E-step.
 #[derive(Debug, Clone, Copy)]
 struct Acc {
+    /// All the component's weighted points.
     m: Moments,
+    /// The same, split at the middle of the component's extent (for the split move).
+    half: [Moments; 2],
     lo: f64,
     hi: f64,
     utility: f64,
 }
 
 impl Acc {
+    const ZERO: Moments = Moments {
+        weight: 0.0,
+        mean_x: 0.0,
+        mean_y: 0.0,
+        sxx: 0.0,
+        sxy: 0.0,
+        syy: 0.0,
+    };
     const EMPTY: Acc = Acc {
-        m: Moments {
-            weight: 0.0,
-            mean_x: 0.0,
-            mean_y: 0.0,
-            sxx: 0.0,
-            sxy: 0.0,
-            syy: 0.0,
-        },
+        m: Acc::ZERO,
+        half: [Acc::ZERO; 2],
         lo: f64::INFINITY,
         hi: f64::NEG_INFINITY,
         utility: 0.0,
@@ -381,6 +391,7 @@ struct RoundStats {
     penalized: f64,
     merged: usize,
     removed: usize,
+    split: usize,
     dropped: usize,
     added: usize,
     lines_out: usize,
@@ -516,7 +527,9 @@ impl Run<'_> {
                     for &(j, c, t) in &cand {
                         let w = c / total;
                         let a = &mut acc[j as usize];
-                        a.m.push(p, w);
+                        let pr = &preps[j as usize];
+                        let h = usize::from(2.0 * t >= pr.lo + pr.hi);
+                        a.half[h].push(p, w);
                         if w >= 0.5 {
                             a.lo = a.lo.min(t);
                             a.hi = a.hi.max(t);
@@ -536,11 +549,15 @@ impl Run<'_> {
             ll += l;
             w0 += w;
             for (a, b) in acc.iter_mut().zip(part) {
-                a.m = a.m.combine(&b.m);
+                a.half[0] = a.half[0].combine(&b.half[0]);
+                a.half[1] = a.half[1].combine(&b.half[1]);
                 a.lo = a.lo.min(b.lo);
                 a.hi = a.hi.max(b.hi);
                 a.utility += b.utility;
             }
+        }
+        for a in &mut acc {
+            a.m = a.half[0].combine(&a.half[1]);
         }
         EOut {
             acc,
@@ -593,66 +610,144 @@ impl Run<'_> {
         (it, dropped)
     }
 
-    /// Step 4, first half: merges collinear overlapping components.
+    /// Step 4, first half: merges pairs of nearly collinear components (within 5
+    /// degrees, end points within 3σ of the other's line, at most `split_gap_m` apart)
+    /// when one line fits their joint points at a log-likelihood loss below the penalty.
     fn merge_duplicates(&self, model: &mut Model) -> usize {
         if model.comps.len() < 2 {
             return 0;
         }
-        let segs: Vec<Segment> = model
-            .comps
-            .iter()
-            .map(|c| Segment {
-                start: c.line.point_at(c.lo),
-                end: c.line.point_at(c.hi),
-                line: c.line,
-                support: c.moments.weight.round().max(0.0) as u32,
-                cov: [[0.0; 2]; 2],
-                moments: c.moments,
-            })
-            .collect();
-        let cfg = MergeConfig {
-            merge: true,
-            distance_m: 2.0 * self.cfg.sigma_m,
-            max_gap_m: self.cfg.split_gap_m,
-            extend: false,
-            sigma_floor_m: self.cfg.sigma_m,
-            ..MergeConfig::default()
+        let inv = 1.0 / (2.0 * self.cfg.sigma_m * self.cfg.sigma_m);
+        let near = 3.0 * self.cfg.sigma_m;
+        let max_angle = 5f64.to_radians();
+        let to_seg = |c: &Comp| Segment {
+            start: c.line.point_at(c.lo),
+            end: c.line.point_at(c.hi),
+            line: c.line,
+            support: c.moments.weight.round().max(0.0) as u32,
+            cov: [[0.0; 2]; 2],
+            moments: c.moments,
         };
-        let (merged, stats) = merge_and_extend(segs, &cfg);
-        if stats.merged == 0 {
-            return 0;
+        // Heaviest first; ties by index, so the order is canonical.
+        let mut order: Vec<usize> = (0..model.comps.len()).collect();
+        order.sort_by(|&a, &b| {
+            model.comps[b]
+                .weight
+                .total_cmp(&model.comps[a].weight)
+                .then(a.cmp(&b))
+        });
+        let mut index = SegmentIndex::new();
+        let mut comps: Vec<Option<Comp>> = Vec::with_capacity(order.len());
+        for &i in &order {
+            index.insert(to_seg(&model.comps[i]));
+            comps.push(Some(model.comps[i].clone()));
         }
-        let n = self.n();
-        model.comps = merged
-            .into_iter()
-            .map(|s| {
-                let (lo, hi) = s.interval();
-                Comp {
-                    line: s.line,
+        let mut merged = 0;
+        for slot in 0..comps.len() {
+            loop {
+                let Some(me) = comps[slot].clone() else { break };
+                let me_seg = to_seg(&me);
+                let partner = index
+                    .candidates(&me_seg, self.cfg.split_gap_m + near)
+                    .into_iter()
+                    .filter(|&o| o != slot)
+                    .find_map(|o| {
+                        let other = comps[o].as_ref()?;
+                        let os = to_seg(other);
+                        if line_angle_between(me.line.alpha_rad, other.line.alpha_rad) > max_angle
+                            || me.line.distance(&os.start) > near
+                            || me.line.distance(&os.end) > near
+                            || overlap_along(&me_seg, &os) < -self.cfg.split_gap_m
+                        {
+                            return None;
+                        }
+                        let m = me.moments.combine(&other.moments);
+                        let loss = (m.eigenvalues().1
+                            - me.moments.eigenvalues().1
+                            - other.moments.eigenvalues().1)
+                            * inv;
+                        (loss < self.penalty).then_some((o, m))
+                    });
+                let Some((o, m)) = partner else { break };
+                let Some(line) = m.fit_line() else { break };
+                let other = comps[o].take().expect("partner is live");
+                index.remove(o);
+                let ends = [
+                    me.line.point_at(me.lo),
+                    me.line.point_at(me.hi),
+                    other.line.point_at(other.lo),
+                    other.line.point_at(other.hi),
+                ];
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for e in &ends {
+                    let t = line.along(e);
+                    lo = lo.min(t);
+                    hi = hi.max(t);
+                }
+                let new = Comp {
+                    line,
                     lo,
                     hi,
-                    weight: s.moments.weight / n,
-                    moments: s.moments,
-                }
-            })
-            .collect();
-        normalise(model);
-        stats.merged
+                    weight: me.weight + other.weight,
+                    moments: m,
+                };
+                index.replace(slot, to_seg(&new));
+                comps[slot] = Some(new);
+                merged += 1;
+            }
+        }
+        if merged > 0 {
+            model.comps = comps.into_iter().flatten().collect();
+            normalise(model);
+        }
+        merged
     }
 
-    /// Step 4, second half: removes components whose utility is below the penalty.
-    fn remove_low_utility(&self, model: &mut Model, e: &EOut) -> usize {
-        let before = model.comps.len();
-        let keep: Vec<Comp> = model
-            .comps
-            .iter()
-            .zip(&e.acc)
-            .filter(|(_, a)| a.utility >= self.penalty)
-            .map(|(c, _)| c.clone())
-            .collect();
-        model.comps = keep;
+    /// Step 4, second half: removes components whose utility is below the penalty, and
+    /// splits those whose two halves fit two lines better by more than the penalty.
+    /// Returns (removed, split).
+    fn prune_and_split(&self, model: &mut Model, e: &EOut) -> (usize, usize) {
+        let (mut removed, mut split) = (0, 0);
+        let inv = 1.0 / (2.0 * self.cfg.sigma_m * self.cfg.sigma_m);
+        let mut out = Vec::with_capacity(model.comps.len());
+        for (c, a) in model.comps.iter().zip(&e.acc) {
+            if a.utility < self.penalty {
+                removed += 1;
+                continue;
+            }
+            // Weighted squared residuals of one line and of two: λ₂ of each scatter.
+            let gain =
+                (a.m.eigenvalues().1 - a.half[0].eigenvalues().1 - a.half[1].eigenvalues().1) * inv;
+            let min_w = self.cfg.min_points as f64;
+            let halves = (a.half[0].fit_line(), a.half[1].fit_line());
+            if let (Some(la), Some(lb)) = halves
+                && gain > self.penalty
+                && c.hi - c.lo >= 2.0 * self.cfg.min_length_m
+                && a.half[0].weight >= min_w
+                && a.half[1].weight >= min_w
+            {
+                let mid = 0.5 * (c.lo + c.hi);
+                for (line, m, t0, t1) in [(la, a.half[0], c.lo, mid), (lb, a.half[1], mid, c.hi)] {
+                    let (u0, u1) = (
+                        line.along(&c.line.point_at(t0)),
+                        line.along(&c.line.point_at(t1)),
+                    );
+                    out.push(Comp {
+                        line,
+                        lo: u0.min(u1),
+                        hi: u0.max(u1),
+                        weight: c.weight * m.weight / a.m.weight.max(1e-12),
+                        moments: m,
+                    });
+                }
+                split += 1;
+                continue;
+            }
+            out.push(c.clone());
+        }
+        model.comps = out;
         normalise(model);
-        before - model.comps.len()
+        (removed, split)
     }
 
     /// Step 5: proposes lines for points of low support (uses `self.dens`).
@@ -783,7 +878,8 @@ impl Run<'_> {
         let preps = self.prep(model);
         let grid = self.grid(&preps);
         let ctx = self.ctx(model);
-        // Most responsible component (>= 1/2) per point, or u32::MAX.
+        // Most responsible component per point when it explains the point better than the
+        // outlier component does, or u32::MAX.
         let assign: Vec<(u32, f64)> = self
             .pts
             .par_iter()
@@ -801,7 +897,7 @@ impl Run<'_> {
                         }
                     }
                 }
-                if best.0 != u32::MAX && best.1 >= 0.5 * total {
+                if best.0 != u32::MAX && best.1 >= ctx.p0 {
                     (best.0, best.1 / total)
                 } else {
                     (u32::MAX, 0.0)
@@ -1013,7 +1109,7 @@ impl LineExtractor for EmConfig {
             } else {
                 e
             };
-            let removed = run.remove_low_utility(&mut model, &e);
+            let (removed, split) = run.prune_and_split(&mut model, &e);
             // Step 5 (densities of the last E-step).
             let added = run.add_lines(&mut model, round);
             rounds.push(RoundStats {
@@ -1024,13 +1120,14 @@ impl LineExtractor for EmConfig {
                 penalized,
                 merged,
                 removed,
+                split,
                 dropped,
                 added,
                 lines_out: model.comps.len(),
                 secs: t.elapsed().as_secs_f64(),
             });
             // Step 6.
-            if merged + removed + added == 0 {
+            if merged + removed + split + added == 0 {
                 break;
             }
         }
