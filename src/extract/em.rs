@@ -14,7 +14,8 @@
 //! - `line_margin_m` (0.3): `line` variant only, see above.
 //! - `max_iterations` (30), `tolerance` (1e-4): EM per round stops when the mean
 //!   log-likelihood per point changes by less than `tolerance` nats.
-//! - `max_rounds` (12): add/remove rounds.
+//! - `max_rounds` (12), `patience_rounds` (3): add/remove rounds; stop early after
+//!   `patience_rounds` rounds without a better penalised score.
 //! - `penalty_scale` (1): multiplies the per-line BIC penalty.
 //! - `min_points` (10), `min_length_m` (0.3), `split_gap_m` (0.3): final segments.
 //! - `seed_cell_m` (1.0), `ransac_trials` (64): proposing new lines.
@@ -76,7 +77,9 @@
 //!    RANSAC (`ransac_trials` pairs, inliers within 2σ) proposes one line, refitted by TLS.
 //!    It is added when its estimated gain `Σ ln(1 + π q / p)` over its inliers exceeds
 //!    the penalty, so clutter that the outlier component explains adds nothing.
-//! 6. Repeat 2-5 until a round merges, removes and adds nothing, or `max_rounds`.
+//! 6. Repeat 2-5 until a round merges, removes, splits and adds nothing, or
+//!    `patience_rounds` rounds bring no better penalised score (merge and split can trade
+//!    components back and forth on thick real walls), or `max_rounds`.
 //! 7. Segments: one last E-step on the best model; each point goes to its most
 //!    responsible component if that component's density exceeds the outlier's; each component's points
 //!    are sorted along its line and split at gaps wider than `split_gap_m`; each piece
@@ -148,6 +151,8 @@ pub struct EmConfig {
     pub tolerance: f64,
     /// Most add/remove rounds. Default 12.
     pub max_rounds: usize,
+    /// Stop after this many rounds without a better penalised score. Default 3.
+    pub patience_rounds: usize,
     /// Multiplier of the per-line BIC penalty 5/2 ln N. Default 1.
     pub penalty_scale: f64,
     /// Fewest points of a final segment (and of a proposal). Default 10.
@@ -177,6 +182,7 @@ impl Default for EmConfig {
             max_iterations: 30,
             tolerance: 1e-4,
             max_rounds: 12,
+            patience_rounds: 3,
             penalty_scale: 1.0,
             min_points: 10,
             min_length_m: 0.3,
@@ -1091,6 +1097,7 @@ impl LineExtractor for EmConfig {
 
         let mut rounds: Vec<RoundStats> = Vec::new();
         let mut best: Option<(f64, Model)> = None;
+        let mut since_best = 0;
         for round in 0..self.max_rounds.max(1) {
             let t = Instant::now();
             let lines_in = model.comps.len();
@@ -1101,6 +1108,9 @@ impl LineExtractor for EmConfig {
             let penalized = e.ll - run.penalty * model.comps.len() as f64;
             if best.as_ref().is_none_or(|(b, _)| penalized > *b) {
                 best = Some((penalized, model.clone()));
+                since_best = 0;
+            } else {
+                since_best += 1;
             }
             // Step 4.
             let merged = run.merge_duplicates(&mut model);
@@ -1127,7 +1137,7 @@ impl LineExtractor for EmConfig {
                 secs: t.elapsed().as_secs_f64(),
             });
             // Step 6.
-            if merged + removed + split + added == 0 {
+            if merged + removed + split + added == 0 || since_best >= self.patience_rounds {
                 break;
             }
         }
