@@ -15,7 +15,7 @@
 //! - `max_iterations` (30), `tolerance` (1e-4): EM per round stops when the mean
 //!   log-likelihood per point changes by less than `tolerance` nats.
 //! - `max_rounds` (12), `patience_rounds` (3): add/remove rounds; stop early after
-//!   `patience_rounds` rounds without a better penalised score.
+//!   `patience_rounds` rounds without a penalised score better by 2e-4 of its magnitude.
 //! - `penalty_scale` (1): multiplies the per-line BIC penalty.
 //! - `min_points` (10), `min_length_m` (0.3), `split_gap_m` (0.3): final segments.
 //! - `seed_cell_m` (1.0), `ransac_trials` (64): proposing new lines.
@@ -151,7 +151,8 @@ pub struct EmConfig {
     pub tolerance: f64,
     /// Most add/remove rounds. Default 12.
     pub max_rounds: usize,
-    /// Stop after this many rounds without a better penalised score. Default 3.
+    /// Stop after this many rounds without a penalised score better by 2e-4 of its
+    /// magnitude. Default 3.
     pub patience_rounds: usize,
     /// Multiplier of the per-line BIC penalty 5/2 ln N. Default 1.
     pub penalty_scale: f64,
@@ -1106,8 +1107,14 @@ impl LineExtractor for EmConfig {
             // Step 3.
             let e = run.e_step(&model, true);
             let penalized = e.ll - run.penalty * model.comps.len() as f64;
+            // A new best counts as progress only when it gains 2e-4 of the score.
+            let progress = best
+                .as_ref()
+                .is_none_or(|(b, _)| penalized > *b + 2e-4 * b.abs());
             if best.as_ref().is_none_or(|(b, _)| penalized > *b) {
                 best = Some((penalized, model.clone()));
+            }
+            if progress {
                 since_best = 0;
             } else {
                 since_best += 1;
