@@ -11,14 +11,14 @@ use crate::support::shared_data;
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     let p = dir.join(name);
-    std::fs::write(&p, bytes).unwrap();
+    std::fs::write(&p, bytes).expect("writing a fixture");
     p
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-    enc.write_all(bytes).unwrap();
-    enc.finish().unwrap()
+    enc.write_all(bytes).expect("gzip");
+    enc.finish().expect("gzip")
 }
 
 fn strict() -> IoConfig {
@@ -55,7 +55,7 @@ fn load_text(
     text: &str,
     cfg: &IoConfig,
 ) -> (linemap::Result<(Input, LoadStats)>, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tempfile::tempdir().expect("tempdir");
     let p = write(dir.path(), name, text.as_bytes());
     let r = load(&p, cfg);
     (r, p)
@@ -68,7 +68,7 @@ fn assert_parse_error(
     line: usize,
     field: &str,
 ) -> String {
-    let e = r.err().expect("expected an error");
+    let e = r.expect_err("expected an error");
     let msg = e.to_string();
     match &e {
         Error::Parse { line: l, .. } => assert_eq!(*l, line, "{msg}"),
@@ -394,6 +394,28 @@ fn sentinel_rule() {
     assert_eq!(stats.sentinel_m, None);
     assert_eq!(stats.dropped.max_range, 0);
 
+    // Many distinct quantised values near the top, none a large share: no sentinel,
+    // though some values repeat 10 times (linemap's simulated circle log).
+    let mut text = String::new();
+    for k in 0..24 {
+        let mut r: Vec<f32> = (0..50)
+            .map(|i| 8.0 + (i as f32) * 0.01 + (k % 2) as f32 * 0.005)
+            .collect();
+        r.push(2.0);
+        text += &flaser(&r, 0.0, 0.0, 0.0, 1.0);
+    }
+    let (r, _) = load_text("s7.log", &text, &strict());
+    let (_, stats) = r.unwrap();
+    assert_eq!(stats.sentinel_m, None);
+    assert_eq!(stats.valid_points, 24 * 51);
+    // ... but the same file passes with a tiny share required.
+    let cfg = IoConfig {
+        sentinel_min_share: 0.001,
+        ..strict()
+    };
+    let (r, _) = load_text("s7.log", &text, &cfg);
+    assert!(r.unwrap().1.sentinel_m.is_some());
+
     // Acapulco's shape: the code (51.15) repeats, a stray 51.25 tops it once.
     let mut text = flaser(&[51.25, 2.0], 0.0, 0.0, 0.0, 1.0);
     for _ in 0..10 {
@@ -542,7 +564,7 @@ fn empty_file_and_no_valid_points_are_empty_input() {
         ("odom.log", "ODOM 0 0 0 0 0 0 1 h 1\n"),
     ] {
         let (r, p) = load_text(name, text, &strict());
-        let e = r.err().expect(name);
+        let e = r.expect_err(name);
         assert!(matches!(e, Error::EmptyInput { .. }), "{name}: {e:?}");
         assert!(e.to_string().contains(&p.display().to_string()), "{e}");
     }
@@ -556,7 +578,7 @@ fn corrupt_and_truncated_gzip_are_errors() {
         "bad.log.gz",
         &[0x1f, 0x8b, 8, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9],
     );
-    let e = load(&p, &strict()).err().expect("corrupt gzip");
+    let e = load(&p, &strict()).expect_err("corrupt gzip");
     assert!(matches!(e, Error::Io { .. }), "{e:?}");
     assert!(e.to_string().contains("bad.log.gz"), "{e}");
 
@@ -567,7 +589,7 @@ fn corrupt_and_truncated_gzip_are_errors() {
     let gz = gzip(text.as_bytes());
     for cut in [gz.len() / 2, gz.len() - 4, 12] {
         let p = write(dir.path(), "cut.log.gz", &gz[..cut]);
-        let e = load(&p, &strict()).err().expect("truncated gzip");
+        let e = load(&p, &strict()).expect_err("truncated gzip");
         assert!(matches!(e, Error::Io { .. } | Error::Parse { .. }), "{e:?}");
         assert!(e.to_string().contains("cut.log.gz"), "{e}");
     }
@@ -576,12 +598,10 @@ fn corrupt_and_truncated_gzip_are_errors() {
 #[test]
 fn directory_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
-    let e = load(dir.path(), &strict()).err().expect("directory");
+    let e = load(dir.path(), &strict()).expect_err("directory");
     assert!(matches!(e, Error::Unsupported { .. }), "{e:?}");
     assert!(e.to_string().contains("directory"), "{e}");
-    let e = load(&dir.path().join("missing.log"), &strict())
-        .err()
-        .expect("missing");
+    let e = load(&dir.path().join("missing.log"), &strict()).expect_err("missing");
     assert!(
         matches!(e, Error::Io { .. }) && e.to_string().contains("missing.log"),
         "{e}"
@@ -591,7 +611,7 @@ fn directory_is_a_clear_error() {
 #[test]
 fn unsupported_content_names_the_line() {
     let (r, p) = load_text("x.csv", "# header\nx,y\n1,2\n", &strict());
-    let e = r.err().expect("unsupported");
+    let e = r.expect_err("unsupported");
     assert!(matches!(e, Error::Unsupported { .. }), "{e:?}");
     let msg = e.to_string();
     assert!(
@@ -645,4 +665,29 @@ fn many_chunks_give_the_same_result_as_one() {
     text += "FLASER 1 x 0 0 0 0 0 0\n";
     let (r, p) = load_text("big.log", &text, &strict());
     assert_parse_error(r, &p, 1201, "range 1 of 1");
+}
+
+#[test]
+fn binary_file_is_unsupported() {
+    // An MRPT simplemap (binary) next to its CARMEN conversion; gzipped too.
+    for name in [
+        "mrpt-gh25-real/gh25_real_top_laser.simplemap",
+        "mrpt-malaga-csfac/malaga-cs-fac-building.simplemap.gz",
+    ] {
+        let p = shared_data().join(name);
+        if !p.exists() {
+            eprintln!("skipping: {} missing", p.display());
+            continue;
+        }
+        let e = load(&p, &strict()).expect_err(name);
+        assert!(
+            matches!(e, Error::Unsupported { .. } | Error::EmptyInput { .. }),
+            "{name}: {e:?}"
+        );
+        assert!(
+            e.to_string()
+                .contains(name.rsplit('/').next().unwrap_or(name)),
+            "{e}"
+        );
+    }
 }
