@@ -651,8 +651,7 @@ impl Run<'_> {
         }
         let mut merged = 0;
         for slot in 0..comps.len() {
-            loop {
-                let Some(me) = comps[slot].clone() else { break };
+            while let Some(me) = comps[slot].clone() {
                 let me_seg = to_seg(&me);
                 let partner = index
                     .candidates(&me_seg, self.cfg.split_gap_m + near)
