@@ -91,9 +91,17 @@
 //!
 //! # Which variant
 //!
-//! Both variants are available; `segment` is the default because on the simulator's
-//! worlds it was at least as accurate (see the `em` tests and the report of issue 5), and
-//! because a line's influence then fades past its ends instead of stopping at a margin.
+//! Measured on the simulator's worlds (seeds 1-3, sigma 1 cm, the `explore_sim_worlds`
+//! and circle tests): on the office both give the same map (47 segments, coverage 0.99,
+//! precision 1.0). On the circle the `line` variant approximates better: with the
+//! shared 10 cm merge it keeps 38-40 segments at 0.94-0.98 cm mean error against the
+//! `segment` variant's 23-25 at 1.5-1.8 cm; with a 3 cm merge, 49 segments at 0.64 cm
+//! against 50-60 at 0.70-0.75 cm (incremental: 47-51 at 0.77-0.83 cm). But the `line`
+//! variant's margins let neighbouring lines overlap, so at the same penalty it ends with
+//! far more segments (87-93 on the circle), and its look-up regions are larger, so it
+//! is slower on large logs. `segment` stays the default for that reason; `line` is the
+//! better choice on curved structures. In the hall (people walking, without the
+//! dynamic-beam filter) both add lines on people's tracks (precision 0.33-0.45).
 
 use std::time::Instant;
 
@@ -134,7 +142,8 @@ pub enum EmInit {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EmConfig {
-    /// Distance model. Default `segment` (the better variant on the simulator's worlds).
+    /// Distance model. Default `segment` (bounded influence, faster; see the module docs
+    /// for the comparison).
     pub distance: EmDistance,
     /// Initial model. Default `auto`.
     pub init: EmInit,
