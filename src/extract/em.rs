@@ -526,6 +526,9 @@ impl Run<'_> {
                 let mut acc = vec![Acc::EMPTY; k];
                 let mut cand: Vec<(u32, f64, f64)> = Vec::with_capacity(16);
                 let (mut ll, mut w0) = (0.0, 0.0);
+                // One ln per 8 points: densities lie between π₀u (>= 1e-4 / area) and ~1e4, so a
+                // product of 8 stays far inside the f64 range.
+                let (mut prod, mut in_prod) = (1.0f64, 0u32);
                 for (p, d_out) in chunk.iter().zip(dens.iter_mut()) {
                     cand.clear();
                     let mut total = ctx.p0;
@@ -538,7 +541,13 @@ impl Run<'_> {
                         }
                     }
                     *d_out = total;
-                    ll += total.ln();
+                    prod *= total;
+                    in_prod += 1;
+                    if in_prod == 8 {
+                        ll += prod.ln();
+                        prod = 1.0;
+                        in_prod = 0;
+                    }
                     w0 += ctx.p0 / total;
                     for &(j, c, t) in &cand {
                         let w = c / total;
@@ -556,6 +565,7 @@ impl Run<'_> {
                         }
                     }
                 }
+                ll += prod.ln();
                 (acc, ll, w0)
             })
             .collect();
