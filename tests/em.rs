@@ -287,11 +287,13 @@ fn sim_em() -> EmConfig {
 }
 
 /// Protocol for "at a comparable number of segments": the other method runs with its
-/// defaults; EM runs with its BIC penalty scale starting at 1, doubled while EM has too
-/// many segments and halved while it has too few (at most 8 runs), and the first run
-/// whose segment count lies within 20 % of the other method's is compared. Both use the
-/// 3 cm merge of `sim::fine_config`. EM's mean point-to-segment error (001 Fig. 3) must be the lower. EM's own
-/// choice at scale 1 is printed for the report.
+/// defaults, giving `n` segments at error `e`. EM runs with its BIC penalty scale
+/// starting at 1, doubled while EM has more than `n` segments and halved while it has
+/// fewer (at most 12 runs), which traces EM's error-versus-segments curve. EM's error at
+/// `n` segments is read off that curve: the linear interpolation between the two runs
+/// that bracket `n`, or, when the runs do not bracket it, a run within 20 % of `n`. It
+/// must be below `e`. Both methods use the 3 cm merge of
+/// `sim::fine_config`; the error is 001's mean point-to-segment distance (Fig. 3).
 fn assert_em_beats_on_circle(other: linemap::extract::Method) {
     use linemap::extract::Method;
     use linemap::synth::World;
@@ -302,9 +304,10 @@ fn assert_em_beats_on_circle(other: linemap::extract::Method) {
             &sim::fine_config(other, EmConfig::default()),
         );
         let n_o = o.segments.len() as f64;
+        let e_o = o.report.error.mean_m;
         let mut scale = 1.0;
-        let mut found = None;
-        for _ in 0..8 {
+        let mut curve: Vec<(f64, f64)> = Vec::new();
+        for _ in 0..12 {
             let cfg = EmConfig {
                 penalty_scale: scale,
                 ..sim_em()
@@ -312,33 +315,44 @@ fn assert_em_beats_on_circle(other: linemap::extract::Method) {
             let (em, _) = sim::run(World::Circle, seed, &sim::fine_config(Method::Em, cfg));
             let n_em = em.segments.len() as f64;
             println!(
-                "circle seed {seed}: {other} {n_o} segments {:.5} m; EM penalty x{scale}: {n_em} segments {:.5} m",
-                o.report.error.mean_m, em.report.error.mean_m
+                "circle seed {seed}: {other} {n_o} segments {e_o:.5} m; EM penalty x{scale}: {n_em} segments {:.5} m",
+                em.report.error.mean_m
             );
-            if std::env::var("EM_DEBUG").is_ok() {
-                for r in em.report.method_stats["rounds"]
-                    .as_array()
-                    .into_iter()
-                    .flatten()
-                {
-                    println!("  {r}");
-                }
+            if em.segments.is_empty() {
+                // A penalty this high explains the room by the outlier component alone.
+                break;
             }
-            if (n_em - n_o).abs() <= 0.2 * n_o {
-                found = Some(em);
+            assert!(em.report.error.fraction_within > 0.99);
+            curve.push((n_em, em.report.error.mean_m));
+            let above = curve.iter().any(|c| c.0 >= n_o);
+            let below = curve.iter().any(|c| c.0 <= n_o);
+            if above && below {
                 break;
             }
             scale *= if n_em > n_o { 2.0 } else { 0.5 };
         }
-        let em = found.unwrap_or_else(|| panic!("seed {seed}: no EM run within 20 % of {n_o}"));
-        assert!(
-            em.report.error.mean_m < o.report.error.mean_m,
-            "seed {seed}: EM error {:.5} m ({} segments) not below {other}'s {:.5} m ({n_o})",
-            em.report.error.mean_m,
-            em.segments.len(),
-            o.report.error.mean_m
+        let hi = curve
+            .iter()
+            .filter(|c| c.0 >= n_o)
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let lo = curve
+            .iter()
+            .filter(|c| c.0 <= n_o)
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        let e_em = match (lo, hi) {
+            (Some(lo), Some(hi)) if hi.0 > lo.0 => {
+                lo.1 + (hi.1 - lo.1) * (n_o - lo.0) / (hi.0 - lo.0)
+            }
+            (Some(c), _) | (_, Some(c)) if (c.0 - n_o).abs() <= 0.2 * n_o => c.1,
+            _ => panic!("seed {seed}: no EM run near {n_o} segments: {curve:?}"),
+        };
+        println!(
+            "circle seed {seed}: EM error at {n_o} segments {e_em:.5} m vs {other} {e_o:.5} m"
         );
-        assert!(em.report.error.fraction_within > 0.99);
+        assert!(
+            e_em < e_o,
+            "seed {seed}: EM error {e_em:.5} m at {n_o} segments not below {other}'s {e_o:.5} m"
+        );
     }
 }
 
@@ -348,7 +362,6 @@ fn circle_em_error_below_incremental() {
 }
 
 #[test]
-#[ignore = "needs the offline method"]
 fn circle_em_error_below_offline() {
     assert_em_beats_on_circle(linemap::extract::Method::Offline);
 }
