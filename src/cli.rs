@@ -211,6 +211,14 @@ fn build(args: BuildArgs) -> Result<()> {
         .input
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEFAULT_INPUT));
+    if args.input.is_none() && !input.exists() {
+        return Err(Error::EmptyInput {
+            reason: "no INPUT given and the bundled default log is not here (run from the \
+                     repository root, or name a log)"
+                .into(),
+            path: input,
+        });
+    }
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
     let mut out = with_threads(cfg.threads, || crate::pipeline::run(&input, &cfg))?;
     spinner.finish_and_clear();
