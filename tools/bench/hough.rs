@@ -17,22 +17,13 @@
 // criterion_group! and criterion_main! generate undocumented functions.
 #![allow(missing_docs)]
 
-use std::path::PathBuf;
-
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use linemap::extract::{LineExtractor, Method, MethodStats};
 use linemap::io::IoConfig;
 
-fn fr079() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/fr079-gfs/freiburg-079-corrected.log.gz");
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} not found", p.display());
-        None
-    }
-}
+#[path = "common.rs"]
+mod common;
+use common::fr079;
 
 fn benches(c: &mut Criterion) {
     let Some(path) = fr079() else { return };
