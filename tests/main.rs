@@ -6,6 +6,7 @@
 mod cli;
 mod em;
 mod eval;
+mod golden;
 mod grid;
 mod hough;
 mod io;
