@@ -30,6 +30,7 @@ pub mod pipeline;
 pub mod point_map;
 pub mod render;
 pub mod report;
+mod rng;
 pub mod scan;
 pub mod segment;
 pub mod synth;

@@ -114,6 +114,7 @@ use crate::error::{Error, Result};
 use crate::geom::{Line, Moments, Point2, line_angle_between};
 use crate::merge::{MergeConfig, merge_and_extend};
 use crate::point_map::PointMap;
+use crate::rng::SplitMix64;
 use crate::segment::Segment;
 
 /// How a point's distance to a component is measured.
@@ -412,22 +413,6 @@ struct RoundStats {
     added: usize,
     lines_out: usize,
     secs: f64,
-}
-
-/// SplitMix64: the module's seeded generator.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
 }
 
 /// The working state of one extraction.
@@ -810,8 +795,8 @@ impl Run<'_> {
         let props: Vec<Option<(Comp, f64)>> = groups
             .par_iter()
             .map(|&(c, g)| {
-                let mut rng = SplitMix64(seed ^ c.wrapping_mul(0xE703_7ED1_A0B4_28DB));
-                rng.next();
+                let mut rng = SplitMix64::new(seed ^ c.wrapping_mul(0xE703_7ED1_A0B4_28DB));
+                rng.next_u64();
                 self.propose(g, &mut rng, p0)
             })
             .collect();
@@ -1207,8 +1192,8 @@ mod tests {
         let nrm = crate::geom::Vector2::new(-d.y, d.x);
         (0..n)
             .map(|i| {
-                let u = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
-                let v = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+                let u = rng.next_f64();
+                let v = rng.next_f64();
                 let f = i as f64 / (n - 1) as f64;
                 pa + (pb - pa) * f + nrm * ((u + v - 1.0) * noise * 2.45)
             })
@@ -1217,7 +1202,7 @@ mod tests {
 
     #[test]
     fn single_wall_is_one_segment() {
-        let mut rng = SplitMix64(3);
+        let mut rng = SplitMix64::new(3);
         let pts = wall((0.0, 0.0), (5.0, 0.5), 2000, 0.01, &mut rng);
         let map = PointMap {
             points: pts,

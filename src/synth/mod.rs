@@ -38,7 +38,7 @@
 
 mod motion;
 mod raycast;
-mod rng;
+use crate::rng;
 mod worlds;
 
 use std::io::Write;

@@ -1,6 +1,6 @@
 //! A small seeded random number generator: SplitMix64 (Steele, Lea & Flood 2014) with a
-//! Box-Muller normal. Hand-written so the simulator's output is fixed by its seed alone,
-//! whatever version of a random-number crate is around.
+//! Box-Muller normal. Hand-written so seeded output (the simulator's logs, EM's proposals)
+//! is fixed by its seed alone, whatever version of a random-number crate is around.
 
 /// SplitMix64: a 64-bit state advanced by a Weyl sequence and mixed by a finaliser.
 #[derive(Debug, Clone)]
@@ -26,6 +26,11 @@ impl SplitMix64 {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
+    }
+
+    /// Uniform in `0..n` (`n > 0`), by reduction modulo `n`.
+    pub(crate) fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
     }
 
     /// Uniform in `[0, 1)`, 53 random bits.
