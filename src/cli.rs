@@ -89,7 +89,20 @@ pub struct SynthArgs {
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Folder for `<world>.log.gz`, `<world>.truth.json` and `<world>.labels.json`.
+    /// Registration blur of the logged poses: the standard deviations of the position
+    /// error (metres, per axis) and of the heading error (degrees). The scans are cast
+    /// from the true poses; the log records poses whose error wanders slowly along the
+    /// path, as in SLAM-corrected logs. Real logs match about `0.02 0.3`.
+    #[arg(long, num_args = 2, value_names = ["SIGMA_M", "SIGMA_DEG"])]
+    pub pose_noise: Option<Vec<f64>>,
+    /// Wall thickness, metres: the office's walls and free-standing wall pieces get two
+    /// faces this far apart (0: walls without thickness).
+    #[arg(long, default_value_t = 0.0)]
+    pub wall_thickness: f64,
+    /// File stem of the outputs. Default: the world's name.
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Folder for `<name>.log.gz`, `<name>.truth.json` and `<name>.labels.json`.
     #[arg(long, default_value = "data")]
     pub out_dir: PathBuf,
     /// Print nothing but errors.
@@ -411,8 +424,32 @@ fn compare(args: CompareArgs) -> Result<()> {
 }
 
 fn synth(args: SynthArgs) -> Result<()> {
-    let sim = crate::synth::simulate(args.world, args.seed);
-    crate::synth::write_sim(&sim, &args.out_dir)?;
+    let (pose_noise_m, pose_noise_deg) = match args.pose_noise.as_deref() {
+        Some(&[m, deg]) => (m, deg),
+        _ => (0.0, 0.0),
+    };
+    for (name, v) in [
+        ("--pose-noise SIGMA_M", pose_noise_m),
+        ("--pose-noise SIGMA_DEG", pose_noise_deg),
+        ("--wall-thickness", args.wall_thickness),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Config(format!(
+                "{name} must be a finite number >= 0, got {v}"
+            )));
+        }
+    }
+    let opts = crate::synth::SimOptions {
+        pose_noise_m,
+        pose_noise_deg,
+        wall_thickness_m: args.wall_thickness,
+    };
+    let name = args
+        .name
+        .clone()
+        .unwrap_or_else(|| args.world.name().to_string());
+    let sim = crate::synth::simulate_with(args.world, args.seed, &opts);
+    crate::synth::write_sim_as(&sim, &name, &args.out_dir)?;
     if !args.quiet {
         let s = sim.stats();
         println!(
@@ -432,7 +469,7 @@ fn synth(args: SynthArgs) -> Result<()> {
         for ext in ["log.gz", "truth.json", "labels.json"] {
             println!(
                 "wrote {}",
-                args.out_dir.join(format!("{}.{ext}", args.world)).display()
+                args.out_dir.join(format!("{name}.{ext}")).display()
             );
         }
     }

@@ -22,6 +22,16 @@
 //!   truth lines by a chi-square test on `(r, α)` (truth σ_r = 0.03 m, σ_α = 0.03 rad,
 //!   gate 2.77), and the unbiased σ of `Δr`, `Δα` over the matches.
 //!
+//! - **duplicated share** ([`duplicates`], needs no truth): the share of the map's length
+//!   that lies beside a longer segment of nearly the same direction, seen from the same
+//!   side: a sample of a segment is duplicated when a longer segment (ties: the earlier)
+//!   lies within `duplicate_distance_m`, differs in direction by at most
+//!   `duplicate_angle_deg`, has the sample's foot inside its extent, and was not seen from
+//!   the other side (the two faces of a thick wall are not duplicates). Each duplicated
+//!   stretch counts once, on the shorter segment. Segments whose side is unknown (maps of
+//!   point files, or maps written before the side was kept) count as same-side, so the
+//!   figure is then an upper bound.
+//!
 //! Nearest-segment look-ups use R*-trees over the segments and the points.
 
 use rstar::{RTree, primitives::GeomWithData, primitives::Line as RLine};
@@ -64,6 +74,11 @@ pub struct EvalConfig {
     /// Chi-square gate of a line match, 2 degrees of freedom (000 s4: 2.77, the 75 %
     /// quantile). Default 2.77.
     pub chi2_gate: f64,
+    /// Two segments this close are duplicates (when parallel and seen from the same
+    /// side), metres: the widest registration-blur band of real logs. Default 0.15.
+    pub duplicate_distance_m: f64,
+    /// ... and when their directions differ by at most this much, degrees. Default 10.
+    pub duplicate_angle_deg: f64,
 }
 
 impl Default for EvalConfig {
@@ -79,6 +94,8 @@ impl Default for EvalConfig {
             truth_sigma_r_m: 0.03,
             truth_sigma_alpha_rad: 0.03,
             chi2_gate: 2.77,
+            duplicate_distance_m: 0.15,
+            duplicate_angle_deg: 10.0,
         }
     }
 }
@@ -138,6 +155,81 @@ pub struct TruthEval {
     pub segment_max_distance_m: Vec<f64>,
     /// 000's line-matching figures.
     pub lines: LineMatchStats,
+    /// The duplicated share of the extracted map (no truth needed).
+    pub duplicates: DuplicateStats,
+}
+
+/// How much of a map duplicates itself: see [`duplicates`].
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct DuplicateStats {
+    /// Total map length, metres.
+    pub length_m: f64,
+    /// Length beside a longer same-side segment, metres.
+    pub duplicated_m: f64,
+    /// `duplicated_m / length_m` (0 for an empty map).
+    pub share: f64,
+    /// Segments with some duplicated length.
+    pub segments_duplicated: usize,
+    /// Segments whose side is unknown (counted as same-side).
+    pub segments_side_unknown: usize,
+}
+
+/// The duplicated share of `segments` (see the module docs).
+pub fn duplicates(segments: &[Segment], cfg: &EvalConfig) -> DuplicateStats {
+    let tree = segment_tree(segments);
+    // Rank: longer first, ties by index.
+    let mut order: Vec<usize> = (0..segments.len()).collect();
+    order.sort_by(|&a, &b| {
+        segments[b]
+            .length()
+            .total_cmp(&segments[a].length())
+            .then(a.cmp(&b))
+    });
+    let mut rank = vec![0usize; segments.len()];
+    for (k, &i) in order.iter().enumerate() {
+        rank[i] = k;
+    }
+    let max_angle = cfg.duplicate_angle_deg.to_radians();
+    let d2 = cfg.duplicate_distance_m.powi(2);
+    let mut out = DuplicateStats::default();
+    for (i, s) in segments.iter().enumerate() {
+        let (pts, w) = samples(s, cfg.sample_step_m);
+        out.length_m += w * pts.len() as f64;
+        if s.view.norm() == 0.0 {
+            out.segments_side_unknown += 1;
+        }
+        let mut dup = 0usize;
+        for p in &pts {
+            let q = [p.x, p.y];
+            let hit = tree.locate_within_distance(q, d2).any(|e| {
+                let j = e.data;
+                let o = &segments[j];
+                if rank[j] >= rank[i]
+                    || line_angle_between(o.line.alpha_rad, s.line.alpha_rad) > max_angle
+                {
+                    return false;
+                }
+                let (lo, hi) = o.interval();
+                let t = o.line.along(p);
+                if t < lo || t > hi {
+                    return false;
+                }
+                // Seen from opposite sides of the longer one's line: two faces.
+                s.side_of(&o.line) * o.side_of(&o.line) >= 0.0
+            });
+            dup += usize::from(hit);
+        }
+        if dup > 0 {
+            out.segments_duplicated += 1;
+            out.duplicated_m += w * dup as f64;
+        }
+    }
+    out.share = if out.length_m > 0.0 {
+        out.duplicated_m / out.length_m
+    } else {
+        0.0
+    };
+    out
 }
 
 /// One chi-square match of an extracted segment to a truth line.
@@ -468,6 +560,7 @@ pub fn evaluate_truth(
         walls,
         segment_max_distance_m: seg_max,
         lines,
+        duplicates: duplicates(extracted, cfg),
     }
 }
 
@@ -527,6 +620,7 @@ pub fn segment_between(a: Point2, b: Point2) -> Segment {
         support: None,
         cov: None,
         length_m: None,
+        seen_from: None,
     }
     .to_segment([[0.0; 2]; 2])
 }

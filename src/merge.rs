@@ -24,7 +24,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::extract::incremental::{SegmentIndex, combine, overlap_along};
-use crate::geom::line_angle_between;
+use crate::geom::{Vector2, line_angle_between};
+use crate::point_map::PointMap;
 use crate::segment::{Segment, sort_segments};
 
 /// Parameters of merging and extending.
@@ -45,6 +46,9 @@ pub struct MergeConfig {
     pub min_corner_deg: f64,
     /// Noise floor of the refitted covariance, metres. Default 0.01.
     pub sigma_floor_m: f64,
+    /// Points this close to a segment tell from where it was seen (offline and EM,
+    /// whose segments do not come from one scan), metres. Default 0.10.
+    pub view_distance_m: f64,
 }
 
 impl Default for MergeConfig {
@@ -57,6 +61,46 @@ impl Default for MergeConfig {
             extend_m: 0.30,
             min_corner_deg: 30.0,
             sigma_floor_m: 0.01,
+            view_distance_m: 0.10,
+        }
+    }
+}
+
+/// Sets the [`Segment::view`] of every segment that has none from the points of `map`:
+/// each point within `max_distance_m` of a segment adds the unit vector towards its
+/// scan's sensor to its nearest segment. A no-op for maps without scans (point files).
+///
+/// The per-point look-ups run in parallel, the sums in point order, so the result does
+/// not depend on the number of threads.
+pub fn attach_views(segments: &mut [Segment], map: &PointMap, max_distance_m: f64) {
+    use rayon::prelude::*;
+    if !map.has_scans() || segments.iter().all(|s| s.view.norm() > 0.0) {
+        return;
+    }
+    let grid = crate::report::SegmentGrid::new(segments, max_distance_m);
+    let nearest: Vec<u32> = map
+        .points
+        .par_iter()
+        .with_min_len(4096)
+        .map(|p| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32))
+        .collect();
+    let mut views = vec![Vector2::zeros(); segments.len()];
+    for span in &map.scans {
+        for k in span.range() {
+            let i = nearest[k];
+            if i == u32::MAX {
+                continue;
+            }
+            let d = span.origin - map.points[k];
+            let n = d.norm();
+            if n > 0.0 {
+                views[i as usize] += d / n;
+            }
+        }
+    }
+    for (s, v) in segments.iter_mut().zip(views) {
+        if s.view.norm() == 0.0 {
+            s.view = v;
         }
     }
 }

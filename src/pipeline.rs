@@ -108,11 +108,13 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     // Extract segments with the configured method.
     let t = Instant::now();
     let mut method_stats = MethodStats::new();
-    let raw = cfg.extract.extractor().extract(&map, &mut method_stats)?;
+    let mut raw = cfg.extract.extractor().extract(&map, &mut method_stats)?;
     timings.extract = t.elapsed().as_secs_f64();
 
-    // 001 s2.2: merge collinear segments, extend them to meet at corners.
+    // 001 s2.2: merge collinear segments, extend them to meet at corners. Merging needs
+    // to know from which side each segment was seen.
     let t = Instant::now();
+    crate::merge::attach_views(&mut raw, &map, cfg.merge.view_distance_m);
     let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
     timings.merge = t.elapsed().as_secs_f64();
 

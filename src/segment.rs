@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::geom::{Line, Moments, Point2, point_segment_distance};
+use crate::geom::{Line, Moments, Point2, Vector2, point_segment_distance};
 
 /// One wall segment: a piece of a fitted line between two end points.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,6 +19,12 @@ pub struct Segment {
     pub cov: [[f64; 2]; 2],
     /// Moments of the supporting points, so segments refit exactly when merged.
     pub moments: Moments,
+    /// Where the segment was seen from: the sum, over its supporting points, of the unit
+    /// vectors from the point towards the sensor that measured it (world frame; zero when
+    /// unknown, as for plain point files). Merging adds them. Its component along a line's
+    /// normal tells from which side of the line the segment was seen: the two faces of a
+    /// wall are seen from opposite sides, duplicates of one face from the same side.
+    pub view: Vector2,
 }
 
 impl Segment {
@@ -47,7 +53,46 @@ impl Segment {
             support: m.weight.round().max(0.0) as u32,
             cov: fit.cov,
             moments: m,
+            view: Vector2::zeros(),
         })
+    }
+
+    /// This segment with `view` set to `support` unit vectors from its midpoint towards
+    /// `origin` (a per-scan segment, seen from one sensor position).
+    pub fn seen_from_origin(mut self, origin: &Point2) -> Segment {
+        let mid = Point2::from((self.start.coords + self.end.coords) * 0.5);
+        let d = origin - mid;
+        let n = d.norm();
+        if n > 0.0 {
+            self.view = d * (f64::from(self.support) / n);
+        }
+        self
+    }
+
+    /// The side of `line` this segment was seen from: the mean of its view vectors'
+    /// components along `line`'s normal, in `[-1, 1]` (positive: the side the normal
+    /// points to; 0 when unknown or seen edge-on).
+    pub fn side_of(&self, line: &Line) -> f64 {
+        let w = self.moments.weight.max(f64::from(self.support)).max(1.0);
+        (self.view.dot(&line.normal()) / w).clamp(-1.0, 1.0)
+    }
+
+    /// Residual standard deviation of the supporting points about the line, metres:
+    /// `sqrt(λ₂ / (n - 2))` from the moments, at least `floor_m`.
+    pub fn spread_m(&self, floor_m: f64) -> f64 {
+        let n = self.moments.weight;
+        let (_, l2) = self.moments.eigenvalues();
+        let s = if n > 2.0 { (l2 / (n - 2.0)).sqrt() } else { 0.0 };
+        if s.is_finite() { s.max(floor_m) } else { floor_m }
+    }
+
+    /// Standard deviation of the line's position at `p` (a point on or near it) from its
+    /// `(r, α)` covariance: `var r + t² var α - 2 t cov(r, α)`, `t` the coordinate of `p`
+    /// along the line, metres.
+    pub fn position_sigma_at(&self, p: &Point2) -> f64 {
+        let t = self.line.along(p);
+        let v = self.cov[0][0] + t * t * self.cov[1][1] - 2.0 * t * self.cov[0][1];
+        if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 }
     }
 
     /// Length, metres.
@@ -84,6 +129,10 @@ impl Segment {
             support: Some(self.support),
             cov: Some(self.cov),
             length_m: Some(self.length()),
+            seen_from: (self.view.norm() > 0.0).then(|| {
+                let w = self.moments.weight.max(1.0);
+                [self.view.x / w, self.view.y / w]
+            }),
         }
     }
 }
@@ -113,6 +162,11 @@ pub struct SegmentJson {
     /// Segment length, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub length_m: Option<f64>,
+    /// Where it was seen from: the mean unit vector from its points towards the sensors
+    /// that saw them (length 1 when all saw it from one direction, near 0 when from all
+    /// around or edge-on). Absent when unknown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seen_from: Option<[f64; 2]>,
 }
 
 impl SegmentJson {
@@ -125,6 +179,10 @@ impl SegmentJson {
         let line = Line::through(start, d.y.atan2(d.x));
         let mut m = Moments::of_point(&start, 1.0);
         m.push(&end, 1.0);
+        // Two unit-weight end points stand for the support; the view keeps its mean.
+        let view = self
+            .seen_from
+            .map_or(Vector2::zeros(), |v| Vector2::new(v[0], v[1]) * m.weight);
         Segment {
             start,
             end,
@@ -132,6 +190,7 @@ impl SegmentJson {
             support: self.support.unwrap_or(0),
             cov: self.cov.unwrap_or(default_cov),
             moments: m,
+            view,
         }
     }
 }

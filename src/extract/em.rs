@@ -638,6 +638,7 @@ impl Run<'_> {
             support: c.moments.weight.round().max(0.0) as u32,
             cov: [[0.0; 2]; 2],
             moments: c.moments,
+            view: crate::geom::Vector2::zeros(),
         };
         // Heaviest first; ties by index, so the order is canonical.
         let mut order: Vec<usize> = (0..model.comps.len()).collect();

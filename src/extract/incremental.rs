@@ -83,7 +83,9 @@ pub(crate) fn box_entry(s: &Segment, slot: usize) -> BoxEntry {
 /// points the extreme projections of all four end points onto it.
 pub(crate) fn combine(a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
     let m = a.moments.combine(&b.moments);
-    Segment::fit(m, [&a.start, &a.end, &b.start, &b.end], sigma_floor_m)
+    let mut s = Segment::fit(m, [&a.start, &a.end, &b.start, &b.end], sigma_floor_m)?;
+    s.view = a.view + b.view;
+    Some(s)
 }
 
 /// Overlap of `s` with `target` along `target`'s line, metres (negative: a gap).
@@ -194,7 +196,9 @@ impl LineExtractor for IncrementalConfig {
                     scratch,
                     &mut out,
                 );
-                out
+                out.into_iter()
+                    .map(|s| s.seen_from_origin(&span.origin))
+                    .collect::<Vec<_>>()
             })
             .collect();
         let scan_segments: usize = per_scan.iter().map(Vec::len).sum();

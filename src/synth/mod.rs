@@ -28,9 +28,25 @@
 //!    SplitMix64 stream seeded with `seed`, drawn in scan and beam order;
 //! 5. label the beam dynamic when the nearest hit was a person.
 //!
+//! Registration blur and thick walls ([`SimOptions`], off by default): real logs are
+//! SLAM-corrected, and their poses carry an error of a few centimetres and a few tenths of
+//! a degree that wanders slowly along the trajectory, so one wall seen from many poses is
+//! a band, not a line. With `pose_noise_m` / `pose_noise_deg` set, each scan is still cast
+//! from the true pose but the log records `true pose + e_k`, where `e = (ex, ey, eθ)` is a
+//! stationary Gauss-Markov (Ornstein-Uhlenbeck) process along the path:
+//! `e_k = ρ e_{k-1} + sqrt(1 - ρ²) σ z_k`, `ρ = exp(-Δs_k / L)`, with `Δs_k` the travel
+//! since the last scan plus [`POSE_NOISE_TURN_M_PER_RAD`] × the turn, `L` =
+//! [`POSE_NOISE_CORRELATION_M`] = 5 m, `σ` the given standard deviation per axis and `z` a
+//! standard normal truncated at 4σ, from its own stream (so the range noise of a blurred
+//! run is the same as the clean run's). With `wall_thickness_m` set, the office's walls and
+//! the free-standing wall pieces of the office and hall become solid: two faces that far
+//! apart and end caps at doors and free ends, each face a truth wall (faces run on through
+//! the walls they meet by half the thickness, where they cannot be seen).
+//!
 //! Choices: the scan is instantaneous (no motion during a sweep), so every return lies
-//! within 4σ of the truth along its beam; walls have no thickness (both faces are one
-//! truth segment); people step aside rather than touch the sensor (above); the round
+//! within 4σ of the truth along its beam (of the true pose; the logged pose differs by the
+//! blur when it is on); walls have no thickness unless asked (both faces are one truth
+//! segment); people step aside rather than touch the sensor (above); the round
 //! wall's truth is a polygon of 180 inscribed chords (at most 0.8 mm
 //! from the circle), while the data is cast against the exact circle, so it is truly
 //! curved. The office corridor is open at its east end, so beams leaving through it are
@@ -102,6 +118,53 @@ impl std::fmt::Display for World {
     }
 }
 
+/// Correlation length of the logged pose error along the path, metres.
+pub const POSE_NOISE_CORRELATION_M: f64 = 5.0;
+/// Turning counts as this much travel per radian for the pose error's wander, metres.
+pub const POSE_NOISE_TURN_M_PER_RAD: f64 = 1.0;
+
+/// How dirty a simulated run is: registration blur of the logged poses and wall
+/// thickness. The default is clean (exact poses, walls without thickness).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SimOptions {
+    /// Standard deviation of the logged position error per axis, metres.
+    pub pose_noise_m: f64,
+    /// Standard deviation of the logged heading error, degrees.
+    pub pose_noise_deg: f64,
+    /// Thickness of the office's walls and of free-standing wall pieces, metres (0: none).
+    pub wall_thickness_m: f64,
+}
+
+impl SimOptions {
+    /// The blur at which the simulator's per-point error matches real SLAM-corrected
+    /// logs (2 cm and 0.3 degrees), with 15 cm thick walls.
+    pub const BLURRED: SimOptions = SimOptions {
+        pose_noise_m: 0.02,
+        pose_noise_deg: 0.3,
+        wall_thickness_m: 0.15,
+    };
+
+    /// True when the logged poses carry an error.
+    pub fn has_pose_noise(&self) -> bool {
+        self.pose_noise_m > 0.0 || self.pose_noise_deg > 0.0
+    }
+}
+
+/// The runs bundled in `data/`, all with seed 1: file stem, world and options.
+pub const BUNDLED: [(&str, World, SimOptions); 5] = [
+    ("office", World::Office, CLEAN),
+    ("circle", World::Circle, CLEAN),
+    ("hall", World::Hall, CLEAN),
+    ("office-blur", World::Office, SimOptions::BLURRED),
+    ("hall-blur", World::Hall, SimOptions::BLURRED),
+];
+
+const CLEAN: SimOptions = SimOptions {
+    pose_noise_m: 0.0,
+    pose_noise_deg: 0.0,
+    wall_thickness_m: 0.0,
+};
+
 /// A static wall or furniture edge of a simulated world, world frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TruthWall {
@@ -130,8 +193,13 @@ pub struct Sim {
     pub world: World,
     /// The seed it was made with.
     pub seed: u64,
-    /// Registered scans; `world_from_sensor` is the true pose.
+    /// Blur and wall thickness.
+    pub options: SimOptions,
+    /// Registered scans; `world_from_sensor` is the logged pose (the true pose unless
+    /// the options add pose noise).
     pub scans: Vec<Scan>,
+    /// The true pose of each scan.
+    pub true_poses: Vec<crate::scan::Pose2>,
     /// The static walls and furniture edges, sorted (see [`crate::segment::sort_segments`]).
     pub truth: Vec<TruthWall>,
     /// Per scan, per beam: true when the beam hit a person.
@@ -167,9 +235,9 @@ impl Sim {
         let beams = self.scans.iter().map(|s| s.ranges_m.len()).sum();
         let returns = self.scans.iter().map(Scan::return_count).sum();
         let path_length_m = self
-            .scans
+            .true_poses
             .windows(2)
-            .map(|w| (w[1].world_from_sensor.origin() - w[0].world_from_sensor.origin()).norm())
+            .map(|w| (w[1].origin() - w[0].origin()).norm())
             .sum();
         SimStats {
             scans: self.scans.len(),
@@ -194,6 +262,44 @@ fn people_seed(seed: u64) -> u64 {
     seed ^ 0xA5A5_5A5A_C3C3_3C3C
 }
 
+/// Seed of the logged pose error, a stream apart from the range noise and the lanes.
+fn pose_noise_seed(seed: u64) -> u64 {
+    seed ^ 0x5EED_0F_B1_0B_0F_u64
+}
+
+/// The logged poses: `true pose + e_k` with `e` the Gauss-Markov process of the module
+/// docs; the true poses when `opts` has no pose noise.
+fn logged_poses(poses: &[crate::scan::Pose2], opts: &SimOptions, seed: u64) -> Vec<crate::scan::Pose2> {
+    if !opts.has_pose_noise() {
+        return poses.to_vec();
+    }
+    let mut rng = rng::SplitMix64::new(pose_noise_seed(seed));
+    let sigma = [opts.pose_noise_m, opts.pose_noise_m, opts.pose_noise_deg.to_radians()];
+    let mut draw = |e: &mut [f64; 3], rho: f64| {
+        let k = (1.0 - rho * rho).max(0.0).sqrt();
+        for (ei, si) in e.iter_mut().zip(sigma) {
+            *ei = rho * *ei + k * si * rng.truncated_normal(NOISE_TRUNCATION_SIGMAS);
+        }
+    };
+    let mut e = [0.0; 3];
+    draw(&mut e, 0.0);
+    let mut out = Vec::with_capacity(poses.len());
+    for (k, p) in poses.iter().enumerate() {
+        if k > 0 {
+            let q = &poses[k - 1];
+            let ds = (p.origin() - q.origin()).norm()
+                + POSE_NOISE_TURN_M_PER_RAD * crate::geom::wrap_angle(p.theta_rad - q.theta_rad).abs();
+            draw(&mut e, (-ds / POSE_NOISE_CORRELATION_M).exp());
+        }
+        out.push(crate::scan::Pose2 {
+            x_m: p.x_m + e[0],
+            y_m: p.y_m + e[1],
+            theta_rad: crate::geom::wrap_angle(p.theta_rad + e[2]),
+        });
+    }
+    out
+}
+
 /// Simulates `world` with `seed`; the same seed gives the same run, bit for bit.
 ///
 /// ```
@@ -206,17 +312,38 @@ fn people_seed(seed: u64) -> u64 {
 /// assert!((p.coords.norm() - 5.0).abs() < 0.05);
 /// ```
 pub fn simulate(world: World, seed: u64) -> Sim {
+    simulate_with(world, seed, &SimOptions::default())
+}
+
+/// Simulates `world` with `seed` and the blur and wall thickness of `opts`.
+///
+/// ```
+/// use linemap::synth::{SimOptions, World, simulate, simulate_with};
+///
+/// let clean = simulate(World::Office, 1);
+/// let blurred = simulate_with(World::Office, 1, &SimOptions { wall_thickness_m: 0.0, ..SimOptions::BLURRED });
+/// // Cast from the same true poses: the same ranges, other logged poses.
+/// assert_eq!(clean.scans[5].ranges_m, blurred.scans[5].ranges_m);
+/// assert_ne!(clean.scans[5].world_from_sensor, blurred.scans[5].world_from_sensor);
+/// ```
+pub fn simulate_with(world: World, seed: u64, opts: &SimOptions) -> Sim {
     // 1. The layout; 2. the people's lanes.
-    let layout = worlds::layout(world);
-    let walkers = worlds::walkers(&layout, &mut rng::SplitMix64::new(people_seed(seed)));
+    let layout = worlds::layout(world, opts.wall_thickness_m);
+    // The lanes come from the thin layout, so thickness does not move the people.
+    let walkers = worlds::walkers(
+        &worlds::layout(world, 0.0),
+        &mut rng::SplitMix64::new(people_seed(seed)),
+    );
     let segments: Vec<(Point2, Point2)> = layout.walls.iter().map(|w| (w.start, w.end)).collect();
     let mut noise = rng::SplitMix64::new(seed);
 
     // 3. The robot's scan poses.
     let poses = motion::scan_poses(&layout.waypoints, layout.start_heading_rad);
+    let true_poses: Vec<crate::scan::Pose2> = poses.iter().map(|p| p.pose).collect();
+    let logged = logged_poses(&true_poses, opts, seed);
     let mut scans = Vec::with_capacity(poses.len());
     let mut dynamic = Vec::with_capacity(poses.len());
-    for stamped in poses {
+    for (stamped, logged_pose) in poses.into_iter().zip(&logged) {
         let people = people_near(&walkers, stamped.t_s, &stamped.pose.origin());
         let scene = raycast::Scene {
             segments: &segments,
@@ -246,7 +373,7 @@ pub fn simulate(world: World, seed: u64) -> Sim {
         }
         scans.push(Scan {
             stamp_s: stamped.t_s,
-            world_from_sensor: pose,
+            world_from_sensor: *logged_pose,
             angle_min_rad: ANGLE_MIN_RAD,
             angle_increment_rad: ANGLE_INCREMENT_RAD,
             ranges_m,
@@ -257,7 +384,9 @@ pub fn simulate(world: World, seed: u64) -> Sim {
     Sim {
         world,
         seed,
+        options: *opts,
         scans,
+        true_poses,
         truth: sorted_truth(layout.truth()),
         dynamic,
     }
@@ -300,15 +429,15 @@ pub fn people_in_scan(sim: &Sim, scan_index: usize) -> Vec<Disc> {
     let Some(scan) = sim.scans.get(scan_index) else {
         return Vec::new();
     };
-    let layout = worlds::layout(sim.world);
+    let layout = worlds::layout(sim.world, 0.0);
     let walkers = worlds::walkers(&layout, &mut rng::SplitMix64::new(people_seed(sim.seed)));
-    people_near(&walkers, scan.stamp_s, &scan.world_from_sensor.origin())
+    people_near(&walkers, scan.stamp_s, &sim.true_poses[scan_index].origin())
 }
 
 /// All people of `world` run with `seed` at time `t_s`, wherever the robot is (empty for
 /// worlds without people).
 pub fn people_at(world: World, seed: u64, t_s: f64) -> Vec<Disc> {
-    let layout = worlds::layout(world);
+    let layout = worlds::layout(world, 0.0);
     worlds::walkers(&layout, &mut rng::SplitMix64::new(people_seed(seed)))
         .iter()
         .map(|w| w.at(t_s))
@@ -332,6 +461,7 @@ pub fn truth_json(sim: &Sim) -> LineMapJson {
                 support: None,
                 cov: None,
                 length_m: None,
+                seen_from: None,
             })
             .collect(),
     }
@@ -408,6 +538,17 @@ pub fn log_gz(sim: &Sim) -> std::io::Result<Vec<u8>> {
         sim.seed,
         sim.scans.len(),
     )?;
+    let o = &sim.options;
+    if o.has_pose_noise() {
+        writeln!(
+            text,
+            "# logged poses blurred: sigma {} m, {} deg, wandering over {POSE_NOISE_CORRELATION_M} m of travel",
+            o.pose_noise_m, o.pose_noise_deg
+        )?;
+    }
+    if o.wall_thickness_m > 0.0 {
+        writeln!(text, "# walls {} m thick", o.wall_thickness_m)?;
+    }
     crate::io::carmen::write_flaser(&mut text, &sim.scans, NO_RETURN_SENTINEL_M)?;
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
     gz.write_all(&text)?;
@@ -424,7 +565,13 @@ pub fn write_world(world: World, seed: u64, out_dir: &Path) -> Result<()> {
 /// walls as a line map) and `<world>.labels.json` (the per-beam dynamic labels,
 /// [`LabelsJson`], on one line).
 pub fn write_sim(sim: &Sim, out_dir: &Path) -> Result<()> {
-    let world = sim.world;
+    write_sim_as(sim, sim.world.name(), out_dir)
+}
+
+/// [`write_sim`] with the file stem `stem` instead of the world's name
+/// (`<stem>.log.gz`, `<stem>.truth.json`, `<stem>.labels.json`).
+pub fn write_sim_as(sim: &Sim, stem: &str, out_dir: &Path) -> Result<()> {
+    let world = stem;
     std::fs::create_dir_all(out_dir).map_err(|source| Error::Io {
         action: "creating output folder",
         source,
@@ -453,7 +600,7 @@ mod tests {
 
     /// The noise-free range of every beam of `sim` (None for no-returns), re-cast.
     fn true_ranges(sim: &Sim) -> Vec<Vec<Option<(f64, raycast::Hit)>>> {
-        let layout = worlds::layout(sim.world);
+        let layout = worlds::layout(sim.world, sim.options.wall_thickness_m);
         let segments: Vec<(Point2, Point2)> =
             layout.walls.iter().map(|w| (w.start, w.end)).collect();
         sim.scans
@@ -469,8 +616,10 @@ mod tests {
                 (0..s.ranges_m.len())
                     .map(|i| {
                         let a = s.beam_angle_in_world(i);
+                        let true_pose = sim.true_poses[k];
+                        let a = a - s.world_from_sensor.theta_rad + true_pose.theta_rad;
                         scene.cast(
-                            &s.world_from_sensor.origin(),
+                            &true_pose.origin(),
                             &Vector2::new(a.cos(), a.sin()),
                             MAX_RANGE_M,
                         )
@@ -543,7 +692,7 @@ mod tests {
     #[test]
     fn robot_keeps_clear_of_walls() {
         for world in World::ALL {
-            let layout = worlds::layout(world);
+            let layout = worlds::layout(world, 0.0);
             let truth = layout.truth();
             let clearance = |p: &Point2| {
                 let walls = layout.walls.iter().map(|w| w.distance(p));
@@ -566,7 +715,7 @@ mod tests {
 
     #[test]
     fn people_walk_their_lanes_and_keep_off_the_walls() {
-        let layout = worlds::layout(World::Hall);
+        let layout = worlds::layout(World::Hall, 0.0);
         let sim = simulate(World::Hall, 5);
         let people: Vec<Vec<Disc>> = sim
             .scans

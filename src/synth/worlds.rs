@@ -52,12 +52,13 @@ impl Layout {
     }
 }
 
-/// The layout of `world`.
-pub(crate) fn layout(world: World) -> Layout {
+/// The layout of `world`, with walls `thickness_m` thick (0: walls without thickness;
+/// see [`super::SimOptions::wall_thickness_m`] for which walls).
+pub(crate) fn layout(world: World, thickness_m: f64) -> Layout {
     match world {
-        World::Office => office(),
+        World::Office => office(thickness_m),
         World::Circle => circle(),
-        World::Hall => hall(),
+        World::Hall => hall(thickness_m),
     }
 }
 
@@ -84,8 +85,10 @@ impl AxisWalls {
             .push((true, y, x - width / 2.0, x + width / 2.0, true));
     }
 
-    /// The wall pieces: per line, the union of its intervals minus its doors.
-    fn finish(&self) -> Vec<TruthWall> {
+    /// The wall pieces: per line, the union of its intervals minus its doors; with a
+    /// thickness, each piece as a solid wall (see [`solid`]), grown by half the thickness
+    /// at the ends that are not door edges so walls close their corners.
+    fn finish(&self, thickness_m: f64) -> Vec<TruthWall> {
         let mut lines: Vec<(bool, f64)> = self.pieces.iter().map(|p| (p.0, p.1)).collect();
         lines.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         lines.dedup();
@@ -109,39 +112,46 @@ impl AxisWalls {
                     _ => union.push((lo, hi)),
                 }
             }
-            // Minus the doors.
+            // Minus the doors. Each piece remembers whether its ends are door edges.
             let doors = of(true);
             for (lo, hi) in union {
-                let mut from = lo;
+                let mut from = (lo, false);
                 for &(dlo, dhi) in &doors {
-                    if dhi <= from || dlo >= hi {
+                    if dhi <= from.0 || dlo >= hi {
                         continue;
                     }
-                    if dlo > from {
-                        out.push((horizontal, c, from, dlo));
+                    if dlo > from.0 {
+                        out.push((horizontal, c, from, (dlo, true)));
                     }
-                    from = from.max(dhi);
+                    from = (from.0.max(dhi), true);
                 }
-                if hi > from {
-                    out.push((horizontal, c, from, hi));
+                if hi > from.0 {
+                    out.push((horizontal, c, from, (hi, false)));
                 }
             }
         }
-        out.into_iter()
-            .map(|(horizontal, c, lo, hi)| {
+        let half = 0.5 * thickness_m;
+        let mut walls = Vec::new();
+        for (horizontal, c, (lo, lo_door), (hi, hi_door)) in out {
+            let point = |along: f64, across: f64| {
                 if horizontal {
-                    TruthWall {
-                        start: Point2::new(lo, c),
-                        end: Point2::new(hi, c),
-                    }
+                    Point2::new(along, across)
                 } else {
-                    TruthWall {
-                        start: Point2::new(c, lo),
-                        end: Point2::new(c, hi),
-                    }
+                    Point2::new(across, along)
                 }
-            })
-            .collect()
+            };
+            if thickness_m <= 0.0 {
+                walls.push(TruthWall {
+                    start: point(lo, c),
+                    end: point(hi, c),
+                });
+                continue;
+            }
+            let lo = if lo_door { lo } else { lo - half };
+            let hi = if hi_door { hi } else { hi + half };
+            walls.extend(solid(point(lo, c), point(hi, c), thickness_m));
+        }
+        walls
     }
 }
 
@@ -168,10 +178,33 @@ fn wall(x0: f64, y0: f64, x1: f64, y1: f64) -> TruthWall {
     }
 }
 
+/// A solid wall `thickness_m` thick along the centre line `a`-`b`: its two faces (at
+/// half the thickness on either side) and the two end caps.
+fn solid(a: Point2, b: Point2, thickness_m: f64) -> Vec<TruthWall> {
+    let d = b - a;
+    let n = crate::geom::Vector2::new(-d.y, d.x) / d.norm() * (0.5 * thickness_m);
+    let c = [a + n, b + n, b - n, a - n];
+    (0..4)
+        .map(|i| TruthWall {
+            start: c[i],
+            end: c[(i + 1) % 4],
+        })
+        .collect()
+}
+
+/// A free-standing wall piece: one segment, or a solid wall when `thickness_m > 0`.
+fn piece(x0: f64, y0: f64, x1: f64, y1: f64, thickness_m: f64) -> Vec<TruthWall> {
+    if thickness_m > 0.0 {
+        solid(Point2::new(x0, y0), Point2::new(x1, y1), thickness_m)
+    } else {
+        vec![wall(x0, y0, x1, y1)]
+    }
+}
+
 /// An office floor: a 24 m corridor (y in [0, 2]) open at its east end, four rooms
 /// north (y in [2, 6]) and four south (y in [-4, 0]) with 0.9-1.0 m doors, furniture
 /// and two free-standing wall pieces. The robot drives east and into six rooms.
-fn office() -> Layout {
+fn office(thickness_m: f64) -> Layout {
     let mut w = AxisWalls::default();
     // The corridor: walls along y = 0 and y = 2, closed at x = 0, open at x = 24.
     w.h(0.0, 0.0, 24.0);
@@ -196,7 +229,7 @@ fn office() -> Layout {
     for (x, width) in [(5.5, 1.0), (7.95, 0.9), (11.5, 1.0), (20.0, 1.0)] {
         w.door_h(0.0, x, width);
     }
-    let mut walls = w.finish();
+    let mut walls = w.finish(thickness_m);
     // Furniture, free-standing (at least 0.3 m from the walls).
     for (x0, y0, x1, y1) in [
         (0.5, 4.2, 1.7, 5.0),     // desk, room N1
@@ -212,8 +245,8 @@ fn office() -> Layout {
         walls.extend(rect(x0, y0, x1, y1));
     }
     // Two short free-standing wall pieces.
-    walls.push(wall(19.0, 3.0, 19.0, 4.5));
-    walls.push(wall(7.0, -3.0, 8.2, -3.0));
+    walls.extend(piece(19.0, 3.0, 19.0, 4.5, thickness_m));
+    walls.extend(piece(7.0, -3.0, 8.2, -3.0, thickness_m));
 
     // East along the corridor, into rooms N1, N2, S1, S3, N3, N4 and back out.
     let mut waypoints = vec![Point2::new(0.8, 1.0)];
@@ -266,15 +299,15 @@ fn circle() -> Layout {
 
 /// A 20 m × 15 m hall with six square pillars and two wall stubs; the robot drives a
 /// serpentine between the pillar rows while people walk.
-fn hall() -> Layout {
+fn hall(thickness_m: f64) -> Layout {
     let mut walls = rect(0.0, 0.0, 20.0, 15.0);
     for y in [5.0, 10.0] {
         for x in [5.0, 10.0, 15.0] {
             walls.extend(rect(x - 0.3, y - 0.3, x + 0.3, y + 0.3));
         }
     }
-    walls.push(wall(0.0, 5.0, 1.5, 5.0));
-    walls.push(wall(18.5, 10.0, 20.0, 10.0));
+    walls.extend(piece(0.0, 5.0, 1.5, 5.0, thickness_m));
+    walls.extend(piece(18.5, 10.0, 20.0, 10.0, thickness_m));
     let waypoints = [
         (2.5, 2.5),
         (17.5, 2.5),
