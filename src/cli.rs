@@ -116,11 +116,13 @@ pub struct EvalArgs {
     /// The map to score (a `.lines.json` written by `linemap build`).
     pub map: PathBuf,
     /// The truth: the simulator's `<world>.truth.json` or any map JSON whose segments
-    /// have `start` and `end`.
+    /// have `start` and `end`. Without it, only the duplicated share (and, with `--log`,
+    /// the per-point error) is reported.
     #[arg(long)]
-    pub truth: PathBuf,
+    pub truth: Option<PathBuf>,
     /// The log the map was built from: its static points decide which truth was
-    /// observed, and give 001's per-point error.
+    /// observed, give 001's per-point error, and tell from where segments without a
+    /// `seen_from` were seen (maps of older versions).
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// A JSON or TOML config file (for loading and filtering the log, and `eval`).
@@ -162,6 +164,10 @@ pub struct CompareArgs {
     /// `em:extract.em.penalty_scale=0.5,1,2` (repeatable).
     #[arg(long)]
     pub sweep: Vec<String>,
+    /// A folder of earlier maps (`<dataset>.<method>.lines.json`) whose duplicated share
+    /// the report shows beside each run's, e.g. maps of an earlier version.
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
     /// Width of each map in the side-by-side PNGs, pixels.
     #[arg(long, default_value_t = 640)]
     pub map_width_px: u32,
@@ -332,16 +338,18 @@ fn build(args: BuildArgs) -> Result<()> {
 pub struct EvalOutput {
     /// The map scored.
     pub map: PathBuf,
-    /// The truth file.
-    pub truth: PathBuf,
+    /// The truth file, when given.
+    pub truth: Option<PathBuf>,
     /// The log, when given.
     pub log: Option<PathBuf>,
     /// Static points of the log used for observed-ness and the per-point error.
     pub points: Option<u64>,
+    /// The duplicated share of the map (no truth needed).
+    pub duplicates: crate::eval::DuplicateStats,
     /// The truth-based figures (coverage, precision, phantom length, segments per
-    /// wall, 000's TruePos/FalsePos).
+    /// wall, 000's TruePos/FalsePos), when the truth is given.
     #[serde(flatten)]
-    pub truth_eval: crate::eval::TruthEval,
+    pub truth_eval: Option<crate::eval::TruthEval>,
     /// 001's per-point error against the log's static points, when the log is given.
     pub error: Option<crate::report::ErrorStats>,
 }
@@ -354,30 +362,37 @@ fn eval(args: EvalArgs) -> Result<()> {
     if args.no_filter {
         cfg.grid.enabled = false;
     }
-    let (_, segments) = crate::eval::read_line_map(&args.map)?;
-    let (_, truth) = crate::eval::read_line_map(&args.truth)?;
-    let points = match &args.log {
+    let (_, mut segments) = crate::eval::read_line_map(&args.map)?;
+    let truth = match &args.truth {
+        Some(t) => Some(crate::eval::read_line_map(t)?.1),
+        None => None,
+    };
+    let static_map = match &args.log {
         Some(log) => {
             let (input, _) = crate::io::load(log, &cfg.io)?;
-            Some(crate::eval::static_map(input, &cfg.grid)?.0.points)
+            Some(crate::eval::static_map(input, &cfg.grid)?.0)
         }
         None => None,
     };
-    let mut truth_eval =
-        crate::eval::evaluate_truth(&segments, &truth, points.as_deref(), &cfg.eval);
-    if args.brief {
-        truth_eval.walls.clear();
-        truth_eval.segment_max_distance_m.clear();
-        truth_eval.lines.pairs.clear();
+    if let Some(map) = &static_map {
+        crate::merge::observe(&mut segments, map, &cfg.merge);
     }
-    let error = points
+    let points = static_map.as_ref().map(|m| m.points.as_slice());
+    let mut truth_eval = truth
         .as_deref()
-        .map(|p| crate::report::evaluate(p, &segments, &cfg.report));
+        .map(|t| crate::eval::evaluate_truth(&segments, t, points, &cfg.eval));
+    if let (true, Some(te)) = (args.brief, truth_eval.as_mut()) {
+        te.walls.clear();
+        te.segment_max_distance_m.clear();
+        te.lines.pairs.clear();
+    }
+    let error = points.map(|p| crate::report::evaluate(p, &segments, &cfg.report));
     let out = EvalOutput {
         map: args.map,
         truth: args.truth,
         log: args.log,
-        points: points.as_ref().map(|p| p.len() as u64),
+        points: points.map(|p| p.len() as u64),
+        duplicates: crate::eval::duplicates(&segments, &cfg.eval),
         truth_eval,
         error,
     };
@@ -415,6 +430,7 @@ fn compare(args: CompareArgs) -> Result<()> {
             .chain(std::env::args().skip(1))
             .collect::<Vec<_>>()
             .join(" "),
+        baseline: args.baseline,
     };
     let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
     if !args.quiet {

@@ -145,6 +145,9 @@ pub struct CompareOptions {
     pub quiet: bool,
     /// The command line that regenerates the report, quoted in it.
     pub command: String,
+    /// A folder of earlier maps (`<dataset>.<method>.lines.json`, e.g. of an earlier
+    /// version) whose duplicated share is shown beside each run's.
+    pub baseline: Option<PathBuf>,
 }
 
 /// Truth figures of one run.
@@ -181,6 +184,11 @@ pub struct RunFigures {
     pub error: ErrorStats,
     /// Extraction plus merge-and-extend, seconds.
     pub runtime_s: f64,
+    /// Share of the map's length that duplicates a longer segment seen from the same
+    /// side (see [`crate::eval::duplicates`]).
+    pub duplicated_share: f64,
+    /// The same figure of the baseline map, when one was given and found.
+    pub baseline_duplicated_share: Option<f64>,
     /// Against the truth, when there is one.
     pub truth: Option<TruthSummary>,
 }
@@ -452,6 +460,12 @@ pub fn compare_map(
                     }
                 });
                 let tm = &out.report.timings_secs;
+                let baseline = opts.baseline.as_ref().and_then(|dir| {
+                    let path = dir.join(format!("{name}.{method}.lines.json"));
+                    let (_, mut segs) = crate::eval::read_line_map(&path).ok()?;
+                    crate::merge::observe(&mut segs, map, &cfg.merge);
+                    Some(crate::eval::duplicates(&segs, &cfg.eval).share)
+                });
                 ds.runs.push(MethodRun {
                     method,
                     figures: Some(RunFigures {
@@ -459,6 +473,8 @@ pub fn compare_map(
                         length_m: crate::segment::total_length(&out.segments),
                         error: out.report.error.clone(),
                         runtime_s: tm.extract + tm.merge,
+                        duplicated_share: crate::eval::duplicates(&out.segments, &cfg.eval).share,
+                        baseline_duplicated_share: baseline,
                         truth: te,
                     }),
                     failed: None,
@@ -996,7 +1012,10 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
          distance of the points within 1 m of a segment. Truth columns only for simulated \
          logs with a `<stem>.truth.json`: coverage, precision and phantom length as in \
          `linemap eval`; TruePos/FalsePos and σΔr, σΔα are 000's chi-square line-matching \
-         figures.\n",
+         figures. Duplicated = the share of the map's length that lies within 15 cm of a longer \
+         segment of nearly the same direction seen from the same side (`linemap eval`; the \
+         two faces of a thick wall are not duplicates); `a → b` gives a baseline map's share \
+         (an earlier version's, `--baseline`) and this run's.\n",
         cmp.command, cmp.tool_version
     );
     let _ = writeln!(
@@ -1005,11 +1024,11 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
     );
     let _ = writeln!(
         s,
-        "| dataset | points | method | segments | length (m) | error (cm) | runtime (s) | coverage | precision | phantom (m) | seg/wall | TruePos (observed) | FalsePos | σΔr (cm) | σΔα (deg) |"
+        "| dataset | points | method | segments | length (m) | error (cm) | duplicated | runtime (s) | coverage | precision | phantom (m) | seg/wall | TruePos (observed) | FalsePos | σΔr (cm) | σΔα (deg) |"
     );
     let _ = writeln!(
         s,
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for d in &cmp.datasets {
         if let Some(f) = &d.failed
@@ -1017,7 +1036,7 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
         {
             let _ = writeln!(
                 s,
-                "| {} | - | all | failed: {} | | | | | | | | | | | |",
+                "| {} | - | all | failed: {} | | | | | | | | | | | | |",
                 d.name,
                 md_escape(f)
             );
@@ -1029,13 +1048,14 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
                     let t = f.truth.as_ref();
                     let _ = writeln!(
                         s,
-                        "| {} | {} | {} | {} | {:.1} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                        "| {} | {} | {} | {} | {:.1} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                         d.name,
                         d.points,
                         r.method,
                         f.segments,
                         f.length_m,
                         f.error.mean_m * 100.0,
+                        fmt_dup(f),
                         fmt_secs(f.runtime_s),
                         fmt_opt(t.map(|t| t.coverage), 1.0, 3),
                         fmt_opt(t.map(|t| t.precision), 1.0, 3),
@@ -1059,7 +1079,7 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
                 (None, f) => {
                     let _ = writeln!(
                         s,
-                        "| {} | {} | {} | failed: {} | | | | | | | | | | | |",
+                        "| {} | {} | {} | failed: {} | | | | | | | | | | | | |",
                         d.name,
                         d.points,
                         r.method,
@@ -1121,6 +1141,14 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
 }
 
 /// Seconds with three significant digits.
+/// The duplicated share as a percentage, with the baseline's before it when known.
+fn fmt_dup(f: &RunFigures) -> String {
+    match f.baseline_duplicated_share {
+        Some(b) => format!("{:.1} % → {:.1} %", b * 100.0, f.duplicated_share * 100.0),
+        None => format!("{:.1} %", f.duplicated_share * 100.0),
+    }
+}
+
 fn fmt_secs(v: f64) -> String {
     if v >= 10.0 {
         format!("{v:.1}")
@@ -1252,6 +1280,7 @@ mod tests {
             map_width_px: 400,
             quiet: true,
             command: String::new(),
+            baseline: None,
         };
         let mut ds = DatasetResult::new("room", Path::new("room.log"));
         ds.points = map.points.len() as u64;

@@ -155,8 +155,6 @@ pub struct TruthEval {
     pub segment_max_distance_m: Vec<f64>,
     /// 000's line-matching figures.
     pub lines: LineMatchStats,
-    /// The duplicated share of the extracted map (no truth needed).
-    pub duplicates: DuplicateStats,
 }
 
 /// How much of a map duplicates itself: see [`duplicates`].
@@ -560,7 +558,6 @@ pub fn evaluate_truth(
         walls,
         segment_max_distance_m: seg_max,
         lines,
-        duplicates: duplicates(extracted, cfg),
     }
 }
 

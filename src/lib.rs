@@ -33,6 +33,7 @@ pub mod report;
 mod rng;
 pub mod scan;
 pub mod segment;
+pub mod segment_index;
 pub mod synth;
 
 pub use config::Config;

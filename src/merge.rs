@@ -1,8 +1,11 @@
 //! Merge and extend (001 s2.2, last two steps), shared by every method.
 //!
 //! Parameters ([`MergeConfig`], defaults in parentheses):
-//! - `distance_m` (default 0.10): two segments are collinear when both end points of the shorter
-//!   lie this close to the longer one's line (the incremental method's 10 cm test).
+//! - `band` (2.5 σ, 2 cm to 15 cm, 5 cm across sides): two segments are one wall when the
+//!   line refitted on the union of their points keeps all four end points within the
+//!   band the pair's own spread allows, see [`crate::segment_index`]. Both end points of
+//!   the shorter must also lie within the band of the longer one's line.
+//! - `max_angle_deg` (default 10): their directions differ by at most this much.
 //! - `max_gap_m` (default 0.05): they must overlap along the longer one's line, or leave a gap of
 //!   at most this much (a door, 0.8 m, stays open).
 //! - `extend_m` (default 0.30): an end point moves to the intersection with a neighbouring
@@ -10,11 +13,19 @@
 //!   neighbour's extent.
 //! - `min_corner_deg` (default 30): only lines meeting at this angle or more form a corner
 //!   (nearly parallel lines intersect far away).
+//! - `view_distance_m` (default 0.10): for methods whose segments do not come from one scan
+//!   (offline, EM), each point this close to a segment tells from where it was seen
+//!   ([`attach_views`]).
 //!
-//! Merge: segments are taken by support, largest first. Each absorbs every collinear,
-//! overlapping neighbour (found in an R*-tree), refitting its line exactly from the
+//! Merge: segments are taken by support, largest first. Each absorbs every neighbour
+//! (found in an R*-tree) with which it is one wall, refitting its line exactly from the
 //! points' combined moments; this repeats until a full pass merges nothing, so the result
-//! is a fixed point (running merge again changes nothing).
+//! is a fixed point (running merge again changes nothing). Under registration blur a wall
+//! seen from many poses comes out of every method as two or three nearly parallel
+//! segments a few centimetres apart; these are fused because the band grows with their
+//! spread, while the two faces of a thick wall, seen from opposite sides, are capped at
+//! 5 cm and stay two, and chords of a curve, whose union is no longer one line, stay
+//! apart.
 //!
 //! Extend: every end point's move is computed against the merged segments as they are,
 //! then all moves are applied at once, so the result does not depend on order. An end
@@ -23,10 +34,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::extract::incremental::{SegmentIndex, combine, overlap_along};
 use crate::geom::{Vector2, line_angle_between};
 use crate::point_map::PointMap;
 use crate::segment::{Segment, sort_segments};
+use crate::segment_index::{BandConfig, SegmentIndex, overlap_along};
 
 /// Parameters of merging and extending.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,8 +45,10 @@ use crate::segment::{Segment, sort_segments};
 pub struct MergeConfig {
     /// Whether to merge collinear segments. Default true.
     pub merge: bool,
-    /// End-point distance for collinearity, metres. Default 0.10.
-    pub distance_m: f64,
+    /// The band within which two segments are one wall.
+    pub band: BandConfig,
+    /// Largest direction difference of two segments that merge, degrees. Default 10.
+    pub max_angle_deg: f64,
     /// Largest gap bridged between collinear segments, metres. Default 0.05.
     pub max_gap_m: f64,
     /// Whether to extend segments into corners. Default true.
@@ -55,7 +68,11 @@ impl Default for MergeConfig {
     fn default() -> Self {
         MergeConfig {
             merge: true,
-            distance_m: 0.10,
+            band: BandConfig {
+                max_m: 0.15,
+                ..BandConfig::default()
+            },
+            max_angle_deg: 10.0,
             max_gap_m: 0.05,
             extend: true,
             extend_m: 0.30,
@@ -66,41 +83,150 @@ impl Default for MergeConfig {
     }
 }
 
-/// Sets the [`Segment::view`] of every segment that has none from the points of `map`:
-/// each point within `max_distance_m` of a segment adds the unit vector towards its
-/// scan's sensor to its nearest segment. A no-op for maps without scans (point files).
+/// Width of a bin of the band-spread histogram, metres.
+const BAND_BIN_M: f64 = 0.005;
+
+/// Measures what merging needs to know of each segment from the points of `map`:
 ///
-/// The per-point look-ups run in parallel, the sums in point order, so the result does
-/// not depend on the number of threads.
-pub fn attach_views(segments: &mut [Segment], map: &PointMap, max_distance_m: f64) {
+/// - [`Segment::view`], for segments that have none (offline, EM) and maps with scans:
+///   each point within `view_distance_m` of a segment adds the unit vector towards its
+///   scan's sensor to its nearest segment;
+/// - [`Segment::band_m`]: `1.4826 ×` the median distance from the segment's line of the
+///   points within `band_max_m` of it, inside its extent and seen from its side (a robust
+///   standard deviation; the median comes from a histogram of 5 mm bins).
+///
+/// The per-point look-ups run in parallel; views are summed in point order and the
+/// histograms hold integer counts, so the result does not depend on the number of
+/// threads.
+pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     use rayon::prelude::*;
-    if !map.has_scans() || segments.iter().all(|s| s.view.norm() > 0.0) {
+    if segments.is_empty() || map.points.is_empty() {
         return;
     }
-    let grid = crate::report::SegmentGrid::new(segments, max_distance_m);
-    let nearest: Vec<u32> = map
-        .points
-        .par_iter()
-        .with_min_len(4096)
-        .map(|p| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32))
-        .collect();
-    let mut views = vec![Vector2::zeros(); segments.len()];
-    for span in &map.scans {
-        for k in span.range() {
-            let i = nearest[k];
-            if i == u32::MAX {
-                continue;
+    let (view_distance_m, band_max_m) = (cfg.view_distance_m, cfg.band.max_m);
+    if map.has_scans() && segments.iter().any(|s| s.view.norm() == 0.0) {
+        let grid = crate::report::SegmentGrid::new(segments, view_distance_m);
+        let nearest: Vec<u32> = map
+            .points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|p| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32))
+            .collect();
+        let mut views = vec![Vector2::zeros(); segments.len()];
+        for span in &map.scans {
+            for k in span.range() {
+                let i = nearest[k];
+                if i == u32::MAX {
+                    continue;
+                }
+                let d = span.origin - map.points[k];
+                let n = d.norm();
+                if n > 0.0 {
+                    views[i as usize] += d / n;
+                }
             }
-            let d = span.origin - map.points[k];
-            let n = d.norm();
-            if n > 0.0 {
-                views[i as usize] += d / n;
+        }
+        for (s, v) in segments.iter_mut().zip(views) {
+            if s.view.norm() == 0.0 {
+                s.view = v;
             }
         }
     }
-    for (s, v) in segments.iter_mut().zip(views) {
-        if s.view.norm() == 0.0 {
-            s.view = v;
+    // The sensor of each point, for the side test (none for point files).
+    let mut origin_of: Vec<u32> = Vec::new();
+    if map.has_scans() {
+        origin_of = vec![u32::MAX; map.points.len()];
+        for (si, span) in map.scans.iter().enumerate() {
+            origin_of[span.range()].fill(si as u32);
+        }
+    }
+    // Only segments that have a possible merge partner need their band: the grid holds
+    // just those, so most points find an empty cell.
+    let mut index = SegmentIndex::new();
+    for s in segments.iter() {
+        index.insert(s.clone());
+    }
+    let max_angle = cfg.max_angle_deg.to_radians();
+    let partnered: Vec<usize> = (0..segments.len())
+        .filter(|&i| {
+            let s = &segments[i];
+            index
+                .candidates(s, band_max_m + cfg.max_gap_m)
+                .into_iter()
+                .any(|j| {
+                    let o = &segments[j];
+                    j != i
+                        && line_angle_between(s.line.alpha_rad, o.line.alpha_rad) <= max_angle
+                        && overlap_along(s, o) >= -cfg.max_gap_m
+                })
+        })
+        .collect();
+    if partnered.is_empty() {
+        return;
+    }
+    let subset: Vec<Segment> = partnered.iter().map(|&i| segments[i].clone()).collect();
+    let bins = ((band_max_m / BAND_BIN_M).ceil() as usize).max(1);
+    let grid = crate::report::SegmentGrid::new(&subset, band_max_m);
+    let segs = &subset[..];
+    let sides: Vec<f64> = segs.iter().map(|s| s.side_of(&s.line)).collect();
+    const CHUNK: usize = 1 << 16;
+    let hist = map
+        .points
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(ci, chunk)| {
+            let mut h = vec![0u32; segs.len() * bins];
+            for (k, p) in chunk.iter().enumerate() {
+                let origin = origin_of
+                    .get(ci * CHUNK + k)
+                    .and_then(|&si| map.scans.get(si as usize))
+                    .map(|span| span.origin);
+                grid.for_each_near(p, |i| {
+                    let s = &segs[i];
+                    let d = s.line.distance(p);
+                    if d >= band_max_m {
+                        return;
+                    }
+                    let (lo, hi) = s.interval();
+                    let t = s.line.along(p);
+                    if t < lo || t > hi {
+                        return;
+                    }
+                    if let Some(o) = origin
+                        && sides[i].abs() >= 0.2
+                        && s.line.signed_distance(&o).signum() != sides[i].signum()
+                    {
+                        return;
+                    }
+                    h[i * bins + ((d / BAND_BIN_M) as usize).min(bins - 1)] += 1;
+                });
+            }
+            h
+        })
+        .reduce(
+            || vec![0u32; segs.len() * bins],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x += y;
+                }
+                a
+            },
+        );
+    for (i, &si) in partnered.iter().enumerate() {
+        let s = &mut segments[si];
+        let h = &hist[i * bins..(i + 1) * bins];
+        let total: u64 = h.iter().map(|&c| u64::from(c)).sum();
+        if total == 0 {
+            continue;
+        }
+        let mut acc = 0u64;
+        for (b, &c) in h.iter().enumerate() {
+            acc += u64::from(c);
+            if 2 * acc >= total {
+                // The bin's centre as the median distance.
+                s.band_m = 1.4826 * (b as f64 + 0.5) * BAND_BIN_M;
+                break;
+            }
         }
     }
 }
@@ -140,11 +266,24 @@ pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segme
     (out, stats)
 }
 
-/// True when `short` may be merged into `long`.
-fn mergeable(long: &Segment, short: &Segment, cfg: &MergeConfig) -> bool {
-    long.line.distance(&short.start) <= cfg.distance_m
-        && long.line.distance(&short.end) <= cfg.distance_m
-        && overlap_along(long, short) >= -cfg.max_gap_m
+/// The union of `a` and `b` when they are one wall.
+fn fuse(a: &Segment, b: &Segment, cfg: &MergeConfig) -> Option<Segment> {
+    let (long, short) = if b.length() > a.length() {
+        (b, a)
+    } else {
+        (a, b)
+    };
+    if overlap_along(long, short) < -cfg.max_gap_m
+        || line_angle_between(long.line.alpha_rad, short.line.alpha_rad)
+            > cfg.max_angle_deg.to_radians()
+    {
+        return None;
+    }
+    let w = cfg.band.width(long, short, cfg.sigma_floor_m);
+    if long.line.distance(&short.start) > w || long.line.distance(&short.end) > w {
+        return None;
+    }
+    cfg.band.fuse(long, short, cfg.sigma_floor_m)
 }
 
 fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, usize) {
@@ -155,32 +294,22 @@ fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segmen
     for s in segments {
         index.insert(s);
     }
-    let margin = cfg.distance_m + cfg.max_gap_m;
+    let margin = cfg.band.max_m + cfg.max_gap_m;
     let mut merged = 0;
     loop {
         let mut changed = false;
         for slot in 0..index.slots.len() {
             while let Some(me) = index.slots[slot].clone() {
-                let partner = index.candidates(&me, margin).into_iter().find(|&o| {
-                    o != slot
-                        && index.slots[o].as_ref().is_some_and(|other| {
-                            let (long, short) = if other.length() > me.length() {
-                                (other, &me)
-                            } else {
-                                (&me, other)
-                            };
-                            mergeable(long, short, cfg)
-                        })
-                });
-                let Some(o) = partner else { break };
-                let Some(other) = index.remove(o) else { break };
-                match combine(&me, &other, cfg.sigma_floor_m) {
-                    Some(new) => index.replace(slot, new),
-                    None => {
-                        index.insert(other);
-                        break;
+                let partner = index.candidates(&me, margin).into_iter().find_map(|o| {
+                    if o == slot {
+                        return None;
                     }
-                }
+                    let other = index.slots[o].as_ref()?;
+                    fuse(&me, other, cfg).map(|u| (o, u))
+                });
+                let Some((o, union)) = partner else { break };
+                index.remove(o);
+                index.replace(slot, union);
                 merged += 1;
                 changed = true;
             }

@@ -114,7 +114,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     // 001 s2.2: merge collinear segments, extend them to meet at corners. Merging needs
     // to know from which side each segment was seen.
     let t = Instant::now();
-    crate::merge::attach_views(&mut raw, &map, cfg.merge.view_distance_m);
+    crate::merge::observe(&mut raw, &map, &cfg.merge);
     let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
     timings.merge = t.elapsed().as_secs_f64();
 

@@ -154,6 +154,20 @@ impl<'a> SegmentGrid<'a> {
         }
     }
 
+    /// Calls `f` with every segment that may lie within the cut-off of `p` (a superset:
+    /// the caller measures), in the grid's order.
+    pub fn for_each_near(&self, p: &Point2, mut f: impl FnMut(usize)) {
+        let c = ((p.x - self.origin.x) / self.cell_m).floor();
+        let r = ((p.y - self.origin.y) / self.cell_m).floor();
+        if c < 0.0 || r < 0.0 || c >= self.cols as f64 || r >= self.rows as f64 {
+            return;
+        }
+        let k = r as usize * self.cols + c as usize;
+        for &(i, _) in &self.ids[self.offsets[k] as usize..self.offsets[k + 1] as usize] {
+            f(i as usize);
+        }
+    }
+
     /// The nearest segment within the cut-off and its distance, if any.
     pub fn nearest(&self, p: &Point2) -> Option<(usize, f64)> {
         let c = ((p.x - self.origin.x) / self.cell_m).floor();

@@ -25,6 +25,11 @@ pub struct Segment {
     /// normal tells from which side of the line the segment was seen: the two faces of a
     /// wall are seen from opposite sides, duplicates of one face from the same side.
     pub view: Vector2,
+    /// Spread of all the points about the line near the segment (not only its own
+    /// supporting points), seen from its side, metres; 0 when not measured. Set by
+    /// [`crate::merge::observe`]: under registration blur it is the width of the wall's
+    /// band, which the segment's own points may not show.
+    pub band_m: f64,
 }
 
 impl Segment {
@@ -54,6 +59,7 @@ impl Segment {
             cov: fit.cov,
             moments: m,
             view: Vector2::zeros(),
+            band_m: 0.0,
         })
     }
 
@@ -82,8 +88,16 @@ impl Segment {
     pub fn spread_m(&self, floor_m: f64) -> f64 {
         let n = self.moments.weight;
         let (_, l2) = self.moments.eigenvalues();
-        let s = if n > 2.0 { (l2 / (n - 2.0)).sqrt() } else { 0.0 };
-        if s.is_finite() { s.max(floor_m) } else { floor_m }
+        let s = if n > 2.0 {
+            (l2 / (n - 2.0)).sqrt()
+        } else {
+            0.0
+        };
+        if s.is_finite() {
+            s.max(floor_m)
+        } else {
+            floor_m
+        }
     }
 
     /// Standard deviation of the line's position at `p` (a point on or near it) from its
@@ -92,7 +106,11 @@ impl Segment {
     pub fn position_sigma_at(&self, p: &Point2) -> f64 {
         let t = self.line.along(p);
         let v = self.cov[0][0] + t * t * self.cov[1][1] - 2.0 * t * self.cov[0][1];
-        if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 }
+        if v.is_finite() {
+            v.max(0.0).sqrt()
+        } else {
+            0.0
+        }
     }
 
     /// Length, metres.
@@ -191,6 +209,7 @@ impl SegmentJson {
             cov: self.cov.unwrap_or(default_cov),
             moments: m,
             view,
+            band_m: 0.0,
         }
     }
 }

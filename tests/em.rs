@@ -208,12 +208,12 @@ mod sim {
         cfg
     }
 
-    /// The same, with the shared merge's collinearity at 3 cm instead of 10 cm: at 10 cm
-    /// merge-and-extend folds any polygon finer than about 20 sides on the circle into
-    /// coarse chords, whatever the method produced.
+    /// The same, with the shared merge's band at most 3 cm: a wide band folds any
+    /// polygon finer than about 20 sides on the circle into coarse chords, whatever the
+    /// method produced.
     pub fn fine_config(method: Method, em: EmConfig) -> Config {
         let mut cfg = config(method, em);
-        cfg.merge.distance_m = 0.03;
+        cfg.merge.band.max_m = 0.03;
         cfg
     }
 

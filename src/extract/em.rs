@@ -108,7 +108,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::incremental::{IncrementalConfig, SegmentIndex, overlap_along};
+use super::incremental::IncrementalConfig;
 use super::{LineExtractor, MethodStats};
 use crate::error::{Error, Result};
 use crate::geom::{Line, Moments, Point2, line_angle_between};
@@ -116,6 +116,7 @@ use crate::merge::{MergeConfig, merge_and_extend};
 use crate::point_map::PointMap;
 use crate::rng::SplitMix64;
 use crate::segment::Segment;
+use crate::segment_index::{SegmentIndex, overlap_along};
 
 /// How a point's distance to a component is measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -639,6 +640,7 @@ impl Run<'_> {
             cov: [[0.0; 2]; 2],
             moments: c.moments,
             view: crate::geom::Vector2::zeros(),
+            band_m: 0.0,
         };
         // Heaviest first; ties by index, so the order is canonical.
         let mut order: Vec<usize> = (0..model.comps.len()).collect();

@@ -7,32 +7,52 @@
 //!   the line of the map segment it joins (001: "10cm in our current system").
 //! - `combine_overlap_m` (default 0.0): the two must overlap along the map segment's line by at
 //!   least this much (001: "if s_l partly overlaps with s*"); negative values allow a gap.
+//! - `band` (default 2.5 σ, 2 cm to 10 cm, 5 cm across sides): the union of the two must
+//!   still be one line, see [`crate::segment_index`].
+//! - `reconcile_angle_deg` (default 20): a scan segment that cannot combine gives up the
+//!   part of it that overlaps map segments of a direction this close, seen from its side.
 //!
 //! Algorithm, for each scan in log order:
 //! 1. Extract the scan's segments (in parallel over scans: extraction of one scan does
-//!    not depend on the map).
-//! 2. For each scan segment `s_l`, find the map segment `s*` whose line is closest, the
+//!    not depend on the map). Each remembers its points and its sensor position.
+//! 2. For each scan segment `s_l`, take the map segments `s*` whose line is close, the
 //!    distance being the sum of the distances of `s_l`'s end points from the line of
-//!    `s*`; candidates come from an R*-tree over the map segments' bounding boxes grown
-//!    by `combine_distance_m`, so a look-up is O(log S).
-//! 3. If both distances are within `combine_distance_m` and the two overlap, replace `s*`
-//!    by the line fitted to the union of both point sets (001 eq. 1-2). The paper keeps
-//!    the points and subsamples them to 20,000; we keep the points' moments instead,
-//!    which refit the union exactly in O(1) with no subsampling. The new end points are
-//!    the extreme projections of the four old end points onto the new line.
-//! 4. Otherwise add `s_l` to the map.
+//!    `s*`, closest first; candidates come from an R*-tree over the map segments'
+//!    bounding boxes grown by `combine_distance_m`, so a look-up is O(log S).
+//! 3. If both distances are within `combine_distance_m`, the two overlap, and the line
+//!    fitted to the union of both point sets (001 eq. 1-2) is still one line, replace
+//!    `s*` by the union. Still one line means split-and-merge would not split it again:
+//!    `s*`'s end points and `s_l`'s points (no two adjacent ones on one side) lie within
+//!    the pair's band (see [`crate::segment_index`]; here at most `split_threshold_m`).
+//!    Checking `s_l`'s points, not only its end points, is what stops chords of a curve
+//!    from growing: a short piece at the end of a long chord has its end points near the
+//!    chord's line even when its points already bend away. The paper keeps the points and subsamples them to 20,000; we keep
+//!    the points' moments instead, which refit the union exactly in O(1) with no
+//!    subsampling. The new end points are the extreme projections of the four old end
+//!    points onto the new line.
+//! 4. Otherwise reconcile: the points of `s_l` that lie within `combine_distance_m` of a
+//!    map segment of nearly the same direction (within `reconcile_angle_deg`), inside its
+//!    extent and seen from the same side, are already in the map. When there are none,
+//!    add `s_l` to the map. Otherwise `s_l` is cut to its runs of other points; each run
+//!    long enough for a segment (the extractor's `min_points` and `min_length_m`) is
+//!    refitted on its own points and integrated from step 2. Without this, a scan segment
+//!    that fails the test is inserted whole over what it overlaps: on a curved wall the
+//!    chords pile up (001's method on the simulated round room: 103 m of segments for a
+//!    31 m wall), and under registration blur one wall becomes two or three parallel
+//!    lines.
 //!
 //! The integration is sequential in log order, as in the paper, so the result does not
 //! depend on the number of threads.
 
-use rstar::{AABB, Envelope, RTree, primitives::GeomWithData, primitives::Rectangle};
 use serde::{Deserialize, Serialize};
 
-use super::split_merge::{Scratch, SplitMergeConfig, extract_scan};
+use super::split_merge::{Scratch, SplitMergeConfig, extract_scan_with};
 use super::{LineExtractor, MethodStats};
 use crate::error::{Error, Result};
+use crate::geom::{Moments, Point2, line_angle_between};
 use crate::point_map::PointMap;
 use crate::segment::Segment;
+use crate::segment_index::{BandConfig, SegmentIndex, combine, opposite_sides, overlap_along};
 
 /// Parameters of the incremental method.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +65,12 @@ pub struct IncrementalConfig {
     pub combine_distance_m: f64,
     /// Required overlap along the map segment, metres; negative allows a gap. Default 0.
     pub combine_overlap_m: f64,
+    /// The band within which a union is still one line. Its `max_m` is the per-scan
+    /// extractor's `split_threshold_m` (a union split-and-merge would split again is not
+    /// one line).
+    pub band: BandConfig,
+    /// Largest direction difference for giving up overlapped points, degrees. Default 20.
+    pub reconcile_angle_deg: f64,
 }
 
 impl Default for IncrementalConfig {
@@ -53,119 +79,27 @@ impl Default for IncrementalConfig {
             split_merge: SplitMergeConfig::default(),
             combine_distance_m: 0.10,
             combine_overlap_m: 0.0,
+            band: BandConfig::default(),
+            reconcile_angle_deg: 20.0,
         }
     }
 }
 
-/// Entry in the R*-tree: a segment's bounding box and its slot in the map.
-pub(crate) type BoxEntry = GeomWithData<Rectangle<[f64; 2]>, usize>;
-
-/// The bounding box of `s`, grown by `margin` on each side.
-pub(crate) fn grown_box(s: &Segment, margin: f64) -> AABB<[f64; 2]> {
-    AABB::from_corners(
-        [
-            s.start.x.min(s.end.x) - margin,
-            s.start.y.min(s.end.y) - margin,
-        ],
-        [
-            s.start.x.max(s.end.x) + margin,
-            s.start.y.max(s.end.y) + margin,
-        ],
-    )
+/// A scan segment with the index range of its points in the point map and its scan's
+/// sensor position.
+struct Piece {
+    seg: Segment,
+    points: std::ops::Range<usize>,
+    origin: Point2,
 }
 
-pub(crate) fn box_entry(s: &Segment, slot: usize) -> BoxEntry {
-    let b = grown_box(s, 0.0);
-    GeomWithData::new(Rectangle::from_corners(b.lower(), b.upper()), slot)
-}
-
-/// Combines two segments: the exact TLS line of the union of their points, with end
-/// points the extreme projections of all four end points onto it.
-pub(crate) fn combine(a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
-    let m = a.moments.combine(&b.moments);
-    let mut s = Segment::fit(m, [&a.start, &a.end, &b.start, &b.end], sigma_floor_m)?;
-    s.view = a.view + b.view;
-    Some(s)
-}
-
-/// Overlap of `s` with `target` along `target`'s line, metres (negative: a gap).
-pub(crate) fn overlap_along(target: &Segment, s: &Segment) -> f64 {
-    let (lo, hi) = target.interval();
-    let (a, b) = s.interval_on(&target.line);
-    hi.min(b) - lo.max(a)
-}
-
-/// The global segment map under construction: slots plus an R*-tree over boxes that
-/// contain each live segment. A slot's box only grows (a refit segment that stays inside
-/// its old box keeps the tree untouched), so candidate look-ups stay conservative and
-/// most updates cost nothing.
-pub(crate) struct SegmentIndex {
-    pub slots: Vec<Option<Segment>>,
-    boxes: Vec<BoxEntry>,
-    tree: RTree<BoxEntry>,
-}
-
-fn contains(outer: &BoxEntry, inner: &AABB<[f64; 2]>) -> bool {
-    let o = outer.geom();
-    let (lo, hi) = (o.lower(), o.upper());
-    let (ilo, ihi) = (inner.lower(), inner.upper());
-    lo[0] <= ilo[0] && lo[1] <= ilo[1] && hi[0] >= ihi[0] && hi[1] >= ihi[1]
-}
-
-impl SegmentIndex {
-    pub fn new() -> SegmentIndex {
-        SegmentIndex {
-            slots: Vec::new(),
-            boxes: Vec::new(),
-            tree: RTree::new(),
-        }
-    }
-
-    pub fn insert(&mut self, s: Segment) -> usize {
-        let slot = self.slots.len();
-        let entry = box_entry(&s, slot);
-        self.tree.insert(entry);
-        self.boxes.push(entry);
-        self.slots.push(Some(s));
-        slot
-    }
-
-    pub fn replace(&mut self, slot: usize, s: Segment) {
-        let b = grown_box(&s, 0.0);
-        if !contains(&self.boxes[slot], &b) {
-            self.tree.remove(&self.boxes[slot]);
-            let old = self.boxes[slot].geom();
-            let merged = AABB::from_corners(old.lower(), old.upper()).merged(&b);
-            let entry = GeomWithData::new(
-                Rectangle::from_corners(merged.lower(), merged.upper()),
-                slot,
-            );
-            self.tree.insert(entry);
-            self.boxes[slot] = entry;
-        }
-        self.slots[slot] = Some(s);
-    }
-
-    /// Empties `slot`; its box stays in the tree and is skipped by look-ups.
-    pub fn remove(&mut self, slot: usize) -> Option<Segment> {
-        self.slots[slot].take()
-    }
-
-    /// Live slots whose boxes meet `s`'s box grown by `margin`, sorted.
-    pub fn candidates(&self, s: &Segment, margin: f64) -> Vec<usize> {
-        let mut v: Vec<usize> = self
-            .tree
-            .locate_in_envelope_intersecting(&grown_box(s, margin))
-            .map(|e| e.data)
-            .filter(|&i| self.slots[i].is_some())
-            .collect();
-        v.sort_unstable();
-        v
-    }
-
-    pub fn into_segments(self) -> Vec<Segment> {
-        self.slots.into_iter().flatten().collect()
-    }
+/// What integration did, for the report.
+#[derive(Default)]
+struct Counts {
+    combined: u64,
+    inserted: u64,
+    reconciled: u64,
+    pieces_dropped: u64,
 }
 
 impl LineExtractor for IncrementalConfig {
@@ -184,74 +118,184 @@ impl LineExtractor for IncrementalConfig {
             });
         }
         // Step 1: per-scan split-and-merge, in parallel; order is kept by collect.
-        let per_scan: Vec<Vec<Segment>> = map
+        let per_scan: Vec<Vec<Piece>> = map
             .scans
             .par_iter()
             .map_init(Scratch::default, |scratch, span| {
                 let mut out = Vec::new();
-                extract_scan(
+                extract_scan_with(
                     &map.points[span.range()],
                     &span.origin,
                     &self.split_merge,
                     scratch,
-                    &mut out,
+                    &mut |seg, r| {
+                        out.push(Piece {
+                            seg: seg.seen_from_origin(&span.origin),
+                            points: span.start + r.start..span.start + r.end,
+                            origin: span.origin,
+                        });
+                    },
                 );
-                out.into_iter()
-                    .map(|s| s.seen_from_origin(&span.origin))
-                    .collect::<Vec<_>>()
+                out
             })
             .collect();
         let scan_segments: usize = per_scan.iter().map(Vec::len).sum();
 
         // Steps 2-4: sequential integration in log order.
         let mut index = SegmentIndex::new();
-        let mut combined = 0u64;
-        for seg in per_scan.into_iter().flatten() {
-            match self.closest(&index, &seg) {
-                Some(slot) => {
-                    let target = index.slots[slot]
-                        .as_ref()
-                        .expect("candidate slots are live");
-                    if let Some(new) = combine(target, &seg, self.split_merge.sigma_floor_m) {
-                        index.replace(slot, new);
-                        combined += 1;
-                    } else {
-                        index.insert(seg);
-                    }
-                }
-                None => {
-                    index.insert(seg);
-                }
+        let mut counts = Counts::default();
+        let mut queue: Vec<Piece> = Vec::new();
+        for piece in per_scan.into_iter().flatten() {
+            queue.push(piece);
+            while let Some(p) = queue.pop() {
+                self.integrate(&mut index, p, map, &mut queue, &mut counts);
             }
         }
         stats.insert("scan_segments".into(), scan_segments.into());
-        stats.insert("combined".into(), combined.into());
+        stats.insert("combined".into(), counts.combined.into());
+        stats.insert("inserted".into(), counts.inserted.into());
+        stats.insert("reconciled".into(), counts.reconciled.into());
+        stats.insert("pieces_dropped".into(), counts.pieces_dropped.into());
         Ok(index.into_segments())
     }
 }
 
 impl IncrementalConfig {
-    /// Step 2-3: the map segment to combine `seg` with, if any.
-    fn closest(&self, index: &SegmentIndex, seg: &Segment) -> Option<usize> {
+    /// Steps 2-4 for one piece; pieces cut from it go onto `queue`.
+    fn integrate(
+        &self,
+        index: &mut SegmentIndex,
+        piece: Piece,
+        map: &PointMap,
+        queue: &mut Vec<Piece>,
+        counts: &mut Counts,
+    ) {
         let thr = self.combine_distance_m;
-        let mut best: Option<(usize, f64)> = None;
-        for slot in index.candidates(seg, thr) {
+        let floor = self.split_merge.sigma_floor_m;
+        // The union is one line when split-and-merge would not split it again.
+        let band = BandConfig {
+            max_m: self
+                .band
+                .max_m
+                .min(self.split_merge.split_threshold_m)
+                .min(thr),
+            ..self.band
+        };
+        let seg = &piece.seg;
+        let near = index.candidates(seg, thr);
+        // Steps 2-3: the closest map segment whose union with `seg` is one line.
+        let mut order: Vec<(f64, usize)> = Vec::new();
+        for &slot in &near {
             let Some(target) = &index.slots[slot] else {
                 continue;
             };
             let d1 = target.line.distance(&seg.start);
             let d2 = target.line.distance(&seg.end);
-            if d1 > thr || d2 > thr {
+            if d1 > thr || d2 > thr || overlap_along(target, seg) < self.combine_overlap_m {
                 continue;
             }
-            if overlap_along(target, seg) < self.combine_overlap_m {
+            order.push((d1 + d2, slot));
+        }
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let pts = &map.points[piece.points.clone()];
+        let mut target: Option<(usize, Segment)> = None;
+        for &(_, slot) in &order {
+            let Some(t) = &index.slots[slot] else {
                 continue;
-            }
-            let d = d1 + d2;
-            if best.is_none_or(|(_, bd)| d < bd) {
-                best = Some((slot, d));
+            };
+            let w = band.width(t, seg, floor);
+            let Some(u) = combine(t, seg, floor) else {
+                continue;
+            };
+            if u.line.distance(&t.start) <= w
+                && u.line.distance(&t.end) <= w
+                && !splits(&u.line, pts, w)
+            {
+                target = Some((slot, u));
+                break;
             }
         }
-        best.map(|(s, _)| s)
+        // Step 4: the points other map segments of its direction, seen from its side,
+        // already hold.
+        let max_angle = self.reconcile_angle_deg.to_radians();
+        let target_slot = target.as_ref().map(|(slot, _)| *slot);
+        let overlapped: Vec<&Segment> = near
+            .iter()
+            .filter(|&&slot| Some(slot) != target_slot)
+            .filter_map(|&slot| index.slots[slot].as_ref())
+            .filter(|m| {
+                line_angle_between(m.line.alpha_rad, seg.line.alpha_rad) <= max_angle
+                    && !opposite_sides(m, seg)
+                    && overlap_along(m, seg) > 0.0
+            })
+            .collect();
+        let covered = |p: &Point2| {
+            overlapped.iter().any(|m| {
+                let (lo, hi) = m.interval();
+                let t = m.line.along(p);
+                t >= lo && t <= hi && m.line.distance(p) <= thr
+            })
+        };
+        let flags: Vec<bool> = if overlapped.is_empty() {
+            Vec::new()
+        } else {
+            pts.iter().map(covered).collect()
+        };
+        if !flags.iter().any(|&c| c) {
+            match target {
+                Some((slot, u)) => {
+                    index.replace(slot, u);
+                    counts.combined += 1;
+                }
+                None => {
+                    index.insert(piece.seg);
+                    counts.inserted += 1;
+                }
+            }
+            return;
+        }
+        counts.reconciled += 1;
+        // Runs of points not in the map yet.
+        let sm = &self.split_merge;
+        let mut k = 0;
+        while k < flags.len() {
+            if flags[k] {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < flags.len() && !flags[k] {
+                k += 1;
+            }
+            let run = &pts[start..k];
+            let first = &run[0];
+            let last = &run[run.len() - 1];
+            let fitted = (run.len() >= sm.min_points.max(2))
+                .then(|| Segment::fit(Moments::of_points(run), [first, last], floor))
+                .flatten()
+                .filter(|s| s.length() >= sm.min_length_m);
+            match fitted {
+                Some(s) => queue.push(Piece {
+                    seg: s.seen_from_origin(&piece.origin),
+                    points: piece.points.start + start..piece.points.start + k,
+                    origin: piece.origin,
+                }),
+                None => counts.pieces_dropped += 1,
+            }
+        }
     }
+}
+
+/// True when split-and-merge would split `points` off `line`: two adjacent points on the
+/// same side of it, both farther than `w` (000 Algorithm 1's rule; one far point is noise).
+fn splits(line: &crate::geom::Line, points: &[Point2], w: f64) -> bool {
+    let mut prev = 0.0f64;
+    for p in points {
+        let d = line.signed_distance(p);
+        if d.abs() > w && prev.abs() > w && d.signum() == prev.signum() {
+            return true;
+        }
+        prev = d;
+    }
+    false
 }

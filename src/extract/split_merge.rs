@@ -126,6 +126,18 @@ pub fn extract_scan(
     scratch: &mut Scratch,
     out: &mut Vec<Segment>,
 ) {
+    extract_scan_with(points, origin, cfg, scratch, &mut |s, _| out.push(s));
+}
+
+/// [`extract_scan`], handing each segment to `sink` with the index range of its points
+/// within `points`.
+pub fn extract_scan_with(
+    points: &[Point2],
+    origin: &Point2,
+    cfg: &SplitMergeConfig,
+    scratch: &mut Scratch,
+    sink: &mut dyn FnMut(Segment, std::ops::Range<usize>),
+) {
     if points.len() < cfg.min_points.max(2) {
         return;
     }
@@ -145,7 +157,7 @@ pub fn extract_scan(
         };
         if boundary {
             if i - start >= cfg.min_points.max(2) {
-                split_and_merge(&local, &prefix, start, i, origin, cfg, scratch, out);
+                split_and_merge(&local, &prefix, start, i, origin, cfg, scratch, sink);
             }
             start = i;
         }
@@ -164,7 +176,7 @@ fn split_and_merge(
     origin: &Point2,
     cfg: &SplitMergeConfig,
     scratch: &mut Scratch,
-    out: &mut Vec<Segment>,
+    sink: &mut dyn FnMut(Segment, std::ops::Range<usize>),
 ) {
     let thr = cfg.split_threshold_m;
     scratch.stack.clear();
@@ -237,7 +249,7 @@ fn split_and_merge(
         if let Some(seg) = Segment::fit(m, [&first, &last], cfg.sigma_floor_m)
             && seg.length() >= cfg.min_length_m
         {
-            out.push(seg);
+            sink(seg, s..e);
         }
     }
 }

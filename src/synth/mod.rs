@@ -269,12 +269,20 @@ fn pose_noise_seed(seed: u64) -> u64 {
 
 /// The logged poses: `true pose + e_k` with `e` the Gauss-Markov process of the module
 /// docs; the true poses when `opts` has no pose noise.
-fn logged_poses(poses: &[crate::scan::Pose2], opts: &SimOptions, seed: u64) -> Vec<crate::scan::Pose2> {
+fn logged_poses(
+    poses: &[crate::scan::Pose2],
+    opts: &SimOptions,
+    seed: u64,
+) -> Vec<crate::scan::Pose2> {
     if !opts.has_pose_noise() {
         return poses.to_vec();
     }
     let mut rng = rng::SplitMix64::new(pose_noise_seed(seed));
-    let sigma = [opts.pose_noise_m, opts.pose_noise_m, opts.pose_noise_deg.to_radians()];
+    let sigma = [
+        opts.pose_noise_m,
+        opts.pose_noise_m,
+        opts.pose_noise_deg.to_radians(),
+    ];
     let mut draw = |e: &mut [f64; 3], rho: f64| {
         let k = (1.0 - rho * rho).max(0.0).sqrt();
         for (ei, si) in e.iter_mut().zip(sigma) {
@@ -288,7 +296,8 @@ fn logged_poses(poses: &[crate::scan::Pose2], opts: &SimOptions, seed: u64) -> V
         if k > 0 {
             let q = &poses[k - 1];
             let ds = (p.origin() - q.origin()).norm()
-                + POSE_NOISE_TURN_M_PER_RAD * crate::geom::wrap_angle(p.theta_rad - q.theta_rad).abs();
+                + POSE_NOISE_TURN_M_PER_RAD
+                    * crate::geom::wrap_angle(p.theta_rad - q.theta_rad).abs();
             draw(&mut e, (-ds / POSE_NOISE_CORRELATION_M).exp());
         }
         out.push(crate::scan::Pose2 {

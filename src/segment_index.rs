@@ -1,0 +1,223 @@
+//! The one home of the segment index and the union refit that the incremental method,
+//! the merge step and EM share: an R*-tree over segment boxes ([`SegmentIndex`]), the
+//! exact union refit from moments ([`combine`]), and the rule that decides whether two
+//! segments are one wall ([`BandConfig::fuse`]).
+//!
+//! # One wall or two
+//!
+//! Registration blur makes one wall seen from many poses a band a few centimetres wide,
+//! and the band is wider where the poses were worse. A fixed threshold (001's 10 cm) is
+//! either too tight for a blurred wall (it comes out as two or three parallel lines) or
+//! too loose for a curve (chords that combine grow past the curve). The band is taken
+//! from the data instead: for segments `a` and `b`,
+//!
+//! ```text
+//! w = clamp(k · sqrt(σ_a² + σ_b² + p_a² + p_b²), min_m, max_m)
+//! ```
+//!
+//! with `σ` each segment's spread: the larger of its residual spread (the standard
+//! deviation of its own points about its line, from its moments, at least the sensor
+//! floor) and its band spread ([`Segment::band_m`]: the spread of all points near it seen
+//! from its side, which under blur includes the points a duplicate took), and `p` the standard deviation
+//! of each line's position at the middle of `b` (from the `(r, α)` covariance), `k` =
+//! `sigmas`. The two are fused when the line refitted on the union of their points keeps
+//! all four end points within `w`: the test split-and-merge applies to a set of points
+//! (would this set be split again?), applied to the end points, which for two straight
+//! pieces are the points farthest from the union's line. A union that fails stays two
+//! segments: the split falls where the pieces meet.
+//!
+//! The two faces of a thick wall are two true lines 10-30 cm apart, each seen from its own
+//! side; duplicates of one face are seen from the same side. Segments know where they
+//! were seen from ([`Segment::view`]); when two were seen from opposite sides of their
+//! common line, the band is capped at `opposite_max_m` (5 cm: a wall without thickness
+//! seen from both sides still becomes one line, two faces 10 cm apart stay two).
+
+use rstar::{AABB, Envelope, RTree, primitives::GeomWithData, primitives::Rectangle};
+use serde::{Deserialize, Serialize};
+
+use crate::geom::Point2;
+use crate::segment::Segment;
+
+/// How wide a band two segments may share and still be one wall (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BandConfig {
+    /// Band half-width in standard deviations of the pair's spread, `k`. Default 2.5.
+    pub sigmas: f64,
+    /// Narrowest band, metres. Default 0.02.
+    pub min_m: f64,
+    /// Widest band, metres. Default 0.10 (the incremental method, 001's 10 cm) or
+    /// 0.15 (the merge step, the widest blur band of real logs).
+    pub max_m: f64,
+    /// Widest band between segments seen from opposite sides, metres. Default 0.05.
+    pub opposite_max_m: f64,
+}
+
+impl Default for BandConfig {
+    fn default() -> Self {
+        BandConfig {
+            sigmas: 2.5,
+            min_m: 0.02,
+            max_m: 0.10,
+            opposite_max_m: 0.05,
+        }
+    }
+}
+
+/// Segments whose mean view along the normal is below this are taken as seen from no
+/// side in particular (edge-on, or from both sides).
+const MIN_SIDE: f64 = 0.2;
+
+/// True when `a` and `b` were seen from opposite sides of `a`'s line.
+pub fn opposite_sides(a: &Segment, b: &Segment) -> bool {
+    let sa = a.side_of(&a.line);
+    let sb = b.side_of(&a.line);
+    sa.abs() >= MIN_SIDE && sb.abs() >= MIN_SIDE && sa * sb < 0.0
+}
+
+fn midpoint(s: &Segment) -> Point2 {
+    Point2::from((s.start.coords + s.end.coords) * 0.5)
+}
+
+impl BandConfig {
+    /// The band half-width `w` of the pair, metres, for point noise at least
+    /// `sigma_floor_m`; capped at `opposite_max_m` for segments seen from opposite sides.
+    pub fn width(&self, a: &Segment, b: &Segment, sigma_floor_m: f64) -> f64 {
+        let m = midpoint(b);
+        let (sa, sb) = (
+            a.spread_m(sigma_floor_m).max(a.band_m),
+            b.spread_m(sigma_floor_m).max(b.band_m),
+        );
+        let (pa, pb) = (a.position_sigma_at(&m), b.position_sigma_at(&m));
+        let w = (self.sigmas * (sa * sa + sb * sb + pa * pa + pb * pb).sqrt())
+            .clamp(self.min_m, self.max_m.max(self.min_m));
+        if opposite_sides(a, b) {
+            w.min(self.opposite_max_m)
+        } else {
+            w
+        }
+    }
+
+    /// The union of `a` and `b` when they are one wall: the refit on their points keeps
+    /// all four end points within the pair's band. `None` otherwise.
+    pub fn fuse(&self, a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
+        let w = self.width(a, b, sigma_floor_m);
+        let u = combine(a, b, sigma_floor_m)?;
+        [a.start, a.end, b.start, b.end]
+            .iter()
+            .all(|p| u.line.distance(p) <= w)
+            .then_some(u)
+    }
+}
+
+/// Entry in the R*-tree: a segment's bounding box and its slot in the map.
+pub(crate) type BoxEntry = GeomWithData<Rectangle<[f64; 2]>, usize>;
+
+/// The bounding box of `s`, grown by `margin` on each side.
+pub(crate) fn grown_box(s: &Segment, margin: f64) -> AABB<[f64; 2]> {
+    AABB::from_corners(
+        [
+            s.start.x.min(s.end.x) - margin,
+            s.start.y.min(s.end.y) - margin,
+        ],
+        [
+            s.start.x.max(s.end.x) + margin,
+            s.start.y.max(s.end.y) + margin,
+        ],
+    )
+}
+
+pub(crate) fn box_entry(s: &Segment, slot: usize) -> BoxEntry {
+    let b = grown_box(s, 0.0);
+    GeomWithData::new(Rectangle::from_corners(b.lower(), b.upper()), slot)
+}
+
+/// Combines two segments: the exact TLS line of the union of their points, with end
+/// points the extreme projections of all four end points onto it.
+pub(crate) fn combine(a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
+    let m = a.moments.combine(&b.moments);
+    let mut s = Segment::fit(m, [&a.start, &a.end, &b.start, &b.end], sigma_floor_m)?;
+    s.view = a.view + b.view;
+    s.band_m = a.band_m.max(b.band_m);
+    Some(s)
+}
+
+/// Overlap of `s` with `target` along `target`'s line, metres (negative: a gap).
+pub(crate) fn overlap_along(target: &Segment, s: &Segment) -> f64 {
+    let (lo, hi) = target.interval();
+    let (a, b) = s.interval_on(&target.line);
+    hi.min(b) - lo.max(a)
+}
+
+/// The global segment map under construction: slots plus an R*-tree over boxes that
+/// contain each live segment. A slot's box only grows (a refit segment that stays inside
+/// its old box keeps the tree untouched), so candidate look-ups stay conservative and
+/// most updates cost nothing.
+pub(crate) struct SegmentIndex {
+    pub slots: Vec<Option<Segment>>,
+    boxes: Vec<BoxEntry>,
+    tree: RTree<BoxEntry>,
+}
+
+fn contains(outer: &BoxEntry, inner: &AABB<[f64; 2]>) -> bool {
+    let o = outer.geom();
+    let (lo, hi) = (o.lower(), o.upper());
+    let (ilo, ihi) = (inner.lower(), inner.upper());
+    lo[0] <= ilo[0] && lo[1] <= ilo[1] && hi[0] >= ihi[0] && hi[1] >= ihi[1]
+}
+
+impl SegmentIndex {
+    pub fn new() -> SegmentIndex {
+        SegmentIndex {
+            slots: Vec::new(),
+            boxes: Vec::new(),
+            tree: RTree::new(),
+        }
+    }
+
+    pub fn insert(&mut self, s: Segment) -> usize {
+        let slot = self.slots.len();
+        let entry = box_entry(&s, slot);
+        self.tree.insert(entry);
+        self.boxes.push(entry);
+        self.slots.push(Some(s));
+        slot
+    }
+
+    pub fn replace(&mut self, slot: usize, s: Segment) {
+        let b = grown_box(&s, 0.0);
+        if !contains(&self.boxes[slot], &b) {
+            self.tree.remove(&self.boxes[slot]);
+            let old = self.boxes[slot].geom();
+            let merged = AABB::from_corners(old.lower(), old.upper()).merged(&b);
+            let entry = GeomWithData::new(
+                Rectangle::from_corners(merged.lower(), merged.upper()),
+                slot,
+            );
+            self.tree.insert(entry);
+            self.boxes[slot] = entry;
+        }
+        self.slots[slot] = Some(s);
+    }
+
+    /// Empties `slot`; its box stays in the tree and is skipped by look-ups.
+    pub fn remove(&mut self, slot: usize) -> Option<Segment> {
+        self.slots[slot].take()
+    }
+
+    /// Live slots whose boxes meet `s`'s box grown by `margin`, sorted.
+    pub fn candidates(&self, s: &Segment, margin: f64) -> Vec<usize> {
+        let mut v: Vec<usize> = self
+            .tree
+            .locate_in_envelope_intersecting(&grown_box(s, margin))
+            .map(|e| e.data)
+            .filter(|&i| self.slots[i].is_some())
+            .collect();
+        v.sort_unstable();
+        v
+    }
+
+    pub fn into_segments(self) -> Vec<Segment> {
+        self.slots.into_iter().flatten().collect()
+    }
+}
