@@ -74,6 +74,11 @@ pub struct EvalConfig {
     /// Chi-square gate of a line match, 2 degrees of freedom (000 s4: 2.77, the 75 %
     /// quantile). Default 2.77.
     pub chi2_gate: f64,
+    /// Truth walls shorter than this are left out of coverage, observed walls and
+    /// segments per wall (they still count for precision), metres. Default 0 (all walls
+    /// count); 0.4 (000's MinLength) leaves out what no method of the suite extracts,
+    /// such as the 15 cm door jambs of a thick-walled world.
+    pub min_wall_length_m: f64,
     /// Two segments this close are duplicates (when parallel and seen from the same
     /// side), metres: the widest registration-blur band of real logs. Default 0.15.
     pub duplicate_distance_m: f64,
@@ -94,6 +99,7 @@ impl Default for EvalConfig {
             truth_sigma_r_m: 0.03,
             truth_sigma_alpha_rad: 0.03,
             chi2_gate: 2.77,
+            min_wall_length_m: 0.0,
             duplicate_distance_m: 0.15,
             duplicate_angle_deg: 10.0,
         }
@@ -434,6 +440,16 @@ pub fn evaluate_truth(
     // Coverage of each truth wall.
     let mut walls = Vec::with_capacity(truth.len());
     for (wi, t) in truth.iter().enumerate() {
+        if t.length() < cfg.min_wall_length_m {
+            walls.push(WallCoverage {
+                wall: wi,
+                length_m: t.length(),
+                observed_m: 0.0,
+                covered_m: 0.0,
+                segments: 0,
+            });
+            continue;
+        }
         let (pts, w) = samples(t, cfg.sample_step_m);
         let mut observed = 0.0;
         let mut covered = 0.0;

@@ -15,7 +15,7 @@
 //!   (nearly parallel lines intersect far away).
 //! - `view_distance_m` (default 0.10): for methods whose segments do not come from one scan
 //!   (offline, EM), each point this close to a segment tells from where it was seen
-//!   ([`attach_views`]).
+//!   ([`observe`]).
 //!
 //! Merge: segments are taken by support, largest first. Each absorbs every neighbour
 //! (found in an R*-tree) with which it is one wall, refitting its line exactly from the
@@ -244,22 +244,34 @@ pub struct MergeStats {
     pub segments_out: usize,
 }
 
-/// Merges collinear overlapping segments, then extends end points into corners. The
-/// output is sorted.
+/// Rounds of merging and extending at most.
+const MAX_ROUNDS: usize = 4;
+
+/// Merges collinear overlapping segments, then extends end points into corners, until
+/// merging finds nothing more (at most 4 rounds). The output is sorted.
 pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, MergeStats) {
     let mut stats = MergeStats {
         segments_in: segments.len(),
         ..MergeStats::default()
     };
-    let mut out = if cfg.merge {
-        let (m, n) = merge_collinear(segments, cfg);
-        stats.merged = n;
-        m
-    } else {
-        segments
-    };
-    if cfg.extend {
-        stats.extended_ends = extend_to_corners(&mut out, cfg);
+    let mut out = segments;
+    // Extending can close a gap between two pieces of one wall, which then merge; a few
+    // rounds reach the state in which merge finds nothing, so running the step again
+    // changes nothing.
+    for _ in 0..MAX_ROUNDS {
+        let mut merged = 0;
+        if cfg.merge {
+            let (m, n) = merge_collinear(out, cfg);
+            out = m;
+            merged = n;
+            stats.merged += n;
+        }
+        if cfg.extend && (merged > 0 || stats.extended_ends == 0) {
+            stats.extended_ends += extend_to_corners(&mut out, cfg);
+        }
+        if merged == 0 {
+            break;
+        }
     }
     sort_segments(&mut out);
     stats.segments_out = out.len();

@@ -110,8 +110,16 @@ fn eval_errors_name_the_file() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.json") && err.contains("line 2"), "{err}");
-    // No --truth: a usage error, exit 2.
+    // No --truth: only the figures that need none (the duplicated share).
     let out = linemap().arg("eval").arg(&truth).output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("\"duplicates\"") && !text.contains("coverage"),
+        "{text}"
+    );
+    // No map: a usage error, exit 2.
+    let out = linemap().arg("eval").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
 

@@ -264,7 +264,7 @@ fn people_seed(seed: u64) -> u64 {
 
 /// Seed of the logged pose error, a stream apart from the range noise and the lanes.
 fn pose_noise_seed(seed: u64) -> u64 {
-    seed ^ 0x5EED_0F_B1_0B_0F_u64
+    seed ^ 0x5EED_0FB1_0B0F_u64
 }
 
 /// The logged poses: `true pose + e_k` with `e` the Gauss-Markov process of the module
