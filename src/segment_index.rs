@@ -1,6 +1,6 @@
 //! The one home of the segment index and the union refit that the incremental method,
-//! the merge step and EM share: an R*-tree over segment boxes ([`SegmentIndex`]), the
-//! exact union refit from moments ([`combine`]), and the rule that decides whether two
+//! the merge step and EM share: an R*-tree over segment boxes (`SegmentIndex`), the
+//! exact union refit from moments (`combine`), and the rule that decides whether two
 //! segments are one wall ([`BandConfig::fuse`]).
 //!
 //! # One wall or two
