@@ -51,6 +51,12 @@ pub struct BuildArgs {
     /// Also render a PNG of the map over its points.
     #[arg(long)]
     pub png: bool,
+    /// Render only this part of the map, world metres: `X0,Y0,X1,Y1` (with `--png`).
+    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
+    pub region: Option<Vec<f64>>,
+    /// Scale of the PNG, metres per pixel (default 0.05).
+    #[arg(long)]
+    pub metres_per_pixel: Option<f64>,
     /// Also export the map as SVG (metres, y up).
     #[arg(long)]
     pub svg: bool,
@@ -212,6 +218,12 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if let Some(t) = args.threads {
         cfg.threads = t;
+    }
+    if let Some(&[x0, y0, x1, y1]) = args.region.as_deref() {
+        cfg.render.region = Some([x0, y0, x1, y1]);
+    }
+    if let Some(m) = args.metres_per_pixel {
+        cfg.render.metres_per_pixel = m;
     }
     Ok(cfg)
 }

@@ -145,8 +145,8 @@ pub struct CompareOptions {
     pub quiet: bool,
     /// The command line that regenerates the report, quoted in it.
     pub command: String,
-    /// A folder of earlier maps (`<dataset>.<method>.lines.json`, e.g. of an earlier
-    /// version) whose duplicated share is shown beside each run's.
+    /// A folder of earlier maps (`<dataset>.<method>.lines.json`, or `.lines.json.gz`,
+    /// e.g. of an earlier version) whose duplicated share is shown beside each run's.
     pub baseline: Option<PathBuf>,
 }
 
@@ -461,7 +461,9 @@ pub fn compare_map(
                 });
                 let tm = &out.report.timings_secs;
                 let baseline = opts.baseline.as_ref().and_then(|dir| {
-                    let path = dir.join(format!("{name}.{method}.lines.json"));
+                    let plain = dir.join(format!("{name}.{method}.lines.json"));
+                    let gz = dir.join(format!("{name}.{method}.lines.json.gz"));
+                    let path = if plain.is_file() { plain } else { gz };
                     let (_, mut segs) = crate::eval::read_line_map(&path).ok()?;
                     crate::merge::observe(&mut segs, map, &cfg.merge);
                     Some(crate::eval::duplicates(&segs, &cfg.eval).share)

@@ -577,13 +577,32 @@ pub fn evaluate_truth(
     }
 }
 
-/// Reads a map JSON file ([`LineMapJson`]: a linemap map, the simulator's truth, or
-/// any file with `segments` of `start` and `end`) into segments. Segments without a
+/// Reads a map JSON file, plain or gzipped ([`LineMapJson`]: a linemap map, the
+/// simulator's truth, or any file with `segments` of `start` and `end`) into segments. Segments without a
 /// covariance get a zero one. Errors name the file, line and column.
 pub fn read_line_map(path: &Path) -> Result<(LineMapJson, Vec<Segment>)> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+    use std::io::Read;
+    let io_err = |source| Error::Io {
         action: "reading map",
         source,
+        path: path.to_path_buf(),
+    };
+    let bytes = std::fs::read(path).map_err(io_err)?;
+    // Gzipped maps (by the magic bytes) are read too.
+    let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
+        let mut out = Vec::new();
+        flate2::read::MultiGzDecoder::new(&bytes[..])
+            .take(1 << 30)
+            .read_to_end(&mut out)
+            .map_err(io_err)?;
+        out
+    } else {
+        bytes
+    };
+    let text = String::from_utf8(bytes).map_err(|e| Error::Parse {
+        line: 0,
+        field: "text".into(),
+        reason: format!("not UTF-8: {e}"),
         path: path.to_path_buf(),
     })?;
     let map: LineMapJson = serde_json::from_str(&text).map_err(|e| Error::Parse {

@@ -85,6 +85,8 @@ impl Default for MergeConfig {
 
 /// Width of a bin of the band-spread histogram, metres.
 const BAND_BIN_M: f64 = 0.005;
+/// Points looked at for the band spreads, at most about.
+const BAND_SAMPLE: usize = 250_000;
 
 /// Measures what merging needs to know of each segment from the points of `map`:
 ///
@@ -93,7 +95,9 @@ const BAND_BIN_M: f64 = 0.005;
 ///   scan's sensor to its nearest segment;
 /// - [`Segment::band_m`]: `1.4826 ×` the median distance from the segment's line of the
 ///   points within `band_max_m` of it, inside its extent and seen from its side (a robust
-///   standard deviation; the median comes from a histogram of 5 mm bins).
+///   standard deviation; the median comes from a histogram of 5 mm bins, over every
+///   k-th point so that about 250,000 are looked at). Only segments with a possible merge
+///   partner (a neighbour of nearly the same direction within the band) get one.
 ///
 /// The per-point look-ups run in parallel; views are summed in point order and the
 /// histograms hold integer counts, so the result does not depend on the number of
@@ -170,6 +174,9 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     let segs = &subset[..];
     let sides: Vec<f64> = segs.iter().map(|s| s.side_of(&s.line)).collect();
     const CHUNK: usize = 1 << 16;
+    // A median needs no million points: every `stride`-th point, so the pass costs the
+    // same on any map (at most about BAND_SAMPLE points).
+    let stride = map.points.len().div_ceil(BAND_SAMPLE).max(1);
     let hist = map
         .points
         .par_chunks(CHUNK)
@@ -177,6 +184,9 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
         .map(|(ci, chunk)| {
             let mut h = vec![0u32; segs.len() * bins];
             for (k, p) in chunk.iter().enumerate() {
+                if !(ci * CHUNK + k).is_multiple_of(stride) {
+                    continue;
+                }
                 let origin = origin_of
                     .get(ci * CHUNK + k)
                     .and_then(|&si| map.scans.get(si as usize))

@@ -7,7 +7,8 @@
 //!
 //! Algorithm:
 //!
-//! 1. Extent: the bounding box of the finite points and all segment end points; the image
+//! 1. Extent: `region` when given, else the bounding box of the finite points and all
+//!    segment end points; the image
 //!    is that box at `metres_per_pixel` plus `margin_px` on every side (and a strip for
 //!    the scale bar). Images above `max_pixels` are refused with [`Error::Limit`] before
 //!    anything is allocated.
@@ -46,6 +47,9 @@ pub struct RenderConfig {
     pub max_pixels: u64,
     /// Draw a scale bar below the map. Default true.
     pub scale_bar: bool,
+    /// Render only this world box `[x0, y0, x1, y1]`, metres (points and segments outside
+    /// are cut off). Default none: the whole map.
+    pub region: Option<[f64; 4]>,
 }
 
 impl Default for RenderConfig {
@@ -56,6 +60,7 @@ impl Default for RenderConfig {
             line_width_px: 2.0,
             max_pixels: 50_000_000,
             scale_bar: true,
+            region: None,
         }
     }
 }
@@ -165,7 +170,18 @@ pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Resul
             cfg.line_width_px
         )));
     }
-    let (lo, hi) = extent(map, segments).unwrap_or((Point2::origin(), Point2::origin()));
+    let (lo, hi) = match cfg.region {
+        Some([x0, y0, x1, y1]) => {
+            if !([x0, y0, x1, y1].iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
+                return Err(Error::Config(format!(
+                    "render.region must be finite [x0, y0, x1, y1] with x1 > x0 and y1 > y0, \
+                     got [{x0}, {y0}, {x1}, {y1}]"
+                )));
+            }
+            (Point2::new(x0, y0), Point2::new(x1, y1))
+        }
+        None => extent(map, segments).unwrap_or((Point2::origin(), Point2::origin())),
+    };
     let strip = if cfg.scale_bar { SCALE_STRIP_PX } else { 0 };
     let frame = Frame::fit(lo, hi, strip, cfg)?;
     let (w, h) = (frame.width as usize, frame.height as usize);
