@@ -34,6 +34,33 @@ pub enum Command {
     Eval(EvalArgs),
     /// Run the methods on datasets; write a Markdown report with PNG plots.
     Compare(CompareArgs),
+    /// Draw a map (a `.lines.json`, plain or gzipped) over the static points of a log as PNG.
+    Render(RenderArgs),
+}
+
+/// Arguments of `linemap render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// The map to draw.
+    pub map: PathBuf,
+    /// The log (or point file) whose static points go under the map.
+    #[arg(long)]
+    pub log: PathBuf,
+    /// The PNG to write.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Draw only this part, world metres: `X0,Y0,X1,Y1`.
+    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
+    pub region: Option<Vec<f64>>,
+    /// Scale, metres per pixel (default 0.05).
+    #[arg(long)]
+    pub metres_per_pixel: Option<f64>,
+    /// A JSON or TOML config file (loading, filter, rendering).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Do not filter dynamic beams of the log.
+    #[arg(long)]
+    pub no_filter: bool,
 }
 
 /// Arguments of `linemap build`.
@@ -192,6 +219,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Synth(args) => synth(args),
         Command::Eval(args) => eval(args),
         Command::Compare(args) => compare(args),
+        Command::Render(args) => render_map(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -448,6 +476,29 @@ fn compare(args: CompareArgs) -> Result<()> {
     if !args.quiet {
         println!("wrote {}", report.display());
     }
+    Ok(())
+}
+
+fn render_map(args: RenderArgs) -> Result<()> {
+    let mut cfg = match &args.config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    if args.no_filter {
+        cfg.grid.enabled = false;
+    }
+    if let Some(&[x0, y0, x1, y1]) = args.region.as_deref() {
+        cfg.render.region = Some([x0, y0, x1, y1]);
+    }
+    if let Some(m) = args.metres_per_pixel {
+        cfg.render.metres_per_pixel = m;
+    }
+    let (_, segments) = crate::eval::read_line_map(&args.map)?;
+    let (input, _) = crate::io::load(&args.log, &cfg.io)?;
+    let (map, _) = crate::eval::static_map(input, &cfg.grid)?;
+    let img = crate::render::render(&map, &segments, &cfg.render)?;
+    crate::pipeline::write_atomic(&args.output, &encode_png(&img)?)?;
+    println!("wrote {}", args.output.display());
     Ok(())
 }
 

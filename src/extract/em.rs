@@ -92,7 +92,8 @@
 //! # Which variant
 //!
 //! Measured on the simulator's worlds (seeds 1-3, sigma 1 cm, the `explore_sim_worlds`
-//! and circle tests): on the office both give the same map (47 segments, coverage 0.99,
+//! and circle tests; with the shared merge's fixed 10 cm test that the band rule of
+//! [`crate::segment_index`] has since replaced): on the office both give the same map (47 segments, coverage 0.99,
 //! precision 1.0). On the circle the `line` variant approximates better: with the
 //! shared 10 cm merge it keeps 38-40 segments at 0.94-0.98 cm mean error against the
 //! `segment` variant's 23-25 at 1.5-1.8 cm; with a 3 cm merge, 49 segments at 0.64 cm
