@@ -38,6 +38,22 @@ pub enum Command {
     Render(RenderArgs),
 }
 
+/// Parses `X0,Y0,X1,Y1` (metres) for `--region`.
+fn parse_region(s: &str) -> std::result::Result<[f64; 4], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<std::result::Result<_, _>>()?;
+    match v[..] {
+        [x0, y0, x1, y1] if v.iter().all(|x| x.is_finite()) && x1 > x0 && y1 > y0 => {
+            Ok([x0, y0, x1, y1])
+        }
+        _ => Err(format!(
+            "expected X0,Y0,X1,Y1 in metres with X1 > X0 and Y1 > Y0, got {s:?}"
+        )),
+    }
+}
+
 /// Arguments of `linemap render`.
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
@@ -50,8 +66,8 @@ pub struct RenderArgs {
     #[arg(long, short)]
     pub output: PathBuf,
     /// Draw only this part, world metres: `X0,Y0,X1,Y1`.
-    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
-    pub region: Option<Vec<f64>>,
+    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
+    pub region: Option<[f64; 4]>,
     /// Scale, metres per pixel (default 0.05).
     #[arg(long)]
     pub metres_per_pixel: Option<f64>,
@@ -79,8 +95,8 @@ pub struct BuildArgs {
     #[arg(long)]
     pub png: bool,
     /// Render only this part of the map, world metres: `X0,Y0,X1,Y1` (with `--png`).
-    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
-    pub region: Option<Vec<f64>>,
+    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
+    pub region: Option<[f64; 4]>,
     /// Scale of the PNG, metres per pixel (default 0.05).
     #[arg(long)]
     pub metres_per_pixel: Option<f64>,
@@ -247,8 +263,8 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     if let Some(t) = args.threads {
         cfg.threads = t;
     }
-    if let Some(&[x0, y0, x1, y1]) = args.region.as_deref() {
-        cfg.render.region = Some([x0, y0, x1, y1]);
+    if let Some(r) = args.region {
+        cfg.render.region = Some(r);
     }
     if let Some(m) = args.metres_per_pixel {
         cfg.render.metres_per_pixel = m;
@@ -487,8 +503,8 @@ fn render_map(args: RenderArgs) -> Result<()> {
     if args.no_filter {
         cfg.grid.enabled = false;
     }
-    if let Some(&[x0, y0, x1, y1]) = args.region.as_deref() {
-        cfg.render.region = Some([x0, y0, x1, y1]);
+    if let Some(r) = args.region {
+        cfg.render.region = Some(r);
     }
     if let Some(m) = args.metres_per_pixel {
         cfg.render.metres_per_pixel = m;
