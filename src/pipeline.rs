@@ -108,7 +108,10 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     // Extract segments with the configured method.
     let t = Instant::now();
     let mut method_stats = MethodStats::new();
-    let mut raw = cfg.extract.extractor().extract(&map, &mut method_stats)?;
+    let mut raw = cfg
+        .extract
+        .extractor(&cfg.merge)
+        .extract(&map, &mut method_stats)?;
     timings.extract = t.elapsed().as_secs_f64();
 
     // 001 s2.2: merge collinear segments, extend them to meet at corners. Merging needs

@@ -5,7 +5,7 @@ use linemap::extract::{LineExtractor, MethodStats};
 use linemap::geom::{Point2, Vector2};
 use linemap::merge::{MergeConfig, merge_and_extend};
 use linemap::report::nearest_segment_distances;
-use linemap::{PointMap, Segment};
+use linemap::{Config, Method, PointMap, Segment};
 
 /// SplitMix64 for the hand-built point sets.
 struct Rng(u64);
@@ -393,4 +393,27 @@ fn office_coverage_and_precision() {
             );
         }
     }
+}
+
+/// Issue 10: EM's initial map is built with the run's own incremental and merge settings,
+/// not their defaults: with the per-scan extractor asked for segments of at least 2 m,
+/// EM starts from fewer lines.
+#[test]
+fn em_initial_map_uses_the_runs_settings() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    let init_lines = |cfg: &Config| {
+        let out = linemap::run(&path, cfg).expect("builds");
+        out.report.method_stats["init_lines"]
+            .as_u64()
+            .expect("init_lines")
+    };
+    let mut cfg = Config::default();
+    cfg.extract.method = Method::Em;
+    let default_lines = init_lines(&cfg);
+    cfg.extract.incremental.split_merge.min_length_m = 2.0;
+    let long_only = init_lines(&cfg);
+    assert!(
+        long_only < default_lines,
+        "initial lines: {long_only} with 2 m segments, {default_lines} by default"
+    );
 }

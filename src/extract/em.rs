@@ -19,7 +19,11 @@
 //! - `penalty_scale` (1): multiplies the per-line BIC penalty.
 //! - `min_points` (10), `min_length_m` (0.3), `split_gap_m` (0.3): final segments.
 //! - `seed_cell_m` (1.0), `ransac_trials` (64): proposing new lines.
-//! - `grid_cell_m` (0.5): the cell of the component look-up grid.
+//! - `grid_cell_m` (0.5): the cell of the component look-up grid (doubled until the grid
+//!   has at most 4 M cells, as the other grids are capped).
+//! - `sigma_floor_m` (0.01): the noise floor of the final segments' (r, α) covariance, the
+//!   same 1 cm as every other method (with `sigma_m`'s 3 cm the chi-square match of
+//!   000's TruePos accepted EM's lines more readily than the others').
 //! - `init` (`auto`), `seed` (0).
 //!
 //! # The model
@@ -42,7 +46,8 @@
 //! # Algorithm
 //!
 //! 1. Initialise (`init = auto`): with scans, the incremental method's segments after
-//!    merge-and-extend, each segment one component; without scans (plain point files),
+//!    merge-and-extend, built with the run's own incremental and merge settings
+//!    ([`EmExtractor`]), each segment one component; without scans (plain point files),
 //!    no components, so every point is unsupported and step 5 seeds the model.
 //! 2. EM to convergence:
 //!    - E-step (001 eq. 4-6 with priors): `E[cᵢⱼ] = πⱼ qⱼ(zᵢ) / p(zᵢ)`, and
@@ -72,7 +77,8 @@
 //!    - split a component in two at the middle of its extent when the two halves' lines
 //!      gain more than the penalty by the same formula (this is what lets a polygon
 //!      refine on a curved wall, where no point is ever unsupported).
-//! 5. Add ("points of low support"): points whose outlier responsibility is at least 1/2
+//! 5. Add ("points of low support"), on the densities of the model as step 4 left it (an
+//!    E-step runs again when step 4 changed anything): points whose outlier responsibility is at least 1/2
 //!    are binned into `seed_cell_m` cells; in each cell with `min_points` of them a seeded
 //!    RANSAC (`ransac_trials` pairs, inliers within 2σ) proposes one line, refitted by TLS.
 //!    It is added when its estimated gain `Σ ln(1 + π q / p)` over its inliers exceeds
@@ -178,8 +184,13 @@ pub struct EmConfig {
     pub seed_cell_m: f64,
     /// RANSAC pairs per proposal. Default 64.
     pub ransac_trials: usize,
-    /// Cell of the component look-up grid, metres. Default 0.5.
+    /// Cell of the component look-up grid, metres. Default 0.5 (grown when the grid
+    /// would have more than 4 M cells).
     pub grid_cell_m: f64,
+    /// Noise floor of the final segments' (r, α) covariance, metres: the 1 cm of every
+    /// other method (000's σ_sensor), not `sigma_m`, so TruePos compares alike.
+    /// Default 0.01.
+    pub sigma_floor_m: f64,
     /// Seed of every random choice. Default 0.
     pub seed: u64,
 }
@@ -203,6 +214,7 @@ impl Default for EmConfig {
             seed_cell_m: 1.0,
             ransac_trials: 64,
             grid_cell_m: 0.5,
+            sigma_floor_m: 0.01,
             seed: 0,
         }
     }
@@ -295,7 +307,14 @@ struct Grid {
 }
 
 impl Grid {
+    /// Most cells; the cell grows to stay below it.
+    const MAX_CELLS: f64 = 4.0e6;
+
     fn build(preps: &[Prep], lo: Point2, hi: Point2, cell: f64, along: f64, perp: f64) -> Grid {
+        let mut cell = cell;
+        while ((hi.x - lo.x) / cell + 1.0) * ((hi.y - lo.y) / cell + 1.0) > Self::MAX_CELLS {
+            cell *= 2.0;
+        }
         let nx = (((hi.x - lo.x) / cell).floor() as usize + 1).max(1);
         let ny = (((hi.y - lo.y) / cell).floor() as usize + 1).max(1);
         let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
@@ -965,7 +984,7 @@ impl Run<'_> {
                             m.push(&self.pts[i as usize], assign[i as usize].1);
                         }
                         let ext = piece.iter().map(|&(_, i)| &self.pts[i as usize]);
-                        if let Some(seg) = Segment::fit(m, ext, self.cfg.sigma_m)
+                        if let Some(seg) = Segment::fit(m, ext, self.cfg.sigma_floor_m)
                             && seg.length() >= self.cfg.min_length_m
                         {
                             out.push(seg);
@@ -1013,6 +1032,7 @@ impl EmConfig {
             ("penalty_scale", self.penalty_scale),
             ("tolerance", self.tolerance),
             ("min_length_m", self.min_length_m),
+            ("sigma_floor_m", self.sigma_floor_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Config(format!(
@@ -1030,7 +1050,13 @@ impl EmConfig {
     }
 
     /// Step 1: the initial model.
-    fn initial(&self, map: &PointMap, stats: &mut MethodStats) -> Result<Model> {
+    fn initial(
+        &self,
+        map: &PointMap,
+        incremental: &IncrementalConfig,
+        merge: &MergeConfig,
+        stats: &mut MethodStats,
+    ) -> Result<Model> {
         let use_incremental = match self.init {
             EmInit::Auto => map.has_scans(),
             EmInit::Incremental => true,
@@ -1043,8 +1069,9 @@ impl EmConfig {
         };
         if use_incremental {
             let mut inc_stats = MethodStats::new();
-            let raw = IncrementalConfig::default().extract(map, &mut inc_stats)?;
-            let (segs, _) = merge_and_extend(raw, &MergeConfig::default());
+            let mut raw = incremental.extract(map, &mut inc_stats)?;
+            crate::merge::observe(&mut raw, map, merge);
+            let (segs, _) = merge_and_extend(raw, merge);
             stats.insert("init".into(), "incremental".into());
             stats.insert("init_lines".into(), segs.len().into());
             model.outlier = 0.05;
@@ -1070,12 +1097,52 @@ impl EmConfig {
     }
 }
 
+/// EM whose initial map (`init = auto` with scans, or `incremental`) is built with the
+/// run's own incremental and merge settings. [`EmConfig`] on its own uses their defaults.
+pub struct EmExtractor<'a> {
+    /// The EM parameters.
+    pub em: &'a EmConfig,
+    /// The incremental method's parameters, for the initial map.
+    pub incremental: &'a IncrementalConfig,
+    /// The merge parameters, for the initial map.
+    pub merge: &'a MergeConfig,
+}
+
+impl LineExtractor for EmExtractor<'_> {
+    fn name(&self) -> &'static str {
+        "em"
+    }
+
+    fn extract(&self, map: &PointMap, stats: &mut MethodStats) -> Result<Vec<Segment>> {
+        self.em
+            .extract_from(map, self.incremental, self.merge, stats)
+    }
+}
+
 impl LineExtractor for EmConfig {
     fn name(&self) -> &'static str {
         "em"
     }
 
     fn extract(&self, map: &PointMap, stats: &mut MethodStats) -> Result<Vec<Segment>> {
+        self.extract_from(
+            map,
+            &IncrementalConfig::default(),
+            &MergeConfig::default(),
+            stats,
+        )
+    }
+}
+
+impl EmConfig {
+    /// Runs EM with the initial map built by `incremental` and `merge`.
+    pub fn extract_from(
+        &self,
+        map: &PointMap,
+        incremental: &IncrementalConfig,
+        merge: &MergeConfig,
+        stats: &mut MethodStats,
+    ) -> Result<Vec<Segment>> {
         self.validate()?;
         let Some((lo, hi)) = map.bounds() else {
             return Ok(Vec::new());
@@ -1089,7 +1156,7 @@ impl LineExtractor for EmConfig {
             });
         }
         let t_all = Instant::now();
-        let mut model = self.initial(map, stats)?;
+        let mut model = self.initial(map, incremental, merge, stats)?;
         let n = map.points.len() as f64;
         let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(1.0);
         let mut run = Run {
@@ -1134,7 +1201,11 @@ impl LineExtractor for EmConfig {
                 e
             };
             let (removed, split) = run.prune_and_split(&mut model, &e);
-            // Step 5 (densities of the last E-step).
+            // Step 5, on the densities of the model as it is now: an E-step after any
+            // merge, removal or split, so the points those left unsupported are seen.
+            if merged + removed + split > 0 {
+                run.e_step(&model, false);
+            }
             let added = run.add_lines(&mut model, round);
             rounds.push(RoundStats {
                 round,
@@ -1216,6 +1287,61 @@ mod tests {
         let segs = EmConfig::default().extract(&map, &mut st).unwrap();
         assert_eq!(segs.len(), 1, "{segs:?} {st:?}");
         assert!((segs[0].length() - 5.0f64.hypot(0.5)).abs() < 0.05);
+    }
+
+    /// Issue 10: the M-step is what moves a line onto its points. A component started
+    /// 4 cm off a wall and 1 degree askew ends within 3 mm and 0.1 degree of it after EM
+    /// converges; with the M-step made a no-op it would stay where it started.
+    #[test]
+    fn m_step_pulls_a_line_onto_its_wall() {
+        let mut rng = SplitMix64::new(5);
+        let pts = wall((0.0, 0.0), (6.0, 0.0), 3000, 0.01, &mut rng);
+        let cfg = EmConfig::default();
+        let start = Line::through(Point2::new(0.0, 0.04), 1f64.to_radians());
+        let (lo, hi) = (Point2::new(-0.1, -0.5), Point2::new(6.1, 0.5));
+        let (ta, tb) = (
+            start.along(&Point2::new(0.0, 0.04)),
+            start.along(&Point2::new(6.0, 0.14)),
+        );
+        let mut model = Model {
+            comps: vec![Comp {
+                line: start,
+                lo: ta.min(tb),
+                hi: ta.max(tb),
+                weight: 0.9,
+                moments: Moments::default(),
+            }],
+            outlier: 0.1,
+        };
+        let mut run = Run {
+            cfg: &cfg,
+            pts: &pts,
+            lo,
+            hi,
+            log_u: -((hi.x - lo.x) * (hi.y - lo.y)).ln(),
+            penalty: 2.5 * (pts.len() as f64).ln(),
+            dens: vec![0.0; pts.len()],
+        };
+        let (iterations, dropped) = run.converge(&mut model);
+        assert!(
+            dropped == 0 && model.comps.len() == 1,
+            "{iterations} iterations, {dropped} dropped: {:?}",
+            model
+                .comps
+                .iter()
+                .map(|c| (c.line, c.lo, c.hi, c.weight))
+                .collect::<Vec<_>>()
+        );
+        let line = model.comps[0].line;
+        let truth = Line::through(Point2::origin(), 0.0);
+        let angle = crate::geom::line_angle_between(line.alpha_rad, truth.alpha_rad);
+        let offset = truth.distance(&line.point_at(line.along(&Point2::new(3.0, 0.0))));
+        assert!(
+            angle < 0.1f64.to_radians(),
+            "angle {} deg",
+            angle.to_degrees()
+        );
+        assert!(offset < 0.003, "offset {offset} m");
     }
 
     #[test]

@@ -87,12 +87,29 @@ impl Default for ExtractConfig {
 }
 
 impl ExtractConfig {
-    /// The configured extractor.
-    pub fn extractor(&self) -> &dyn LineExtractor {
+    /// The configured extractor; EM builds its initial map with this config's
+    /// incremental settings and `merge`.
+    pub fn extractor<'a>(
+        &'a self,
+        merge: &'a crate::merge::MergeConfig,
+    ) -> Box<dyn LineExtractor + 'a> {
         match self.method {
-            Method::Incremental => &self.incremental,
-            Method::Offline => &self.offline,
-            Method::Em => &self.em,
+            Method::Incremental => Box::new(&self.incremental),
+            Method::Offline => Box::new(&self.offline),
+            Method::Em => Box::new(em::EmExtractor {
+                em: &self.em,
+                incremental: &self.incremental,
+                merge,
+            }),
         }
+    }
+}
+
+impl<T: LineExtractor + ?Sized> LineExtractor for &T {
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+    fn extract(&self, map: &PointMap, stats: &mut MethodStats) -> Result<Vec<Segment>> {
+        (**self).extract(map, stats)
     }
 }
