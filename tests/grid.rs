@@ -155,9 +155,10 @@ fn hall_incremental_map_has_no_phantom_walls_with_the_filter() {
 /// and the counts are printed for the README table (`cargo test grid::real -- --nocapture`).
 #[test]
 fn real_logs_filter_counts() {
-    let data = crate::support::shared_data();
+    let Some(data) = crate::support::shared_data_or_skip("real_logs_filter_counts") else {
+        return;
+    };
     let Ok(dirs) = std::fs::read_dir(&data) else {
-        eprintln!("skipping: {} not found", data.display());
         return;
     };
     let mut logs: Vec<_> = dirs

@@ -421,9 +421,10 @@ fn offline_office_world_is_thread_count_independent() {
 #[test]
 #[ignore]
 fn compare_methods_on_shared_logs() {
-    let data = crate::support::shared_data();
+    let Some(data) = crate::support::shared_data_or_skip("compare_methods_on_shared_logs") else {
+        return;
+    };
     let Ok(dirs) = std::fs::read_dir(&data) else {
-        eprintln!("skipping: {} not found", data.display());
         return;
     };
     let mut logs: Vec<std::path::PathBuf> = dirs

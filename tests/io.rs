@@ -131,11 +131,16 @@ fn real_logs() -> Vec<(String, PathBuf)> {
 
 #[test]
 fn every_real_log_loads_with_the_readme_counts() {
-    let logs = real_logs();
-    if logs.is_empty() {
-        eprintln!("skipping: no logs under {}", shared_data().display());
+    if crate::support::shared_data_or_skip("every_real_log_loads_with_the_readme_counts").is_none()
+    {
         return;
     }
+    let logs = real_logs();
+    assert!(
+        !logs.is_empty(),
+        "no logs under {}",
+        shared_data().display()
+    );
     let mut seen = Vec::new();
     for (folder, path) in &logs {
         let (input, stats) = load(path, &strict()).unwrap_or_else(|e| panic!("{e}"));
@@ -170,11 +175,12 @@ fn every_real_log_loads_with_the_readme_counts() {
 
 #[test]
 fn fr079_details_match_source_md() {
-    let p = shared_data().join("fr079-gfs/freiburg-079-corrected.log.gz");
-    if !p.exists() {
-        eprintln!("skipping: {} missing", p.display());
+    let Some(p) = crate::support::shared_file_or_skip(
+        "fr079_details_match_source_md",
+        "fr079-gfs/freiburg-079-corrected.log.gz",
+    ) else {
         return;
-    }
+    };
     let (input, stats) = load(&p, &strict()).unwrap();
     let scans = scans(input);
     // SOURCE.md: ODOM x9725, FLASER x4791, NEFF x4791, PARAM x187, # x2; 81.91 m sentinel.
@@ -194,11 +200,12 @@ fn fr079_details_match_source_md() {
 
 #[test]
 fn robotlaser1_gh25_uses_explicit_angles_and_max_range() {
-    let p = shared_data().join("mrpt-gh25-real/gh25_real_top_laser.carmen.log.gz");
-    if !p.exists() {
-        eprintln!("skipping: {} missing", p.display());
+    let Some(p) = crate::support::shared_file_or_skip(
+        "robotlaser1_gh25_uses_explicit_angles_and_max_range",
+        "mrpt-gh25-real/gh25_real_top_laser.carmen.log.gz",
+    ) else {
         return;
-    }
+    };
     let (input, stats) = load(&p, &strict()).unwrap();
     let scans = scans(input);
     // SOURCE.md: 1081 beams from -135 deg at 0.25 deg; 1,149 invalid readings written as 0.
@@ -674,11 +681,10 @@ fn binary_file_is_unsupported() {
         "mrpt-gh25-real/gh25_real_top_laser.simplemap",
         "mrpt-malaga-csfac/malaga-cs-fac-building.simplemap.gz",
     ] {
-        let p = shared_data().join(name);
-        if !p.exists() {
-            eprintln!("skipping: {} missing", p.display());
+        let Some(p) = crate::support::shared_file_or_skip("binary_file_is_unsupported", name)
+        else {
             continue;
-        }
+        };
         let e = load(&p, &strict()).expect_err(name);
         assert!(
             matches!(e, Error::Unsupported { .. } | Error::EmptyInput { .. }),

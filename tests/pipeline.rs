@@ -85,8 +85,13 @@ fn incremental_is_thread_count_independent() {
 /// the incremental method (filter on); the map explains its points (001's error).
 #[test]
 fn every_shared_log_builds_an_incremental_map() {
-    let mut logs: Vec<std::path::PathBuf> = std::fs::read_dir(crate::support::shared_data())
-        .expect("../shared/data exists")
+    let Some(data) =
+        crate::support::shared_data_or_skip("every_shared_log_builds_an_incremental_map")
+    else {
+        return;
+    };
+    let mut logs: Vec<std::path::PathBuf> = std::fs::read_dir(data)
+        .expect("../shared/data is readable")
         .flatten()
         .filter(|e| e.path().is_dir())
         .flat_map(|d| std::fs::read_dir(d.path()).unwrap().flatten())

@@ -7,3 +7,44 @@ use std::path::PathBuf;
 pub fn shared_data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
 }
+
+/// The `../shared/data` folder when it holds logs; otherwise `None`, after telling the
+/// terminal (not the captured test output) that `test` is skipped and why. `cargo test`
+/// shows only a failing test's captured output, so a plain `eprintln!` would skip
+/// silently.
+#[allow(dead_code)]
+pub fn shared_data_or_skip(test: &str) -> Option<PathBuf> {
+    use std::io::Write;
+    let dir = shared_data();
+    let has_logs = std::fs::read_dir(&dir)
+        .map(|mut d| d.any(|e| e.is_ok_and(|e| e.path().is_dir())))
+        .unwrap_or(false);
+    if has_logs {
+        return Some(dir);
+    }
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED {test}: {} holds no logs. It is the folder of real SLAM-corrected CARMEN \
+         logs beside the repository (each subfolder's SOURCE.md names its upstream; see \
+         README.md, Tests); put it there to run this test.",
+        dir.display()
+    );
+    None
+}
+
+/// Skips (loudly, see [`shared_data_or_skip`]) when a file under `../shared/data` is
+/// missing; returns its path otherwise.
+#[allow(dead_code)]
+pub fn shared_file_or_skip(test: &str, rel: &str) -> Option<PathBuf> {
+    use std::io::Write;
+    let p = shared_data().join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED {test}: {} is missing (the real logs of ../shared/data; see README.md, Tests)",
+        p.display()
+    );
+    None
+}
