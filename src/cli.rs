@@ -170,7 +170,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub truth: Option<PathBuf>,
     /// The log the map was built from: its static points decide which truth was
-    /// observed, give 001's per-point error, and tell from where segments without a
+    /// observed, give the per-point error of Sack & Burgard (2004), and tell from where segments without a
     /// `seen_from` were seen (maps of older versions).
     #[arg(long)]
     pub log: Option<PathBuf>,

@@ -23,11 +23,11 @@ use crate::segment::Segment;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// Per-scan split-and-merge integrated into a global map (001 s2.1).
+    /// Per-scan split-and-merge integrated into a global map (Sack & Burgard 2004, s2.1).
     Incremental,
-    /// Global iterative Hough transform over all points (001 s2.2).
+    /// Global iterative Hough transform over all points (Sack & Burgard 2004, s2.2).
     Offline,
-    /// Fuzzy-k-means EM over lines (001 s2.3).
+    /// Fuzzy-k-means EM over lines (Sack & Burgard 2004, s2.3).
     Em,
 }
 
