@@ -403,10 +403,10 @@ pub struct EvalOutput {
     /// The duplicated share of the map (no truth needed).
     pub duplicates: crate::eval::DuplicateStats,
     /// The truth-based figures (coverage, precision, phantom length, segments per
-    /// wall, 000's TruePos/FalsePos), when the truth is given.
+    /// wall, Nguyen et al.'s TruePos/FalsePos), when the truth is given.
     #[serde(flatten)]
     pub truth_eval: Option<crate::eval::TruthEval>,
-    /// 001's per-point error against the log's static points, when the log is given.
+    /// Sack & Burgard's per-point error against the log's static points, when the log is given.
     pub error: Option<crate::report::ErrorStats>,
 }
 

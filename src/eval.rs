@@ -1,6 +1,6 @@
 //! Truth-based evaluation of a line map: figures that over-segmentation cannot game.
 //!
-//! 001's per-point error rewards maps of many tiny segments. Against known truth walls
+//! Sack & Burgard's per-point error rewards maps of many tiny segments. Against known truth walls
 //! (the simulator's, or any map JSON drawn by hand) we measure instead:
 //!
 //! - **coverage**: the truth is sampled every `sample_step_m`; a sample is *observed*
@@ -17,7 +17,7 @@
 //! - per wall: observed length and coverage; per extracted segment: the largest
 //!   distance of its samples from the truth.
 //!
-//! - **000's figures** ([`match_lines`]): TruePos = matches / truth lines, FalsePos =
+//! - **Nguyen et al.'s figures** ([`match_lines`]): TruePos = matches / truth lines, FalsePos =
 //!   (extracted - matches) / extracted, with extracted lines matched one-to-one to
 //!   truth lines by a chi-square test on `(r, α)` (truth σ_r = 0.03 m, σ_α = 0.03 rad,
 //!   gate 2.77), and the unbiased σ of `Δr`, `Δα` over the matches.
@@ -66,17 +66,17 @@ pub struct EvalConfig {
     /// wall) is observed, metres. Default 0.2.
     pub min_observed_wall_m: f64,
     /// Standard deviation of the truth lines' r in the chi-square match, metres
-    /// (000 s4: 0.03). Default 0.03.
+    /// (Nguyen et al. s4: 0.03). Default 0.03.
     pub truth_sigma_r_m: f64,
     /// Standard deviation of the truth lines' α in the chi-square match, radians
-    /// (000 s4: 0.03). Default 0.03.
+    /// (Nguyen et al. s4: 0.03). Default 0.03.
     pub truth_sigma_alpha_rad: f64,
-    /// Chi-square gate of a line match, 2 degrees of freedom (000 s4: 2.77, the 75 %
+    /// Chi-square gate of a line match, 2 degrees of freedom (Nguyen et al. s4: 2.77, the 75 %
     /// quantile). Default 2.77.
     pub chi2_gate: f64,
     /// Truth walls shorter than this are left out of coverage, observed walls and
     /// segments per wall (they still count for precision), metres. Default 0 (all walls
-    /// count); 0.4 (000's MinLength) leaves out what no method of the suite extracts,
+    /// count); 0.4 (Nguyen et al.'s MinLength) leaves out what no method of the suite extracts,
     /// such as the 15 cm door jambs of a thick-walled world.
     pub min_wall_length_m: f64,
     /// Two segments this close are duplicates (when parallel and seen from the same
@@ -159,7 +159,7 @@ pub struct TruthEval {
     pub walls: Vec<WallCoverage>,
     /// Per extracted segment (in input order), its largest distance from the truth.
     pub segment_max_distance_m: Vec<f64>,
-    /// 000's line-matching figures.
+    /// Nguyen et al.'s line-matching figures.
     pub lines: LineMatchStats,
 }
 
@@ -251,7 +251,7 @@ pub struct LineMatch {
     pub dalpha_rad: f64,
 }
 
-/// 000's figures (Nguyen et al., s4): extracted lines matched one-to-one to truth lines
+/// Nguyen et al.'s figures (s4): extracted lines matched one-to-one to truth lines
 /// by a chi-square test on `(r, α)`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct LineMatchStats {
@@ -261,9 +261,9 @@ pub struct LineMatchStats {
     pub extracted: usize,
     /// Matched pairs.
     pub matches: usize,
-    /// `matches / truth_lines` (000's TruePos).
+    /// `matches / truth_lines` (Nguyen et al.'s TruePos).
     pub true_pos: f64,
-    /// `(extracted - matches) / extracted` (000's FalsePos).
+    /// `(extracted - matches) / extracted` (Nguyen et al.'s FalsePos).
     pub false_pos: f64,
     /// Matches of observed truth walls over observed truth walls (TruePos restricted to
     /// what the data saw; set by [`evaluate_truth`], `None` from [`match_lines`]).
@@ -312,12 +312,12 @@ fn mahalanobis2(d: [f64; 2], s: [[f64; 2]; 2]) -> f64 {
     q / det
 }
 
-/// Matches extracted segments to truth lines (000 s4):
+/// Matches extracted segments to truth lines (Nguyen et al. s4):
 ///
 /// 1. for every pair, `d = [r - r_T, wrap(α - α_T)]` (resolving the `(-r, α + π)`
 ///    ambiguity) and `S = cov_seg + diag(σ_r², σ_α²)`, with the truth's σ from `cfg`;
 /// 2. the pair is a candidate when `dᵀ S⁻¹ d <= chi2_gate` and, since a global map has
-///    many collinear walls that share one infinite line (000 matched per scan, where
+///    many collinear walls that share one infinite line (Nguyen et al. matched per scan, where
 ///    this does not arise), when the segment's end points projected onto the truth
 ///    line overlap the truth segment;
 /// 3. candidates are taken greedily by increasing chi-square, each truth line and each

@@ -12,10 +12,10 @@
 //! centred second moments of a point set. Two `Moments` combine exactly in O(1)
 //! (Chan et al.'s parallel update), so merging two segments refits the line of the
 //! union of their points without revisiting a single point. The same struct takes
-//! weights, which is the weighted total-least-squares M-step of EM (001 eq. 8-10).
+//! weights, which is the weighted total-least-squares M-step of EM (Sack & Burgard eq. 8-10).
 //!
 //! The covariance of (r, α) is the first-order propagation used by Arras & Siegwart
-//! (and by Nguyen et al., 000) for isotropic point noise σ²:
+//! (and by Nguyen et al., Nguyen et al.) for isotropic point noise σ²:
 //!
 //! ```text
 //! var α   = σ² / (λ₁ - λ₂)          λ₁ ≥ λ₂ the eigenvalues of the scatter matrix
@@ -243,7 +243,7 @@ impl Moments {
         (half_trace + d, (half_trace - d).max(0.0))
     }
 
-    /// Total-least-squares line (Lu & Milios, 001 eq. 1-2), or `None` for fewer than two
+    /// Total-least-squares line (Lu & Milios, Sack & Burgard eq. 1-2), or `None` for fewer than two
     /// points' worth of weight or a degenerate (all coincident) set.
     pub fn fit_line(&self) -> Option<Line> {
         if self.weight.is_nan() || self.weight <= 0.0 {
@@ -253,9 +253,9 @@ impl Moments {
         if l1.is_nan() || l1 <= 0.0 {
             return None;
         }
-        // 001 eq. 1 with sums centred on the mean: tan 2φ = -2 sxy / (syy - sxx).
+        // Sack & Burgard eq. 1 with sums centred on the mean: tan 2φ = -2 sxy / (syy - sxx).
         let phi = 0.5 * (-2.0 * self.sxy).atan2(self.syy - self.sxx);
-        // 001 eq. 2.
+        // Sack & Burgard eq. 2.
         let r = self.mean_x * phi.cos() + self.mean_y * phi.sin();
         Some(Line::new(r, phi))
     }

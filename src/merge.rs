@@ -1,4 +1,4 @@
-//! Merge and extend (001 s2.2, last two steps), shared by every method.
+//! Merge and extend (Sack & Burgard s2.2, last two steps), shared by every method.
 //!
 //! Parameters ([`MergeConfig`], defaults in parentheses):
 //! - `band` (2.5 σ, 2 cm to 15 cm, 5 cm across sides): two segments are one wall when the

@@ -35,7 +35,7 @@ pub struct Report {
     pub merge: MergeStats,
     /// Segment count and length.
     pub segments: SegmentStats,
-    /// 001's per-point error against the points handed to the method.
+    /// Sack & Burgard's per-point error against the points handed to the method.
     pub error: ErrorStats,
     /// Wall-clock seconds per stage.
     pub timings_secs: StageTimings,
@@ -87,7 +87,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
 
-    // 001 s2.2: occupancy grid over all scans, drop beams ending in free space.
+    // Sack & Burgard s2.2: occupancy grid over all scans, drop beams ending in free space.
     let t = Instant::now();
     let (map, filter, grid, removed) = match input {
         Input::Scans(scans) if cfg.grid.enabled => {
@@ -114,14 +114,14 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         .extract(&map, &mut method_stats)?;
     timings.extract = t.elapsed().as_secs_f64();
 
-    // 001 s2.2: merge collinear segments, extend them to meet at corners. Merging needs
+    // Sack & Burgard s2.2: merge collinear segments, extend them to meet at corners. Merging needs
     // to know from which side each segment was seen.
     let t = Instant::now();
     crate::merge::observe(&mut raw, &map, &cfg.merge);
     let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
     timings.merge = t.elapsed().as_secs_f64();
 
-    // 001 Fig. 3: per-point approximation error.
+    // Sack & Burgard Fig. 3: per-point approximation error.
     let t = Instant::now();
     let error = crate::report::evaluate(&map.points, &segments, &cfg.report);
     timings.evaluate = t.elapsed().as_secs_f64();

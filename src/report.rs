@@ -1,4 +1,4 @@
-//! The run report and 001's per-point approximation error.
+//! The run report and Sack & Burgard's per-point approximation error.
 //!
 //! The error figure of Sack & Burgard (Fig. 3, right): "the average distance of a data
 //! point from a line segment ... we only considered points that were at most 1m away from
@@ -19,7 +19,7 @@ use crate::segment::Segment;
 #[serde(default, deny_unknown_fields)]
 pub struct ReportConfig {
     /// Points farther than this from every segment are left out of the error, metres
-    /// (001: 1 m). Default 1.0.
+    /// (Sack & Burgard: 1 m). Default 1.0.
     pub max_distance_m: f64,
 }
 
@@ -31,7 +31,7 @@ impl Default for ReportConfig {
     }
 }
 
-/// 001's per-point approximation error.
+/// Sack & Burgard's per-point approximation error.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ErrorStats {
     /// Points evaluated.
@@ -40,7 +40,7 @@ pub struct ErrorStats {
     pub points_within: u64,
     /// `points_within / points`.
     pub fraction_within: f64,
-    /// Mean distance of the points within `max_distance_m` (001's figure), metres.
+    /// Mean distance of the points within `max_distance_m` (Sack & Burgard's figure), metres.
     pub mean_m: f64,
     /// Median of the same distances, metres.
     pub median_m: f64,
@@ -208,7 +208,7 @@ pub fn nearest_segment_distances(
         .collect()
 }
 
-/// 001's error of `segments` against `points`.
+/// Sack & Burgard's error of `segments` against `points`.
 pub fn evaluate(points: &[Point2], segments: &[Segment], cfg: &ReportConfig) -> ErrorStats {
     let d = nearest_segment_distances(points, segments, cfg.max_distance_m);
     error_stats(&d, cfg.max_distance_m)

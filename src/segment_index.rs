@@ -6,7 +6,7 @@
 //! # One wall or two
 //!
 //! Registration blur makes one wall seen from many poses a band a few centimetres wide,
-//! and the band is wider where the poses were worse. A fixed threshold (001's 10 cm) is
+//! and the band is wider where the poses were worse. A fixed threshold (Sack & Burgard's 10 cm) is
 //! either too tight for a blurred wall (it comes out as two or three parallel lines) or
 //! too loose for a curve (chords that combine grow past the curve). The band is taken
 //! from the data instead: for segments `a` and `b`,
@@ -46,7 +46,7 @@ pub struct BandConfig {
     pub sigmas: f64,
     /// Narrowest band, metres. Default 0.02.
     pub min_m: f64,
-    /// Widest band, metres. Default 0.10 (the incremental method, 001's 10 cm) or
+    /// Widest band, metres. Default 0.10 (the incremental method, Sack & Burgard's 10 cm) or
     /// 0.15 (the merge step, the widest blur band of real logs).
     pub max_m: f64,
     /// Widest band between segments seen from opposite sides, metres. Default 0.05.

@@ -31,7 +31,7 @@ fn build_eval(stem: &str, cfg: &Config, eval: &EvalConfig) -> (Output, Vec<Segme
     (out, truth, e)
 }
 
-/// The evaluation without truth walls shorter than 000's MinLength (0.4 m): the blurred
+/// The evaluation without truth walls shorter than Nguyen et al.'s MinLength (0.4 m): the blurred
 /// office's 15 cm door jambs are observed walls that no method extracts, and would pull
 /// coverage down and segments per wall (0 each) down with it.
 fn extractable() -> EvalConfig {
@@ -167,7 +167,7 @@ fn clean_worlds_stay_clean() {
 }
 
 /// Issue 9, must show: on the round room the incremental map no longer overlaps itself
-/// (precision >= 0.95, where 001's rule alone gave 0.71 with 103 m of segments for a
+/// (precision >= 0.95, where Sack & Burgard's rule alone gave 0.71 with 103 m of segments for a
 /// 31 m wall).
 #[test]
 fn incremental_circle_does_not_pile_up_chords() {

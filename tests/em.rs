@@ -293,7 +293,7 @@ fn sim_em() -> EmConfig {
 /// `n` segments is read off that curve: the linear interpolation between the two runs
 /// that bracket `n`, or, when the runs do not bracket it, a run within 20 % of `n`. It
 /// must be below `e`. Both methods use the 3 cm merge of
-/// `sim::fine_config`; the error is 001's mean point-to-segment distance (Fig. 3).
+/// `sim::fine_config`; the error is Sack & Burgard's mean point-to-segment distance (Fig. 3).
 fn assert_em_beats_on_circle(other: linemap::extract::Method) {
     use linemap::extract::Method;
     use linemap::synth::World;

@@ -1,4 +1,4 @@
-//! Integration tests: eval (truth-based figures, 000's line matching), export (SVG, DXF
+//! Integration tests: eval (truth-based figures, Nguyen et al.'s line matching), export (SVG, DXF
 //! parsed back) and render, on hand-made maps and a hand-simulated room.
 
 use linemap::Point2;
@@ -140,7 +140,7 @@ fn wall_in_three_collinear_pieces_counts_three_segments() {
     assert_eq!(e.walls[0].segments, 3);
     assert_eq!(e.walls[1].segments, 1);
     assert!((e.segments_per_observed_wall - 7.0 / 5.0).abs() < 1e-9);
-    // Only one of the three pieces matches the wall's line in 000's one-to-one sense.
+    // Only one of the three pieces matches the wall's line in Nguyen et al.'s one-to-one sense.
     assert_eq!(e.lines.matches, 5);
     assert!((e.lines.false_pos - 2.0 / 7.0).abs() < 1e-12);
 }

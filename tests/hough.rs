@@ -416,7 +416,7 @@ fn offline_office_world_is_thread_count_independent() {
 }
 
 /// Incremental and offline side by side on every CARMEN log in ../shared/data: points,
-/// segments, 001's mean error and extraction time. Prints a Markdown table; slow, so
+/// segments, Sack & Burgard's mean error and extraction time. Prints a Markdown table; slow, so
 /// ignored by default: `cargo test compare_methods_on_shared_logs -- --ignored --nocapture`.
 #[test]
 #[ignore]

@@ -41,7 +41,7 @@ fn incremental_office_matches_truth() {
         e.segments, e.coverage, e.precision, e.segments_per_observed_wall, e.max_segment_distance_m
     );
     for w in &e.walls {
-        // Observed: at least 0.5 m of it seen (a segment needs 0.4 m, 000's MinLength).
+        // Observed: at least 0.5 m of it seen (a segment needs 0.4 m, Nguyen et al.'s MinLength).
         if w.length_m > 1.0 && w.observed_m >= 0.5 {
             assert!(
                 w.coverage() >= 0.9,
@@ -82,7 +82,7 @@ fn incremental_is_thread_count_independent() {
 }
 
 /// Issue 2, must show: every CARMEN log in ../shared/data loads and builds a map with
-/// the incremental method (filter on); the map explains its points (001's error).
+/// the incremental method (filter on); the map explains its points (Sack & Burgard's error).
 #[test]
 fn every_shared_log_builds_an_incremental_map() {
     let Some(data) =

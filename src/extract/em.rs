@@ -1,10 +1,10 @@
-//! Fuzzy-k-means EM over lines (001 s2.3), with an outlier component, model-size control
+//! Fuzzy-k-means EM over lines (Sack & Burgard s2.3), with an outlier component, model-size control
 //! by a BIC penalty, and an optional segment-distance variant.
 //!
 //! Parameters ([`EmConfig`], defaults in parentheses):
 //! - `distance` (`segment`): `line` measures a point's distance to the component's
-//!   infinite line (001's model), with the line's influence truncated to its extent grown
-//!   by `line_margin_m` along it; `segment` measures the distance to the segment (001's
+//!   infinite line (Sack & Burgard's model), with the line's influence truncated to its extent grown
+//!   by `line_margin_m` along it; `segment` measures the distance to the segment (Sack & Burgard's
 //!   closing question), so points beyond an end pull less the farther they are.
 //! - `sigma_m` (0.03): the fixed point noise of eq. 3. Registered real logs carry ~1 cm of
 //!   range noise (SICK LMS) plus 1-3 cm of registration error between passes, so walls
@@ -23,7 +23,7 @@
 //!   has at most 4 M cells, as the other grids are capped).
 //! - `sigma_floor_m` (0.01): the noise floor of the final segments' (r, α) covariance, the
 //!   same 1 cm as every other method (with `sigma_m`'s 3 cm the chi-square match of
-//!   000's TruePos accepted EM's lines more readily than the others').
+//!   Nguyen et al.'s TruePos accepted EM's lines more readily than the others').
 //! - `init` (`auto`), `seed` (0).
 //!
 //! # The model
@@ -33,12 +33,12 @@
 //! lines) and
 //!
 //! ```text
-//! qⱼ(z) = N(d(z, θⱼ); σ) / Lⱼ'       N the 1-D Gaussian of 001 eq. 3
+//! qⱼ(z) = N(d(z, θⱼ); σ) / Lⱼ'       N the 1-D Gaussian of Sack & Burgard eq. 3
 //! ```
 //!
 //! i.e. a point is drawn uniformly along component `j` and displaced across it by eq. 3.
 //! `Lⱼ'` normalises `qⱼ` over the plane: `Lⱼ + 2 margin` for the truncated line,
-//! `Lⱼ + √(2π) σ` for the segment distance (the two half-discs at the ends). 001 uses
+//! `Lⱼ + √(2π) σ` for the segment distance (the two half-discs at the ends). Sack & Burgard uses
 //! equal priors (eq. 6); we learn the mixing weights `π`, because only a normalised
 //! mixture makes the log-likelihood comparable across model sizes (with equal priors two
 //! copies of a line would double every density and always win).
@@ -50,11 +50,11 @@
 //!    ([`EmExtractor`]), each segment one component; without scans (plain point files),
 //!    no components, so every point is unsupported and step 5 seeds the model.
 //! 2. EM to convergence:
-//!    - E-step (001 eq. 4-6 with priors): `E[cᵢⱼ] = πⱼ qⱼ(zᵢ) / p(zᵢ)`, and
+//!    - E-step (Sack & Burgard eq. 4-6 with priors): `E[cᵢⱼ] = πⱼ qⱼ(zᵢ) / p(zᵢ)`, and
 //!      `π₀ u / p(zᵢ)` for the outlier component. Components near a point come from a
 //!      uniform grid (each component's influence region rasterised into the cells it
 //!      meets); beyond `cutoff_sigmas` a responsibility is zero.
-//!    - M-step (001 eq. 8-10): each component's weighted moments `Σ E[cᵢⱼ]` over the
+//!    - M-step (Sack & Burgard eq. 8-10): each component's weighted moments `Σ E[cᵢⱼ]` over the
 //!      points give its weighted total-least-squares line ([`Moments::fit_line`]); its
 //!      extent is the span of the points it holds with responsibility >= 1/2; `πⱼ` is its
 //!      responsibility sum over N.
@@ -64,7 +64,7 @@
 //!    order, so the result is bit-identical for any number of threads.
 //! 3. Score: `L = Σᵢ ln p(zᵢ)`, penalised `L - K · penalty` with the BIC penalty
 //!    `penalty = penalty_scale · 5/2 · ln N` per component (5 parameters: r, α, two ends,
-//!    π). The best penalised model over all rounds is the result (001: "the model that
+//!    π). The best penalised model over all rounds is the result (Sack & Burgard: "the model that
 //!    yields the maximum likelihood").
 //! 4. Remove (Bennewitz et al. 2002, "low utility"), merge and split. All three use the
 //!    same yardstick, the penalty, so one never undoes another:
@@ -129,7 +129,7 @@ use crate::segment_index::{SegmentIndex, overlap_along};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EmDistance {
-    /// Distance to the infinite line (001), within the extent grown by `line_margin_m`.
+    /// Distance to the infinite line (Sack & Burgard), within the extent grown by `line_margin_m`.
     Line,
     /// Distance to the segment.
     Segment,
@@ -156,7 +156,7 @@ pub struct EmConfig {
     pub distance: EmDistance,
     /// Initial model. Default `auto`.
     pub init: EmInit,
-    /// Point noise sigma of 001 eq. 3, metres. Default 0.03 (range noise plus
+    /// Point noise sigma of Sack & Burgard eq. 3, metres. Default 0.03 (range noise plus
     /// registration error of real logs).
     pub sigma_m: f64,
     /// Responsibilities are cut off beyond this many sigmas. Default 4.
@@ -188,7 +188,7 @@ pub struct EmConfig {
     /// would have more than 4 M cells).
     pub grid_cell_m: f64,
     /// Noise floor of the final segments' (r, α) covariance, metres: the 1 cm of every
-    /// other method (000's σ_sensor), not `sigma_m`, so TruePos compares alike.
+    /// other method (Nguyen et al.'s σ_sensor), not `sigma_m`, so TruePos compares alike.
     /// Default 0.01.
     pub sigma_floor_m: f64,
     /// Seed of every random choice. Default 0.
@@ -518,7 +518,7 @@ impl Run<'_> {
         )
     }
 
-    /// E-step (001 eq. 4-6): responsibilities, folded into per-component sums.
+    /// E-step (Sack & Burgard eq. 4-6): responsibilities, folded into per-component sums.
     fn e_step(&mut self, model: &Model, utility: bool) -> EOut {
         let preps = self.prep(model);
         let grid = self.grid(&preps);
@@ -598,7 +598,7 @@ impl Run<'_> {
         }
     }
 
-    /// M-step (001 eq. 8-10): weighted TLS per component. Returns components dropped.
+    /// M-step (Sack & Burgard eq. 8-10): weighted TLS per component. Returns components dropped.
     fn m_step(&self, model: &mut Model, e: &EOut) -> usize {
         let n = self.n();
         let mut out = Vec::with_capacity(model.comps.len());

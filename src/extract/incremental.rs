@@ -1,12 +1,12 @@
-//! The incremental method (001 s2.1): split-and-merge on each scan, each scan's segments
+//! The incremental method (Sack & Burgard s2.1): split-and-merge on each scan, each scan's segments
 //! integrated into a global map as they come.
 //!
 //! Parameters ([`IncrementalConfig`], defaults in parentheses):
 //! - `split_merge`: the per-scan extractor, see [`super::split_merge`].
 //! - `combine_distance_m` (default 0.10): both end points of a scan segment must lie this close to
-//!   the line of the map segment it joins (001: "10cm in our current system").
+//!   the line of the map segment it joins (Sack & Burgard: "10cm in our current system").
 //! - `combine_overlap_m` (default 0.0): the two must overlap along the map segment's line by at
-//!   least this much (001: "if s_l partly overlaps with s*"); negative values allow a gap.
+//!   least this much (Sack & Burgard: "if s_l partly overlaps with s*"); negative values allow a gap.
 //! - `band` (default 2.5 σ, 2 cm to 10 cm, 5 cm across sides): the union of the two must
 //!   still be one line, see [`crate::segment_index`].
 //! - `reconcile_angle_deg` (default 20): a scan segment that cannot combine gives up the
@@ -20,7 +20,7 @@
 //!    `s*`, closest first; candidates come from an R*-tree over the map segments'
 //!    bounding boxes grown by `combine_distance_m`, so a look-up is O(log S).
 //! 3. If both distances are within `combine_distance_m`, the two overlap, and the line
-//!    fitted to the union of both point sets (001 eq. 1-2) is still one line, replace
+//!    fitted to the union of both point sets (Sack & Burgard eq. 1-2) is still one line, replace
 //!    `s*` by the union. Still one line means split-and-merge would not split it again:
 //!    `s*`'s end points and `s_l`'s points (no two adjacent ones on one side) lie within
 //!    the pair's band (see [`crate::segment_index`]; here at most `split_threshold_m`).
@@ -37,7 +37,7 @@
 //!    long enough for a segment (the extractor's `min_points` and `min_length_m`) is
 //!    refitted on its own points and integrated from step 2. Without this, a scan segment
 //!    that fails the test is inserted whole over what it overlaps: on a curved wall the
-//!    chords pile up (001's method on the simulated round room: 103 m of segments for a
+//!    chords pile up (Sack & Burgard's method on the simulated round room: 103 m of segments for a
 //!    31 m wall), and under registration blur one wall becomes two or three parallel
 //!    lines.
 //!
@@ -61,7 +61,7 @@ pub struct IncrementalConfig {
     /// The per-scan split-and-merge extractor.
     pub split_merge: SplitMergeConfig,
     /// End-point distance for combining a scan segment with a map segment, metres
-    /// (001: 10 cm). Default 0.10.
+    /// (Sack & Burgard: 10 cm). Default 0.10.
     pub combine_distance_m: f64,
     /// Required overlap along the map segment, metres; negative allows a gap. Default 0.
     pub combine_overlap_m: f64,
@@ -287,7 +287,7 @@ impl IncrementalConfig {
 }
 
 /// True when split-and-merge would split `points` off `line`: two adjacent points on the
-/// same side of it, both farther than `w` (000 Algorithm 1's rule; one far point is noise).
+/// same side of it, both farther than `w` (Nguyen et al. Algorithm 1's rule; one far point is noise).
 fn splits(line: &crate::geom::Line, points: &[Point2], w: f64) -> bool {
     let mut prev = 0.0f64;
     for p in points {

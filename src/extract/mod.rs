@@ -1,9 +1,9 @@
 //! Line extraction: the three methods of Sack & Burgard behind one trait.
 //!
 //! - [`incremental`]: per-scan split-and-merge, each scan's segments integrated into a
-//!   growing global map (001 s2.1).
-//! - [`hough`]: the offline global iterative Hough transform over all points (001 s2.2).
-//! - [`em`]: fuzzy-k-means EM over lines (001 s2.3).
+//!   growing global map (Sack & Burgard s2.1).
+//! - [`hough`]: the offline global iterative Hough transform over all points (Sack & Burgard s2.2).
+//! - [`em`]: fuzzy-k-means EM over lines (Sack & Burgard s2.3).
 //!
 //! Every method returns unsorted raw segments; [`crate::merge`] then merges and extends
 //! them the same way for all.

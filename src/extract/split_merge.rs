@@ -2,21 +2,21 @@
 //!
 //! Parameters ([`SplitMergeConfig`], defaults in parentheses):
 //! - `cluster_gap_m` (default 0.30) + `cluster_gap_per_m` (default 0.03) × range: a gap between
-//!   consecutive points larger than this breaks the scan into clusters (000's clustering,
+//!   consecutive points larger than this breaks the scan into clusters (Nguyen et al.'s clustering,
 //!   "successive edge following"). A door in a wall (0.8 m) is larger than the gap at
 //!   any range below 16 m, so walls are not bridged across doors.
 //! - `split_threshold_m` (default 0.05): the split distance of Algorithm 1.
-//! - `min_points` (default 9), `min_length_m` (default 0.4): 000's MinNumPoints and MinLength.
-//! - `sigma_floor_m` (default 0.01): the point noise floor of the (r, α) covariance (000's
+//! - `min_points` (default 9), `min_length_m` (default 0.4): Nguyen et al.'s MinNumPoints and MinLength.
+//! - `sigma_floor_m` (default 0.01): the point noise floor of the (r, α) covariance (Nguyen et al.'s
 //!   σ_sensor = 1 cm).
 //!
-//! Algorithm (000 Algorithm 1, per cluster):
+//! Algorithm (Nguyen et al. Algorithm 1, per cluster):
 //! 1. Put the cluster on a stack.
 //! 2. Take a set; take the line through its first and last points (the iterative
 //!    end-point fit: a total-least-squares line through an L-shaped set lies diagonally
 //!    and its farthest points are the set's ends, not the corner, so it would split at the
 //!    wrong place).
-//! 3. Look for the split position with 000's rule: two adjacent points on the same side
+//! 3. Look for the split position with Nguyen et al.'s rule: two adjacent points on the same side
 //!    of the line, both farther than `split_threshold_m`; a single far point is noise and
 //!    ignored. Of all such pairs take the farthest point.
 //! 4. If found, split there (the split point belongs to both halves: it is the corner)
@@ -43,13 +43,13 @@ pub struct SplitMergeConfig {
     pub cluster_gap_m: f64,
     /// Range-proportional part of the cluster-break gap, metres per metre. Default 0.03.
     pub cluster_gap_per_m: f64,
-    /// Split distance, metres (000 Algorithm 1). Default 0.05.
+    /// Split distance, metres (Nguyen et al. Algorithm 1). Default 0.05.
     pub split_threshold_m: f64,
-    /// Minimum points per segment (000's MinNumPoints). Default 9.
+    /// Minimum points per segment (Nguyen et al.'s MinNumPoints). Default 9.
     pub min_points: usize,
-    /// Minimum segment length, metres (000's MinLength). Default 0.4.
+    /// Minimum segment length, metres (Nguyen et al.'s MinLength). Default 0.4.
     pub min_length_m: f64,
-    /// Noise floor of the (r, α) covariance, metres (000's σ_sensor). Default 0.01.
+    /// Noise floor of the (r, α) covariance, metres (Nguyen et al.'s σ_sensor). Default 0.01.
     pub sigma_floor_m: f64,
 }
 
@@ -147,7 +147,7 @@ pub fn extract_scan_with(
     let mut prefix = std::mem::take(&mut scratch.prefix);
     prefix.fill(&local);
 
-    // Clustering at range jumps (000 s IV).
+    // Clustering at range jumps (Nguyen et al. s IV).
     let mut start = 0;
     for i in 1..=local.len() {
         let boundary = i == local.len() || {
@@ -166,7 +166,7 @@ pub fn extract_scan_with(
     scratch.prefix = prefix;
 }
 
-/// 000 Algorithm 1 on local points `a..b`.
+/// Nguyen et al. Algorithm 1 on local points `a..b`.
 #[allow(clippy::too_many_arguments)]
 fn split_and_merge(
     local: &[Point2],

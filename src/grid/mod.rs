@@ -1,4 +1,4 @@
-//! Occupancy grid over the whole log and the dynamic-beam filter (001 s2.2: "We compute
+//! Occupancy grid over the whole log and the dynamic-beam filter (Sack & Burgard s2.2: "We compute
 //! an occupancy grid map of the environment and identify all beams that end in cells not
 //! covered by obstacles. These beams are regarded as reflected by dynamic objects and
 //! filtered out before the line extraction.").
@@ -108,9 +108,9 @@ pub use render::{render_filter, render_grid};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GridConfig {
-    /// Run the filter. Default true (001 s2.2 filters before every method).
+    /// Run the filter. Default true (Sack & Burgard s2.2 filters before every method).
     pub enabled: bool,
-    /// Cell side, metres. Default 0.05 (issue 3; 001 does not give its resolution).
+    /// Cell side, metres. Default 0.05 (issue 3; Sack & Burgard does not give its resolution).
     pub resolution_m: f64,
     /// Largest grid accepted, cells; also bounds all per-worker count grids together.
     /// Default 50,000,000 (400 MB of counts).
@@ -505,7 +505,7 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
     ))
 }
 
-/// Removes beams that end in free space (001 s2.2): builds the occupancy grid over all
+/// Removes beams that end in free space (Sack & Burgard s2.2): builds the occupancy grid over all
 /// `scans` and drops every return whose end cell is free with no occupied cell around it.
 /// Deterministic for any number of threads.
 pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {

@@ -7,7 +7,7 @@ use super::raycast::Disc;
 use super::rng::SplitMix64;
 use super::{TruthWall, World};
 
-/// Chords of the truth polygon of a round wall (001 Fig. 7 compares curve fits).
+/// Chords of the truth polygon of a round wall (Sack & Burgard Fig. 7 compares curve fits).
 pub(crate) const CIRCLE_CHORDS: usize = 180;
 /// Radius of a person, metres.
 pub(crate) const PERSON_RADIUS_M: f64 = 0.2;

@@ -4,7 +4,7 @@
 //! once and prints its per-round figures (iterations, lines added and removed, seconds
 //! per round), then times EM on intel-gfs with criterion. With `LINEMAP_EM_ALL=1` the
 //! report run covers every CARMEN log in `../shared/data` and prints incremental and EM
-//! side by side (segments, 001's mean error, seconds). `LINEMAP_EM_LOGS=a,b` picks logs.
+//! side by side (segments, Sack & Burgard's mean error, seconds). `LINEMAP_EM_LOGS=a,b` picks logs.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

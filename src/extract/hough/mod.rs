@@ -1,21 +1,21 @@
-//! The offline method (001 s2.2, Fig. 1): a global iterative Hough transform over all
+//! The offline method (Sack & Burgard s2.2, Fig. 1): a global iterative Hough transform over all
 //! (filtered) points.
 //!
 //! Parameters ([`HoughConfig`], defaults in parentheses):
-//! - `r_resolution_m` (0.01), `angle_resolution_deg` (0.5): accumulator bins. 000 used
+//! - `r_resolution_m` (0.01), `angle_resolution_deg` (0.5): accumulator bins. Nguyen et al. used
 //!   1 cm and 0.9°; 0.5° matches the beam spacing of the 360-beam logs and puts the end of
 //!   a 10 m wall at most 4.4 cm off a cell's line, which the refit below removes.
 //! - `vote_half_width_m` (0.01): each point votes into the r-bins within this distance of
 //!   its own r (3 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
-//!   (σ ≈ 1 cm, 000's SICK) and registration blur do not split a wall's votes over
+//!   (σ ≈ 1 cm, Nguyen et al.'s SICK) and registration blur do not split a wall's votes over
 //!   neighbouring cells. The 3-bin window (±1.5 cm) holds ~87 % of a wall's points at
 //!   σ = 1 cm; on fr079 a 5-bin window cost 3x the votes for 15 % more (shorter)
 //!   segments and a 0.2 mm lower mean error.
-//! - `accu_min` (9): 001's ACCU_MIN, the smallest peak examined. A segment needs
+//! - `accu_min` (9): Sack & Burgard's ACCU_MIN, the smallest peak examined. A segment needs
 //!   `min_points` points and nearly all of a wall's points vote in its cell, so a lower
 //!   peak could not yield a segment; a higher one would lose short, sparsely seen walls.
 //! - `inlier_distance_m` (0.05): the band around a peak's line whose points the segment
-//!   takes. 3σ of the combined noise: σ_sensor = 1 cm (000) and ~1.5 cm of registration
+//!   takes. 3σ of the combined noise: σ_sensor = 1 cm (Nguyen et al.) and ~1.5 cm of registration
 //!   blur in the SLAM-corrected logs give σ ≈ 1.8 cm, 3σ ≈ 5 cm. It is also the truth
 //!   tolerance of the evaluation.
 //! - `gap_m` (0.30): the points on a line are split into segments at gaps larger than
@@ -23,7 +23,7 @@
 //!   (0.5° × 30 m = 26 cm at normal incidence; a global map is much denser), smaller than
 //!   a door (≥ 0.7 m), so doors stay open. The same value as the incremental method's
 //!   cluster gap.
-//! - `min_points` (9), `min_length_m` (0.4): 000's MinNumPoints and MinLength.
+//! - `min_points` (9), `min_length_m` (0.4): Nguyen et al.'s MinNumPoints and MinLength.
 //! - `refine_iterations` (3): TLS refits of the band (step 4c).
 //! - `use_normals` (true), `normal_neighbours` (5), `normal_max_spacing_m` (0.30),
 //!   `normal_max_rms_m` (0.02), `normal_window_deg` (3.0): the local-normal restriction
@@ -32,10 +32,10 @@
 //!   many r-bins of it in its row that hold no more votes (see step 5).
 //! - `index_cell_m` (0.10): cell of the point grid used for band queries (twice the band
 //!   width: a query visits ~2 cells a row).
-//! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (000's σ_sensor).
+//! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (Nguyen et al.'s σ_sensor).
 //! - `max_accumulator_cells` (200 M): memory limit (4 bytes a cell).
 //!
-//! Algorithm (001 Fig. 1):
+//! Algorithm (Sack & Burgard Fig. 1):
 //! 1. *Normals (optional).* With `use_normals` and per-scan beam order, each point's
 //!    normal is the TLS line of its ±`normal_neighbours` beams in the same scan that lie
 //!    within `normal_max_spacing_m` of it. A point with fewer than 3 such beams or an rms
@@ -60,12 +60,12 @@
 //! 4. *Segment.* a) Collect the live points within `inlier_distance_m` of the peak cell's
 //!    line through the point grid (only cells the band crosses are visited). b) Order
 //!    them along the line, split at gaps larger than `gap_m`, take the run with the most
-//!    points. c) Refit its line by total least squares (001 eq. 1-2) and collect again
+//!    points. c) Refit its line by total least squares (Sack & Burgard eq. 1-2) and collect again
 //!    around the refitted line, within the run's extent grown by `gap_m`; repeat b-c up
 //!    to `refine_iterations` times or until the run no longer changes. The refit is
 //!    what makes the result independent of the accumulator's quantisation.
 //! 5. *Reject or keep.* With fewer than `min_points` points or shorter than
-//!    `min_length_m`, the peak cell is set to zero (001: "we simply set the corresponding
+//!    `min_length_m`, the peak cell is set to zero (Sack & Burgard: "we simply set the corresponding
 //!    accumulator cell to zero"), and with it its r-neighbours within
 //!    `reject_neighbours` bins that hold no more votes: their lines lie within 2 cm of
 //!    the rejected one, so their 5 cm bands hold nearly the same points and would be
@@ -74,7 +74,7 @@
 //!    mean error (3.19 cm). Otherwise the segment is the TLS fit of the run with its
 //!    covariance, end points the extreme projections of its points; its points are marked
 //!    used and their votes subtracted (cost: the points × their rows). Go to 3.
-//! 6. Merging and extending (001: "as in the incremental approach but without
+//! 6. Merging and extending (Sack & Burgard: "as in the incremental approach but without
 //!    sub-sampling") is the shared [`crate::merge`] stage: segments carry their points'
 //!    exact moments, so no subsampling is needed.
 //!
@@ -82,7 +82,7 @@
 //! points. Everything after voting is sequential, and voting adds integers, so the
 //! output is identical for any number of threads.
 //!
-//! Choices where 001 is vague: the accumulator is box-filtered along r (above); the
+//! Choices where Sack & Burgard is vague: the accumulator is box-filtered along r (above); the
 //! "points close to the line" are a fixed band, not a vote-cell membership, so a point
 //! whose own votes fell in a neighbouring cell still joins its wall; the segment is
 //! refitted around its own TLS line before it is kept (step 4c).
@@ -107,23 +107,23 @@ use index::PointGrid;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HoughConfig {
-    /// Accumulator r bin, metres (000: 1 cm). Default 0.01.
+    /// Accumulator r bin, metres (Nguyen et al.: 1 cm). Default 0.01.
     pub r_resolution_m: f64,
-    /// Accumulator angle bin, degrees (000: 0.9). Default 0.5.
+    /// Accumulator angle bin, degrees (Nguyen et al.: 0.9). Default 0.5.
     pub angle_resolution_deg: f64,
     /// Each vote covers the r-bins within this distance of the point's r, metres.
     /// Default 0.01.
     pub vote_half_width_m: f64,
-    /// 001's ACCU_MIN: stop when the accumulator maximum is below this. Default 9.
+    /// Sack & Burgard's ACCU_MIN: stop when the accumulator maximum is below this. Default 9.
     pub accu_min: u32,
     /// Half-width of the band of points a peak's segment takes, metres (3σ). Default 0.05.
     pub inlier_distance_m: f64,
     /// Points along a line split into segments at gaps larger than this, metres.
     /// Default 0.30.
     pub gap_m: f64,
-    /// Minimum points per segment (000's MinNumPoints). Default 9.
+    /// Minimum points per segment (Nguyen et al.'s MinNumPoints). Default 9.
     pub min_points: usize,
-    /// Minimum segment length, metres (000's MinLength). Default 0.4.
+    /// Minimum segment length, metres (Nguyen et al.'s MinLength). Default 0.4.
     pub min_length_m: f64,
     /// TLS refits of a peak's band before its segment is kept. Default 3.
     pub refine_iterations: usize,
@@ -144,7 +144,7 @@ pub struct HoughConfig {
     pub reject_neighbours: usize,
     /// Cell of the point grid for band queries, metres. Default 0.10.
     pub index_cell_m: f64,
-    /// Noise floor of the (r, α) covariance, metres (000's σ_sensor). Default 0.01.
+    /// Noise floor of the (r, α) covariance, metres (Nguyen et al.'s σ_sensor). Default 0.01.
     pub sigma_floor_m: f64,
     /// Largest accumulator, cells (4 bytes each). Default 200,000,000.
     pub max_accumulator_cells: u64,
