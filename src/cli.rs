@@ -151,8 +151,9 @@ pub struct SynthArgs {
     /// File stem of the outputs. Default: the world's name.
     #[arg(long)]
     pub name: Option<String>,
-    /// Folder for `<name>.log.gz`, `<name>.truth.json` and `<name>.labels.json`.
-    #[arg(long, default_value = "data")]
+    /// Folder for `<name>.log.gz`, `<name>.truth.json` and `<name>.labels.json`. The
+    /// bundled logs in `data/` are regenerated only by naming it (`tools/make_data.sh`).
+    #[arg(long, default_value = "out")]
     pub out_dir: PathBuf,
     /// Print nothing but errors.
     #[arg(long, short)]
@@ -200,8 +201,9 @@ pub struct CompareArgs {
         default_value = "incremental,offline,em"
     )]
     pub methods: Vec<Method>,
-    /// Folder for the report (`README.md`, `compare.json`, PNGs).
-    #[arg(long, default_value = "maps")]
+    /// Folder for the report (`README.md`, `compare.json`, PNGs). The committed report
+    /// in `maps/` is regenerated only by naming it.
+    #[arg(long, default_value = "out/compare")]
     pub out_dir: PathBuf,
     /// A JSON or TOML config file for every run.
     #[arg(long)]

@@ -282,3 +282,52 @@ fn build_exports_and_eval_of_the_office_log() {
     assert!(v["error"]["mean_m"].as_f64().unwrap() < 0.03, "{v}");
     assert!(v["points"].as_u64().unwrap() > 1000);
 }
+
+/// Issue 15: `synth` and `compare` with their default paths, run in a copy of the
+/// repository's `data/` and `maps/`, write under `out/` and change no committed file.
+#[test]
+fn default_paths_leave_committed_files_alone() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let mut before = Vec::new();
+    for sub in ["data", "maps"] {
+        std::fs::create_dir_all(dir.path().join(sub)).unwrap();
+        for e in std::fs::read_dir(repo.join(sub)).unwrap().flatten() {
+            if e.path().is_file() {
+                let to = dir.path().join(sub).join(e.file_name());
+                std::fs::copy(e.path(), &to).unwrap();
+                before.push((to.clone(), std::fs::read(&to).unwrap()));
+            }
+        }
+    }
+    let run = |args: &[&str]| {
+        let out = linemap()
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&["synth", "--seed", "7", "-q"]);
+    run(&[
+        "compare",
+        "data/office.log.gz",
+        "--methods",
+        "incremental,offline",
+        "--no-sweep",
+        "-q",
+    ]);
+    for (path, bytes) in &before {
+        assert!(
+            std::fs::read(path).unwrap() == *bytes,
+            "{} changed",
+            path.display()
+        );
+    }
+    assert!(dir.path().join("out/office.log.gz").is_file());
+    assert!(dir.path().join("out/compare/README.md").is_file());
+}
