@@ -274,7 +274,16 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     Ok(cfg)
 }
 
+/// Most worker threads accepted (`threads`, `--threads`): more only cost start-up time
+/// (5,000 threads took over a minute on a 41-scan log).
+pub const MAX_THREADS: usize = 256;
+
 fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
+    if threads > MAX_THREADS {
+        return Err(Error::Config(format!(
+            "threads must be 0 (one per core) to {MAX_THREADS}, got {threads}"
+        )));
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

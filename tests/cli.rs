@@ -331,3 +331,19 @@ fn default_paths_leave_committed_files_alone() {
     assert!(dir.path().join("out/office.log.gz").is_file());
     assert!(dir.path().join("out/compare/README.md").is_file());
 }
+
+/// Issue 11: an absurd thread count is a clear error, not a minute of thread start-up.
+#[test]
+fn too_many_threads_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = linemap()
+        .args(["build", "--threads", "5000", "--out-dir"])
+        .arg(dir.path())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("threads") && err.contains("5000"), "{err}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

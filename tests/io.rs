@@ -462,6 +462,25 @@ fn sentinel_rule() {
     assert_eq!(stats.valid_points, 24);
 }
 
+/// Issue 11 regression: a log whose ranges are all the same value (a round room seen
+/// from its centre) was refused as all-sentinel; those readings are returns.
+#[test]
+fn all_equal_ranges_are_returns_not_a_sentinel() {
+    let mut text = String::new();
+    for k in 0..20 {
+        text += &flaser(&[2.5; 30], 0.0, 0.0, 0.1 * k as f64, k as f64);
+    }
+    let (r, _) = load_text("round.log", &text, &strict());
+    let (input, stats) = r.expect("loads");
+    assert_eq!(stats.sentinel_m, None);
+    assert_eq!(stats.dropped.max_range, 0);
+    assert!(
+        scans(input)
+            .iter()
+            .all(|s| s.ranges_m.iter().all(|&r| r == 2.5))
+    );
+}
+
 #[test]
 fn point_file_loads_as_points() {
     let (r, _) = load_text("pts.txt", "# x y\n1 2\n3.5\t4\r\n", &strict());

@@ -366,7 +366,8 @@ fn over_declared_max(r: f32, scan_max: Option<f32>, cfg_max: Option<f64>) -> boo
 /// largest finite positive reading `M` of the scans without a declared max range
 /// (FLASER), when at least `sentinel_min_count` of their readings equal one value in
 /// `[M - sentinel_margin_m, M]` and at least `sentinel_min_share` of the readings in
-/// that window. Scans with their own max range (ROBOTLASER1) take no
+/// that window, and some reading lies below the window (a file whose readings all lie
+/// in it has no returns to tell a code from). Scans with their own max range (ROBOTLASER1) take no
 /// part: they mark no-returns themselves, and the top of their real returns must not
 /// be mistaken for a code.
 pub fn find_sentinel(scans: &[RawScan], cfg: &IoConfig) -> Option<f32> {
@@ -385,6 +386,21 @@ pub fn find_sentinel(scans: &[RawScan], cfg: &IoConfig) -> Option<f32> {
         return None;
     }
     let lo = f64::from(top) - cfg.sentinel_margin_m;
+    // A code marks the beams that saw nothing, among beams that saw something: when no
+    // reading lies below the window (a round room seen from its centre, a log whose
+    // ranges are all one value) there is nothing to tell it from, and it is a return.
+    let below = scans
+        .par_iter()
+        .map(|s| {
+            s.ranges_m
+                .iter()
+                .filter(|&&r| usable(s, r) && f64::from(r) < lo)
+                .count()
+        })
+        .sum::<usize>();
+    if below == 0 {
+        return None;
+    }
     let mut near: Vec<f32> = scans
         .par_iter()
         .flat_map_iter(|s| {
