@@ -322,7 +322,8 @@ fn build(args: BuildArgs) -> Result<()> {
     let png_path = args.out_dir.join(format!("{stem}.png"));
     if args.png {
         let t = std::time::Instant::now();
-        let img = crate::render::render(&out.map, &out.segments, &cfg.render)?;
+        let img = crate::render::render(&out.map, &out.segments, &cfg.render)
+            .map_err(|e| e.in_file(&input))?;
         let bytes = encode_png(&img)?;
         crate::pipeline::write_atomic(&png_path, &bytes)?;
         out.report.timings_secs.render = t.elapsed().as_secs_f64();

@@ -56,7 +56,7 @@ pub enum Error {
         reason: String,
     },
     /// A stage ran out of a configured limit.
-    #[error("{what}: {got} exceeds the limit of {limit} (raise {setting} in the config)")]
+    #[error("{what}: {} exceeds the limit of {limit} (raise {setting} in the config)", count_text(*got))]
     Limit {
         /// What was counted.
         what: &'static str,
@@ -70,6 +70,37 @@ pub enum Error {
     /// Rendering or encoding an image failed.
     #[error("image: {0}")]
     Image(String),
+    /// An error of a stage that does not know the file, with the input file it ran on.
+    #[error("{source}: {}", path.display())]
+    InFile {
+        /// The error.
+        source: Box<Error>,
+        /// The input file.
+        path: PathBuf,
+    },
+}
+
+impl Error {
+    /// This error with the input file `path` named, for the variants that do not name
+    /// one (limits, methods, images); others are returned as they are.
+    pub fn in_file(self, path: &std::path::Path) -> Error {
+        match self {
+            Error::Limit { .. } | Error::Method { .. } | Error::Image(_) => Error::InFile {
+                source: Box::new(self),
+                path: path.to_path_buf(),
+            },
+            other => other,
+        }
+    }
+}
+
+/// A count for a message: saturated counts (`u64::MAX`) read "too many to count".
+fn count_text(n: u64) -> String {
+    if n == u64::MAX {
+        "too many to count".into()
+    } else {
+        n.to_string()
+    }
 }
 
 /// The crate's result type.

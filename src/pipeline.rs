@@ -76,7 +76,7 @@ pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
     // Load the log (or point file).
     let (input, load_stats) = crate::io::load(path, &cfg.io)?;
     let load = t0.elapsed().as_secs_f64();
-    let mut out = run_input(input, load_stats, cfg)?;
+    let mut out = run_input(input, load_stats, cfg).map_err(|e| e.in_file(path))?;
     out.report.timings_secs.load = load;
     out.report.timings_secs.total = t0.elapsed().as_secs_f64();
     Ok(out)

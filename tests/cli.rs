@@ -347,3 +347,27 @@ fn too_many_threads_is_an_error() {
     assert!(err.contains("threads") && err.contains("5000"), "{err}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// Issue 11: a stage's limit error names the input file, and a saturated count reads
+/// "too many to count" instead of 18446744073709551615.
+#[test]
+fn limit_errors_name_the_file_and_do_not_print_saturated_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("c.json");
+    write(&cfg, r#"{"render": {"metres_per_pixel": 1e-300}}"#);
+    let out = linemap()
+        .args(["build", "data/office.log.gz", "--png", "--config"])
+        .arg(&cfg)
+        .arg("--out-dir")
+        .arg(dir.path().join("o"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("office.log.gz") && err.contains("too many to count"),
+        "{err}"
+    );
+    assert!(!err.contains("18446744073709551615"), "{err}");
+}
