@@ -371,3 +371,40 @@ fn limit_errors_name_the_file_and_do_not_print_saturated_counts() {
     );
     assert!(!err.contains("18446744073709551615"), "{err}");
 }
+
+/// Issue 11: one stray point far from 60 wall points (1e4 to 1e300 m) gives every
+/// method a map or a clear error naming the file, never a panic or an abort.
+#[test]
+fn a_far_stray_point_gives_a_map_or_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    for far in ["1e4", "1e6", "1e9", "1e15", "1e300"] {
+        let mut text = String::new();
+        for i in 0..30 {
+            text += &format!(
+                "{} 0\n0 {}\n",
+                f64::from(i) * 0.05,
+                f64::from(i) * 0.05 + 0.05
+            );
+        }
+        text += &format!("{far} {far}\n");
+        let input = dir.path().join(format!("p{far}.xy"));
+        write(&input, &text);
+        for method in ["incremental", "offline", "em"] {
+            let out = linemap()
+                .args(["build", "--method", method, "-q", "--out-dir"])
+                .arg(dir.path().join("out"))
+                .arg(&input)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            match out.status.code() {
+                Some(0) => {}
+                Some(1) => assert!(
+                    err.contains(&format!("p{far}.xy")) && !err.contains("panicked"),
+                    "{method} at {far}: {err}"
+                ),
+                code => panic!("{method} at {far}: exit {code:?}: {err}"),
+            }
+        }
+    }
+}

@@ -311,12 +311,19 @@ impl Grid {
     const MAX_CELLS: f64 = 4.0e6;
 
     fn build(preps: &[Prep], lo: Point2, hi: Point2, cell: f64, along: f64, perp: f64) -> Grid {
-        let mut cell = cell;
-        while ((hi.x - lo.x) / cell + 1.0) * ((hi.y - lo.y) / cell + 1.0) > Self::MAX_CELLS {
-            cell *= 2.0;
-        }
-        let nx = (((hi.x - lo.x) / cell).floor() as usize + 1).max(1);
-        let ny = (((hi.y - lo.y) / cell).floor() as usize + 1).max(1);
+        let (w, h) = (hi.x - lo.x, hi.y - lo.y);
+        // At least `cell`, and large enough for at most MAX_CELLS cells (a far-flung
+        // point or an infinite extent gives one cell rather than an overflow).
+        let cell = cell.max((w * h / Self::MAX_CELLS).sqrt());
+        let count = |span: f64| {
+            let n = (span / cell).floor();
+            if (0.0..4.0e6).contains(&n) {
+                n as usize + 1
+            } else {
+                1
+            }
+        };
+        let (nx, ny) = (count(w), count(h));
         let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         for (j, pr) in preps.iter().enumerate() {
@@ -787,21 +794,24 @@ impl Run<'_> {
     fn add_lines(&self, model: &mut Model, round: usize) -> usize {
         let p0 = self.ctx(model).p0;
         let cell = self.cfg.seed_cell_m.max(0.05);
-        let ncx = (((self.hi.x - self.lo.x) / cell).floor() as u64 + 1).max(1);
-        let mut binned: Vec<(u64, u32)> = self
+        // Cell keys in u128: a far-flung point makes the grid's span exceed u64 cells.
+        let ncx = (((self.hi.x - self.lo.x) / cell).floor() as u128)
+            .saturating_add(1)
+            .max(1);
+        let mut binned: Vec<(u128, u32)> = self
             .pts
             .par_iter()
             .zip(self.dens.par_iter())
             .enumerate()
             .filter(|(_, (_, d))| p0 >= 0.5 * **d)
             .map(|(i, (p, _))| {
-                let cx = ((p.x - self.lo.x) / cell).floor().max(0.0) as u64;
-                let cy = ((p.y - self.lo.y) / cell).floor().max(0.0) as u64;
-                (cy * ncx + cx, i as u32)
+                let cx = ((p.x - self.lo.x) / cell).floor().max(0.0) as u64 as u128;
+                let cy = ((p.y - self.lo.y) / cell).floor().max(0.0) as u64 as u128;
+                (cy.saturating_mul(ncx).saturating_add(cx), i as u32)
             })
             .collect();
         binned.par_sort_unstable();
-        let mut groups: Vec<(u64, &[(u64, u32)])> = Vec::new();
+        let mut groups: Vec<(u128, &[(u128, u32)])> = Vec::new();
         let mut s = 0;
         while s < binned.len() {
             let c = binned[s].0;
@@ -818,7 +828,9 @@ impl Run<'_> {
         let props: Vec<Option<(Comp, f64)>> = groups
             .par_iter()
             .map(|&(c, g)| {
-                let mut rng = SplitMix64::new(seed ^ c.wrapping_mul(0xE703_7ED1_A0B4_28DB));
+                // The low 64 bits of the key, as the key itself on any ordinary map.
+                let mut rng =
+                    SplitMix64::new(seed ^ (c as u64).wrapping_mul(0xE703_7ED1_A0B4_28DB));
                 rng.next_u64();
                 self.propose(g, &mut rng, p0)
             })
@@ -835,7 +847,7 @@ impl Run<'_> {
     }
 
     /// One seeded RANSAC proposal from the unsupported points of a cell, with its gain.
-    fn propose(&self, g: &[(u64, u32)], rng: &mut SplitMix64, p0: f64) -> Option<(Comp, f64)> {
+    fn propose(&self, g: &[(u128, u32)], rng: &mut SplitMix64, p0: f64) -> Option<(Comp, f64)> {
         let pts: Vec<Point2> = g.iter().map(|&(_, i)| self.pts[i as usize]).collect();
         let n = pts.len();
         let tol = 2.0 * self.cfg.sigma_m;

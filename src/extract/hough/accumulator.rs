@@ -129,8 +129,15 @@ impl Accumulator {
 
     /// Cells the accumulator would need, for the memory limit, before allocating.
     pub fn cells_needed(radius: f64, dr: f64, n_a: usize, k: usize) -> u64 {
+        // In floating point, so a far-flung point gives a huge count rather than a
+        // wrapped one; not finite or beyond u64 saturates.
         let r_max = radius + (k as f64 + 1.0) * dr;
-        ((2.0 * r_max / dr).ceil() as u64 + 1) * n_a as u64
+        let cells = ((2.0 * r_max / dr).ceil() + 1.0) * n_a as f64;
+        if cells.is_finite() && cells < u64::MAX as f64 {
+            cells as u64
+        } else {
+            u64::MAX
+        }
     }
 
     /// The row holding normal angle `alpha_rad` (any value; taken modulo π).
