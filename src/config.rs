@@ -30,7 +30,168 @@ pub struct Config {
     pub threads: usize,
 }
 
+/// Checks `v` against a range and names the key, its unit and the value in the error.
+fn check(key: &str, unit: &str, v: f64, ok: bool, want: &str) -> Result<()> {
+    if v.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{key} must be {want} ({unit}), got {v}"
+        )))
+    }
+}
+
 impl Config {
+    /// Checks the settings of the stages every build runs (the per-scan extractor, the
+    /// incremental method, merge, the error figure): finite numbers in their ranges.
+    /// The filter, offline and EM check their own when they run.
+    pub fn validate(&self) -> Result<()> {
+        let inc = &self.extract.incremental;
+        let sm = &inc.split_merge;
+        let m = &self.merge;
+        let pre = "extract.incremental.split_merge";
+        check(
+            &format!("{pre}.cluster_gap_m"),
+            "m",
+            sm.cluster_gap_m,
+            sm.cluster_gap_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            &format!("{pre}.cluster_gap_per_m"),
+            "m per m",
+            sm.cluster_gap_per_m,
+            sm.cluster_gap_per_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            &format!("{pre}.split_threshold_m"),
+            "m",
+            sm.split_threshold_m,
+            sm.split_threshold_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            &format!("{pre}.min_length_m"),
+            "m",
+            sm.min_length_m,
+            sm.min_length_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            &format!("{pre}.sigma_floor_m"),
+            "m",
+            sm.sigma_floor_m,
+            sm.sigma_floor_m >= 0.0,
+            ">= 0",
+        )?;
+        if sm.min_points < 2 {
+            return Err(Error::Config(format!(
+                "{pre}.min_points must be >= 2 (points), got {}",
+                sm.min_points
+            )));
+        }
+        let pre = "extract.incremental";
+        check(
+            &format!("{pre}.combine_distance_m"),
+            "m",
+            inc.combine_distance_m,
+            inc.combine_distance_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            &format!("{pre}.combine_overlap_m"),
+            "m",
+            inc.combine_overlap_m,
+            true,
+            "a number",
+        )?;
+        check(
+            &format!("{pre}.reconcile_angle_deg"),
+            "degrees",
+            inc.reconcile_angle_deg,
+            (0.0..=90.0).contains(&inc.reconcile_angle_deg),
+            "within 0..=90",
+        )?;
+        for (pre, b) in [
+            ("extract.incremental.band", &inc.band),
+            ("merge.band", &m.band),
+        ] {
+            check(
+                &format!("{pre}.sigmas"),
+                "standard deviations",
+                b.sigmas,
+                b.sigmas > 0.0,
+                "> 0",
+            )?;
+            check(
+                &format!("{pre}.min_m"),
+                "m",
+                b.min_m,
+                b.min_m >= 0.0,
+                ">= 0",
+            )?;
+            check(
+                &format!("{pre}.max_m"),
+                "m",
+                b.max_m,
+                b.max_m >= b.min_m,
+                ">= min_m",
+            )?;
+            check(
+                &format!("{pre}.opposite_max_m"),
+                "m",
+                b.opposite_max_m,
+                b.opposite_max_m >= 0.0,
+                ">= 0",
+            )?;
+        }
+        check(
+            "merge.max_angle_deg",
+            "degrees",
+            m.max_angle_deg,
+            (0.0..=90.0).contains(&m.max_angle_deg),
+            "within 0..=90",
+        )?;
+        check(
+            "merge.max_gap_m",
+            "m",
+            m.max_gap_m,
+            m.max_gap_m >= 0.0,
+            ">= 0",
+        )?;
+        check("merge.extend_m", "m", m.extend_m, m.extend_m >= 0.0, ">= 0")?;
+        check(
+            "merge.min_corner_deg",
+            "degrees",
+            m.min_corner_deg,
+            (0.0..=90.0).contains(&m.min_corner_deg),
+            "within 0..=90",
+        )?;
+        check(
+            "merge.sigma_floor_m",
+            "m",
+            m.sigma_floor_m,
+            m.sigma_floor_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            "merge.view_distance_m",
+            "m",
+            m.view_distance_m,
+            m.view_distance_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            "report.max_distance_m",
+            "m",
+            self.report.max_distance_m,
+            self.report.max_distance_m > 0.0,
+            "> 0",
+        )?;
+        Ok(())
+    }
+
     /// Reads a config file: TOML when the name ends in `.toml`, JSON otherwise. Keys not
     /// given keep their defaults; unknown keys are errors.
     pub fn from_file(path: &Path) -> Result<Config> {
@@ -85,6 +246,52 @@ mod tests {
         let (_d, p) = write("c.json", r#"{"merge": {"extend_metres": 0.5}}"#);
         let e = Config::from_file(&p).unwrap_err().to_string();
         assert!(e.contains("extend_metres") && e.contains("c.json"), "{e}");
+    }
+
+    /// Issue 11: negative, NaN and zero thresholds are errors naming the key and unit.
+    #[test]
+    fn bad_thresholds_are_errors() {
+        assert!(Config::default().validate().is_ok());
+        let (_d, p) = write(
+            "c.json",
+            r#"{"extract": {"incremental": {"split_merge": {"split_threshold_m": -1}}}}"#,
+        );
+        let e = Config::from_file(&p)
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("split_threshold_m") && e.contains("-1") && e.contains("(m)"),
+            "{e}"
+        );
+        let (_d, p) = write(
+            "c.toml",
+            "[extract.incremental.split_merge]\nsplit_threshold_m = nan\n",
+        );
+        let e = Config::from_file(&p)
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("split_threshold_m") && e.contains("NaN"), "{e}");
+        let (_d, p) = write("c.json", r#"{"report": {"max_distance_m": 0}}"#);
+        let e = Config::from_file(&p)
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("report.max_distance_m"), "{e}");
+        let (_d, p) = write(
+            "c.json",
+            r#"{"merge": {"band": {"min_m": 0.2, "max_m": 0.1}}}"#,
+        );
+        let e = Config::from_file(&p)
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("merge.band.max_m"), "{e}");
     }
 
     #[test]

@@ -72,6 +72,7 @@ impl Output {
 
 /// Runs the pipeline on the file at `path`.
 pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
+    cfg.validate()?;
     let t0 = Instant::now();
     // Load the log (or point file).
     let (input, load_stats) = crate::io::load(path, &cfg.io)?;
@@ -84,6 +85,7 @@ pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
 
 /// Runs the pipeline from filtering on, on an already loaded input.
 pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Output> {
+    cfg.validate()?;
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
 
