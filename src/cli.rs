@@ -54,6 +54,29 @@ fn parse_region(s: &str) -> std::result::Result<[f64; 4], String> {
     }
 }
 
+/// The part of a map a PNG shows and its scale (`build --png`, `render`).
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// Draw only this part of the map, world metres: `X0,Y0,X1,Y1`.
+    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
+    pub region: Option<[f64; 4]>,
+    /// Scale of the PNG, metres per pixel (default 0.05).
+    #[arg(long)]
+    pub metres_per_pixel: Option<f64>,
+}
+
+impl ViewArgs {
+    /// Sets the flags that were given on `cfg`.
+    fn apply(&self, cfg: &mut crate::render::RenderConfig) {
+        if let Some(r) = self.region {
+            cfg.region = Some(r);
+        }
+        if let Some(m) = self.metres_per_pixel {
+            cfg.metres_per_pixel = m;
+        }
+    }
+}
+
 /// Arguments of `linemap render`.
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
@@ -65,12 +88,9 @@ pub struct RenderArgs {
     /// The PNG to write.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Draw only this part, world metres: `X0,Y0,X1,Y1`.
-    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
-    pub region: Option<[f64; 4]>,
-    /// Scale, metres per pixel (default 0.05).
-    #[arg(long)]
-    pub metres_per_pixel: Option<f64>,
+    /// Which part and at what scale.
+    #[command(flatten)]
+    pub view: ViewArgs,
     /// A JSON or TOML config file (loading, filter, rendering).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -94,12 +114,9 @@ pub struct BuildArgs {
     /// Also render a PNG of the map over its points.
     #[arg(long)]
     pub png: bool,
-    /// Render only this part of the map, world metres: `X0,Y0,X1,Y1` (with `--png`).
-    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
-    pub region: Option<[f64; 4]>,
-    /// Scale of the PNG, metres per pixel (default 0.05).
-    #[arg(long)]
-    pub metres_per_pixel: Option<f64>,
+    /// Which part of the map the PNG shows, and at what scale.
+    #[command(flatten)]
+    pub view: ViewArgs,
     /// Also export the map as SVG (metres, y up).
     #[arg(long)]
     pub svg: bool,
@@ -265,12 +282,7 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     if let Some(t) = args.threads {
         cfg.threads = t;
     }
-    if let Some(r) = args.region {
-        cfg.render.region = Some(r);
-    }
-    if let Some(m) = args.metres_per_pixel {
-        cfg.render.metres_per_pixel = m;
-    }
+    args.view.apply(&mut cfg.render);
     Ok(cfg)
 }
 
@@ -515,12 +527,7 @@ fn render_map(args: RenderArgs) -> Result<()> {
     if args.no_filter {
         cfg.grid.enabled = false;
     }
-    if let Some(r) = args.region {
-        cfg.render.region = Some(r);
-    }
-    if let Some(m) = args.metres_per_pixel {
-        cfg.render.metres_per_pixel = m;
-    }
+    args.view.apply(&mut cfg.render);
     let (_, segments) = crate::eval::read_line_map(&args.map)?;
     let (input, _) = crate::io::load(&args.log, &cfg.io)?;
     let (map, _) = crate::eval::static_map(input, &cfg.grid)?;

@@ -248,49 +248,36 @@ mod tests {
         assert!(e.contains("extend_metres") && e.contains("c.json"), "{e}");
     }
 
+    /// The validation error of a config file `name` holding `text`.
+    fn invalid(name: &str, text: &str) -> String {
+        let (_d, p) = write(name, text);
+        let cfg = Config::from_file(&p).unwrap();
+        cfg.validate().unwrap_err().to_string()
+    }
+
     /// Issue 11: negative, NaN and zero thresholds are errors naming the key and unit.
     #[test]
     fn bad_thresholds_are_errors() {
         assert!(Config::default().validate().is_ok());
-        let (_d, p) = write(
+        let e = invalid(
             "c.json",
             r#"{"extract": {"incremental": {"split_merge": {"split_threshold_m": -1}}}}"#,
         );
-        let e = Config::from_file(&p)
-            .unwrap()
-            .validate()
-            .unwrap_err()
-            .to_string();
         assert!(
             e.contains("split_threshold_m") && e.contains("-1") && e.contains("(m)"),
             "{e}"
         );
-        let (_d, p) = write(
+        let e = invalid(
             "c.toml",
             "[extract.incremental.split_merge]\nsplit_threshold_m = nan\n",
         );
-        let e = Config::from_file(&p)
-            .unwrap()
-            .validate()
-            .unwrap_err()
-            .to_string();
         assert!(e.contains("split_threshold_m") && e.contains("NaN"), "{e}");
-        let (_d, p) = write("c.json", r#"{"report": {"max_distance_m": 0}}"#);
-        let e = Config::from_file(&p)
-            .unwrap()
-            .validate()
-            .unwrap_err()
-            .to_string();
+        let e = invalid("c.json", r#"{"report": {"max_distance_m": 0}}"#);
         assert!(e.contains("report.max_distance_m"), "{e}");
-        let (_d, p) = write(
+        let e = invalid(
             "c.json",
             r#"{"merge": {"band": {"min_m": 0.2, "max_m": 0.1}}}"#,
         );
-        let e = Config::from_file(&p)
-            .unwrap()
-            .validate()
-            .unwrap_err()
-            .to_string();
         assert!(e.contains("merge.band.max_m"), "{e}");
     }
 

@@ -268,7 +268,7 @@ pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segme
     // Extending can close a gap between two pieces of one wall, which then merge; a few
     // rounds reach the state in which merge finds nothing, so running the step again
     // changes nothing.
-    for _ in 0..MAX_ROUNDS {
+    for round in 0..MAX_ROUNDS {
         let mut merged = 0;
         if cfg.merge {
             let (m, n) = merge_collinear(out, cfg);
@@ -276,7 +276,7 @@ pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segme
             merged = n;
             stats.merged += n;
         }
-        if cfg.extend && (merged > 0 || stats.extended_ends == 0) {
+        if cfg.extend && (round == 0 || merged > 0) {
             stats.extended_ends += extend_to_corners(&mut out, cfg);
         }
         if merged == 0 {

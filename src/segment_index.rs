@@ -221,3 +221,42 @@ impl SegmentIndex {
         self.slots.into_iter().flatten().collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Moments, Vector2};
+
+    /// A segment of `n` points along `y = y` from `x0` to `x1`, seen from direction
+    /// `seen` (a unit vector towards the sensors), with band spread `band_m`.
+    fn wall(y: f64, x0: f64, x1: f64, n: usize, seen: Vector2, band_m: f64) -> Segment {
+        let pts: Vec<Point2> = (0..n)
+            .map(|i| Point2::new(x0 + (x1 - x0) * i as f64 / (n - 1) as f64, y))
+            .collect();
+        let mut s = Segment::fit(Moments::of_points(&pts), &pts, 0.01).unwrap();
+        s.view = seen * n as f64;
+        s.band_m = band_m;
+        s
+    }
+
+    /// Two parallel pieces 12 cm apart inside a 4 cm blur band: one wall when seen from
+    /// the same side, two faces when seen from opposite sides.
+    #[test]
+    fn side_decides_between_a_duplicate_and_two_faces() {
+        let band = BandConfig {
+            max_m: 0.15,
+            ..BandConfig::default()
+        };
+        let below = Vector2::new(0.0, -1.0);
+        let a = wall(0.0, 0.0, 4.0, 200, below, 0.04);
+        let same = wall(0.12, 0.5, 3.5, 150, below, 0.04);
+        let other = wall(0.12, 0.5, 3.5, 150, -below, 0.04);
+        assert!(!opposite_sides(&a, &same) && opposite_sides(&a, &other));
+        assert!(band.fuse(&a, &same, 0.01).is_some(), "a duplicate fuses");
+        assert!(band.fuse(&a, &other, 0.01).is_none(), "two faces stay two");
+        // Without a blur band the same duplicate is too far apart for 2.5 sigma.
+        let tight = wall(0.12, 0.5, 3.5, 150, below, 0.0);
+        let a_tight = wall(0.0, 0.0, 4.0, 200, below, 0.0);
+        assert!(band.fuse(&a_tight, &tight, 0.01).is_none());
+    }
+}
