@@ -165,6 +165,14 @@ pub struct SynthArgs {
     /// faces this far apart (0: walls without thickness).
     #[arg(long, default_value_t = 0.0)]
     pub wall_thickness: f64,
+    /// Hall only: a glass pane between two pillars returns this share of the beams (0 to
+    /// 1); the rest pass through it (0: no glass).
+    #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
+    pub glass: f64,
+    /// Hall only: a cart stands in the hall for this share of the scans, from the first,
+    /// then it is gone (0 to 1; 0: no cart). Its returns are labelled dynamic.
+    #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
+    pub parked: f64,
     /// File stem of the outputs. Default: the world's name.
     #[arg(long)]
     pub name: Option<String>,
@@ -553,10 +561,19 @@ fn synth(args: SynthArgs) -> Result<()> {
             )));
         }
     }
+    for (name, v) in [("--glass", args.glass), ("--parked", args.parked)] {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(Error::Config(format!(
+                "{name} must be a share from 0 to 1, got {v}"
+            )));
+        }
+    }
     let opts = crate::synth::SimOptions {
         pose_noise_m,
         pose_noise_deg,
         wall_thickness_m: args.wall_thickness,
+        glass_return_share: args.glass,
+        parked_share: args.parked,
     };
     let name = args
         .name

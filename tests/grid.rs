@@ -4,7 +4,7 @@
 use linemap::Config;
 use linemap::grid::{Filtered, GridConfig, filter_dynamic};
 use linemap::io::{Input, IoConfig, LoadStats};
-use linemap::synth::{Sim, World, simulate};
+use linemap::synth::{Sim, SimOptions, World, simulate, simulate_with};
 
 /// (dynamic returns, dynamic removed, static returns, static removed).
 fn confusion(sim: &Sim, f: &Filtered) -> (usize, usize, usize, usize) {
@@ -254,4 +254,159 @@ fn cli_writes_grid_and_filter_pngs() {
         serde_json::from_slice(&std::fs::read(off.join("hall.incremental.report.json")).unwrap())
             .unwrap();
     assert!(report["filter"].is_null());
+}
+
+/// Returns of `sim` within 5 cm of one of `walls` (world frame, clean poses), as
+/// (scan, beam).
+fn returns_near(sim: &Sim, walls: &[linemap::synth::TruthWall]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for (s, scan) in sim.scans.iter().enumerate() {
+        for b in 0..scan.ranges_m.len() {
+            if let Some(p) = scan.endpoint_in_world(b)
+                && walls.iter().any(|w| w.distance(&p) < 0.05)
+            {
+                out.push((s, b));
+            }
+        }
+    }
+    out
+}
+
+/// Sack & Burgard: the offline methods can "retrospectively identify measurements as
+/// dynamic". A cart that stood in the hall for the first 40 % of the scans and then left is
+/// removed, though it was hit in most scans that saw it while it stood; a glass pane that
+/// returns one beam in ten stays, though it is seen through nine times in ten.
+#[test]
+fn changing_hall_the_cart_that_left_goes_and_the_glass_stays() {
+    let opts = SimOptions {
+        glass_return_share: 0.1,
+        parked_share: 0.4,
+        ..SimOptions::default()
+    };
+    for seed in [1, 2] {
+        let sim = simulate_with(World::Hall, seed, &opts);
+        let f = filter_dynamic(&sim.scans, &GridConfig::default()).unwrap();
+        let cart = returns_near(&sim, &linemap::synth::parked_walls(World::Hall));
+        let glass = returns_near(&sim, &linemap::synth::glass_walls(World::Hall));
+        let removed = |v: &[(usize, usize)]| v.iter().filter(|&&(s, b)| f.dynamic[s][b]).count();
+        let (cart_removed, glass_removed) = (removed(&cart), removed(&glass));
+        let (d, d_removed, s, s_removed) = confusion(&sim, &f);
+        eprintln!(
+            "changing hall seed {seed}: cart {cart_removed}/{} removed, glass {glass_removed}/{} removed; \
+             all dynamic {d_removed}/{d}, static {s_removed}/{s}; {} transient cells, {} persistent",
+            cart.len(),
+            glass.len(),
+            f.stats.transient_cells,
+            f.stats.persistent_cells
+        );
+        assert!(cart.len() > 500 && glass.len() > 300);
+        assert!(
+            cart_removed as f64 >= 0.95 * cart.len() as f64,
+            "seed {seed}: {cart_removed} of {} cart returns removed",
+            cart.len()
+        );
+        assert!(
+            glass_removed as f64 <= 0.25 * glass.len() as f64,
+            "seed {seed}: {glass_removed} of {} glass returns removed",
+            glass.len()
+        );
+        assert!(d_removed as f64 >= 0.95 * d as f64, "seed {seed}");
+        assert!(s_removed as f64 <= 0.01 * s as f64, "seed {seed}");
+    }
+    // Without the evidence over time (one epoch), the cart stays and the glass goes: the
+    // test above is about that evidence.
+    let sim = simulate_with(World::Hall, 1, &opts);
+    let one = GridConfig {
+        epochs: 1,
+        ..GridConfig::default()
+    };
+    let f = filter_dynamic(&sim.scans, &one).unwrap();
+    let cart = returns_near(&sim, &linemap::synth::parked_walls(World::Hall));
+    let glass = returns_near(&sim, &linemap::synth::glass_walls(World::Hall));
+    let removed = |v: &[(usize, usize)]| v.iter().filter(|&&(s, b)| f.dynamic[s][b]).count();
+    eprintln!(
+        "one epoch: cart {}/{} removed, glass {}/{} removed",
+        removed(&cart),
+        cart.len(),
+        removed(&glass),
+        glass.len()
+    );
+    assert!(removed(&cart) * 2 < cart.len());
+    assert!(removed(&glass) * 2 > glass.len());
+}
+
+/// Share of the length of `walls` within 5 cm and 5 degrees of a segment of `segments`,
+/// sampled every 2 cm.
+fn covered_share(segments: &[linemap::Segment], walls: &[linemap::synth::TruthWall]) -> f64 {
+    let (mut covered, mut total) = (0usize, 0usize);
+    for w in walls {
+        let d = w.end - w.start;
+        let n = (d.norm() / 0.02).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let p = w.start + d * (k as f64 / n as f64);
+            total += 1;
+            covered += usize::from(segments.iter().any(|s| {
+                let u = s.end - s.start;
+                let sin = (u.perp(&d) / (u.norm() * d.norm())).abs();
+                sin < 5f64.to_radians().sin()
+                    && linemap::geom::point_segment_distance(&p, &s.start, &s.end) < 0.05
+            }));
+        }
+    }
+    covered as f64 / total.max(1) as f64
+}
+
+/// Issue 10, must show: in the map of the changing hall the glass pane is a wall and the cart
+/// that left is not, for the global methods (Hough and EM see the pane's sparse returns
+/// across all scans). The per-scan method cannot see the pane: one return in ten is never
+/// two neighbouring beams on a line, so split-and-merge finds no segment there; that is
+/// printed, not asserted.
+#[test]
+fn changing_hall_maps_have_the_glass_and_not_the_cart() {
+    let opts = SimOptions {
+        glass_return_share: 0.1,
+        parked_share: 0.4,
+        ..SimOptions::default()
+    };
+    let glass = linemap::synth::glass_walls(World::Hall);
+    let cart = linemap::synth::parked_walls(World::Hall);
+    for (seed, method) in [1, 2].into_iter().flat_map(|seed| {
+        [
+            linemap::Method::Incremental,
+            linemap::Method::Offline,
+            linemap::Method::Em,
+        ]
+        .map(|m| (seed, m))
+    }) {
+        let sim = simulate_with(World::Hall, seed, &opts);
+
+        let mut cfg = Config::default();
+        cfg.extract.method = method;
+        let out = linemap::pipeline::run_input(
+            Input::Scans(sim.scans.clone()),
+            LoadStats::default(),
+            &cfg,
+        )
+        .expect("the changing hall builds");
+        let (g, c) = (
+            covered_share(&out.segments, &glass),
+            covered_share(&out.segments, &cart),
+        );
+        eprintln!(
+            "changing hall seed {seed} {method}: glass {:.0} % covered, cart {:.0} % covered, {} segments",
+            g * 100.0,
+            c * 100.0,
+            out.segments.len()
+        );
+        assert!(
+            c <= 0.05,
+            "{method}: the cart that left is in the map ({c:.2})"
+        );
+        if method != linemap::Method::Incremental {
+            assert!(
+                g >= 0.8,
+                "{method}: the glass pane is not in the map ({g:.2})"
+            );
+        }
+    }
 }

@@ -21,7 +21,7 @@ fn nearest_truth_m(sim: &Sim, p: &Point2) -> f64 {
 
 /// Distance from `p` to the nearest person's outline at time `t_s`.
 fn nearest_person_m(sim: &Sim, t_s: f64, p: &Point2) -> f64 {
-    synth::people_at(sim.world, sim.seed, t_s)
+    synth::people_at(sim.world, sim.seed, &sim.options, t_s)
         .iter()
         .map(|d| ((p - d.center).norm() - d.radius_m).abs())
         .fold(f64::INFINITY, f64::min)

@@ -19,6 +19,9 @@
 //!   fraction of at least `min_observations` beams ended in it.
 //! - `neighbourhood_cells` (default 2): the neighbourhood radius of the classification (2 =
 //!   5x5 cells, +-10 cm).
+//! - `epochs` (default 16), `absence_p` (0.001), `min_absent_epochs` (2), `min_hit_epochs`
+//!   (5), `max_epoch_hit_share` (0.5), `persistent_ratio` (0.04): the evidence over time
+//!   (step 5 below); `epochs = 1` turns it off.
 //!
 //! # Algorithm
 //!
@@ -36,11 +39,48 @@
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.
 //! 4. **Occupancy from counts.** With the whole log at hand the counts themselves are the
 //!    evidence: the hit ratio `q(c) = hits / (hits + misses)`. A cell is *occupied* when
-//!    `hits > 0` and `q >= occupied_ratio`, *free* when `hits + misses >=
-//!    min_observations` and `q <= free_ratio` (seen through at least 9 times per hit).
-//! 5. **Classification.** A return is *dynamic* (removed) when its end cell is free **and**
-//!    no cell within `neighbourhood_cells` (Chebyshev distance) of it is occupied.
-//!    No-returns and skipped readings are never removed (they have no point anyway).
+//!    `hits > 0`, `q >= occupied_ratio` and it is not transient (step 5), *free* when
+//!    `hits + misses >= min_observations` and `q <= free_ratio` (seen through at least 9
+//!    times per hit).
+//! 5. **Evidence over time** (`epochs`, default 16). The scans are cut into equal runs
+//!    (epochs, fixed by the log, not by the threads); every cell with a hit gets its hits
+//!    and misses per epoch. With `q_on` the cell's ratio over the epochs in which it was
+//!    hit (one observation added to the denominator), an epoch without hits and `m`
+//!    misses is a *clear absence* when `(1 - q_on)^m < absence_p` (0.001): a surface
+//!    there all the time would almost surely have been hit. A cell with at least
+//!    `min_absent_epochs` (2) clear absences is *transient*: something stood there and
+//!    left, came later, or passed. A cell that is not transient, with `q >=
+//!    persistent_ratio` (0.04), whose 3x3 neighbourhood (transient cells left out) was hit
+//!    in at least `min_hit_epochs` (5) epochs with no epoch holding more than
+//!    `max_epoch_hit_share` (half) of those hits is *persistent*: hit steadily, like glass
+//!    that returns a share of the beams all the time.
+//! 6. **Classification.** A return is *dynamic* (removed) when its end cell is transient
+//!    and no cell within `neighbourhood_cells` (Chebyshev distance) is occupied, or when
+//!    its end cell is free, neither transient nor persistent, and no cell within
+//!    `neighbourhood_cells` is occupied or persistent. Evidence of change overrides the
+//!    weak protection of a persistent cell; only occupied cells protect a transient one
+//!    (the blurred front of a wall). No-returns and skipped readings are never removed
+//!    (they have no point anyway).
+//!
+//! Sack & Burgard note that the offline methods can "retrospectively identify measurements
+//! as dynamic": step 5 is that. Measured on the hall (people walking) and the changing hall
+//! (`linemap synth --world hall --parked 0.4 --glass 0.1`: a cart that stands for the first
+//! 40 % of the scans, a glass pane that returns one beam in ten), seeds 1 / 2, from
+//! `cargo test --release grid::changing_hall -- --nocapture` and `grid::hall_with`:
+//!
+//! | evidence | people removed (hall) | cart returns removed | glass returns removed | glass in the offline / EM map |
+//! |---|---:|---:|---:|---:|
+//! | whole log only (`epochs = 1`) | 99.2 / 99.8 % | 5.8 % (seed 1) | 74 % (seed 1) | - |
+//! | **16 epochs (default)** | **96.3 / 99.0 %** | **100 / 100 %** | **1.9 / 0.9 %** | **100 / 100 %** |
+//!
+//! The persistence rule costs some people: a walkway crossed again and again all through
+//! the log looks, cell by cell, like a pane that returns a few beams in a hundred; the
+//! pooled neighbourhood and the bunching bound keep most of them out (without them: glass
+//! 9-19 % removed or people 96-98 %; see the issue 10 note). Limits: an object that stays
+//! for the whole log is static (nothing tells it apart from a wall); a door that is open
+//! for part of the log is removed like the cart; glass returning fewer than about 4 % of
+//! the beams is still removed; the per-scan incremental method cannot use glass returns at
+//! all (one in ten beams never gives two neighbouring points on a line).
 //!
 //! # Choices where the paper is vague
 //!
@@ -55,7 +95,8 @@
 //!   occupied", so rarely seen cells are never judged. A beam grazing a wall ends in a
 //!   wall cell whose neighbourhood holds the wall's occupied cells, so it is kept.
 //! - *Moving-object evidence.* The paper's grid is built from the same log it filters;
-//!   so is ours. A person standing still long enough becomes "occupied" and is kept.
+//!   so is ours. A person standing still for a while and then leaving is transient (step
+//!   5) and removed, unless within `neighbourhood_cells` of an occupied cell.
 //! - *Hit ratio, not summed log-odds.* A summed log-odds `hits l_occ - misses l_free`
 //!   with a fixed "free" bound tends, for cells seen many times, to the ratio bound
 //!   `l_free / (l_occ + l_free)` (32 % with the usual 0.85 / 0.4): on fr079 that removed
@@ -139,6 +180,28 @@ pub struct GridConfig {
     /// Default 2 (5x5; tolerates the blur of walls over 2-3 cells in registered logs;
     /// chosen on the hall world and fr079, see the module docs).
     pub neighbourhood_cells: u32,
+    /// The log is cut into this many equal runs of scans (epochs) for the evidence over
+    /// time; 1 turns that evidence off (the whole-log counts alone decide). Default 16.
+    pub epochs: u32,
+    /// An epoch in which a hit cell was seen through `m` times and never hit is a *clear
+    /// absence* when a surface there, hit at the cell's ratio while present, would have
+    /// been hit with probability at least `1 - absence_p`. Default 0.001.
+    pub absence_p: f64,
+    /// A hit cell with at least this many clear absences is *transient*: something was
+    /// there for a while and left (or came, or passed). Default 2.
+    pub min_absent_epochs: u32,
+    /// A cell (not transient) is hit steadily over time when the hits of its 3x3
+    /// neighbourhood fall in at least this many epochs, none holding more than
+    /// `max_epoch_hit_share` of them. Default 5 (chosen on the changing hall, see the
+    /// module docs).
+    pub min_hit_epochs: u32,
+    /// See `min_hit_epochs`: hits that bunch in one epoch (a person who stood there a
+    /// while) are not steady. Default 0.5.
+    pub max_epoch_hit_share: f64,
+    /// A cell hit steadily over time keeps its returns (and those of free cells around it)
+    /// from this hit ratio up, though below `occupied_ratio`: glass and other surfaces that
+    /// return a share of the beams all the time. Default 0.04.
+    pub persistent_ratio: f64,
 }
 
 impl Default for GridConfig {
@@ -154,6 +217,12 @@ impl Default for GridConfig {
             free_ratio: 0.10,
             min_observations: 10,
             neighbourhood_cells: 2,
+            epochs: 16,
+            absence_p: 0.001,
+            min_absent_epochs: 2,
+            min_hit_epochs: 5,
+            max_epoch_hit_share: 0.5,
+            persistent_ratio: 0.04,
         }
     }
 }
@@ -190,6 +259,42 @@ impl GridConfig {
                 self.free_ratio, self.occupied_ratio
             )));
         }
+        if !(0.0 < self.persistent_ratio && self.persistent_ratio <= self.occupied_ratio) {
+            return Err(Error::Config(format!(
+                "need 0 < grid.persistent_ratio ({}) <= grid.occupied_ratio ({})",
+                self.persistent_ratio, self.occupied_ratio
+            )));
+        }
+        if !(self.absence_p > 0.0 && self.absence_p < 1.0) {
+            return Err(Error::Config(format!(
+                "grid.absence_p must be a probability in (0, 1), got {}",
+                self.absence_p
+            )));
+        }
+        if !(self.max_epoch_hit_share > 0.0 && self.max_epoch_hit_share <= 1.0) {
+            return Err(Error::Config(format!(
+                "grid.max_epoch_hit_share must be a share in (0, 1], got {}",
+                self.max_epoch_hit_share
+            )));
+        }
+        if self.min_absent_epochs == 0 || self.min_hit_epochs == 0 {
+            return Err(Error::Config(format!(
+                "grid.min_absent_epochs ({}) and grid.min_hit_epochs ({}) must be at least 1",
+                self.min_absent_epochs, self.min_hit_epochs
+            )));
+        }
+        if self.epochs == 0 || self.epochs > 1024 {
+            return Err(Error::Config(format!(
+                "grid.epochs must be from 1 to 1024, got {}",
+                self.epochs
+            )));
+        }
+        if self.neighbourhood_cells > 64 {
+            return Err(Error::Config(format!(
+                "grid.neighbourhood_cells must be at most 64 cells, got {}",
+                self.neighbourhood_cells
+            )));
+        }
         Ok(())
     }
 }
@@ -219,6 +324,13 @@ pub struct FilterStats {
     pub occupied_cells: u64,
     /// Cells classified free.
     pub free_cells: u64,
+    /// Epochs of the evidence over time (1: off).
+    pub epochs: usize,
+    /// Judged cells hit in too few epochs: something was there for a while and left.
+    pub transient_cells: u64,
+    /// Cells below `occupied_ratio` that keep their returns because they were hit
+    /// steadily over time (glass).
+    pub persistent_cells: u64,
     /// Free-space cell visits (the sum of all misses).
     pub cell_visits: u64,
     /// Count grids used in parallel (one per worker, bounded by `max_cells`).
@@ -246,8 +358,18 @@ pub struct OccupancyGrid {
     pub occupied_ratio: f64,
     /// Free at or below this hit ratio.
     pub free_ratio: f64,
+    /// Occupied from this hit ratio up when hit steadily over time.
+    pub persistent_ratio: f64,
     /// Free only with at least this many observations.
     pub min_observations: u32,
+    /// Epochs the evidence over time was counted in.
+    pub epochs: usize,
+    /// Flat indices of the cells with at least one hit, ascending.
+    pub hit_cells: Vec<usize>,
+    /// Per cell, its index in `hit_cells` (`u32::MAX` for cells never hit).
+    slot_of: Vec<u32>,
+    /// Per hit cell (same order): its evidence over time, judged and transient flags.
+    change: Vec<u8>,
 }
 
 impl OccupancyGrid {
@@ -272,10 +394,67 @@ impl OccupancyGrid {
         (h + m > 0).then(|| h as f64 / (h + m) as f64)
     }
 
-    /// True when cell `idx` is occupied.
+    /// The evidence-over-time flags of cell `idx` (0 for cells never hit).
+    fn change_of(&self, idx: usize) -> u8 {
+        match self.slot_of[idx] {
+            NO_SLOT => 0,
+            s => self.change[s as usize],
+        }
+    }
+
+    /// True when cell `idx` was judged over time and found transient: hit in too few of
+    /// the epochs in which a static surface would have been hit.
+    pub fn is_transient(&self, idx: usize) -> bool {
+        self.change_of(idx) & TRANSIENT != 0
+    }
+
+    /// True when cell `idx` is occupied: hit at a ratio of at least `occupied_ratio` and
+    /// not transient. Occupied cells keep every return within the neighbourhood.
     pub fn is_occupied(&self, idx: usize) -> bool {
         let (h, m) = (f64::from(self.hits[idx]), f64::from(self.misses[idx]));
-        h > 0.0 && h >= self.occupied_ratio * (h + m)
+        h > 0.0 && h >= self.occupied_ratio * (h + m) && self.change_of(idx) & TRANSIENT == 0
+    }
+
+    /// True when cell `idx` was hit steadily over time (in at least `min_hit_epochs`
+    /// epochs, not transient) at a ratio of at least `persistent_ratio`: glass. Such a cell
+    /// keeps its own returns, not its neighbours'.
+    pub fn is_persistent(&self, idx: usize) -> bool {
+        self.change_of(idx) & PERSISTENT != 0
+    }
+
+    /// The state the classification reads: the [`CELL_OCCUPIED`], [`CELL_PERSISTENT`],
+    /// [`CELL_FREE`] and [`CELL_TRANSIENT`] bits of cell `idx`.
+    pub fn cell_state(&self, idx: usize) -> u8 {
+        if self.hits[idx] == 0 {
+            // Never hit: neither occupied, persistent nor transient.
+            return if self.is_free(idx) { CELL_FREE } else { 0 };
+        }
+        let bit = |on: bool, b: u8| if on { b } else { 0 };
+        bit(self.is_occupied(idx), CELL_OCCUPIED)
+            | bit(self.is_persistent(idx), CELL_PERSISTENT)
+            | bit(self.is_free(idx), CELL_FREE)
+            | bit(self.is_transient(idx), CELL_TRANSIENT)
+    }
+
+    /// True when a return ending in cell `(i, j)` is dynamic, with `state(idx)` the
+    /// [`Self::cell_state`] of a cell: the cell is transient and no cell within `radius`
+    /// is occupied, or it is free (and neither transient nor persistent) and no cell
+    /// within `radius` is occupied or persistent. Evidence of change overrides the weak
+    /// protection of glass; only occupied cells protect a transient one (a wall's blur).
+    fn dynamic_at(&self, i: usize, j: usize, radius: u32, state: impl Fn(usize) -> u8) -> bool {
+        let own = state(self.index(i, j));
+        let clear_of = |bits: u8, r: usize| {
+            let (i0, i1) = (i.saturating_sub(r), (i + r).min(self.width - 1));
+            let (j0, j1) = (j.saturating_sub(r), (j + r).min(self.height - 1));
+            (j0..=j1).all(|jj| (i0..=i1).all(|ii| state(self.index(ii, jj)) & bits == 0))
+        };
+        if own & CELL_TRANSIENT != 0 {
+            clear_of(CELL_OCCUPIED, radius as usize)
+        } else if own & (CELL_FREE | CELL_PERSISTENT) == CELL_FREE {
+            clear_of(CELL_OCCUPIED, radius as usize) && clear_of(CELL_PERSISTENT, radius as usize)
+        } else {
+            false
+        }
     }
 
     /// True when cell `idx` is free: seen through far more often than hit.
@@ -289,19 +468,11 @@ impl OccupancyGrid {
         self.hits[idx] == 0 && self.misses[idx] == 0
     }
 
-    /// True when a beam ending at world point `p` is dynamic: its cell is free and no
-    /// cell within `radius` cells is occupied. Points outside the grid are not dynamic.
+    /// True when a beam ending at world point `p` is dynamic (see the module docs, step 6,
+    /// for the rule). Points outside the grid are not dynamic.
     pub fn ends_in_free_space(&self, p: &Point2, radius: u32) -> bool {
-        let Some((i, j)) = self.cell_of(p) else {
-            return false;
-        };
-        if !self.is_free(self.index(i, j)) {
-            return false;
-        }
-        let r = radius as usize;
-        let (i0, i1) = (i.saturating_sub(r), (i + r).min(self.width - 1));
-        let (j0, j1) = (j.saturating_sub(r), (j + r).min(self.height - 1));
-        (j0..=j1).all(|jj| (i0..=i1).all(|ii| !self.is_occupied(self.index(ii, jj))))
+        self.cell_of(p)
+            .is_some_and(|(i, j)| self.dynamic_at(i, j, radius, |c| self.cell_state(c)))
     }
 
     fn to_grid(&self, x: f64, y: f64) -> [f64; 2] {
@@ -334,14 +505,28 @@ struct Ray {
     hit: Option<[f64; 2]>,
 }
 
-/// The ray of beam `i` of `scan` (step 1), `None` when the reading says nothing.
+/// The world-frame direction `(sin, cos)` of every beam of every scan, computed once:
+/// the grid's passes and the classification all read it (16 bytes per beam; the sine and
+/// cosine were the filter's largest cost after the traversal).
+fn directions(scans: &[Scan]) -> Vec<Vec<(f64, f64)>> {
+    scans
+        .par_iter()
+        .map(|scan| {
+            (0..scan.ranges_m.len())
+                .map(|i| scan.beam_angle_in_world(i).sin_cos())
+                .collect()
+        })
+        .collect()
+}
+
+/// The ray of beam `i` of `scan` (step 1) with direction `dir` (from [`directions`]),
+/// `None` when the reading says nothing.
 #[inline]
-fn ray(scan: &Scan, i: usize, cfg: &GridConfig) -> Option<Ray> {
+fn ray(scan: &Scan, i: usize, dir: (f64, f64), cfg: &GridConfig) -> Option<Ray> {
     let r = *scan.ranges_m.get(i)?;
     let p = &scan.world_from_sensor;
     let origin = [p.x_m, p.y_m];
-    let a = scan.beam_angle_in_world(i);
-    let (s, c) = a.sin_cos();
+    let (s, c) = dir;
     if !(origin[0].is_finite() && origin[1].is_finite() && s.is_finite()) {
         return None;
     }
@@ -367,7 +552,7 @@ fn ray(scan: &Scan, i: usize, cfg: &GridConfig) -> Option<Ray> {
 }
 
 /// Bounding box `[min_x, min_y, max_x, max_y]` of all rays (step 2); `None` when empty.
-fn extent(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 4]> {
+fn extent(scans: &[Scan], dirs: &[Vec<(f64, f64)>], cfg: &GridConfig) -> Option<[f64; 4]> {
     let grow = |b: &mut [f64; 4], p: [f64; 2]| {
         b[0] = b[0].min(p[0]);
         b[1] = b[1].min(p[1]);
@@ -383,10 +568,11 @@ fn extent(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 4]> {
     // min/max are exact and order-independent, so the parallel reduction is deterministic.
     let b = scans
         .par_iter()
-        .map(|scan| {
+        .zip(dirs)
+        .map(|(scan, dirs)| {
             let mut b = empty;
-            for i in 0..scan.ranges_m.len() {
-                if let Some(r) = ray(scan, i, cfg) {
+            for (i, &d) in dirs.iter().enumerate() {
+                if let Some(r) = ray(scan, i, d, cfg) {
                     grow(&mut b, r.origin);
                     if let Some(p) = r.free_end {
                         grow(&mut b, p);
@@ -412,13 +598,22 @@ fn extent(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 4]> {
     (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
 }
 
-/// Builds the occupancy grid of `scans` (steps 1-4); also returns the number of count
+/// Builds the occupancy grid of `scans` (steps 1-5); also returns the number of count
 /// grids used.
 pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, usize)> {
+    build_grid_with(scans, &directions(scans), cfg)
+}
+
+/// [`build_grid`] with the beams' directions at hand.
+fn build_grid_with(
+    scans: &[Scan],
+    dirs: &[Vec<(f64, f64)>],
+    cfg: &GridConfig,
+) -> Result<(OccupancyGrid, usize)> {
     cfg.validate()?;
     let res = cfg.resolution_m;
     let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
-    let b = extent(scans, cfg).unwrap_or([0.0; 4]);
+    let b = extent(scans, dirs, cfg).unwrap_or([0.0; 4]);
     // Half a cell more on the low side puts the lowest point at a cell centre, away from
     // boundaries, so rounding never moves it out of the grid.
     let origin_m = [b[0] - (margin + 0.5) * res, b[1] - (margin + 0.5) * res];
@@ -449,46 +644,166 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
         });
     }
 
-    // Step 3: one count grid per chunk of scans, summed exactly.
+    // Epochs: equal runs of scans, fixed by the log alone (not by the thread count).
+    let epochs = (cfg.epochs as usize).clamp(1, scans.len().max(1));
+    let epoch_start = |e: usize| e * scans.len() / epochs;
+    // Count grids: one per chunk of whole epochs, fewer when their grids together would
+    // exceed `max_cells`.
     let by_memory = (cfg.max_cells as usize / cells.max(1)).max(1);
     let n_chunks = rayon::current_num_threads()
         .min(by_memory)
-        .min(scans.len())
+        .min(epochs)
         .max(1);
-    let chunk_len = scans.len().div_ceil(n_chunks).max(1);
+    let chunk_epochs: Vec<std::ops::Range<usize>> = (0..n_chunks)
+        .map(|c| c * epochs / n_chunks..(c + 1) * epochs / n_chunks)
+        .collect();
     let to_grid = |p: [f64; 2]| [(p[0] - origin_m[0]) / res, (p[1] - origin_m[1]) / res];
-    let count = |chunk: &[Scan]| {
-        let mut hits = vec![0u32; cells];
-        let mut misses = vec![0u32; cells];
-        for scan in chunk {
-            for i in 0..scan.ranges_m.len() {
-                let Some(r) = ray(scan, i, cfg) else {
-                    continue;
-                };
-                if let Some(e) = r.free_end {
-                    raycast::count_cells(&mut misses, width, to_grid(r.origin), to_grid(e));
-                }
-                if let Some(p) = r.hit {
-                    let g = to_grid(p);
-                    hits[g[1] as usize * width + g[0] as usize] += 1;
+    let hit_cell = |p: [f64; 2]| {
+        let g = to_grid(p);
+        g[1] as usize * width + g[0] as usize
+    };
+
+    // Step 3a: hits, one grid per chunk, summed exactly.
+    let parts: Vec<Vec<u32>> = chunk_epochs
+        .par_iter()
+        .map(|es| {
+            let mut hits = vec![0u32; cells];
+            let range = epoch_start(es.start)..epoch_start(es.end);
+            for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
+                for (i, &d) in dirs.iter().enumerate() {
+                    if let Some(p) = ray(scan, i, d, cfg).and_then(|r| r.hit) {
+                        hits[hit_cell(p)] += 1;
+                    }
                 }
             }
-        }
-        (hits, misses)
-    };
-    let mut parts: Vec<(Vec<u32>, Vec<u32>)> = scans.par_chunks(chunk_len).map(count).collect();
-    let (mut hits, mut misses) = parts
-        .pop()
-        .unwrap_or_else(|| (vec![0; cells], vec![0; cells]));
-    for (h, m) in &parts {
-        hits.par_iter_mut()
-            .zip(h.par_iter())
-            .for_each(|(a, b)| *a += b);
-        misses
-            .par_iter_mut()
-            .zip(m.par_iter())
-            .for_each(|(a, b)| *a += b);
+            hits
+        })
+        .collect();
+    let hits = sum_grids(parts, cells);
+    let hit_cells: Vec<usize> = (0..cells)
+        .into_par_iter()
+        .filter(|&c| hits[c] > 0)
+        .collect();
+    // Slots fit u32: there are fewer hit cells than beams, and beams < u32::MAX.
+    let mut slot_of = vec![NO_SLOT; cells];
+    for (s, &c) in hit_cells.iter().enumerate() {
+        slot_of[c] = s as u32;
     }
+
+    // Step 3b: misses, one grid per chunk, and per epoch the hits and misses of every
+    // hit cell (differences of the chunk's running counts at the epoch's end).
+    let slots = hit_cells.len();
+    let parts: Vec<(Vec<u32>, Vec<[u32; 2]>)> = chunk_epochs
+        .par_iter()
+        .map(|es| {
+            let mut misses = vec![0u32; cells];
+            let mut per_epoch = vec![[0u32; 2]; es.len() * slots];
+            let mut seen = vec![0u32; slots];
+            for (k, e) in es.clone().enumerate() {
+                let row = &mut per_epoch[k * slots..(k + 1) * slots];
+                let range = epoch_start(e)..epoch_start(e + 1);
+                for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
+                    for (i, &d) in dirs.iter().enumerate() {
+                        let Some(r) = ray(scan, i, d, cfg) else {
+                            continue;
+                        };
+                        if let Some(e) = r.free_end {
+                            raycast::count_cells(&mut misses, width, to_grid(r.origin), to_grid(e));
+                        }
+                        if let Some(p) = r.hit {
+                            row[slot_of[hit_cell(p)] as usize][0] += 1;
+                        }
+                    }
+                }
+                for (s, &c) in hit_cells.iter().enumerate() {
+                    row[s][1] = misses[c] - seen[s];
+                    seen[s] = misses[c];
+                }
+            }
+            (misses, per_epoch)
+        })
+        .collect();
+    let mut per_epoch = Vec::with_capacity(epochs * slots);
+    let misses = sum_grids(
+        parts
+            .into_iter()
+            .map(|(m, e)| {
+                per_epoch.extend(e);
+                m
+            })
+            .collect(),
+        cells,
+    );
+
+    // Step 5: the evidence over time of every hit cell.
+    let change: Vec<u8> = (0..slots)
+        .into_par_iter()
+        .map(|s| {
+            let counts = |e: usize| per_epoch[e * slots + s];
+            // The cell's hit ratio while it was there: over the epochs with hits.
+            let (mut h_on, mut n_on) = (0u64, 0u64);
+            for e in 0..epochs {
+                let [h, m] = counts(e);
+                if h > 0 {
+                    h_on += u64::from(h);
+                    n_on += u64::from(h) + u64::from(m);
+                }
+            }
+            // An epoch without hits is a clear absence when a surface there at that
+            // ratio would have been hit with probability >= 1 - absence_p. The ratio
+            // counts one more observation than it had, so a cell hit once in one look
+            // (ratio 1) does not make every later miss an absence.
+            let log_miss = (-(h_on as f64 / (n_on + 1) as f64)).ln_1p();
+            let absent = (0..epochs)
+                .filter(|&e| {
+                    let [h, m] = counts(e);
+                    h == 0 && f64::from(m) * log_miss < cfg.absence_p.ln()
+                })
+                .count();
+            if absent >= cfg.min_absent_epochs as usize {
+                TRANSIENT
+            } else {
+                0
+            }
+        })
+        .collect();
+
+    // Steady low-ratio cells (glass): the hits of a cell and its 3x3 neighbours that are
+    // not transient, pooled per epoch (one in ten beams on 5 cm cells is too few to judge
+    // a cell alone), must fall in at least `min_hit_epochs` epochs with no epoch holding
+    // more than `max_epoch_hit_share` of them; the cell's own ratio must reach
+    // `persistent_ratio`.
+    let change: Vec<u8> = (0..slots)
+        .into_par_iter()
+        .map(|s| {
+            let c = hit_cells[s];
+            let own_q_ok = f64::from(hits[c])
+                >= cfg.persistent_ratio * (f64::from(hits[c]) + f64::from(misses[c]));
+            if change[s] & TRANSIENT != 0 || !own_q_ok {
+                return change[s];
+            }
+            let (i, j) = (c % width, c / width);
+            let mut pooled = vec![0u32; epochs];
+            for jj in j.saturating_sub(1)..=(j + 1).min(height - 1) {
+                for ii in i.saturating_sub(1)..=(i + 1).min(width - 1) {
+                    let n = slot_of[jj * width + ii];
+                    if n == NO_SLOT || change[n as usize] & TRANSIENT != 0 {
+                        continue;
+                    }
+                    for (e, h) in pooled.iter_mut().enumerate() {
+                        *h += per_epoch[e * slots + n as usize][0];
+                    }
+                }
+            }
+            let present = pooled.iter().filter(|h| **h > 0).count() as u32;
+            let total: u32 = pooled.iter().sum();
+            let h_max = pooled.iter().copied().max().unwrap_or(0);
+            let steady = present >= cfg.min_hit_epochs
+                && f64::from(h_max) <= cfg.max_epoch_hit_share * f64::from(total);
+            change[s] | if steady { PERSISTENT } else { 0 }
+        })
+        .collect();
+
     Ok((
         OccupancyGrid {
             origin_m,
@@ -499,10 +814,43 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
             misses,
             occupied_ratio: cfg.occupied_ratio,
             free_ratio: cfg.free_ratio,
+            persistent_ratio: cfg.persistent_ratio,
             min_observations: cfg.min_observations,
+            epochs,
+            hit_cells,
+            slot_of,
+            change,
         },
         n_chunks,
     ))
+}
+
+/// [`OccupancyGrid::cell_state`] bit: occupied ([`OccupancyGrid::is_occupied`]).
+pub const CELL_OCCUPIED: u8 = 1;
+/// [`OccupancyGrid::cell_state`] bit: hit steadily ([`OccupancyGrid::is_persistent`]).
+pub const CELL_PERSISTENT: u8 = 2;
+/// [`OccupancyGrid::cell_state`] bit: free ([`OccupancyGrid::is_free`]).
+pub const CELL_FREE: u8 = 4;
+/// [`OccupancyGrid::cell_state`] bit: transient ([`OccupancyGrid::is_transient`]).
+pub const CELL_TRANSIENT: u8 = 8;
+
+/// The slot of a cell never hit.
+const NO_SLOT: u32 = u32::MAX;
+
+/// Flag of a hit cell with at least `min_absent_epochs` clear absences.
+const TRANSIENT: u8 = 1;
+/// Flag of a hit cell, not transient, hit steadily over time (see `build_grid_with`).
+const PERSISTENT: u8 = 2;
+
+/// The cell-wise sum of count grids (the last one is the accumulator); exact.
+fn sum_grids(mut parts: Vec<Vec<u32>>, cells: usize) -> Vec<u32> {
+    let mut sum = parts.pop().unwrap_or_else(|| vec![0; cells]);
+    for p in &parts {
+        sum.par_iter_mut()
+            .zip(p.par_iter())
+            .for_each(|(a, b)| *a += b);
+    }
+    sum
 }
 
 /// Removes beams that end in free space (Sack & Burgard s2.2): builds the occupancy grid over all
@@ -510,40 +858,59 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
 /// Deterministic for any number of threads.
 pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
     let t0 = Instant::now();
-    let (grid, count_grids) = build_grid(scans, cfg)?;
+    let dirs = directions(scans);
+    let (grid, count_grids) = build_grid_with(scans, &dirs, cfg)?;
 
-    // Step 5: classify every return, scans in parallel, collected in order. Cell states
-    // first (bit 0 occupied, bit 1 free), so the neighbourhood test reads bytes.
+    // Step 6: classify every return, scans in parallel, collected in order. Cell states
+    // first, so the neighbourhood test reads bytes.
     let state: Vec<u8> = (0..grid.hits.len())
         .into_par_iter()
-        .map(|c| u8::from(grid.is_occupied(c)) | (u8::from(grid.is_free(c)) << 1))
+        .map(|c| grid.cell_state(c))
         .collect();
-    let r = cfg.neighbourhood_cells as usize;
     let is_dynamic = |p: &Point2| {
-        let Some((i, j)) = grid.cell_of(p) else {
-            return false;
-        };
-        if state[grid.index(i, j)] & 2 == 0 {
-            return false;
-        }
-        let (i0, i1) = (i.saturating_sub(r), (i + r).min(grid.width - 1));
-        let (j0, j1) = (j.saturating_sub(r), (j + r).min(grid.height - 1));
-        (j0..=j1).all(|jj| {
-            let row = &state[grid.index(i0, jj)..=grid.index(i1, jj)];
-            row.iter().all(|s| s & 1 == 0)
-        })
+        grid.cell_of(p)
+            .is_some_and(|(i, j)| grid.dynamic_at(i, j, cfg.neighbourhood_cells, |c| state[c]))
     };
-    let dynamic: Vec<Vec<bool>> = scans
+    // Per scan: the flags, and the kept and removed end points (from the same
+    // directions, so they are the points `Scan::endpoint_in_world` gives).
+    type PerScan = (Vec<bool>, Vec<Point2>, Vec<Point2>);
+    let per_scan: Vec<PerScan> = scans
         .par_iter()
-        .map(|scan| {
-            (0..scan.ranges_m.len())
-                .map(|i| scan.endpoint_in_world(i).is_some_and(|p| is_dynamic(&p)))
-                .collect()
+        .zip(&dirs)
+        .map(|(scan, dirs)| {
+            let mut out: PerScan = (Vec::with_capacity(dirs.len()), Vec::new(), Vec::new());
+            for (i, &d) in dirs.iter().enumerate() {
+                let hit = ray(scan, i, d, cfg).and_then(|r| r.hit);
+                let Some(p) = hit.map(|p| Point2::new(p[0], p[1])) else {
+                    out.0.push(false);
+                    continue;
+                };
+                let dynamic = is_dynamic(&p);
+                out.0.push(dynamic);
+                if dynamic { &mut out.2 } else { &mut out.1 }.push(p);
+            }
+            out
         })
         .collect();
-
-    let map = PointMap::from_scans(scans, |s, b| !dynamic[s][b]);
-    let removed = PointMap::from_scans(scans, |s, b| dynamic[s][b]);
+    let point_map = |pick: fn(&PerScan) -> &Vec<Point2>| {
+        let mut map = PointMap {
+            points: Vec::with_capacity(per_scan.iter().map(|p| pick(p).len()).sum()),
+            scans: Vec::with_capacity(scans.len()),
+        };
+        for (scan, p) in scans.iter().zip(&per_scan) {
+            let start = map.points.len();
+            map.points.extend_from_slice(pick(p));
+            map.scans.push(crate::point_map::ScanSpan {
+                start,
+                end: map.points.len(),
+                origin: scan.world_from_sensor.origin(),
+            });
+        }
+        map
+    };
+    let map = point_map(|p| &p.1);
+    let removed = point_map(|p| &p.2);
+    let dynamic: Vec<Vec<bool>> = per_scan.into_iter().map(|p| p.0).collect();
     let beams: u64 = scans.iter().map(|s| s.ranges_m.len() as u64).sum();
     let no_returns: u64 = scans
         .iter()
@@ -556,8 +923,17 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
         .sum();
     let returns = (map.points.len() + removed.points.len()) as u64;
     let dynamic_beams = removed.points.len() as u64;
-    let occupied_cells = state.par_iter().filter(|s| **s & 1 != 0).count() as u64;
-    let free_cells = state.par_iter().filter(|s| **s & 2 != 0).count() as u64;
+    let occupied_cells = state
+        .par_iter()
+        .filter(|s| **s & CELL_OCCUPIED != 0)
+        .count() as u64;
+    let free_cells = state.par_iter().filter(|s| **s & CELL_FREE != 0).count() as u64;
+    let transient_cells = grid.change.iter().filter(|f| **f & TRANSIENT != 0).count() as u64;
+    let persistent_cells = grid
+        .hit_cells
+        .par_iter()
+        .filter(|&&c| grid.is_persistent(c) && !grid.is_occupied(c))
+        .count() as u64;
     let cell_visits = grid.misses.par_iter().map(|m| u64::from(*m)).sum();
     let stats = FilterStats {
         beams,
@@ -575,6 +951,9 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
         grid_origin_m: grid.origin_m,
         occupied_cells,
         free_cells,
+        epochs: grid.epochs,
+        transient_cells,
+        persistent_cells,
         cell_visits,
         count_grids,
         time_s: t0.elapsed().as_secs_f64(),

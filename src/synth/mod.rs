@@ -26,7 +26,15 @@
 //!    person (placed at the scan's time) and take the nearest hit within 30 m; no hit is
 //!    [`NO_RETURN`]; a hit gets noise `σ·z`, `z` a truncated standard normal from a
 //!    SplitMix64 stream seeded with `seed`, drawn in scan and beam order;
-//! 5. label the beam dynamic when the nearest hit was a person.
+//! 5. label the beam dynamic when the nearest hit was a person (or the parked cart, below).
+//!
+//! Changing scenes and glass ([`SimOptions::parked_share`], [`SimOptions::glass_return_share`],
+//! hall only, off by default): a 1 m × 0.6 m cart stands beside the middle row for the first
+//! share of the scans and is gone afterwards (its returns are labelled dynamic, it is not a
+//! truth wall), and a 4.4 m glass pane between two pillars returns each beam with the given
+//! probability (drawn from its own stream, one draw per beam of the run) and lets the rest
+//! pass to whatever lies behind (it is a truth wall). The people's lanes keep 0.5 m from
+//! both when they are on.
 //!
 //! Registration blur and thick walls ([`SimOptions`], off by default): real logs are
 //! SLAM-corrected, and their poses carry an error of a few centimetres and a few tenths of
@@ -133,6 +141,14 @@ pub struct SimOptions {
     pub pose_noise_deg: f64,
     /// Thickness of the office's walls and of free-standing wall pieces, metres (0: none).
     pub wall_thickness_m: f64,
+    /// Share of the beams the hall's glass pane returns, the rest pass through it (0: no
+    /// glass; worlds without a pane ignore it).
+    #[serde(default)]
+    pub glass_return_share: f64,
+    /// Share of the run, from its first scan, during which the hall's cart stands in it;
+    /// then it is gone (0: no cart; worlds without one ignore it).
+    #[serde(default)]
+    pub parked_share: f64,
 }
 
 impl SimOptions {
@@ -142,6 +158,8 @@ impl SimOptions {
         pose_noise_m: 0.02,
         pose_noise_deg: 0.3,
         wall_thickness_m: 0.15,
+        glass_return_share: 0.0,
+        parked_share: 0.0,
     };
 
     /// True when the logged poses carry an error.
@@ -163,6 +181,8 @@ const CLEAN: SimOptions = SimOptions {
     pose_noise_m: 0.0,
     pose_noise_deg: 0.0,
     wall_thickness_m: 0.0,
+    glass_return_share: 0.0,
+    parked_share: 0.0,
 };
 
 /// A static wall or furniture edge of a simulated world, world frame, metres.
@@ -267,6 +287,31 @@ fn pose_noise_seed(seed: u64) -> u64 {
     seed ^ 0x5EED_0FB1_0B0F_u64
 }
 
+/// Seed of the glass pane's return draws, a stream apart from all others.
+fn glass_seed(seed: u64) -> u64 {
+    seed ^ 0x06_1A55_CAFE_u64
+}
+
+/// The layout whose walls the people's lanes keep clear of: the thin static walls plus
+/// the glass pane and the cart when the run has them (thickness does not move people).
+fn lane_layout(world: World, opts: &SimOptions) -> worlds::Layout {
+    let mut layout = worlds::layout(world, 0.0);
+    if opts.glass_return_share > 0.0 {
+        layout.walls.extend(layout.glass.iter().copied());
+    }
+    if opts.parked_share > 0.0 {
+        layout.walls.extend(layout.parked.iter().copied());
+    }
+    layout
+}
+
+fn walkers_of(world: World, seed: u64, opts: &SimOptions) -> Vec<worlds::Walker> {
+    worlds::walkers(
+        &lane_layout(world, opts),
+        &mut rng::SplitMix64::new(people_seed(seed)),
+    )
+}
+
 /// The logged poses: `true pose + e_k` with `e` the Gauss-Markov process of the module
 /// docs; the true poses when `opts` has no pose noise.
 fn logged_poses(
@@ -338,26 +383,39 @@ pub fn simulate(world: World, seed: u64) -> Sim {
 pub fn simulate_with(world: World, seed: u64, opts: &SimOptions) -> Sim {
     // 1. The layout; 2. the people's lanes.
     let layout = worlds::layout(world, opts.wall_thickness_m);
-    // The lanes come from the thin layout, so thickness does not move the people.
-    let walkers = worlds::walkers(
-        &worlds::layout(world, 0.0),
-        &mut rng::SplitMix64::new(people_seed(seed)),
-    );
-    let segments: Vec<(Point2, Point2)> = layout.walls.iter().map(|w| (w.start, w.end)).collect();
+    let walkers = walkers_of(world, seed, opts);
+    let as_pairs = |walls: &[TruthWall]| -> Vec<(Point2, Point2)> {
+        walls.iter().map(|w| (w.start, w.end)).collect()
+    };
+    let segments = as_pairs(&layout.walls);
+    let glass = if opts.glass_return_share > 0.0 {
+        as_pairs(&layout.glass)
+    } else {
+        Vec::new()
+    };
+    let parked = as_pairs(&layout.parked);
     let mut noise = rng::SplitMix64::new(seed);
+    let mut glass_draws = rng::SplitMix64::new(glass_seed(seed));
 
     // 3. The robot's scan poses.
     let poses = motion::scan_poses(&layout.waypoints, layout.start_heading_rad);
     let true_poses: Vec<crate::scan::Pose2> = poses.iter().map(|p| p.pose).collect();
     let logged = logged_poses(&true_poses, opts, seed);
-    let mut scans = Vec::with_capacity(poses.len());
-    let mut dynamic = Vec::with_capacity(poses.len());
-    for (stamped, logged_pose) in poses.into_iter().zip(&logged) {
+    let n_scans = poses.len();
+    let mut scans = Vec::with_capacity(n_scans);
+    let mut dynamic = Vec::with_capacity(n_scans);
+    for (k, (stamped, logged_pose)) in poses.into_iter().zip(&logged).enumerate() {
         let people = people_near(&walkers, stamped.t_s, &stamped.pose.origin());
         let scene = raycast::Scene {
             segments: &segments,
             circles: &layout.round_walls,
             people: &people,
+            glass: &glass,
+            parked: if parked_at(k, n_scans, opts) {
+                &parked
+            } else {
+                &[]
+            },
         };
         let pose = stamped.pose;
         let origin = pose.origin();
@@ -367,12 +425,19 @@ pub fn simulate_with(world: World, seed: u64, opts: &SimOptions) -> Sim {
             // 4. Nearest exact hit, plus noise.
             let angle = pose.theta_rad + ANGLE_MIN_RAD + i as f64 * ANGLE_INCREMENT_RAD;
             let dir = Vector2::new(angle.cos(), angle.sin());
-            match scene.cast(&origin, &dir, MAX_RANGE_M) {
+            // Drawn for every beam of a run with glass, so the draws follow scan and
+            // beam order whatever the beam meets.
+            let glass_returns =
+                !glass.is_empty() && glass_draws.uniform(0.0, 1.0) < opts.glass_return_share;
+            match scene.cast(&origin, &dir, MAX_RANGE_M, glass_returns) {
                 Some((t, hit)) => {
                     let z = noise.truncated_normal(NOISE_TRUNCATION_SIGMAS);
                     ranges_m.push((t + RANGE_SIGMA_M * z) as f32);
-                    // 5. The label.
-                    labels.push(matches!(hit, raycast::Hit::Person(_)));
+                    // 5. The label: people and the parked cart are not part of the map.
+                    labels.push(matches!(
+                        hit,
+                        raycast::Hit::Person(_) | raycast::Hit::Parked(_)
+                    ));
                 }
                 None => {
                     ranges_m.push(NO_RETURN);
@@ -390,15 +455,22 @@ pub fn simulate_with(world: World, seed: u64, opts: &SimOptions) -> Sim {
         dynamic.push(labels);
     }
 
+    let mut truth = layout.truth();
+    truth.extend(glass.iter().map(|&(start, end)| TruthWall { start, end }));
     Sim {
         world,
         seed,
         options: *opts,
         scans,
         true_poses,
-        truth: sorted_truth(layout.truth()),
+        truth: sorted_truth(truth),
         dynamic,
     }
+}
+
+/// True when the cart stands in scan `k` of `n`: during the first `parked_share` of the run.
+fn parked_at(k: usize, n: usize, opts: &SimOptions) -> bool {
+    opts.parked_share > 0.0 && (k as f64) < opts.parked_share * n as f64
 }
 
 /// The truth walls in the canonical map order: each wall's lexicographically smaller end
@@ -438,19 +510,29 @@ pub fn people_in_scan(sim: &Sim, scan_index: usize) -> Vec<Disc> {
     let Some(scan) = sim.scans.get(scan_index) else {
         return Vec::new();
     };
-    let layout = worlds::layout(sim.world, 0.0);
-    let walkers = worlds::walkers(&layout, &mut rng::SplitMix64::new(people_seed(sim.seed)));
+    let walkers = walkers_of(sim.world, sim.seed, &sim.options);
     people_near(&walkers, scan.stamp_s, &sim.true_poses[scan_index].origin())
 }
 
-/// All people of `world` run with `seed` at time `t_s`, wherever the robot is (empty for
-/// worlds without people).
-pub fn people_at(world: World, seed: u64, t_s: f64) -> Vec<Disc> {
-    let layout = worlds::layout(world, 0.0);
-    worlds::walkers(&layout, &mut rng::SplitMix64::new(people_seed(seed)))
+/// All people of `world` run with `seed` and `opts` at time `t_s`, wherever the robot is
+/// (empty for worlds without people).
+pub fn people_at(world: World, seed: u64, opts: &SimOptions, t_s: f64) -> Vec<Disc> {
+    walkers_of(world, seed, opts)
         .iter()
         .map(|w| w.at(t_s))
         .collect()
+}
+
+/// The glass pane(s) of `world` (empty for worlds without glass), whether a run uses
+/// them or not (see [`SimOptions::glass_return_share`]).
+pub fn glass_walls(world: World) -> Vec<TruthWall> {
+    worlds::layout(world, 0.0).glass
+}
+
+/// The edges of the object `world` parks for part of a run (empty for worlds without
+/// one; see [`SimOptions::parked_share`]).
+pub fn parked_walls(world: World) -> Vec<TruthWall> {
+    worlds::layout(world, 0.0).parked
 }
 
 /// The truth walls as a line map (end points only).
@@ -478,8 +560,8 @@ pub fn truth_json(sim: &Sim) -> LineMapJson {
 
 /// The per-beam labels of a run, as written to `<world>.labels.json`.
 ///
-/// A beam is dynamic when it returned from a person; every other beam (a return from a
-/// wall, or a no-return) is static.
+/// A beam is dynamic when it returned from a person or the parked cart; every other beam
+/// (a return from a wall or glass, or a no-return) is static.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LabelsJson {
@@ -558,6 +640,20 @@ pub fn log_gz(sim: &Sim) -> std::io::Result<Vec<u8>> {
     if o.wall_thickness_m > 0.0 {
         writeln!(text, "# walls {} m thick", o.wall_thickness_m)?;
     }
+    if o.glass_return_share > 0.0 {
+        writeln!(
+            text,
+            "# glass pane returns {} of the beams",
+            o.glass_return_share
+        )?;
+    }
+    if o.parked_share > 0.0 {
+        writeln!(
+            text,
+            "# cart parked for the first {} of the scans",
+            o.parked_share
+        )?;
+    }
     crate::io::carmen::write_flaser(&mut text, &sim.scans, NO_RETURN_SENTINEL_M)?;
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
     gz.write_all(&text)?;
@@ -621,6 +717,8 @@ mod tests {
                     segments: &segments,
                     circles: &layout.round_walls,
                     people: &people,
+                    glass: &[],
+                    parked: &[],
                 };
                 (0..s.ranges_m.len())
                     .map(|i| {
@@ -631,6 +729,7 @@ mod tests {
                             &true_pose.origin(),
                             &Vector2::new(a.cos(), a.sin()),
                             MAX_RANGE_M,
+                            false,
                         )
                     })
                     .collect()
@@ -729,7 +828,7 @@ mod tests {
         let people: Vec<Vec<Disc>> = sim
             .scans
             .iter()
-            .map(|s| people_at(World::Hall, 5, s.stamp_s))
+            .map(|s| people_at(World::Hall, 5, &SimOptions::default(), s.stamp_s))
             .collect();
         assert_eq!(people[0].len(), worlds::HALL_PEOPLE);
         for k in 0..worlds::HALL_PEOPLE {
@@ -748,8 +847,8 @@ mod tests {
         }
         // Different seeds, different lanes.
         assert_ne!(
-            people_at(World::Hall, 5, 0.0),
-            people_at(World::Hall, 6, 0.0)
+            people_at(World::Hall, 5, &SimOptions::default(), 0.0),
+            people_at(World::Hall, 6, &SimOptions::default(), 0.0)
         );
     }
 

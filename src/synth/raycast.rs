@@ -68,6 +68,10 @@ pub(crate) enum Hit {
     Circle(usize),
     /// A person, by index.
     Person(usize),
+    /// A glass pane, by index (only when the beam returned from the glass).
+    Glass(usize),
+    /// An edge of the parked object, by index.
+    Parked(usize),
 }
 
 /// A disc: a person, or a round room seen from inside.
@@ -88,15 +92,21 @@ pub(crate) struct Scene<'a> {
     pub circles: &'a [Disc],
     /// People, hit from outside only.
     pub people: &'a [Disc],
+    /// Glass panes: a beam returns from one only when the caller says so, else passes.
+    pub glass: &'a [(Point2, Point2)],
+    /// Edges of an object parked at this instant (empty when it is not there).
+    pub parked: &'a [(Point2, Point2)],
 }
 
 impl Scene<'_> {
-    /// The nearest hit along `origin + t·dir` within `max_range_m`, exact.
+    /// The nearest hit along `origin + t·dir` within `max_range_m`, exact; glass counts
+    /// only when `glass_returns` (the beam is one of the share glass reflects).
     pub(crate) fn cast(
         &self,
         origin: &Point2,
         dir: &Vector2,
         max_range_m: f64,
+        glass_returns: bool,
     ) -> Option<(f64, Hit)> {
         let mut best: Option<(f64, Hit)> = None;
         let mut consider = |t: Option<f64>, hit: Hit| {
@@ -121,6 +131,14 @@ impl Scene<'_> {
                 ray_circle(origin, dir, &p.center, p.radius_m, false),
                 Hit::Person(i),
             );
+        }
+        for (i, (a, b)) in self.parked.iter().enumerate() {
+            consider(ray_segment(origin, dir, a, b), Hit::Parked(i));
+        }
+        if glass_returns {
+            for (i, (a, b)) in self.glass.iter().enumerate() {
+                consider(ray_segment(origin, dir, a, b), Hit::Glass(i));
+            }
         }
         best
     }
@@ -205,13 +223,19 @@ mod tests {
             segments: &segs,
             circles: &[],
             people: &people,
+            glass: &[],
+            parked: &[],
         };
-        let (t, hit) = scene.cast(&Point2::origin(), &dir(0.0), 30.0).unwrap();
+        let (t, hit) = scene
+            .cast(&Point2::origin(), &dir(0.0), 30.0, true)
+            .unwrap();
         assert!((t - 1.3).abs() < 1e-12);
         assert_eq!(hit, Hit::Person(0));
-        let (t, hit) = scene.cast(&Point2::new(0.0, 0.5), &dir(0.0), 30.0).unwrap();
+        let (t, hit) = scene
+            .cast(&Point2::new(0.0, 0.5), &dir(0.0), 30.0, true)
+            .unwrap();
         assert_eq!((t, hit), (2.0, Hit::Segment(1)));
-        assert_eq!(scene.cast(&Point2::origin(), &dir(0.0), 1.0), None);
-        assert_eq!(scene.cast(&Point2::origin(), &dir(180.0), 30.0), None);
+        assert_eq!(scene.cast(&Point2::origin(), &dir(0.0), 1.0, true), None);
+        assert_eq!(scene.cast(&Point2::origin(), &dir(180.0), 30.0, true), None);
     }
 }

@@ -29,6 +29,12 @@ pub(crate) struct Layout {
     pub people: usize,
     /// Corners (min, max) of the box people walk in.
     pub people_area: (Point2, Point2),
+    /// A glass pane, used when the run asks for glass (see
+    /// [`super::SimOptions::glass_return_share`]); empty for worlds without one.
+    pub glass: Vec<TruthWall>,
+    /// The outline of an object parked for part of the run (see
+    /// [`super::SimOptions::parked_share`]); empty for worlds without one.
+    pub parked: Vec<TruthWall>,
 }
 
 impl Layout {
@@ -271,6 +277,8 @@ fn office(thickness_m: f64) -> Layout {
         start_heading_rad: 0.0,
         people: 0,
         people_area: (Point2::origin(), Point2::origin()),
+        glass: Vec::new(),
+        parked: Vec::new(),
     }
 }
 
@@ -294,6 +302,8 @@ fn circle() -> Layout {
         start_heading_rad: std::f64::consts::FRAC_PI_2,
         people: 0,
         people_area: (Point2::origin(), Point2::origin()),
+        glass: Vec::new(),
+        parked: Vec::new(),
     }
 }
 
@@ -326,6 +336,12 @@ fn hall(thickness_m: f64) -> Layout {
         start_heading_rad: 0.0,
         people: HALL_PEOPLE,
         people_area: (Point2::new(1.0, 1.0), Point2::new(19.0, 14.0)),
+        // A glass partition between the pillars at (5, 10) and (10, 10), seen from the
+        // second and third rows of the serpentine.
+        glass: vec![wall(5.3, 10.0, 9.7, 10.0)],
+        // A 1 m x 0.6 m cart 0.9 m beside the middle row, seen from the first two legs
+        // while it stands and from the last two after it left.
+        parked: rect(11.5, 8.4, 12.5, 9.0),
     }
 }
 
