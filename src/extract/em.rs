@@ -12,9 +12,13 @@
 //! - `cutoff_sigmas` (4): a point only takes responsibilities from components within this
 //!   many sigmas (density e^-8 of the peak beyond); farther ones count zero.
 //! - `line_margin_m` (0.3): `line` variant only, see above.
-//! - `max_iterations` (30), `tolerance` (1e-4): EM per round stops when the mean
-//!   log-likelihood per point changes by less than `tolerance` nats.
-//! - `max_rounds` (12), `patience_rounds` (3): add/remove rounds; stop early after
+//! - `max_iterations` (30), `tolerance` (1e-3): EM per round stops when the mean
+//!   log-likelihood per point changes by less than `tolerance` nats. Measured on fr079
+//!   (2026-12-15, one run each): 1e-4 took 231 iterations and 59 s with 799 segments,
+//!   2.92 cm mean / 7.93 cm p95 per-point error; 1e-3 with patience 2 took 39 iterations
+//!   and 17.9 s with 812 segments, 2.92 / 7.72 cm. The rounds that follow re-fit every
+//!   line anyway, so a tighter convergence inside a round buys nothing.
+//! - `max_rounds` (12), `patience_rounds` (2): add/remove rounds; stop early after
 //!   `patience_rounds` rounds without a penalised score better by 2e-4 of its magnitude.
 //! - `penalty_scale` (1): multiplies the per-line BIC penalty.
 //! - `min_points` (10), `min_length_m` (0.3), `split_gap_m` (0.3): final segments.
@@ -165,12 +169,13 @@ pub struct EmConfig {
     pub line_margin_m: f64,
     /// Most EM iterations per round. Default 30.
     pub max_iterations: usize,
-    /// Convergence: change of the mean log-likelihood per point, nats. Default 1e-4.
+    /// Convergence: change of the mean log-likelihood per point, nats. Default 1e-3
+    /// (measured on fr079, see the module docs).
     pub tolerance: f64,
     /// Most add/remove rounds. Default 12.
     pub max_rounds: usize,
     /// Stop after this many rounds without a penalised score better by 2e-4 of its
-    /// magnitude. Default 3.
+    /// magnitude. Default 2.
     pub patience_rounds: usize,
     /// Multiplier of the per-line BIC penalty 5/2 ln N. Default 1.
     pub penalty_scale: f64,
@@ -204,9 +209,9 @@ impl Default for EmConfig {
             cutoff_sigmas: 4.0,
             line_margin_m: 0.3,
             max_iterations: 30,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             max_rounds: 12,
-            patience_rounds: 3,
+            patience_rounds: 2,
             penalty_scale: 1.0,
             min_points: 10,
             min_length_m: 0.3,
