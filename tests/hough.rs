@@ -300,12 +300,16 @@ fn plain_points_in_any_order_give_the_same_walls() {
 fn segment_lines_are_refitted_not_quantised() {
     // One oblique 12 m wall: a cell line (0.5°) would be 5 cm off at its ends.
     let line = Line::new(3.0, 0.3);
-    let mut rng = Rng(5);
-    let points: Vec<Point2> = (0..3000)
-        .map(|i| {
-            line.point_at(-6.0 + 12.0 * i as f64 / 2999.0) + line.normal() * (0.01 * rng.gauss())
-        })
-        .collect();
+    let points_of = |line: &Line| -> Vec<Point2> {
+        let mut rng = Rng(5);
+        (0..3000)
+            .map(|i| {
+                line.point_at(-6.0 + 12.0 * i as f64 / 2999.0)
+                    + line.normal() * (0.01 * rng.gauss())
+            })
+            .collect()
+    };
+    let points = points_of(&line);
     let cfg = linemap::extract::hough::HoughConfig::default();
     let segs = cfg
         .extract(
@@ -324,6 +328,52 @@ fn segment_lines_are_refitted_not_quantised() {
         "{main:?}"
     );
     assert!((main.line.r_m - 3.0).abs() < 0.005, "{main:?}");
+
+    // Issue 10: a test that fails when the refit is taken out. A 40 m wall at an angle
+    // just short of an angle-bin boundary: the cell line is 0.25-0.5 degrees off, 9-17 cm
+    // at the wall's ends, so the band collected once around it holds only the middle
+    // of the wall; the refits re-collect it around the fitted line and hold more.
+    let long = Line::new(2.0, 17.499f64.to_radians());
+    let long_points: Vec<Point2> = {
+        let mut rng = Rng(9);
+        (0..10_000)
+            .map(|i| {
+                long.point_at(-20.0 + 40.0 * i as f64 / 9999.0)
+                    + long.normal() * (0.01 * rng.gauss())
+            })
+            .collect()
+    };
+    let longest = |cfg: &linemap::extract::hough::HoughConfig| {
+        let segs = cfg
+            .extract(
+                &PointMap {
+                    points: long_points.clone(),
+                    scans: Vec::new(),
+                },
+                &mut MethodStats::new(),
+            )
+            .expect("extracts");
+        segs.into_iter()
+            .max_by_key(|s| s.support)
+            .expect("a segment")
+    };
+    let with = longest(&cfg);
+    let without = longest(&linemap::extract::hough::HoughConfig {
+        refine_iterations: 0,
+        ..cfg
+    });
+    eprintln!(
+        "40 m wall: with the refit {} points, {:.2} m; without {} points, {:.2} m",
+        with.support,
+        with.length(),
+        without.support,
+        without.length()
+    );
+    // Measured: 7,614 points (30.5 m) with the three refits, 5,691 (29.8 m) without.
+    assert!(
+        with.support >= 7000 && 10 * with.support >= 12 * without.support,
+        "the refits should hold a fifth more of the wall than one band: {with:?} vs {without:?}"
+    );
 }
 
 /// The simulator's world, run through the whole pipeline with `method`.
