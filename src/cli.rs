@@ -329,56 +329,48 @@ fn build(args: BuildArgs) -> Result<()> {
     let mut out = with_threads(cfg.threads, || crate::pipeline::run(&input, &cfg))?;
     spinner.finish_and_clear();
 
-    std::fs::create_dir_all(&args.out_dir).map_err(|source| Error::Io {
-        action: "creating output folder",
-        source,
-        path: args.out_dir.clone(),
-    })?;
+    // The whole set is staged, then renamed into place with the map last
+    // (`crate::output`): a reader never sees a partial set.
+    let mut set = crate::output::OutputSet::new(&args.out_dir)?;
     let stem = format!(
         "{}.{}",
         crate::pipeline::output_stem(&input),
         cfg.extract.method
     );
-    let png_path = args.out_dir.join(format!("{stem}.png"));
     if args.png {
         let t = std::time::Instant::now();
         let img = crate::render::render(&out.map, &out.segments, &cfg.render)
             .map_err(|e| e.in_file(&input))?;
-        let bytes = encode_png(&img)?;
-        crate::pipeline::write_atomic(&png_path, &bytes)?;
+        set.stage(&format!("{stem}.png"), &encode_png(&img)?)?;
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
     }
-    let svg_path = args.out_dir.join(format!("{stem}.svg"));
-    let dxf_path = args.out_dir.join(format!("{stem}.dxf"));
     if args.svg {
-        crate::pipeline::write_atomic(&svg_path, crate::export::to_svg(&out.segments).as_bytes())?;
+        let svg = crate::export::to_svg(&out.segments);
+        set.stage(&format!("{stem}.svg"), svg.as_bytes())?;
     }
     if args.dxf {
-        crate::pipeline::write_atomic(&dxf_path, crate::export::to_dxf(&out.segments).as_bytes())?;
+        let dxf = crate::export::to_dxf(&out.segments);
+        set.stage(&format!("{stem}.dxf"), dxf.as_bytes())?;
     }
-    let mut extra_pngs = Vec::new();
     if let Some(grid) = out
         .grid
         .as_ref()
         .filter(|_| args.grid_png || args.filter_png)
     {
         if args.grid_png {
-            let path = args.out_dir.join(format!("{stem}.grid.png"));
-            crate::pipeline::write_atomic(&path, &encode_png(&crate::grid::render_grid(grid))?)?;
-            extra_pngs.push(path);
+            let png = encode_png(&crate::grid::render_grid(grid))?;
+            set.stage(&format!("{stem}.grid.png"), &png)?;
         }
         if let (true, Some(removed)) = (args.filter_png, out.removed.as_ref()) {
-            let img = crate::grid::render_filter(&out.map, removed, grid);
-            let path = args.out_dir.join(format!("{stem}.filter.png"));
-            crate::pipeline::write_atomic(&path, &encode_png(&img)?)?;
-            extra_pngs.push(path);
+            let png = encode_png(&crate::grid::render_filter(&out.map, removed, grid))?;
+            set.stage(&format!("{stem}.filter.png"), &png)?;
         }
     }
-    let map_path = args.out_dir.join(format!("{stem}.lines.json"));
-    let report_path = args.out_dir.join(format!("{stem}.report.json"));
-    write_json(&map_path, &out.line_map())?;
-    write_json(&report_path, &out.report)?;
+    set.stage(&format!("{stem}.report.json"), &json_bytes(&out.report)?)?;
+    set.stage(&format!("{stem}.lines.json"), &json_bytes(&out.line_map())?)?;
+    let stale = set.stale_removed();
+    let written = set.commit()?;
     if !args.quiet {
         let r = &out.report;
         println!(
@@ -391,16 +383,11 @@ fn build(args: BuildArgs) -> Result<()> {
             r.error.p95_m * 100.0,
             r.timings_secs.total
         );
-        println!("wrote {}", map_path.display());
-        println!("wrote {}", report_path.display());
-        if args.png {
-            println!("wrote {}", png_path.display());
+        for p in written.iter().rev() {
+            println!("wrote {}", p.display());
         }
-        if args.svg {
-            println!("wrote {}", svg_path.display());
-        }
-        if args.dxf {
-            println!("wrote {}", dxf_path.display());
+        if stale > 0 {
+            println!("removed {stale} stale temporary files of earlier runs");
         }
         if let Some(f) = &r.filter {
             println!(
@@ -413,9 +400,6 @@ fn build(args: BuildArgs) -> Result<()> {
                 f.resolution_m,
                 f.time_s
             );
-        }
-        for p in &extra_pngs {
-            println!("wrote {}", p.display());
         }
     }
     Ok(())
@@ -609,10 +593,15 @@ fn synth(args: SynthArgs) -> Result<()> {
 
 /// Serialises `value` as pretty JSON and writes it atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    crate::pipeline::write_atomic(path, &json_bytes(value)?)
+}
+
+/// Pretty JSON with a final newline.
+pub fn json_bytes(value: &impl serde::Serialize) -> Result<Vec<u8>> {
     let mut bytes =
         serde_json::to_vec_pretty(value).map_err(|e| Error::Config(format!("json: {e}")))?;
     bytes.push(b'\n');
-    crate::pipeline::write_atomic(path, &bytes)
+    Ok(bytes)
 }
 
 /// Encodes an image as PNG bytes.

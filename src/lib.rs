@@ -26,6 +26,7 @@ pub mod geom;
 pub mod grid;
 pub mod io;
 pub mod merge;
+pub mod output;
 pub mod pipeline;
 pub mod point_map;
 pub mod render;

@@ -408,3 +408,71 @@ fn a_far_stray_point_gives_a_map_or_a_clear_error() {
         }
     }
 }
+
+/// Issue 11: a build whose map cannot be put in place leaves the folder as it was: no new
+/// PNG or report beside the old map, no temporary files; stale temporary files of a
+/// killed run are removed by the next build.
+#[test]
+fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    let out = dir.path().join("out");
+    let build = |extra: &[&str]| {
+        linemap()
+            .arg("build")
+            .arg(&log)
+            .arg("--out-dir")
+            .arg(&out)
+            .args(["--png", "--svg"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let first = build(&[]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let read = |name: &str| std::fs::read(out.join(name)).unwrap();
+    let (png, svg, report) = (
+        read("office.incremental.png"),
+        read("office.incremental.svg"),
+        read("office.incremental.report.json"),
+    );
+    // A killed run's leftovers, one of them an hour old.
+    let stale = out.join(".linemap-killed");
+    std::fs::write(&stale, b"partial").unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&stale)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(3600))
+        .unwrap();
+    // The map's place is taken by a non-empty folder: the last rename fails.
+    std::fs::remove_file(out.join("office.incremental.lines.json")).unwrap();
+    std::fs::create_dir(out.join("office.incremental.lines.json")).unwrap();
+    std::fs::write(out.join("office.incremental.lines.json/x"), b"").unwrap();
+    let second = build(&["--method", "incremental", "--threads", "1"]);
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("office.incremental.lines.json"), "{err}");
+    assert_eq!(read("office.incremental.png"), png, "the old PNG is back");
+    assert_eq!(read("office.incremental.svg"), svg);
+    assert_eq!(read("office.incremental.report.json"), report);
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "office.incremental.lines.json",
+            "office.incremental.png",
+            "office.incremental.report.json",
+            "office.incremental.svg"
+        ],
+        "no temporary files left, the stale one removed"
+    );
+}

@@ -676,26 +676,29 @@ pub fn write_sim(sim: &Sim, out_dir: &Path) -> Result<()> {
 /// [`write_sim`] with the file stem `stem` instead of the world's name
 /// (`<stem>.log.gz`, `<stem>.truth.json`, `<stem>.labels.json`).
 pub fn write_sim_as(sim: &Sim, stem: &str, out_dir: &Path) -> Result<()> {
-    let world = stem;
-    std::fs::create_dir_all(out_dir).map_err(|source| Error::Io {
-        action: "creating output folder",
-        source,
-        path: out_dir.to_path_buf(),
-    })?;
-    let log_path = out_dir.join(format!("{world}.log.gz"));
+    // One set, the log renamed last (`crate::output`).
+    let mut set = crate::output::OutputSet::new(out_dir)?;
+    let json = |r: serde_json::Result<Vec<u8>>| {
+        let mut bytes = r.map_err(|e| Error::Config(format!("json: {e}")))?;
+        bytes.push(b'\n');
+        Ok::<_, Error>(bytes)
+    };
+    set.stage(
+        &format!("{stem}.truth.json"),
+        &json(serde_json::to_vec_pretty(&truth_json(sim)))?,
+    )?;
+    set.stage(
+        &format!("{stem}.labels.json"),
+        &json(serde_json::to_vec(&labels_json(sim)))?,
+    )?;
+    let log_name = format!("{stem}.log.gz");
     let log = log_gz(sim).map_err(|source| Error::Io {
         action: "compressing",
         source,
-        path: log_path.clone(),
+        path: set.path(&log_name),
     })?;
-    crate::pipeline::write_atomic(&log_path, &log)?;
-    let truth = serde_json::to_vec_pretty(&truth_json(sim));
-    let labels = serde_json::to_vec(&labels_json(sim));
-    for (name, bytes) in [("truth", truth), ("labels", labels)] {
-        let mut bytes = bytes.map_err(|e| Error::Config(format!("json: {e}")))?;
-        bytes.push(b'\n');
-        crate::pipeline::write_atomic(&out_dir.join(format!("{world}.{name}.json")), &bytes)?;
-    }
+    set.stage(&log_name, &log)?;
+    set.commit()?;
     Ok(())
 }
 

@@ -1,0 +1,242 @@
+//! Output sets written all or nothing.
+//!
+//! A build writes several files of one stem (map, report, pictures, exports). A reader
+//! (a batch job, a viewer watching the folder) must never see a set that is partly new:
+//! a PNG beside an old map, or a report without its map. [`OutputSet`] does it in two
+//! steps:
+//!
+//! 1. **Stage.** Every file is written to a temporary `.linemap-*` file in the output
+//!    folder and synced. Nothing visible changes; a failure (full disk, a bad image)
+//!    drops the temporary files and leaves the folder as it was.
+//! 2. **Commit.** The staged files are renamed into place in staging order, the caller
+//!    staging the map last, so the map's arrival marks a complete set. A file that
+//!    already exists is first moved aside; when a rename fails, the files renamed so far
+//!    are removed and the moved-aside ones put back, so the folder again holds the old
+//!    set. Renames within one folder do not copy data and do not fail for lack of space.
+//!
+//! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each new set
+//! removes those older than [`STALE_AFTER`] from its folder (younger ones may belong to a
+//! run still staging) and counts them.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use crate::error::{Error, Result};
+
+/// Prefix of every temporary file linemap writes.
+pub const TEMP_PREFIX: &str = ".linemap-";
+
+/// Temporary files older than this are left over from a killed run and are removed.
+pub const STALE_AFTER: Duration = Duration::from_secs(15 * 60);
+
+/// Files staged for one all-or-nothing commit into one folder.
+#[derive(Debug)]
+pub struct OutputSet {
+    dir: PathBuf,
+    staged: Vec<(tempfile::TempPath, PathBuf)>,
+    stale_removed: usize,
+}
+
+impl OutputSet {
+    /// A set written into `dir` (created if missing); removes stale temporary files.
+    pub fn new(dir: &Path) -> Result<OutputSet> {
+        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+            action: "creating output folder",
+            source,
+            path: dir.to_path_buf(),
+        })?;
+        Ok(OutputSet {
+            dir: dir.to_path_buf(),
+            staged: Vec::new(),
+            stale_removed: remove_stale(dir, STALE_AFTER),
+        })
+    }
+
+    /// Stale temporary files removed when the set was opened.
+    pub fn stale_removed(&self) -> usize {
+        self.stale_removed
+    }
+
+    /// The path file `name` will have in the folder.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Writes `bytes` to a temporary file that [`Self::commit`] renames to `name`.
+    pub fn stage(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
+        let dest = self.path(name);
+        let io_err = |source| Error::Io {
+            action: "writing",
+            source,
+            path: dest.clone(),
+        };
+        let mut tmp = temp_in(&self.dir).map_err(io_err)?;
+        tmp.write_all(bytes).map_err(io_err)?;
+        tmp.as_file().sync_all().map_err(io_err)?;
+        self.staged.push((tmp.into_temp_path(), dest));
+        Ok(())
+    }
+
+    /// Renames every staged file into place, in staging order; on a failure the folder is
+    /// put back as it was. Returns the paths written.
+    pub fn commit(self) -> Result<Vec<PathBuf>> {
+        let mut done: Vec<(PathBuf, Option<tempfile::TempPath>)> = Vec::new();
+        for (tmp, dest) in self.staged {
+            match replace(tmp, &dest, &self.dir) {
+                Ok(aside) => done.push((dest, aside)),
+                Err(e) => {
+                    roll_back(done);
+                    return Err(e);
+                }
+            }
+        }
+        // Committed: the moved-aside old files are dropped (deleted) here.
+        Ok(done.into_iter().map(|(dest, _)| dest).collect())
+    }
+}
+
+/// Puts `tmp` at `dest`, moving an existing `dest` aside first; returns the moved-aside
+/// file (deleted when dropped).
+fn replace(tmp: tempfile::TempPath, dest: &Path, dir: &Path) -> Result<Option<tempfile::TempPath>> {
+    let io_err = |source| Error::Io {
+        action: "renaming into place",
+        source,
+        path: dest.to_path_buf(),
+    };
+    let aside = if dest.is_file() {
+        let aside = temp_in(dir).map_err(io_err)?.into_temp_path();
+        std::fs::rename(dest, &aside).map_err(io_err)?;
+        Some(aside)
+    } else {
+        None
+    };
+    if let Err(e) = tmp.persist(dest) {
+        if let Some(aside) = &aside {
+            // Best effort: the error below is what the user needs to see.
+            let _ = std::fs::rename(aside, dest);
+        }
+        return Err(io_err(e.error));
+    }
+    Ok(aside)
+}
+
+/// Undoes the renames of a failed commit, newest first.
+fn roll_back(done: Vec<(PathBuf, Option<tempfile::TempPath>)>) {
+    for (dest, aside) in done.into_iter().rev() {
+        let _ = std::fs::remove_file(&dest);
+        if let Some(aside) = aside
+            && let Err(e) = aside.persist(&dest)
+        {
+            // Keep the old file under its temporary name rather than delete it.
+            let _ = e.path.keep();
+        }
+    }
+}
+
+fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(TEMP_PREFIX);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    b.tempfile_in(dir)
+}
+
+/// Removes the `.linemap-*` files in `dir` last modified more than `age` ago; returns how
+/// many. Errors (a file another run removed first) are ignored.
+pub fn remove_stale(dir: &Path, age: Duration) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let now = std::time::SystemTime::now();
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(TEMP_PREFIX))
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter(|e| {
+            e.metadata()
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| now.duration_since(t).is_ok_and(|d| d > age))
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn nothing_is_visible_before_commit_and_all_after() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut set = OutputSet::new(dir.path()).unwrap();
+        set.stage("a.png", b"png").unwrap();
+        set.stage("a.lines.json", b"map").unwrap();
+        assert!(!dir.path().join("a.png").exists());
+        assert!(!dir.path().join("a.lines.json").exists());
+        let written = set.commit().unwrap();
+        assert_eq!(written.len(), 2);
+        assert_eq!(names(dir.path()), ["a.lines.json", "a.png"]);
+        assert_eq!(
+            std::fs::read(dir.path().join("a.lines.json")).unwrap(),
+            b"map"
+        );
+    }
+
+    #[test]
+    fn a_dropped_set_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut set = OutputSet::new(dir.path()).unwrap();
+        set.stage("a.png", b"png").unwrap();
+        drop(set);
+        assert!(names(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn a_failed_commit_puts_the_old_set_back() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.png"), b"old png").unwrap();
+        // The map's place is taken by a non-empty folder: its rename fails.
+        std::fs::create_dir(dir.path().join("a.lines.json")).unwrap();
+        std::fs::write(dir.path().join("a.lines.json").join("x"), b"").unwrap();
+        let mut set = OutputSet::new(dir.path()).unwrap();
+        set.stage("a.png", b"new png").unwrap();
+        set.stage("a.lines.json", b"map").unwrap();
+        let err = set.commit().unwrap_err().to_string();
+        assert!(err.contains("a.lines.json"), "{err}");
+        assert_eq!(names(dir.path()), ["a.lines.json", "a.png"]);
+        assert_eq!(std::fs::read(dir.path().join("a.png")).unwrap(), b"old png");
+    }
+
+    #[test]
+    fn stale_temp_files_are_removed_young_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let old = dir.path().join(".linemap-old");
+        let young = dir.path().join(".linemap-young");
+        std::fs::write(&old, b"x").unwrap();
+        std::fs::write(&young, b"x").unwrap();
+        std::fs::write(dir.path().join("keep.txt"), b"x").unwrap();
+        let hour_ago = std::time::SystemTime::now() - Duration::from_secs(3600);
+        std::fs::File::options()
+            .write(true)
+            .open(&old)
+            .unwrap()
+            .set_modified(hour_ago)
+            .unwrap();
+        let set = OutputSet::new(dir.path()).unwrap();
+        assert_eq!(set.stale_removed(), 1);
+        assert_eq!(names(dir.path()), [".linemap-young", "keep.txt"]);
+    }
+}
