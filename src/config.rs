@@ -42,10 +42,39 @@ fn check(key: &str, unit: &str, v: f64, ok: bool, want: &str) -> Result<()> {
 }
 
 impl Config {
-    /// Checks the settings of the stages every build runs (the per-scan extractor, the
-    /// incremental method, merge, the error figure): finite numbers in their ranges.
-    /// The filter, offline and EM check their own when they run.
+    /// Checks the settings of every section (the loader, the filter, the per-scan
+    /// extractor, the three methods, merge, the error figure): finite numbers in their
+    /// ranges, with key, unit and value in the message.
     pub fn validate(&self) -> Result<()> {
+        let io = &self.io;
+        check(
+            "io.sentinel_margin_m",
+            "m",
+            io.sentinel_margin_m,
+            io.sentinel_margin_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            "io.sentinel_min_share",
+            "share",
+            io.sentinel_min_share,
+            (0.0..=1.0).contains(&io.sentinel_min_share),
+            "from 0 to 1",
+        )?;
+        if let Some(r) = io.max_range_m {
+            check("io.max_range_m", "m", r, r > 0.0, "> 0")?;
+        }
+        if io.max_beams_per_scan == 0 || io.max_input_bytes == 0 {
+            return Err(Error::Config(format!(
+                "io.max_beams_per_scan ({}) and io.max_input_bytes ({}) must be at least 1",
+                io.max_beams_per_scan, io.max_input_bytes
+            )));
+        }
+        // The filter, offline and EM sections, whether this run uses them or not: a
+        // batch of runs fails on its first build, not on the one that switches method.
+        self.grid.validate()?;
+        self.extract.offline.validate()?;
+        self.extract.em.validate()?;
         let inc = &self.extract.incremental;
         let sm = &inc.split_merge;
         let m = &self.merge;

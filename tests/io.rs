@@ -716,3 +716,38 @@ fn binary_file_is_unsupported() {
         );
     }
 }
+
+/// Issue 11: input is bounded after decompression. A gzip that inflates past
+/// `io.max_input_bytes` is refused with the file and the key named, after reading no
+/// more than the limit; a plain file over the limit is refused before it is read.
+#[test]
+fn input_over_the_decompressed_limit_is_a_clear_error() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    // 4 MB of zeros in a few kilobytes of gzip.
+    let bomb = dir.path().join("zeros.log.gz");
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+    gz.write_all(&vec![0u8; 4 << 20]).unwrap();
+    let bytes = gz.finish().unwrap();
+    assert!(bytes.len() < 20_000);
+    std::fs::write(&bomb, &bytes).unwrap();
+    let cfg = linemap::io::IoConfig {
+        max_input_bytes: 1 << 20,
+        ..linemap::io::IoConfig::default()
+    };
+    let err = linemap::io::load(&bomb, &cfg).unwrap_err().to_string();
+    assert!(
+        err.contains("io.max_input_bytes") && err.contains("zeros.log.gz"),
+        "{err}"
+    );
+    let plain = dir.path().join("big.txt");
+    std::fs::write(&plain, "0 0\n".repeat(300_000)).unwrap();
+    let err = linemap::io::load(&plain, &cfg).unwrap_err().to_string();
+    assert!(
+        err.contains("io.max_input_bytes") && err.contains("big.txt"),
+        "{err}"
+    );
+    // Under the limit both load as before.
+    let ok = linemap::io::IoConfig::default();
+    assert!(linemap::io::load(&plain, &ok).is_ok());
+}

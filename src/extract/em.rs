@@ -1029,7 +1029,7 @@ fn normalise(model: &mut Model) {
 }
 
 impl EmConfig {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let pos = [
             ("sigma_m", self.sigma_m),
             ("cutoff_sigmas", self.cutoff_sigmas),

@@ -228,7 +228,7 @@ impl Default for GridConfig {
 }
 
 impl GridConfig {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let positive = |v: f64, key: &str| {
             if v.is_finite() && v > 0.0 {
                 Ok(())

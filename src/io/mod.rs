@@ -75,6 +75,11 @@ pub struct IoConfig {
     /// Largest beam (or remission) count accepted in one message (bounds memory whatever
     /// the file claims). Default 100,000.
     pub max_beams_per_scan: usize,
+    /// Largest input accepted, bytes, after decompression: gzip input is decompressed
+    /// only up to this size, so a small file that inflates to gigabytes is refused before
+    /// it fills memory. Default 268,435,456 (256 MiB; the largest shared log, fr079, is
+    /// 9.5 MB of text).
+    pub max_input_bytes: u64,
 }
 
 impl Default for IoConfig {
@@ -86,6 +91,7 @@ impl Default for IoConfig {
             sentinel_min_share: 0.25,
             max_range_m: None,
             max_beams_per_scan: 100_000,
+            max_input_bytes: 256 << 20,
         }
     }
 }
@@ -141,7 +147,7 @@ pub enum Input {
 
 /// Loads `path`, detecting the format (see the module docs).
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let (buf, gzip) = read_input(path)?;
+    let (buf, gzip) = read_input(path, cfg.max_input_bytes)?;
     let mut out = load_bytes(&buf, path, cfg)?;
     out.1.gzip = gzip;
     Ok(out)
@@ -177,9 +183,10 @@ pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, Loa
     }
 }
 
-/// Reads `path` whole, gunzipping it when it starts with the gzip magic `1f 8b`.
-/// Returns the bytes and whether they were gzipped.
-pub fn read_input(path: &Path) -> Result<(Vec<u8>, bool)> {
+/// Reads `path` whole, gunzipping it when it starts with the gzip magic `1f 8b`, and at
+/// most `max_bytes` bytes of it (after decompression; more is an [`Error::Limit`] naming
+/// `io.max_input_bytes`). Returns the bytes and whether they were gzipped.
+pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
     let meta = std::fs::metadata(path).map_err(|source| Error::Io {
         action: "reading input",
         source,
@@ -191,6 +198,18 @@ pub fn read_input(path: &Path) -> Result<(Vec<u8>, bool)> {
             path: path.to_path_buf(),
         });
     }
+    let too_large = |got: u64| {
+        Error::Limit {
+            what: "input bytes after decompression (reading stops one byte past the limit)",
+            got,
+            limit: max_bytes,
+            setting: "io.max_input_bytes",
+        }
+        .in_file(path)
+    };
+    if meta.len() > max_bytes {
+        return Err(too_large(meta.len()));
+    }
     let raw = std::fs::read(path).map_err(|source| Error::Io {
         action: "reading input",
         source,
@@ -199,14 +218,20 @@ pub fn read_input(path: &Path) -> Result<(Vec<u8>, bool)> {
     if !raw.starts_with(&[0x1f, 0x8b]) {
         return Ok((raw, false));
     }
-    let mut out = Vec::with_capacity(raw.len().saturating_mul(4));
+    let cap = raw.len().saturating_mul(4).min(max_bytes as usize);
+    let mut out = Vec::with_capacity(cap);
+    // One byte past the limit tells "exactly at the limit" from "more".
     flate2::read::MultiGzDecoder::new(raw.as_slice())
+        .take(max_bytes.saturating_add(1))
         .read_to_end(&mut out)
         .map_err(|source| Error::Io {
             action: "decompressing gzip input (corrupt or truncated?)",
             source,
             path: path.to_path_buf(),
         })?;
+    if out.len() as u64 > max_bytes {
+        return Err(too_large(out.len() as u64));
+    }
     Ok((out, true))
 }
 

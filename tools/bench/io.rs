@@ -27,7 +27,7 @@ fn bench_carmen(c: &mut Criterion) {
     g.bench_function("fr079", |b| {
         b.iter(|| black_box(load(black_box(&path), &cfg).expect("fr079 loads")))
     });
-    let (bytes, _) = read_input(&path).expect("fr079 reads");
+    let (bytes, _) = read_input(&path, IoConfig::default().max_input_bytes).expect("fr079 reads");
     g.bench_function("fr079-parse", |b| {
         b.iter(|| black_box(load_bytes(black_box(&bytes), &path, &cfg).expect("fr079 parses")))
     });

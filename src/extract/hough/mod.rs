@@ -189,7 +189,7 @@ struct Counters {
 }
 
 impl HoughConfig {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let positive = [
             ("extract.offline.r_resolution_m", self.r_resolution_m),
             (
