@@ -102,9 +102,13 @@ pub struct RenderArgs {
 /// Arguments of `linemap build`.
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {
-    /// Input: a CARMEN log (plain or .gz) or an `x y` point file. Default: the bundled
-    /// simulated office log, data/office.log.gz.
-    pub input: Option<PathBuf>,
+    /// Inputs: CARMEN logs (plain or .gz), `x y` point files, or folders (every
+    /// `.log`, `.log.gz`, `.clf`, `.carmen` and `.carmen.log.gz` file in them, sorted).
+    /// Default: the bundled simulated office log, data/office.log.gz. With more than one
+    /// input the build is a batch: each is built, a failure is reported and the batch
+    /// goes on, `batch.json` in the output folder lists every input with its outcome,
+    /// and the exit code is 1 when any failed.
+    pub inputs: Vec<PathBuf>,
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
     pub method: Option<Method>,
@@ -313,20 +317,149 @@ fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> Result<T> + Send) -
 
 fn build(args: BuildArgs) -> Result<()> {
     let cfg = build_config(&args)?;
-    let input = args
-        .input
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_INPUT));
-    if args.input.is_none() && !input.exists() {
-        return Err(Error::EmptyInput {
-            reason: "no INPUT given and the bundled default log is not here (run from the \
-                     repository root, or name a log)"
-                .into(),
-            path: input,
+    if args.inputs.is_empty() {
+        let input = PathBuf::from(DEFAULT_INPUT);
+        if !input.exists() {
+            return Err(Error::EmptyInput {
+                reason: "no INPUT given and the bundled default log is not here (run from \
+                         the repository root, or name a log)"
+                    .into(),
+                path: input,
+            });
+        }
+        return build_one(&args, &cfg, &input).map(|_| ());
+    }
+    let inputs = expand_inputs(&args.inputs)?;
+    if let [one] = inputs.as_slice()
+        && args.inputs.len() == 1
+        && !args.inputs[0].is_dir()
+    {
+        return build_one(&args, &cfg, one).map(|_| ());
+    }
+    // A batch: keep going past failures, say which failed, summarise.
+    let mut entries = Vec::with_capacity(inputs.len());
+    for input in &inputs {
+        let entry = match build_one(&args, &cfg, input) {
+            Ok(r) => BatchEntry {
+                input: input.clone(),
+                ok: true,
+                error: None,
+                segments: Some(r.segments.count),
+                error_mean_m: Some(r.error.mean_m),
+                time_s: Some(r.timings_secs.total),
+            },
+            Err(e) => {
+                eprintln!("linemap: error: {e}");
+                BatchEntry {
+                    input: input.clone(),
+                    ok: false,
+                    error: Some(e.to_string()),
+                    segments: None,
+                    error_mean_m: None,
+                    time_s: None,
+                }
+            }
+        };
+        entries.push(entry);
+    }
+    let failed = entries.iter().filter(|e| !e.ok).count();
+    std::fs::create_dir_all(&args.out_dir).map_err(|source| Error::Io {
+        action: "creating output folder",
+        source,
+        path: args.out_dir.clone(),
+    })?;
+    let summary = args.out_dir.join("batch.json");
+    write_json(
+        &summary,
+        &serde_json::json!({
+            "inputs": entries.len(),
+            "failed": failed,
+            "method": cfg.extract.method,
+            "entries": entries,
+        }),
+    )?;
+    if !args.quiet {
+        println!(
+            "batch: {} of {} inputs built, {failed} failed; wrote {}",
+            entries.len() - failed,
+            entries.len(),
+            summary.display()
+        );
+    }
+    if failed > 0 {
+        return Err(Error::Batch {
+            failed,
+            total: entries.len(),
+            summary,
         });
     }
+    Ok(())
+}
+
+/// One input's outcome in `batch.json`.
+#[derive(Debug, serde::Serialize)]
+struct BatchEntry {
+    input: PathBuf,
+    ok: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    segments: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error_mean_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    time_s: Option<f64>,
+}
+
+/// The inputs with folders replaced by the logs in them, sorted (not recursive).
+fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let is_log = |p: &Path| {
+        let n = p.file_name().map(|n| n.to_string_lossy().to_lowercase());
+        n.is_some_and(|n| {
+            [
+                ".log",
+                ".log.gz",
+                ".clf",
+                ".clf.gz",
+                ".carmen",
+                ".carmen.gz",
+            ]
+            .iter()
+            .any(|ext| n.ends_with(ext))
+        })
+    };
+    let mut out = Vec::new();
+    for input in inputs {
+        if !input.is_dir() {
+            out.push(input.clone());
+            continue;
+        }
+        let read = std::fs::read_dir(input).map_err(|source| Error::Io {
+            action: "listing input folder",
+            source,
+            path: input.clone(),
+        })?;
+        let mut logs: Vec<PathBuf> = read
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.is_file() && is_log(p))
+            .collect();
+        if logs.is_empty() {
+            return Err(Error::EmptyInput {
+                reason: "no .log, .log.gz, .clf or .carmen files in this folder".into(),
+                path: input.clone(),
+            });
+        }
+        logs.sort();
+        out.extend(logs);
+    }
+    Ok(out)
+}
+
+/// Builds one input and writes its output set; returns its report.
+fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipeline::Report> {
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
-    let mut out = with_threads(cfg.threads, || crate::pipeline::run(&input, &cfg))?;
+    let mut out = with_threads(cfg.threads, || crate::pipeline::run(input, cfg))?;
     spinner.finish_and_clear();
 
     // The whole set is staged, then renamed into place with the map last
@@ -334,13 +467,13 @@ fn build(args: BuildArgs) -> Result<()> {
     let mut set = crate::output::OutputSet::new(&args.out_dir)?;
     let stem = format!(
         "{}.{}",
-        crate::pipeline::output_stem(&input),
+        crate::pipeline::output_stem(input),
         cfg.extract.method
     );
     if args.png {
         let t = std::time::Instant::now();
         let img = crate::render::render(&out.map, &out.segments, &cfg.render)
-            .map_err(|e| e.in_file(&input))?;
+            .map_err(|e| e.in_file(input))?;
         set.stage(&format!("{stem}.png"), &encode_png(&img)?)?;
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
@@ -402,7 +535,7 @@ fn build(args: BuildArgs) -> Result<()> {
             );
         }
     }
-    Ok(())
+    Ok(out.report)
 }
 
 /// What `linemap eval` prints.

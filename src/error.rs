@@ -67,6 +67,16 @@ pub enum Error {
         /// The config key to change.
         setting: &'static str,
     },
+    /// Some inputs of a batch build failed (each was reported as it failed).
+    #[error("{failed} of {total} inputs failed (see {})", summary.display())]
+    Batch {
+        /// Inputs that failed.
+        failed: usize,
+        /// Inputs in the batch.
+        total: usize,
+        /// The batch summary file.
+        summary: std::path::PathBuf,
+    },
     /// Rendering or encoding an image failed.
     #[error("image: {0}")]
     Image(String),

@@ -204,7 +204,8 @@ fn bad_input_exits_non_zero_and_writes_nothing() {
     }
 }
 
-/// A directory as input is refused with a clear message.
+/// A folder without logs as input is refused with a clear message (a folder with logs is
+/// a batch, see `a_batch_build_goes_past_a_failing_input`).
 #[test]
 fn directory_input_exits_non_zero() {
     let dir = tempfile::tempdir().unwrap();
@@ -216,7 +217,8 @@ fn directory_input_exits_non_zero() {
         .output()
         .unwrap();
     assert!(!res.status.success());
-    assert!(String::from_utf8_lossy(&res.stderr).contains("is a directory"));
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(err.contains("no .log, .log.gz, .clf or .carmen files"), "{err}");
     assert!(!dir.path().join("out").exists());
 }
 
@@ -474,5 +476,56 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
             "office.incremental.svg"
         ],
         "no temporary files left, the stale one removed"
+    );
+}
+
+/// Issue 11: a batch build goes past a failing input, names it, writes `batch.json` and
+/// exits 1; a folder input builds every log in it.
+#[test]
+fn a_batch_build_goes_past_a_failing_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
+    let logs = dir.path().join("logs");
+    std::fs::create_dir(&logs).unwrap();
+    std::fs::copy(data.join("circle.log.gz"), logs.join("circle.log.gz")).unwrap();
+    write(&logs.join("broken.log"), "FLASER 3 1.0 2.0\n");
+    let out = dir.path().join("out");
+    let res = linemap()
+        .arg("build")
+        .arg(data.join("office.log.gz"))
+        .arg(&logs)
+        .arg("--out-dir")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(res.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(err.contains("broken.log"), "{err}");
+    assert!(err.contains("1 of 3 inputs failed"), "{err}");
+    for built in [
+        "office.incremental.lines.json",
+        "circle.incremental.lines.json",
+    ] {
+        assert!(out.join(built).is_file(), "{built}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("batch.json")).unwrap()).unwrap();
+    assert_eq!(summary["inputs"], 3);
+    assert_eq!(summary["failed"], 1);
+    let entries = summary["entries"].as_array().unwrap();
+    let broken = entries
+        .iter()
+        .find(|e| e["input"].as_str().unwrap().ends_with("broken.log"))
+        .unwrap();
+    assert_eq!(broken["ok"], false);
+    assert!(
+        broken["error"].as_str().unwrap().contains("line 1"),
+        "{broken}"
+    );
+    assert!(
+        entries
+            .iter()
+            .filter(|e| e["ok"] == true)
+            .all(|e| e["segments"].as_u64() > Some(0))
     );
 }
