@@ -218,7 +218,10 @@ fn directory_input_exits_non_zero() {
         .unwrap();
     assert!(!res.status.success());
     let err = String::from_utf8_lossy(&res.stderr);
-    assert!(err.contains("no .log, .log.gz, .clf or .carmen files"), "{err}");
+    assert!(
+        err.contains("no .log, .log.gz, .clf or .carmen files"),
+        "{err}"
+    );
     assert!(!dir.path().join("out").exists());
 }
 
