@@ -7,6 +7,7 @@ mod blur;
 mod cli;
 mod em;
 mod eval;
+mod fuzz;
 mod golden;
 mod grid;
 mod hough;
