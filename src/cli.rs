@@ -414,19 +414,8 @@ struct BatchEntry {
 /// The inputs with folders replaced by the logs in them, sorted (not recursive).
 fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let is_log = |p: &Path| {
-        let n = p.file_name().map(|n| n.to_string_lossy().to_lowercase());
-        n.is_some_and(|n| {
-            [
-                ".log",
-                ".log.gz",
-                ".clf",
-                ".clf.gz",
-                ".carmen",
-                ".carmen.gz",
-            ]
-            .iter()
-            .any(|ext| n.ends_with(ext))
-        })
+        p.file_name()
+            .is_some_and(|n| crate::compare::is_log_name(&n.to_string_lossy().to_lowercase()))
     };
     let mut out = Vec::new();
     for input in inputs {

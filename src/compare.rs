@@ -285,7 +285,7 @@ pub struct Comparison {
 }
 
 /// File names that count as logs when a folder is searched.
-fn is_log_name(name: &str) -> bool {
+pub(crate) fn is_log_name(name: &str) -> bool {
     [
         ".log",
         ".log.gz",

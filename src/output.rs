@@ -134,7 +134,8 @@ fn roll_back(done: Vec<(PathBuf, Option<tempfile::TempPath>)>) {
     }
 }
 
-fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+/// A new `.linemap-*` temporary file in `dir`, readable by all (0644 on Unix).
+pub(crate) fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let mut b = tempfile::Builder::new();
     b.prefix(TEMP_PREFIX);
     #[cfg(unix)]

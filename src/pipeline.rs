@@ -155,8 +155,6 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
 /// into place, so a failed run never leaves a half-written output.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
-    #[cfg(unix)]
-    use std::os::unix::fs::PermissionsExt;
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -166,11 +164,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         source,
         path: path.to_path_buf(),
     };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".linemap-")
-        .permissions(std::fs::Permissions::from_mode(0o644))
-        .tempfile_in(dir)
-        .map_err(io_err)?;
+    let mut tmp = crate::output::temp_in(dir).map_err(io_err)?;
     tmp.write_all(bytes).map_err(io_err)?;
     tmp.as_file().sync_all().map_err(io_err)?;
     tmp.persist(path).map_err(|e| io_err(e.error))?;

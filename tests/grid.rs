@@ -272,17 +272,23 @@ fn returns_near(sim: &Sim, walls: &[linemap::synth::TruthWall]) -> Vec<(usize, u
     out
 }
 
+/// The changing hall: a cart parked for the first 40 % of the scans, a glass pane that
+/// returns one beam in ten (`linemap synth --world hall --parked 0.4 --glass 0.1`).
+const CHANGING_HALL: SimOptions = SimOptions {
+    pose_noise_m: 0.0,
+    pose_noise_deg: 0.0,
+    wall_thickness_m: 0.0,
+    glass_return_share: 0.1,
+    parked_share: 0.4,
+};
+
 /// Sack & Burgard: the offline methods can "retrospectively identify measurements as
 /// dynamic". A cart that stood in the hall for the first 40 % of the scans and then left is
 /// removed, though it was hit in most scans that saw it while it stood; a glass pane that
 /// returns one beam in ten stays, though it is seen through nine times in ten.
 #[test]
 fn changing_hall_the_cart_that_left_goes_and_the_glass_stays() {
-    let opts = SimOptions {
-        glass_return_share: 0.1,
-        parked_share: 0.4,
-        ..SimOptions::default()
-    };
+    let opts = CHANGING_HALL;
     for seed in [1, 2] {
         let sim = simulate_with(World::Hall, seed, &opts);
         let f = filter_dynamic(&sim.scans, &GridConfig::default()).unwrap();
@@ -363,11 +369,7 @@ fn covered_share(segments: &[linemap::Segment], walls: &[linemap::synth::TruthWa
 /// printed, not asserted.
 #[test]
 fn changing_hall_maps_have_the_glass_and_not_the_cart() {
-    let opts = SimOptions {
-        glass_return_share: 0.1,
-        parked_share: 0.4,
-        ..SimOptions::default()
-    };
+    let opts = CHANGING_HALL;
     let glass = linemap::synth::glass_walls(World::Hall);
     let cart = linemap::synth::parked_walls(World::Hall);
     for (seed, method) in [1, 2].into_iter().flat_map(|seed| {

@@ -294,33 +294,39 @@ fn plain_points_in_any_order_give_the_same_walls() {
     assert!(e.coverage >= 0.9, "{e:#?}");
 }
 
+/// `n` points along `line` from -`half_m` to +`half_m`, with 1 cm Gaussian noise across.
+fn noisy_wall(line: &Line, half_m: f64, n: usize, seed: u64) -> Vec<Point2> {
+    let mut rng = Rng(seed);
+    (0..n)
+        .map(|i| {
+            line.point_at(-half_m + 2.0 * half_m * i as f64 / (n - 1) as f64)
+                + line.normal() * (0.01 * rng.gauss())
+        })
+        .collect()
+}
+
+/// The offline method's best-supported segment of plain `points`.
+fn longest_segment(cfg: &linemap::extract::hough::HoughConfig, points: Vec<Point2>) -> Segment {
+    cfg.extract(
+        &PointMap {
+            points,
+            scans: Vec::new(),
+        },
+        &mut MethodStats::new(),
+    )
+    .expect("extracts")
+    .into_iter()
+    .max_by_key(|s| s.support)
+    .expect("a segment")
+}
+
 /// Every segment's points lie within the inlier band of its line, and each segment's
 /// line is the TLS line of its points (the refit, not the accumulator cell).
 #[test]
 fn segment_lines_are_refitted_not_quantised() {
     // One oblique 12 m wall: a cell line (0.5°) would be 5 cm off at its ends.
-    let line = Line::new(3.0, 0.3);
-    let points_of = |line: &Line| -> Vec<Point2> {
-        let mut rng = Rng(5);
-        (0..3000)
-            .map(|i| {
-                line.point_at(-6.0 + 12.0 * i as f64 / 2999.0)
-                    + line.normal() * (0.01 * rng.gauss())
-            })
-            .collect()
-    };
-    let points = points_of(&line);
     let cfg = linemap::extract::hough::HoughConfig::default();
-    let segs = cfg
-        .extract(
-            &PointMap {
-                points,
-                scans: Vec::new(),
-            },
-            &mut MethodStats::new(),
-        )
-        .expect("extracts");
-    let main = segs.iter().max_by_key(|s| s.support).expect("a segment");
+    let main = longest_segment(&cfg, noisy_wall(&Line::new(3.0, 0.3), 6.0, 3000, 5));
     assert!(main.support >= 2950, "{main:?}");
     assert!((main.length() - 12.0).abs() < 0.1, "{main:?}");
     assert!(
@@ -333,30 +339,8 @@ fn segment_lines_are_refitted_not_quantised() {
     // just short of an angle-bin boundary: the cell line is 0.25-0.5 degrees off, 9-17 cm
     // at the wall's ends, so the band collected once around it holds only the middle
     // of the wall; the refits re-collect it around the fitted line and hold more.
-    let long = Line::new(2.0, 17.499f64.to_radians());
-    let long_points: Vec<Point2> = {
-        let mut rng = Rng(9);
-        (0..10_000)
-            .map(|i| {
-                long.point_at(-20.0 + 40.0 * i as f64 / 9999.0)
-                    + long.normal() * (0.01 * rng.gauss())
-            })
-            .collect()
-    };
-    let longest = |cfg: &linemap::extract::hough::HoughConfig| {
-        let segs = cfg
-            .extract(
-                &PointMap {
-                    points: long_points.clone(),
-                    scans: Vec::new(),
-                },
-                &mut MethodStats::new(),
-            )
-            .expect("extracts");
-        segs.into_iter()
-            .max_by_key(|s| s.support)
-            .expect("a segment")
-    };
+    let long = noisy_wall(&Line::new(2.0, 17.499f64.to_radians()), 20.0, 10_000, 9);
+    let longest = |cfg: &linemap::extract::hough::HoughConfig| longest_segment(cfg, long.clone());
     let with = longest(&cfg);
     let without = longest(&linemap::extract::hough::HoughConfig {
         refine_iterations: 0,

@@ -14,9 +14,10 @@
 //! - `line_margin_m` (0.3): `line` variant only, see above.
 //! - `max_iterations` (30), `tolerance` (1e-3): EM per round stops when the mean
 //!   log-likelihood per point changes by less than `tolerance` nats. Measured on fr079
-//!   (2026-12-15, one run each): 1e-4 took 231 iterations and 59 s with 799 segments,
-//!   2.92 cm mean / 7.93 cm p95 per-point error; 1e-3 with patience 2 took 39 iterations
-//!   and 17.9 s with 812 segments, 2.92 / 7.72 cm. The rounds that follow re-fit every
+//!   (2026-12-15, whole builds): 1e-4 with patience 3 took 231 EM iterations, 62.3 s and
+//!   59.0 s in two runs, 799 segments, 2.92 cm mean / 7.93 cm p95 per-point error (second
+//!   run); 1e-3 with patience 2 took 39 iterations and 17.9 s, 812 segments, 2.92 / 7.72
+//!   cm. The rounds that follow re-fit every
 //!   line anyway, so a tighter convergence inside a round buys nothing.
 //! - `max_rounds` (12), `patience_rounds` (2): add/remove rounds; stop early after
 //!   `patience_rounds` rounds without a penalised score better by 2e-4 of its magnitude.

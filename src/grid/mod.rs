@@ -775,33 +775,36 @@ fn build_grid_with(
     // `persistent_ratio`.
     let change: Vec<u8> = (0..slots)
         .into_par_iter()
-        .map(|s| {
-            let c = hit_cells[s];
-            let own_q_ok = f64::from(hits[c])
-                >= cfg.persistent_ratio * (f64::from(hits[c]) + f64::from(misses[c]));
-            if change[s] & TRANSIENT != 0 || !own_q_ok {
-                return change[s];
-            }
-            let (i, j) = (c % width, c / width);
-            let mut pooled = vec![0u32; epochs];
-            for jj in j.saturating_sub(1)..=(j + 1).min(height - 1) {
-                for ii in i.saturating_sub(1)..=(i + 1).min(width - 1) {
-                    let n = slot_of[jj * width + ii];
-                    if n == NO_SLOT || change[n as usize] & TRANSIENT != 0 {
-                        continue;
-                    }
-                    for (e, h) in pooled.iter_mut().enumerate() {
-                        *h += per_epoch[e * slots + n as usize][0];
+        .map_init(
+            || vec![0u32; epochs],
+            |pooled, s| {
+                let c = hit_cells[s];
+                let own_q_ok = f64::from(hits[c])
+                    >= cfg.persistent_ratio * (f64::from(hits[c]) + f64::from(misses[c]));
+                if change[s] & TRANSIENT != 0 || !own_q_ok {
+                    return change[s];
+                }
+                let (i, j) = (c % width, c / width);
+                pooled.fill(0);
+                for jj in j.saturating_sub(1)..=(j + 1).min(height - 1) {
+                    for ii in i.saturating_sub(1)..=(i + 1).min(width - 1) {
+                        let n = slot_of[jj * width + ii];
+                        if n == NO_SLOT || change[n as usize] & TRANSIENT != 0 {
+                            continue;
+                        }
+                        for (e, h) in pooled.iter_mut().enumerate() {
+                            *h += per_epoch[e * slots + n as usize][0];
+                        }
                     }
                 }
-            }
-            let present = pooled.iter().filter(|h| **h > 0).count() as u32;
-            let total: u32 = pooled.iter().sum();
-            let h_max = pooled.iter().copied().max().unwrap_or(0);
-            let steady = present >= cfg.min_hit_epochs
-                && f64::from(h_max) <= cfg.max_epoch_hit_share * f64::from(total);
-            change[s] | if steady { PERSISTENT } else { 0 }
-        })
+                let present = pooled.iter().filter(|h| **h > 0).count() as u32;
+                let total: u32 = pooled.iter().sum();
+                let h_max = pooled.iter().copied().max().unwrap_or(0);
+                let steady = present >= cfg.min_hit_epochs
+                    && f64::from(h_max) <= cfg.max_epoch_hit_share * f64::from(total);
+                change[s] | if steady { PERSISTENT } else { 0 }
+            },
+        )
         .collect();
 
     Ok((
