@@ -295,12 +295,11 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
         cfg.threads = t;
     }
     args.view.apply(&mut cfg.render);
+    cfg.validate()?;
     Ok(cfg)
 }
 
-/// Most worker threads accepted (`threads`, `--threads`): more only cost start-up time
-/// (5,000 threads took over a minute on a 41-scan log).
-pub const MAX_THREADS: usize = 256;
+pub use crate::config::MAX_THREADS;
 
 fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
     if threads > MAX_THREADS {
@@ -556,6 +555,7 @@ fn eval(args: EvalArgs) -> Result<()> {
     if args.no_filter {
         cfg.grid.enabled = false;
     }
+    cfg.validate()?;
     let (_, mut segments) = crate::eval::read_line_map(&args.map)?;
     let truth = match &args.truth {
         Some(t) => Some(crate::eval::read_line_map(t)?.1),
@@ -603,6 +603,7 @@ fn compare(args: CompareArgs) -> Result<()> {
     if let Some(t) = args.threads {
         cfg.threads = t;
     }
+    cfg.validate()?;
     let mut sweeps = crate::compare::default_sweeps();
     for spec in &args.sweep {
         let s = crate::compare::Sweep::parse(spec)?;
@@ -642,6 +643,7 @@ fn render_map(args: RenderArgs) -> Result<()> {
         cfg.grid.enabled = false;
     }
     args.view.apply(&mut cfg.render);
+    cfg.validate()?;
     let (_, segments) = crate::eval::read_line_map(&args.map)?;
     let (input, _) = crate::io::load(&args.log, &cfg.io)?;
     let (map, _) = crate::eval::static_map(input, &cfg.grid)?;

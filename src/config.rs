@@ -30,6 +30,10 @@ pub struct Config {
     pub threads: usize,
 }
 
+/// Most worker threads accepted (`threads`, `--threads`): more only cost start-up time
+/// (5,000 threads took over a minute on a 41-scan log).
+pub const MAX_THREADS: usize = 256;
+
 /// Checks `v` against a range and names the key, its unit and the value in the error.
 fn check(key: &str, unit: &str, v: f64, ok: bool, want: &str) -> Result<()> {
     if v.is_finite() && ok {
@@ -46,6 +50,12 @@ impl Config {
     /// extractor, the three methods, merge, the error figure): finite numbers in their
     /// ranges, with key, unit and value in the message.
     pub fn validate(&self) -> Result<()> {
+        if self.threads > MAX_THREADS {
+            return Err(Error::Config(format!(
+                "threads must be 0 (one per core) to {MAX_THREADS}, got {}",
+                self.threads
+            )));
+        }
         let io = &self.io;
         check(
             "io.sentinel_margin_m",
@@ -75,6 +85,8 @@ impl Config {
         self.grid.validate()?;
         self.extract.offline.validate()?;
         self.extract.em.validate()?;
+        self.render.validate()?;
+        self.eval.validate()?;
         let inc = &self.extract.incremental;
         let sm = &inc.split_merge;
         let m = &self.merge;
@@ -315,5 +327,110 @@ mod tests {
         let text = serde_json::to_string(&Config::default()).unwrap();
         let back: Config = serde_json::from_str(&text).unwrap();
         assert_eq!(back, Config::default());
+    }
+}
+
+/// Issue 11: every numeric field of every section is checked. The test walks the
+/// default tree, so a field added later without a check fails here.
+#[cfg(test)]
+mod every_field {
+    use super::*;
+
+    /// Float keys where a negative value means something.
+    const NEGATIVE_OK: &[&str] = &["extract.incremental.combine_overlap_m"];
+    /// Integer keys where 0 means something (a count of none, "one per core", a seed).
+    const ZERO_OK: &[&str] = &[
+        "threads",
+        "io.sentinel_min_count",
+        "extract.offline.refine_iterations",
+        "extract.offline.reject_neighbours",
+        "extract.em.seed",
+        "render.margin_px",
+        "grid.neighbourhood_cells",
+    ];
+
+    /// Every numeric leaf of the default tree as (dotted key, is float).
+    fn leaves(v: &toml::Value, pre: &str, out: &mut Vec<(String, bool)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if pre.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{pre}.{k}")
+                    };
+                    leaves(v, &key, out);
+                }
+            }
+            toml::Value::Float(_) => out.push((pre.to_string(), true)),
+            toml::Value::Integer(_) => out.push((pre.to_string(), false)),
+            _ => {}
+        }
+    }
+
+    /// The default tree with `key` set to `value`, validated.
+    fn with(key: &str, value: toml::Value) -> Result<()> {
+        let mut tree = toml::Value::try_from(Config::default()).unwrap();
+        let mut node = &mut tree;
+        let parts: Vec<&str> = key.split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            node = node.get_mut(*p).unwrap();
+        }
+        node.as_table_mut()
+            .unwrap()
+            .insert(parts[parts.len() - 1].to_string(), value);
+        let cfg: Config = tree
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::Config(e.to_string()))?;
+        cfg.validate()
+    }
+
+    #[test]
+    fn every_numeric_field_is_checked() {
+        let mut keys = Vec::new();
+        leaves(
+            &toml::Value::try_from(Config::default()).unwrap(),
+            "",
+            &mut keys,
+        );
+        // Optional fields are absent from the default tree: check them by name.
+        keys.push(("io.max_range_m".into(), true));
+        eprintln!("{} numeric fields", keys.len());
+        assert!(keys.len() > 80, "{} numeric fields", keys.len());
+        let mut unchecked = Vec::new();
+        for (key, float) in &keys {
+            let leaf = key.rsplit('.').next().unwrap();
+            let bad: Vec<toml::Value> = if *float {
+                let mut b = vec![
+                    toml::Value::Float(f64::NAN),
+                    toml::Value::Float(f64::INFINITY),
+                ];
+                if !NEGATIVE_OK.contains(&key.as_str()) {
+                    b.push(toml::Value::Float(-1.0));
+                }
+                b
+            } else if ZERO_OK.contains(&key.as_str()) {
+                vec![]
+            } else {
+                vec![toml::Value::Integer(0)]
+            };
+            for b in bad {
+                match with(key, b.clone()) {
+                    Ok(()) => unchecked.push(format!("{key} = {b}")),
+                    Err(e) => {
+                        let e = e.to_string();
+                        assert!(
+                            e.contains(leaf),
+                            "{key} = {b}: the error does not name it: {e}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(
+            unchecked.is_empty(),
+            "taken without complaint: {unchecked:#?}"
+        );
+        assert!(with("threads", toml::Value::Integer(5000)).is_err());
     }
 }

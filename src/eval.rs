@@ -86,6 +86,60 @@ pub struct EvalConfig {
     pub duplicate_angle_deg: f64,
 }
 
+impl EvalConfig {
+    /// Checks every field: distances, steps and standard deviations > 0 (the wall
+    /// length floors >= 0), angles within 0..=90 degrees, the gate > 0.
+    pub(crate) fn validate(&self) -> Result<()> {
+        for (key, unit, v, zero_ok) in [
+            ("sample_step_m", "m", self.sample_step_m, false),
+            ("observed_within_m", "m", self.observed_within_m, false),
+            ("match_distance_m", "m", self.match_distance_m, false),
+            (
+                "precision_distance_m",
+                "m",
+                self.precision_distance_m,
+                false,
+            ),
+            ("phantom_distance_m", "m", self.phantom_distance_m, false),
+            ("min_observed_wall_m", "m", self.min_observed_wall_m, true),
+            ("truth_sigma_r_m", "m", self.truth_sigma_r_m, false),
+            (
+                "truth_sigma_alpha_rad",
+                "rad",
+                self.truth_sigma_alpha_rad,
+                false,
+            ),
+            ("chi2_gate", "chi-square", self.chi2_gate, false),
+            ("min_wall_length_m", "m", self.min_wall_length_m, true),
+            (
+                "duplicate_distance_m",
+                "m",
+                self.duplicate_distance_m,
+                false,
+            ),
+        ] {
+            let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
+            if !ok {
+                let want = if zero_ok { ">= 0" } else { "> 0" };
+                return Err(Error::Config(format!(
+                    "eval.{key} must be {want} ({unit}), got {v}"
+                )));
+            }
+        }
+        for (key, v) in [
+            ("match_angle_deg", self.match_angle_deg),
+            ("duplicate_angle_deg", self.duplicate_angle_deg),
+        ] {
+            if !(v > 0.0 && v <= 90.0) {
+                return Err(Error::Config(format!(
+                    "eval.{key} must be within (0, 90] (degrees), got {v}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for EvalConfig {
     fn default() -> Self {
         EvalConfig {

@@ -254,21 +254,23 @@ pub struct MergeStats {
     pub segments_out: usize,
 }
 
-/// Rounds of merging and extending at most.
+/// Extensions at most (each followed by a merge pass).
 const MAX_ROUNDS: usize = 4;
 
-/// Merges collinear overlapping segments, then extends end points into corners, until
-/// merging finds nothing more (at most 4 rounds). The output is sorted.
+/// Merges collinear overlapping segments, then extends end points into corners, and
+/// merges again after every extension until a merge pass finds nothing (at most 4
+/// extensions). The output is sorted.
 pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, MergeStats) {
     let mut stats = MergeStats {
         segments_in: segments.len(),
         ..MergeStats::default()
     };
     let mut out = segments;
-    // Extending can close a gap between two pieces of one wall, which then merge; a few
-    // rounds reach the state in which merge finds nothing, so running the step again
-    // changes nothing.
-    for round in 0..MAX_ROUNDS {
+    // Extending can close a gap between two pieces of one wall, which then merge, so
+    // every extension is followed by a merge pass; the loop ends when that pass finds
+    // nothing (or nothing was extended), which is the state in which running the step
+    // again changes nothing.
+    for round in 0..=MAX_ROUNDS {
         let mut merged = 0;
         if cfg.merge {
             let (m, n) = merge_collinear(out, cfg);
@@ -276,10 +278,12 @@ pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segme
             merged = n;
             stats.merged += n;
         }
-        if cfg.extend && (round == 0 || merged > 0) {
-            stats.extended_ends += extend_to_corners(&mut out, cfg);
+        if (round > 0 && merged == 0) || round == MAX_ROUNDS || !cfg.extend {
+            break;
         }
-        if merged == 0 {
+        let moved = extend_to_corners(&mut out, cfg);
+        stats.extended_ends += moved;
+        if moved == 0 {
             break;
         }
     }

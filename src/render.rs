@@ -65,6 +65,40 @@ impl Default for RenderConfig {
     }
 }
 
+impl RenderConfig {
+    /// Checks every field: a positive scale, a line width from 0.5 to 8 px, a pixel
+    /// budget of at least one, a region with `x0 < x1` and `y0 < y1`.
+    pub(crate) fn validate(&self) -> Result<()> {
+        let bad = |key: &str, want: &str, v: &dyn std::fmt::Display| {
+            Err(Error::Config(format!(
+                "render.{key} must be {want}, got {v}"
+            )))
+        };
+        let mpp = self.metres_per_pixel;
+        if !(mpp.is_finite() && mpp > 0.0) {
+            return bad("metres_per_pixel", "> 0 (m per pixel)", &mpp);
+        }
+        let w = self.line_width_px;
+        if !(0.5..=8.0).contains(&w) {
+            return bad("line_width_px", "from 0.5 to 8 (pixels)", &w);
+        }
+        if self.max_pixels == 0 {
+            return bad("max_pixels", "at least 1 (pixels)", &self.max_pixels);
+        }
+        if let Some([x0, y0, x1, y1]) = self.region {
+            let finite = [x0, y0, x1, y1].iter().all(|v| v.is_finite());
+            if !(finite && x0 < x1 && y0 < y1) {
+                return bad(
+                    "region",
+                    "finite [x0, y0, x1, y1] with x0 < x1 and y0 < y1 (m)",
+                    &format!("[{x0}, {y0}, {x1}, {y1}]"),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The segment palette (Tableau-like, dark enough on white), cycled by segment index.
 pub const PALETTE: [[u8; 3]; 8] = [
     [31, 119, 180],

@@ -13,5 +13,6 @@ mod grid;
 mod hough;
 mod io;
 mod pipeline;
+mod properties;
 mod support;
 mod synth;

@@ -1064,6 +1064,18 @@ impl EmConfig {
                 self.min_points
             )));
         }
+        for (name, v, max) in [
+            ("max_iterations", self.max_iterations, 100_000),
+            ("max_rounds", self.max_rounds, 10_000),
+            ("patience_rounds", self.patience_rounds, 10_000),
+            ("ransac_trials", self.ransac_trials, 100_000),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err(Error::Config(format!(
+                    "extract.em.{name} must be from 1 to {max}, got {v}"
+                )));
+            }
+        }
         Ok(())
     }
 

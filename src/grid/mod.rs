@@ -283,6 +283,12 @@ impl GridConfig {
                 self.min_absent_epochs, self.min_hit_epochs
             )));
         }
+        if self.max_cells == 0 || self.min_observations == 0 {
+            return Err(Error::Config(format!(
+                "grid.max_cells ({}) and grid.min_observations ({}) must be at least 1",
+                self.max_cells, self.min_observations
+            )));
+        }
         if self.epochs == 0 || self.epochs > 1024 {
             return Err(Error::Config(format!(
                 "grid.epochs must be from 1 to 1024, got {}",

@@ -221,6 +221,17 @@ impl HoughConfig {
                 return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
             }
         }
+        if self.max_accumulator_cells == 0 {
+            return Err(Error::Config(
+                "extract.offline.max_accumulator_cells must be >= 1".into(),
+            ));
+        }
+        if self.normal_neighbours == 0 || self.normal_neighbours > 1000 {
+            return Err(Error::Config(format!(
+                "extract.offline.normal_neighbours must be from 1 to 1000 beams, got {}",
+                self.normal_neighbours
+            )));
+        }
         if self.accu_min == 0 {
             return Err(Error::Config(
                 "extract.offline.accu_min must be >= 1".into(),
