@@ -36,6 +36,69 @@ pub enum Command {
     Compare(CompareArgs),
     /// Draw a map (a `.lines.json`, plain or gzipped) over the static points of a log as PNG.
     Render(RenderArgs),
+    /// Write a CARMEN log (or a bag) as a ROS 2 bag in MCAP: LaserScan on /scan, poses on
+    /// /tf and /tf_static, with the ROS 2 schema texts.
+    Convert(ConvertArgs),
+}
+
+/// Reading ROS 2 bags (MCAP): which topic, which poses, which frame.
+#[derive(Debug, Default, clap::Args)]
+pub struct BagArgs {
+    /// The sensor_msgs/msg/LaserScan topic of a bag (default: the only one).
+    #[arg(long, value_name = "TOPIC")]
+    pub topic: Option<String>,
+    /// Take the robot's pose from this Odometry, PoseStamped or PoseWithCovarianceStamped
+    /// topic instead of /tf (the laser's offset still comes from /tf_static).
+    #[arg(long, value_name = "TOPIC")]
+    pub pose_topic: Option<String>,
+    /// The frame the map is built in (default: map).
+    #[arg(long, value_name = "FRAME")]
+    pub fixed_frame: Option<String>,
+}
+
+impl BagArgs {
+    /// Puts the given flags into the loader's settings.
+    pub fn apply(&self, io: &mut crate::io::IoConfig) {
+        if let Some(t) = &self.topic {
+            io.scan_topic = Some(t.clone());
+        }
+        if let Some(t) = &self.pose_topic {
+            io.pose_topic = Some(t.clone());
+        }
+        if let Some(f) = &self.fixed_frame {
+            io.fixed_frame = f.clone();
+        }
+    }
+}
+
+/// Chunk compression of a written bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BagCompression {
+    /// zstd (ROS 2's default).
+    Zstd,
+    /// lz4.
+    Lz4,
+    /// Uncompressed chunks.
+    None,
+}
+
+/// Arguments of `linemap convert`.
+#[derive(Debug, clap::Args)]
+pub struct ConvertArgs {
+    /// The log to convert (CARMEN, plain or gzipped, or a bag).
+    pub input: PathBuf,
+    /// The bag to write (`.mcap`).
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Chunk compression.
+    #[arg(long, value_enum, default_value = "zstd")]
+    pub compression: BagCompression,
+    /// Reading a bag: topic, poses, frame.
+    #[command(flatten)]
+    pub bag: BagArgs,
+    /// Skip broken input lines instead of failing.
+    #[arg(long)]
+    pub lenient: bool,
 }
 
 /// Parses `X0,Y0,X1,Y1` (metres) for `--region`.
@@ -148,6 +211,9 @@ pub struct BuildArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Reading ROS 2 bags: topic, poses, frame.
+    #[command(flatten)]
+    pub bag: BagArgs,
 }
 
 /// Arguments of `linemap synth`.
@@ -267,6 +333,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => eval(args),
         Command::Compare(args) => compare(args),
         Command::Render(args) => render_map(args),
+        Command::Convert(args) => convert(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -295,8 +362,41 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
         cfg.threads = t;
     }
     args.view.apply(&mut cfg.render);
+    args.bag.apply(&mut cfg.io);
     cfg.validate()?;
     Ok(cfg)
+}
+
+fn convert(args: ConvertArgs) -> Result<()> {
+    let mut cfg = Config::default();
+    cfg.io.lenient = args.lenient;
+    args.bag.apply(&mut cfg.io);
+    cfg.validate()?;
+    let (input, stats) = crate::io::load(&args.input, &cfg.io)?;
+    for w in &stats.warnings {
+        eprintln!("linemap: warning: {}: {w}", args.input.display());
+    }
+    let crate::io::Input::Scans(scans) = input else {
+        return Err(Error::Unsupported {
+            reason: "a point file has no scans to write as a bag".into(),
+            path: args.input.clone(),
+        });
+    };
+    let compression = match args.compression {
+        BagCompression::Zstd => Some(mcap::Compression::Zstd),
+        BagCompression::Lz4 => Some(mcap::Compression::Lz4),
+        BagCompression::None => None,
+    };
+    let bytes = crate::io::ros2::write_bag(&scans, &crate::io::ros2::BagOptions { compression })?;
+    crate::pipeline::write_atomic(&args.output, &bytes)?;
+    println!(
+        "{}: {} scans written as a ROS 2 bag ({} bytes): {}",
+        args.input.display(),
+        scans.len(),
+        bytes.len(),
+        args.output.display()
+    );
+    Ok(())
 }
 
 pub use crate::config::MAX_THREADS;
@@ -449,6 +549,9 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
     let mut out = with_threads(cfg.threads, || crate::pipeline::run(input, cfg))?;
     spinner.finish_and_clear();
+    for w in &out.report.input.warnings {
+        eprintln!("linemap: warning: {}: {w}", input.display());
+    }
 
     // The whole set is staged, then renamed into place with the map last
     // (`crate::output`): a reader never sees a partial set.

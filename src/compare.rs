@@ -293,6 +293,7 @@ pub(crate) fn is_log_name(name: &str) -> bool {
         ".clf.gz",
         ".carmen",
         ".carmen.gz",
+        ".mcap",
     ]
     .iter()
     .any(|s| name.ends_with(s))

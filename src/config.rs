@@ -80,6 +80,14 @@ impl Config {
                 io.max_beams_per_scan, io.max_input_bytes
             )));
         }
+        for (key, v) in [
+            ("io.fixed_frame", &io.fixed_frame),
+            ("io.base_frame", &io.base_frame),
+        ] {
+            if v.trim_start_matches('/').is_empty() {
+                return Err(Error::Config(format!("{key} must name a frame, got '{v}'")));
+            }
+        }
         // The filter, offline and EM sections, whether this run uses them or not: a
         // batch of runs fails on its first build, not on the one that switches method.
         self.grid.validate()?;

@@ -44,6 +44,15 @@ pub enum Error {
         /// The file.
         path: PathBuf,
     },
+    /// A ROS 2 bag cannot be read as asked (topic, schema, encoding, transforms, damage).
+    #[error("ROS 2 bag: {reason}: {}", path.display())]
+    Bag {
+        /// What was expected and what was found, with the topic and message index or
+        /// byte offset.
+        reason: String,
+        /// The file.
+        path: PathBuf,
+    },
     /// A configuration file or value is invalid.
     #[error("invalid configuration: {0}")]
     Config(String),

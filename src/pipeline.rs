@@ -178,7 +178,7 @@ pub fn output_stem(path: &Path) -> String {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "input".into());
-    for suffix in [".gz", ".log", ".txt", ".carmen", ".xy"] {
+    for suffix in [".gz", ".log", ".clf", ".txt", ".carmen", ".xy", ".mcap"] {
         if let Some(s) = name.strip_suffix(suffix) {
             name = s.to_string();
         }

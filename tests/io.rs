@@ -7,7 +7,7 @@ use linemap::Error;
 use linemap::io::{Input, IoConfig, LoadStats, load};
 use linemap::scan::{NO_RETURN, Pose2, Scan};
 
-use crate::support::shared_data;
+use crate::support::{real_logs, shared_data};
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     let p = dir.join(name);
@@ -109,26 +109,6 @@ const REAL: &[(&str, u64, u64)] = &[
     ("mrpt-localization-demo", 72, 25_870),
 ];
 
-fn real_logs() -> Vec<(String, PathBuf)> {
-    let Ok(dirs) = std::fs::read_dir(shared_data()) else {
-        return Vec::new();
-    };
-    let mut out = Vec::new();
-    for d in dirs.flatten() {
-        let Ok(files) = std::fs::read_dir(d.path()) else {
-            continue;
-        };
-        for f in files.flatten() {
-            let name = f.file_name().to_string_lossy().into_owned();
-            if name.ends_with(".log") || name.ends_with(".log.gz") {
-                out.push((d.file_name().to_string_lossy().into_owned(), f.path()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 #[test]
 fn every_real_log_loads_with_the_readme_counts() {
     if crate::support::shared_data_or_skip("every_real_log_loads_with_the_readme_counts").is_none()
@@ -191,8 +171,8 @@ fn fr079_details_match_source_md() {
     assert!((stats.sentinel_m.unwrap() - 81.91).abs() < 1e-4);
     assert_eq!(stats.dropped.max_range, 36_004);
     assert!(scans.iter().all(|s| s.ranges_m.len() == 360));
-    assert!((scans[0].angle_min_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
-    assert!((scans[0].angle_increment_rad - 0.5f64.to_radians()).abs() < 1e-12);
+    assert!((scans[0].angle_min_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-7);
+    assert!((scans[0].angle_increment_rad - 0.5f64.to_radians()).abs() < 1e-7);
     // Stamps are seconds since the start of the log (0.227623 first), increasing.
     assert!((scans[0].stamp_s - 0.227623).abs() < 1e-9);
     assert!(scans.windows(2).all(|w| w[1].stamp_s >= w[0].stamp_s));
@@ -210,7 +190,7 @@ fn robotlaser1_gh25_uses_explicit_angles_and_max_range() {
     let scans = scans(input);
     // SOURCE.md: 1081 beams from -135 deg at 0.25 deg; 1,149 invalid readings written as 0.
     assert!(scans.iter().all(|s| s.ranges_m.len() == 1081));
-    assert!((scans[0].angle_min_rad - (-2.356194)).abs() < 1e-9);
+    assert!((scans[0].angle_min_rad - (-2.356194)).abs() < 1e-7);
     assert!((scans[0].angle_increment_rad - 0.004363).abs() < 1e-9);
     assert_eq!(stats.dropped.non_positive, 1_149);
     assert_eq!(stats.sentinel_m, None, "19.00 m tops are real returns");
@@ -256,8 +236,8 @@ fn gzip_round_trip_through_write_flaser() {
         assert!((a.world_from_sensor.x_m - b.world_from_sensor.x_m).abs() < 1e-6);
         assert!((a.world_from_sensor.y_m - b.world_from_sensor.y_m).abs() < 1e-6);
         assert!((a.world_from_sensor.theta_rad - b.world_from_sensor.theta_rad).abs() < 1e-6);
-        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
-        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
+        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-7);
+        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-7);
         for (i, (ra, rb)) in a.ranges_m.iter().zip(&b.ranges_m).enumerate() {
             if i == 5 || i == 6 {
                 assert_eq!(*rb, NO_RETURN);
@@ -295,8 +275,8 @@ fn crlf_tabs_and_missing_timestamps_are_accepted() {
     assert_eq!(stats.skipped_messages.get("ODOM"), Some(&1));
     assert_eq!(stats.skipped_messages.get("empty"), Some(&1));
     // Three beams: neither 180/181 nor 360/361, so 180 deg spread evenly.
-    assert!((s[0].angle_min_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
-    assert!((s[0].angle_increment_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    assert!((s[0].angle_min_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-7);
+    assert!((s[0].angle_increment_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-7);
 }
 
 #[test]

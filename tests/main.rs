@@ -14,5 +14,6 @@ mod hough;
 mod io;
 mod pipeline;
 mod properties;
+mod ros2;
 mod support;
 mod synth;

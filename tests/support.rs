@@ -48,3 +48,26 @@ pub fn shared_file_or_skip(test: &str, rel: &str) -> Option<PathBuf> {
     );
     None
 }
+
+/// Every CARMEN log under `../shared/data` as (folder, path), sorted; empty when the
+/// folder is missing.
+#[allow(dead_code)]
+pub fn real_logs() -> Vec<(String, PathBuf)> {
+    let Ok(dirs) = std::fs::read_dir(shared_data()) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for d in dirs.flatten() {
+        let Ok(files) = std::fs::read_dir(d.path()) else {
+            continue;
+        };
+        for f in files.flatten() {
+            let name = f.file_name().to_string_lossy().into_owned();
+            if name.ends_with(".log") || name.ends_with(".log.gz") {
+                out.push((d.file_name().to_string_lossy().into_owned(), f.path()));
+            }
+        }
+    }
+    out.sort();
+    out
+}

@@ -272,11 +272,11 @@ fn load_back(world: World) {
     assert_eq!(scans.len(), sim.scans.len());
     assert_eq!(stats.scans as usize, sim.scans.len());
     for (a, b) in scans.iter().zip(&sim.scans) {
-        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-12);
-        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-12);
+        assert!((a.angle_min_rad - b.angle_min_rad).abs() < 1e-7);
+        assert!((a.angle_increment_rad - b.angle_increment_rad).abs() < 1e-7);
         let (pa, pb) = (a.world_from_sensor, b.world_from_sensor);
         assert!((pa.x_m - pb.x_m).abs() < 1e-6 && (pa.y_m - pb.y_m).abs() < 1e-6);
-        assert!((pa.theta_rad - pb.theta_rad).abs() < 1e-6);
+        assert!(linemap::geom::wrap_angle(pa.theta_rad - pb.theta_rad).abs() < 1e-6);
         assert_eq!(a.ranges_m.len(), b.ranges_m.len());
         for (ra, rb) in a.ranges_m.iter().zip(&b.ranges_m) {
             if rb.is_finite() {

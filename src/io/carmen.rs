@@ -449,11 +449,17 @@ fn check(
             *r = NO_RETURN;
         }
     }
+    // The heading wrapped into (-pi, pi], as a quaternion's yaw reads back.
+    let mut world_from_sensor = raw.world_from_sensor;
+    world_from_sensor.theta_rad = crate::geom::wrap_angle(world_from_sensor.theta_rad);
     Scan {
         stamp_s: raw.stamp_s,
-        world_from_sensor: raw.world_from_sensor,
-        angle_min_rad: raw.angle_min_rad,
-        angle_increment_rad: raw.angle_increment_rad,
+        world_from_sensor,
+        // Rounded to float32, the precision of a ROS LaserScan, so a log and the bag
+        // made from it (`linemap convert`) give the same points. The text carries six or
+        // seven digits, less than float32's 24 bits, so nothing real is lost.
+        angle_min_rad: f64::from(raw.angle_min_rad as f32),
+        angle_increment_rad: f64::from(raw.angle_increment_rad as f32),
         ranges_m,
     }
 }

@@ -3,6 +3,7 @@
 //! [`load`] reads the whole file, gunzips it when it starts with the gzip magic bytes
 //! `1f 8b` (whatever its name), then picks the format from the content:
 //!
+//! 0. a **ROS 2 bag** (MCAP) when it starts with the MCAP magic; read by [`ros2::read`];
 //! 1. a **CARMEN log** when one of the first [`DETECT_LINES`] data lines (not blank, not a
 //!    `#` comment) starts with a CARMEN message keyword ([`carmen::KEYWORDS`]: `FLASER`,
 //!    `ROBOTLASER1`, `ODOM`, `PARAM`, `NEFF`, `SYNC`, `RLASER`, ...); read by
@@ -25,6 +26,7 @@
 
 pub mod carmen;
 pub mod points;
+pub mod ros2;
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -80,6 +82,18 @@ pub struct IoConfig {
     /// it fills memory. Default 268,435,456 (256 MiB; the largest shared log, fr079, is
     /// 9.5 MB of text).
     pub max_input_bytes: u64,
+    /// ROS 2 bags: the `sensor_msgs/msg/LaserScan` topic to read (`--topic`); `None` =
+    /// the only one. Default none.
+    pub scan_topic: Option<String>,
+    /// ROS 2 bags: a topic of `nav_msgs/msg/Odometry`, `geometry_msgs/msg/PoseStamped`
+    /// or `PoseWithCovarianceStamped` that gives the robot's pose (`--pose-topic`);
+    /// `None` = the transforms (`/tf`, `/tf_static`). Default none.
+    pub pose_topic: Option<String>,
+    /// ROS 2 bags: the frame the map is built in (`--fixed-frame`). Default `map`.
+    pub fixed_frame: String,
+    /// ROS 2 bags: the robot frame a PoseStamped pose topic places (an Odometry names
+    /// its own `child_frame_id`). Default `base_link`.
+    pub base_frame: String,
 }
 
 impl Default for IoConfig {
@@ -92,6 +106,10 @@ impl Default for IoConfig {
             max_range_m: None,
             max_beams_per_scan: 100_000,
             max_input_bytes: 256 << 20,
+            scan_topic: None,
+            pose_topic: None,
+            fixed_frame: "map".into(),
+            base_frame: "base_link".into(),
         }
     }
 }
@@ -112,7 +130,7 @@ pub struct DroppedReadings {
 pub struct LoadStats {
     /// The input file.
     pub path: PathBuf,
-    /// `"carmen"` or `"points"`.
+    /// `"carmen"`, `"points"` or `"mcap"`.
     pub format: String,
     /// Whether the file was gzipped.
     pub gzip: bool,
@@ -134,6 +152,8 @@ pub struct LoadStats {
     pub skipped_broken_lines: u64,
     /// The first few broken lines skipped under `lenient`, as error messages.
     pub broken_line_examples: Vec<String>,
+    /// What loading could only partly read (a bag cut short, scans without a pose).
+    pub warnings: Vec<String>,
 }
 
 /// A loaded input.
@@ -156,6 +176,10 @@ pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    if ros2::is_mcap(buf) {
+        let (scans, stats) = ros2::read(buf, path, cfg)?;
+        return Ok((Input::Scans(scans), stats));
+    }
     match detect(buf) {
         Format::Carmen => {
             let (scans, stats) = carmen::read(buf, path, cfg)?;

@@ -1,0 +1,940 @@
+//! ROS 2 bags in MCAP, ROS 2's default bag format: `sensor_msgs/msg/LaserScan` in CDR,
+//! with each scan's pose from the transforms (`/tf`, `/tf_static`) or from a pose
+//! topic (`nav_msgs/msg/Odometry`, `geometry_msgs/msg/PoseStamped` or
+//! `PoseWithCovarianceStamped`). Read with the `mcap` crate (chunked or not, zstd, lz4
+//! or uncompressed chunks, with or without the index); the messages are decoded by the
+//! small CDR reader in [`cdr`], which checks each channel's schema name and message
+//! encoding first.
+//!
+//! **Scan topic**: `io.scan_topic` (`--topic`), or else the only channel whose schema is
+//! `sensor_msgs/msg/LaserScan`; with several the error lists them.
+//!
+//! **Poses**, `world_from_sensor` at the scan's header stamp, in the frame
+//! `io.fixed_frame` (default `map`):
+//! - with `io.pose_topic` (`--pose-topic`), the pose on that topic gives
+//!   `fixed_from_base` (an Odometry's `child_frame_id`, or `io.base_frame`, default
+//!   `base_link`, for PoseStamped), and the transforms give `base_from_sensor` (identity
+//!   when the scan's frame is the base frame);
+//! - else the transforms give the whole chain from the fixed frame to the scan's frame
+//!   (through their common ancestor, so `map -> odom -> base_link -> laser` and a laser
+//!   mounted on a static offset both work); when they never reach the scan's frame and
+//!   the bag has exactly one Odometry topic, that topic is used as above.
+//!
+//! Transforms on a topic named `/tf_static` (or ending in `tf_static`) hold for all time;
+//! the others are time series per parent/child pair, looked up at the stamp: the sample
+//! itself when the stamps are equal to the nanosecond, else translation and yaw
+//! interpolated linearly (yaw the short way round) between the two nearest samples.
+//! Scans outside an edge's time range are skipped and counted
+//! (`skipped_messages["scans without a pose"]`). The maps are planar: of a 3-D transform
+//! only x, y and the yaw are used.
+//!
+//! **Ranges** (REP 117): finite values from `range_min` to `range_max` are returns,
+//! `+inf` and values above `range_max` no-returns, NaN, `-inf` and values below
+//! `range_min` say nothing. The beam count must match `angle_min`, `angle_max` and
+//! `angle_increment` within one beam.
+//!
+//! **Damaged files**: a file cut short (a record running past the end) gives every
+//! message before the cut and a warning in [`LoadStats::warnings`] with the byte offset
+//! and the bytes lost; any other damage is an error naming the byte offset or the
+//! message. The chunks' declared uncompressed sizes are checked against
+//! `io.max_input_bytes` before anything is decompressed.
+//!
+//! **Writing** ([`write_bag`], `linemap convert`): a CARMEN log becomes a bag with the
+//! scans on `/scan` (frame `laser`), `map -> base_link` on `/tf` at each scan's stamp and
+//! `base_link -> laser` (identity) on `/tf_static`, with the ROS 2 schema texts, so any
+//! ROS 2 tool reads it and linemap builds the same map from it as from the log.
+
+pub mod cdr;
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::io::{IoConfig, LoadStats};
+use crate::scan::{NO_RETURN, Pose2, Scan};
+use cdr::{LaserScan, Planar, StampedPose};
+
+/// The MCAP magic bytes at the start of every file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Schema names read.
+pub const LASER_SCAN: &str = "sensor_msgs/msg/LaserScan";
+/// `tf2_msgs/msg/TFMessage`.
+pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+/// `nav_msgs/msg/Odometry`.
+pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+/// `geometry_msgs/msg/PoseStamped`.
+pub const POSE_STAMPED: &str = "geometry_msgs/msg/PoseStamped";
+/// `geometry_msgs/msg/PoseWithCovarianceStamped`.
+pub const POSE_COV_STAMPED: &str = "geometry_msgs/msg/PoseWithCovarianceStamped";
+
+/// True when `buf` starts with the MCAP magic.
+pub fn is_mcap(buf: &[u8]) -> bool {
+    buf.starts_with(MAGIC)
+}
+
+fn bag_error(path: &Path, reason: String) -> Error {
+    Error::Bag {
+        reason,
+        path: path.to_path_buf(),
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Planar transforms
+
+fn compose(a: &Planar, b: &Planar) -> Planar {
+    let (s, c) = a.yaw.sin_cos();
+    Planar {
+        x: a.x + c * b.x - s * b.y,
+        y: a.y + s * b.x + c * b.y,
+        yaw: a.yaw + b.yaw,
+    }
+}
+
+fn inverse(a: &Planar) -> Planar {
+    let (s, c) = a.yaw.sin_cos();
+    Planar {
+        x: -(c * a.x + s * a.y),
+        y: -(-s * a.x + c * a.y),
+        yaw: -a.yaw,
+    }
+}
+
+const IDENTITY: Planar = Planar {
+    x: 0.0,
+    y: 0.0,
+    yaw: 0.0,
+};
+
+/// A time series of planar poses, sorted by stamp (nanoseconds).
+#[derive(Debug, Default, Clone)]
+struct Series(Vec<(i64, Planar)>);
+
+impl Series {
+    fn sort(&mut self) {
+        self.0.sort_by_key(|(t, _)| *t);
+    }
+
+    /// The pose at `t`: the sample with that stamp, or the interpolation between the
+    /// two nearest; `None` outside the series' time range.
+    fn at(&self, t: i64) -> Option<Planar> {
+        let s = &self.0;
+        let i = s.partition_point(|(ts, _)| *ts < t);
+        if i < s.len() && s[i].0 == t {
+            return Some(s[i].1);
+        }
+        if i == 0 || i == s.len() {
+            return None;
+        }
+        let ((t0, a), (t1, b)) = (s[i - 1], s[i]);
+        let f = (t - t0) as f64 / (t1 - t0) as f64;
+        let dyaw = crate::geom::wrap_angle(b.yaw - a.yaw);
+        Some(Planar {
+            x: a.x + f * (b.x - a.x),
+            y: a.y + f * (b.y - a.y),
+            yaw: a.yaw + f * dyaw,
+        })
+    }
+}
+
+/// One parent/child edge of the transform tree.
+#[derive(Debug, Clone)]
+struct Edge {
+    parent: String,
+    /// A static transform, or else the time series.
+    fixed: Option<Planar>,
+    series: Series,
+}
+
+/// The transform tree, child frame to its parent.
+#[derive(Debug, Default)]
+struct TfTree {
+    edges: HashMap<String, Edge>,
+}
+
+/// Why a chain lookup failed.
+enum Lookup {
+    /// The frames are not connected.
+    Unconnected,
+    /// An edge has no sample around the stamp.
+    OutOfRange,
+}
+
+fn trim(frame: &str) -> &str {
+    frame.trim_start_matches('/')
+}
+
+impl TfTree {
+    fn add(
+        &mut self,
+        t: &cdr::TransformStamped,
+        is_static: bool,
+    ) -> std::result::Result<(), String> {
+        let child = trim(&t.child_frame_id).to_string();
+        let parent = trim(&t.header.frame_id).to_string();
+        let e = self.edges.entry(child.clone()).or_insert_with(|| Edge {
+            parent: parent.clone(),
+            fixed: None,
+            series: Series::default(),
+        });
+        if e.parent != parent {
+            return Err(format!(
+                "frame '{child}' has two parents in the transforms: '{}' and '{parent}'",
+                e.parent
+            ));
+        }
+        if is_static {
+            e.fixed = Some(t.transform);
+        } else {
+            e.series.0.push((t.header.stamp_ns, t.transform));
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) {
+        for e in self.edges.values_mut() {
+            e.series.sort();
+        }
+    }
+
+    /// The frames from `frame` up to its root.
+    fn up(&self, frame: &str) -> Vec<String> {
+        let mut out = vec![frame.to_string()];
+        while let Some(e) = self.edges.get(out.last().map_or("", |s| s.as_str())) {
+            if out.contains(&e.parent) || out.len() > 1000 {
+                break;
+            }
+            out.push(e.parent.clone());
+        }
+        out
+    }
+
+    /// `ancestor_from_frame` at `t` along the chain `up` (from `frame` to `ancestor`).
+    fn down(&self, chain: &[String], t: i64) -> std::result::Result<Planar, Lookup> {
+        let mut acc = IDENTITY;
+        for child in chain.iter().rev().skip(1) {
+            let e = &self.edges[child];
+            let p = match e.fixed {
+                Some(p) => p,
+                None => e.series.at(t).ok_or(Lookup::OutOfRange)?,
+            };
+            acc = compose(&acc, &p);
+        }
+        Ok(acc)
+    }
+
+    /// `target_from_source` at `t`.
+    fn lookup(&self, target: &str, source: &str, t: i64) -> std::result::Result<Planar, Lookup> {
+        let (up_s, up_t) = (self.up(source), self.up(target));
+        let Some(anc) = up_s.iter().find(|f| up_t.contains(f)) else {
+            return Err(Lookup::Unconnected);
+        };
+        let cut = |v: &[String]| -> Vec<String> {
+            let k = v.iter().position(|f| f == anc).unwrap_or(0);
+            v[..=k].to_vec()
+        };
+        let anc_from_source = self.down(&cut(&up_s), t)?;
+        let anc_from_target = self.down(&cut(&up_t), t)?;
+        Ok(compose(&inverse(&anc_from_target), &anc_from_source))
+    }
+
+    fn connected(&self, a: &str, b: &str) -> bool {
+        let up_a = self.up(a);
+        self.up(b).iter().any(|f| up_a.contains(f))
+    }
+
+    fn frames(&self) -> BTreeSet<String> {
+        let mut out = BTreeSet::new();
+        for (c, e) in &self.edges {
+            out.insert(c.clone());
+            out.insert(e.parent.clone());
+        }
+        out
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Reading
+
+/// A channel as the reader sees it.
+#[derive(Debug, Clone)]
+struct ChannelInfo {
+    topic: String,
+    schema: String,
+    encoding: String,
+}
+
+/// Where the top-level records of `buf` stop being whole: `None` for a complete file,
+/// else the offset of the first record that runs past the end. Also sums the chunks'
+/// declared uncompressed sizes.
+fn walk_records(buf: &[u8]) -> (Option<usize>, u64) {
+    let mut pos = MAGIC.len();
+    let mut uncompressed = 0u64;
+    while pos < buf.len() {
+        if buf.len() - pos < 9 {
+            // The end magic is 8 bytes; anything else this short is a cut record.
+            return (
+                (buf[pos..] != MAGIC[..buf.len() - pos]).then_some(pos),
+                uncompressed,
+            );
+        }
+        let op = buf[pos];
+        let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap_or([0; 8]));
+        let body = pos + 9;
+        let end = (body as u64).saturating_add(len);
+        if end > buf.len() as u64 {
+            return (Some(pos), uncompressed);
+        }
+        if op == 0x06 && len >= 24 {
+            let size = u64::from_le_bytes(buf[body + 16..body + 24].try_into().unwrap_or([0; 8]));
+            uncompressed = uncompressed.saturating_add(size);
+        }
+        if op == 0x02 {
+            // The footer: the end magic follows.
+            return (None, uncompressed);
+        }
+        pos = end as usize;
+    }
+    (None, uncompressed)
+}
+
+/// Messages of the bag sorted into what the reader needs.
+#[derive(Default)]
+struct Collected {
+    channels: BTreeMap<u16, ChannelInfo>,
+    scans: BTreeMap<String, Vec<(usize, Vec<u8>)>>,
+    poses: BTreeMap<String, Vec<(usize, Vec<u8>)>>,
+    tf: Vec<(String, usize, Vec<u8>)>,
+    messages: usize,
+}
+
+fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Result<Collected> {
+    let (cut, uncompressed) = walk_records(buf);
+    if uncompressed > cfg.max_input_bytes {
+        return Err(Error::Limit {
+            what: "decompressed chunk bytes the bag declares",
+            got: uncompressed,
+            limit: cfg.max_input_bytes,
+            setting: "io.max_input_bytes",
+        }
+        .in_file(path));
+    }
+    let stream =
+        mcap::MessageStream::new_with_options(buf, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|e| bag_error(path, format!("not a readable MCAP file: {e}")))?;
+    let mut c = Collected::default();
+    for (index, m) in stream.enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => match cut {
+                Some(at) => {
+                    stats.warnings.push(format!(
+                        "the file is cut short at byte {at} of {}: {} bytes lost (the record \
+                         there runs past the end: {e}); {index} complete messages before the \
+                         cut were read",
+                        buf.len(),
+                        buf.len() - at
+                    ));
+                    break;
+                }
+                None => {
+                    return Err(bag_error(
+                        path,
+                        format!("corrupt MCAP file after message {index}: {e}"),
+                    ));
+                }
+            },
+        };
+        c.messages += 1;
+        let ch = &m.channel;
+        let info = c.channels.entry(ch.id).or_insert_with(|| ChannelInfo {
+            topic: ch.topic.clone(),
+            schema: ch
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
+            encoding: ch.message_encoding.clone(),
+        });
+        let data = m.data.into_owned();
+        match info.schema.as_str() {
+            LASER_SCAN => c
+                .scans
+                .entry(info.topic.clone())
+                .or_default()
+                .push((index, data)),
+            TF_MESSAGE => c.tf.push((info.topic.clone(), index, data)),
+            ODOMETRY | POSE_STAMPED | POSE_COV_STAMPED => c
+                .poses
+                .entry(info.topic.clone())
+                .or_default()
+                .push((index, data)),
+            _ => {
+                *stats
+                    .skipped_messages
+                    .entry(info.topic.clone())
+                    .or_default() += 1
+            }
+        }
+    }
+    Ok(c)
+}
+
+fn channel_of<'a>(c: &'a Collected, topic: &str) -> Option<&'a ChannelInfo> {
+    c.channels.values().find(|i| i.topic == topic)
+}
+
+fn check_encoding(info: &ChannelInfo, path: &Path) -> Result<()> {
+    if info.encoding != "cdr" {
+        return Err(bag_error(
+            path,
+            format!(
+                "topic {}: message encoding '{}' is not supported (expected 'cdr', ROS 2's)",
+                info.topic, info.encoding
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The scan topic: the configured one, or the only LaserScan topic.
+fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
+    let laser: Vec<&String> = c.scans.keys().collect();
+    let topic = match &cfg.scan_topic {
+        Some(t) => {
+            let Some(info) = channel_of(c, t) else {
+                let all: BTreeSet<&str> = c.channels.values().map(|i| i.topic.as_str()).collect();
+                return Err(bag_error(
+                    path,
+                    format!("no messages on topic {t} (topics with messages: {all:?})"),
+                ));
+            };
+            if info.schema != LASER_SCAN {
+                return Err(bag_error(
+                    path,
+                    format!(
+                        "topic {t} has schema '{}', expected '{LASER_SCAN}'",
+                        info.schema
+                    ),
+                ));
+            }
+            t.clone()
+        }
+        None => match laser.as_slice() {
+            [one] => (*one).clone(),
+            [] => {
+                return Err(bag_error(
+                    path,
+                    format!(
+                        "no {LASER_SCAN} messages in the bag ({} messages read)",
+                        c.messages
+                    ),
+                ));
+            }
+            many => {
+                return Err(bag_error(
+                    path,
+                    format!("several {LASER_SCAN} topics: {many:?}; pick one with --topic"),
+                ));
+            }
+        },
+    };
+    if let Some(info) = channel_of(c, &topic) {
+        check_encoding(info, path)?;
+    }
+    Ok(topic)
+}
+
+/// Where the poses come from.
+enum Poses {
+    Tf,
+    Topic {
+        topic: String,
+        base: String,
+        series: Series,
+    },
+}
+
+fn pose_series(
+    c: &Collected,
+    topic: &str,
+    cfg: &IoConfig,
+    path: &Path,
+) -> Result<(String, String, Series)> {
+    let info = channel_of(c, topic).ok_or_else(|| {
+        bag_error(
+            path,
+            format!(
+                "no pose messages on topic {topic} (pose topics: {:?})",
+                c.poses.keys().collect::<Vec<_>>()
+            ),
+        )
+    })?;
+    if ![ODOMETRY, POSE_STAMPED, POSE_COV_STAMPED].contains(&info.schema.as_str()) {
+        return Err(bag_error(
+            path,
+            format!(
+                "topic {topic} has schema '{}', expected {ODOMETRY}, {POSE_STAMPED} or {POSE_COV_STAMPED}",
+                info.schema
+            ),
+        ));
+    }
+    check_encoding(info, path)?;
+    let mut series = Series::default();
+    let mut frames: Option<(String, String)> = None;
+    for (index, data) in c.poses.get(topic).map(Vec::as_slice).unwrap_or_default() {
+        let decoded = if info.schema == ODOMETRY {
+            cdr::decode_odometry(data)
+        } else {
+            cdr::decode_pose_stamped(data)
+        };
+        let p: StampedPose =
+            decoded.map_err(|e| bag_error(path, format!("topic {topic}, message {index}: {e}")))?;
+        let base = p
+            .child_frame
+            .as_deref()
+            .map_or_else(|| cfg.base_frame.clone(), |f| trim(f).to_string());
+        frames.get_or_insert((trim(&p.header.frame_id).to_string(), base));
+        series.0.push((p.header.stamp_ns, p.pose));
+    }
+    series.sort();
+    let (parent, base) =
+        frames.ok_or_else(|| bag_error(path, format!("topic {topic} holds no poses")))?;
+    Ok((parent, base, series))
+}
+
+/// Reads the scans of a ROS 2 bag (see the module docs).
+pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> {
+    let mut stats = LoadStats {
+        path: path.to_path_buf(),
+        format: "mcap".into(),
+        ..LoadStats::default()
+    };
+    let c = collect(buf, path, cfg, &mut stats)?;
+    let topic = scan_topic(&c, cfg, path)?;
+
+    let mut tree = TfTree::default();
+    for (t, index, data) in &c.tf {
+        let info = channel_of(&c, t).ok_or_else(|| bag_error(path, format!("topic {t}")))?;
+        check_encoding(info, path)?;
+        let is_static = t.trim_start_matches('/').ends_with("tf_static");
+        let transforms = cdr::decode_tf(data)
+            .map_err(|e| bag_error(path, format!("topic {t}, message {index}: {e}")))?;
+        for tr in &transforms {
+            tree.add(tr, is_static)
+                .map_err(|e| bag_error(path, format!("topic {t}, message {index}: {e}")))?;
+        }
+    }
+    tree.finish();
+
+    let raw = c.scans.get(&topic).map(Vec::as_slice).unwrap_or_default();
+    let mut decoded = Vec::with_capacity(raw.len());
+    for (index, data) in raw {
+        let s = LaserScan::decode(data)
+            .map_err(|e| bag_error(path, format!("topic {topic}, message {index}: {e}")))?;
+        check_beams(&s, &topic, *index, cfg, path)?;
+        decoded.push(s);
+    }
+    let fixed = trim(&cfg.fixed_frame).to_string();
+    let sensor_frame = decoded
+        .first()
+        .map(|s| trim(&s.header.frame_id).to_string())
+        .unwrap_or_default();
+
+    let poses = match &cfg.pose_topic {
+        Some(t) => {
+            let (_, base, series) = pose_series(&c, t, cfg, path)?;
+            Poses::Topic {
+                topic: t.clone(),
+                base,
+                series,
+            }
+        }
+        None if tree.connected(&fixed, &sensor_frame) => Poses::Tf,
+        None => {
+            let odom: Vec<&String> = c
+                .poses
+                .keys()
+                .filter(|t| channel_of(&c, t).is_some_and(|i| i.schema == ODOMETRY))
+                .collect();
+            match odom.as_slice() {
+                [one] => {
+                    let (_, base, series) = pose_series(&c, one, cfg, path)?;
+                    Poses::Topic {
+                        topic: (*one).clone(),
+                        base,
+                        series,
+                    }
+                }
+                _ => {
+                    return Err(bag_error(
+                        path,
+                        format!(
+                            "the transforms never reach the scans' frame '{sensor_frame}' from the \
+                             fixed frame '{fixed}' (frames in /tf and /tf_static: {:?}); set \
+                             --fixed-frame, or name a pose topic with --pose-topic (pose topics: {:?})",
+                            tree.frames(),
+                            c.poses.keys().collect::<Vec<_>>()
+                        ),
+                    ));
+                }
+            }
+        }
+    };
+    if let Poses::Topic {
+        topic: pt, base, ..
+    } = &poses
+        && base != &sensor_frame
+        && !tree.connected(base, &sensor_frame)
+    {
+        return Err(bag_error(
+            path,
+            format!(
+                "pose topic {pt} gives the pose of '{base}', but no transform connects \
+                 '{base}' to the scans' frame '{sensor_frame}' (frames in the transforms: {:?})",
+                tree.frames()
+            ),
+        ));
+    }
+
+    let mut scans = Vec::with_capacity(decoded.len());
+    let mut no_pose = 0u64;
+    for s in decoded {
+        let t = s.header.stamp_ns;
+        let frame = trim(&s.header.frame_id);
+        let pose = match &poses {
+            Poses::Tf => match tree.lookup(&fixed, frame, t) {
+                Ok(p) => Some(p),
+                Err(Lookup::OutOfRange) => None,
+                Err(Lookup::Unconnected) => {
+                    return Err(bag_error(
+                        path,
+                        format!(
+                            "topic {topic}: the transforms do not connect '{fixed}' to the frame '{frame}' of a scan"
+                        ),
+                    ));
+                }
+            },
+            Poses::Topic { base, series, .. } => {
+                let sensor = if base == frame {
+                    Some(IDENTITY)
+                } else {
+                    tree.lookup(base, frame, t).ok()
+                };
+                match (series.at(t), sensor) {
+                    (Some(b), Some(o)) => Some(compose(&b, &o)),
+                    _ => None,
+                }
+            }
+        };
+        let Some(pose) = pose else {
+            no_pose += 1;
+            continue;
+        };
+        scans.push(to_scan(&s, pose, cfg, &mut stats));
+    }
+    if no_pose > 0 {
+        stats
+            .skipped_messages
+            .insert("scans without a pose".into(), no_pose);
+        stats.warnings.push(format!(
+            "{no_pose} scans on {topic} fall outside the poses' time range and were skipped"
+        ));
+    }
+    if scans.is_empty() {
+        return Err(Error::EmptyInput {
+            reason: format!("no scan on {topic} has a pose ({no_pose} skipped)"),
+            path: path.to_path_buf(),
+        });
+    }
+    stats.scans = scans.len() as u64;
+    Ok((scans, stats))
+}
+
+fn check_beams(
+    s: &LaserScan,
+    topic: &str,
+    index: usize,
+    cfg: &IoConfig,
+    path: &Path,
+) -> Result<()> {
+    let n = s.ranges.len();
+    let (lo, hi, inc) = (
+        f64::from(s.angle_min),
+        f64::from(s.angle_max),
+        f64::from(s.angle_increment),
+    );
+    let fail = |what: String| bag_error(path, format!("topic {topic}, message {index}: {what}"));
+    if n > cfg.max_beams_per_scan {
+        return Err(fail(format!(
+            "{n} ranges exceed io.max_beams_per_scan ({})",
+            cfg.max_beams_per_scan
+        )));
+    }
+    if !(lo.is_finite() && hi.is_finite() && inc.is_finite() && inc != 0.0) {
+        return Err(fail(format!(
+            "angle_min {lo}, angle_max {hi}, angle_increment {inc}: expected finite angles and a non-zero increment"
+        )));
+    }
+    let expected = (hi - lo) / inc + 1.0;
+    if n > 0 && (expected - n as f64).abs() > 1.5 {
+        return Err(fail(format!(
+            "{n} ranges, but angle_min {lo}, angle_max {hi} and angle_increment {inc} give {expected:.0} beams"
+        )));
+    }
+    Ok(())
+}
+
+fn to_scan(s: &LaserScan, pose: Planar, cfg: &IoConfig, stats: &mut LoadStats) -> Scan {
+    let user_max = cfg.max_range_m.map(|m| m as f32);
+    let ranges_m: Vec<f32> = s
+        .ranges
+        .iter()
+        .map(|&r| {
+            if r.is_nan() || r == f32::NEG_INFINITY {
+                stats.dropped.non_finite += 1;
+                f32::NAN
+            } else if r == f32::INFINITY || r > s.range_max || user_max.is_some_and(|m| r >= m) {
+                stats.dropped.max_range += 1;
+                NO_RETURN
+            } else if r <= 0.0 || r < s.range_min {
+                stats.dropped.non_positive += 1;
+                f32::NAN
+            } else {
+                stats.valid_points += 1;
+                r
+            }
+        })
+        .collect();
+    stats.beams += ranges_m.len() as u64;
+    Scan {
+        stamp_s: s.header.stamp_s,
+        world_from_sensor: Pose2 {
+            x_m: pose.x,
+            y_m: pose.y,
+            theta_rad: pose.yaw,
+        },
+        angle_min_rad: f64::from(s.angle_min),
+        angle_increment_rad: f64::from(s.angle_increment),
+        ranges_m,
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Writing
+
+/// Separator between the definitions of a `ros2msg` schema text.
+const SEP: &str =
+    "================================================================================\n";
+
+const HEADER_DEF: &str = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n";
+const TIME_DEF: &str = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n";
+
+/// The `ros2msg` schema text of `sensor_msgs/msg/LaserScan`.
+pub fn laser_scan_schema() -> String {
+    format!(
+        "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n\
+         float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\n\
+         float32[] ranges\nfloat32[] intensities\n{SEP}{HEADER_DEF}{SEP}{TIME_DEF}"
+    )
+}
+
+/// The `ros2msg` schema text of `tf2_msgs/msg/TFMessage`.
+pub fn tf_message_schema() -> String {
+    format!(
+        "geometry_msgs/TransformStamped[] transforms\n{SEP}MSG: geometry_msgs/TransformStamped\n\
+         std_msgs/Header header\nstring child_frame_id\nTransform transform\n{SEP}\
+         MSG: geometry_msgs/Transform\nVector3 translation\nQuaternion rotation\n{SEP}\
+         MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n{SEP}\
+         MSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n\
+         {SEP}{HEADER_DEF}{SEP}{TIME_DEF}"
+    )
+}
+
+/// How [`write_bag`] writes.
+#[derive(Debug, Clone)]
+pub struct BagOptions {
+    /// Chunk compression (`None`: uncompressed chunks).
+    pub compression: Option<mcap::Compression>,
+}
+
+impl Default for BagOptions {
+    fn default() -> Self {
+        BagOptions {
+            compression: Some(mcap::Compression::Zstd),
+        }
+    }
+}
+
+fn mcap_error(e: mcap::McapError) -> Error {
+    Error::Bag {
+        reason: format!("writing MCAP: {e}"),
+        path: std::path::PathBuf::from("(in memory)"),
+    }
+}
+
+/// A stamp in nanoseconds for MCAP's log time (0 for stamps before the epoch).
+pub fn log_time_ns(t_s: f64) -> u64 {
+    let (s, n) = cdr::to_stamp(t_s);
+    (i64::from(s) * 1_000_000_000 + i64::from(n)).max(0) as u64
+}
+
+/// Writes `scans` as a ROS 2 bag (see the module docs): `/scan`, `/tf`, `/tf_static`.
+/// Stamps that do not increase (logs without stamps, repeated stamps) are moved to one
+/// nanosecond after the previous scan's, so each scan has its own transform.
+pub fn write_bag(scans: &[Scan], opts: &BagOptions) -> Result<Vec<u8>> {
+    let mut w = mcap::WriteOptions::new()
+        .compression(opts.compression)
+        .profile("ros2")
+        .library(concat!("linemap ", env!("CARGO_PKG_VERSION")))
+        .create(std::io::Cursor::new(Vec::new()))
+        .map_err(mcap_error)?;
+    let scan_schema = w
+        .add_schema(LASER_SCAN, "ros2msg", laser_scan_schema().as_bytes())
+        .map_err(mcap_error)?;
+    let tf_schema = w
+        .add_schema(TF_MESSAGE, "ros2msg", tf_message_schema().as_bytes())
+        .map_err(mcap_error)?;
+    let none = BTreeMap::new();
+    let scan_ch = w
+        .add_channel(scan_schema, "/scan", "cdr", &none)
+        .map_err(mcap_error)?;
+    let tf_ch = w
+        .add_channel(tf_schema, "/tf", "cdr", &none)
+        .map_err(mcap_error)?;
+    let static_ch = w
+        .add_channel(tf_schema, "/tf_static", "cdr", &none)
+        .map_err(mcap_error)?;
+    let range_max = scans
+        .iter()
+        .flat_map(|s| s.ranges_m.iter())
+        .filter(|r| r.is_finite())
+        .fold(0f32, |a, &r| a.max(r))
+        .max(1.0);
+    let first_ns = scans.first().map_or(0, |s| log_time_ns(s.stamp_s));
+    let mut last_ns: Option<u64> = None;
+    let mut seq = 0u32;
+    let mut put = |w: &mut mcap::Writer<_>, ch: u16, t: u64, data: &[u8]| {
+        seq += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: seq,
+                log_time: t,
+                publish_time: t,
+            },
+            data,
+        )
+        .map_err(mcap_error)
+    };
+    let header = |t_ns: u64, frame: &str| cdr::Header {
+        stamp_s: t_ns as f64 * 1e-9,
+        frame_id: frame.into(),
+        stamp_ns: t_ns as i64,
+    };
+    let identity = cdr::TransformStamped {
+        header: header(first_ns, "base_link"),
+        child_frame_id: "laser".into(),
+        transform: IDENTITY,
+    };
+    put(&mut w, static_ch, first_ns, &cdr::encode_tf(&[identity]))?;
+    for s in scans {
+        let mut t = log_time_ns(s.stamp_s);
+        if let Some(prev) = last_ns.filter(|&p| t <= p) {
+            t = prev + 1;
+        }
+        last_ns = Some(t);
+        let p = &s.world_from_sensor;
+        let tf = cdr::TransformStamped {
+            header: header(t, "map"),
+            child_frame_id: "base_link".into(),
+            transform: Planar {
+                x: p.x_m,
+                y: p.y_m,
+                yaw: p.theta_rad,
+            },
+        };
+        put(&mut w, tf_ch, t, &cdr::encode_tf(&[tf]))?;
+        let n = s.ranges_m.len();
+        let msg = LaserScan {
+            header: header(t, "laser"),
+            angle_min: s.angle_min_rad as f32,
+            angle_max: (s.angle_min_rad + n.saturating_sub(1) as f64 * s.angle_increment_rad)
+                as f32,
+            angle_increment: s.angle_increment_rad as f32,
+            range_min: 0.0,
+            range_max,
+            ranges: s.ranges_m.clone(),
+        };
+        put(&mut w, scan_ch, t, &msg.encode())?;
+    }
+    w.finish().map_err(mcap_error)?;
+    Ok(w.into_inner().into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_interpolates_and_refuses_outside() {
+        let mut s = Series::default();
+        s.0.push((
+            10,
+            Planar {
+                x: 0.0,
+                y: 0.0,
+                yaw: 3.0,
+            },
+        ));
+        s.0.push((
+            20,
+            Planar {
+                x: 1.0,
+                y: 2.0,
+                yaw: -3.0,
+            },
+        ));
+        s.sort();
+        let m = s.at(15).unwrap();
+        assert!((m.x - 0.5).abs() < 1e-12 && (m.y - 1.0).abs() < 1e-12);
+        // Yaw the short way round: 3.0 -> -3.0 passes through pi.
+        assert!(
+            (crate::geom::wrap_angle(m.yaw) - std::f64::consts::PI).abs() < 1e-9
+                || (crate::geom::wrap_angle(m.yaw) + std::f64::consts::PI).abs() < 1e-9
+        );
+        assert_eq!(s.at(10).unwrap().yaw, 3.0);
+        assert!(s.at(9).is_none() && s.at(21).is_none());
+    }
+
+    #[test]
+    fn chains_compose_through_the_common_ancestor() {
+        let mut tree = TfTree::default();
+        let tr = |parent: &str, child: &str, x: f64, yaw: f64| cdr::TransformStamped {
+            header: cdr::Header {
+                stamp_s: 0.0,
+                frame_id: parent.into(),
+                stamp_ns: 0,
+            },
+            child_frame_id: child.into(),
+            transform: Planar { x, y: 0.0, yaw },
+        };
+        tree.add(&tr("map", "odom", 1.0, std::f64::consts::FRAC_PI_2), true)
+            .unwrap();
+        tree.add(&tr("odom", "base_link", 2.0, 0.0), true).unwrap();
+        tree.add(&tr("base_link", "laser", 0.5, 0.0), true).unwrap();
+        tree.finish();
+        let p = tree.lookup("map", "laser", 0).ok().unwrap();
+        assert!(
+            (p.x - 1.0).abs() < 1e-12 && (p.y - 2.5).abs() < 1e-12,
+            "{p:?}"
+        );
+        // The other way round is the inverse.
+        let q = tree.lookup("laser", "map", 0).ok().unwrap();
+        let id = compose(&p, &q);
+        assert!(id.x.abs() < 1e-12 && id.y.abs() < 1e-12 && id.yaw.abs() < 1e-12);
+        assert!(tree.add(&tr("world", "odom", 0.0, 0.0), true).is_err());
+        assert!(!tree.connected("map", "camera"));
+    }
+}

@@ -1,0 +1,608 @@
+//! Issue 12: ROS 2 bags (MCAP) in. Every shared CARMEN log converted to a bag builds the
+//! same map as the log; bags built here with `mcap::Writer` test the pose sources (tf
+//! only, Odometry only, a map -> odom -> base_link -> laser chain with a static laser
+//! offset), the chunk compressions, a truncated file and the bad-input errors.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use linemap::io::ros2::cdr::{self, Header, LaserScan, Planar, StampedPose, TransformStamped};
+use linemap::io::ros2::{self, BagOptions, write_bag};
+use linemap::io::{Input, IoConfig, LoadStats, load, load_bytes};
+use linemap::pipeline::run_input;
+use linemap::scan::Scan;
+use linemap::{Config, Method, Output};
+
+use crate::support::{real_logs, shared_data_or_skip};
+
+fn repo(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+fn scans_of(path: &Path) -> Vec<Scan> {
+    match load(path, &IoConfig::default()).unwrap_or_else(|e| panic!("{e}")) {
+        (Input::Scans(s), _) => s,
+        (Input::Points(_), _) => panic!("{}: no scans", path.display()),
+    }
+}
+
+fn office() -> Vec<Scan> {
+    scans_of(&repo("data/office.log.gz"))
+}
+
+fn read_bag(bytes: &[u8], io: &IoConfig) -> linemap::Result<(Vec<Scan>, LoadStats)> {
+    match load_bytes(bytes, Path::new("test.mcap"), io)? {
+        (Input::Scans(s), st) => Ok((s, st)),
+        (Input::Points(_), _) => panic!("a bag gives scans"),
+    }
+}
+
+fn build(scans: Vec<Scan>, method: Method) -> Output {
+    let mut cfg = Config::default();
+    cfg.extract.method = method;
+    run_input(Input::Scans(scans), LoadStats::default(), &cfg).expect("builds")
+}
+
+/// The same scans: count, ranges bit for bit, angles exactly, poses within 1e-12.
+fn assert_same_scans(a: &[Scan], b: &[Scan], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: scan count");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        let bits = |s: &Scan| s.ranges_m.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+        assert!(bits(x) == bits(y), "{what}: scan {i}: ranges differ");
+        assert_eq!(x.angle_min_rad, y.angle_min_rad, "{what}: scan {i}");
+        assert_eq!(
+            x.angle_increment_rad, y.angle_increment_rad,
+            "{what}: scan {i}"
+        );
+        let (p, q) = (&x.world_from_sensor, &y.world_from_sensor);
+        let dtheta = linemap::geom::wrap_angle(p.theta_rad - q.theta_rad).abs();
+        let d = (p.x_m - q.x_m).abs().max((p.y_m - q.y_m).abs()).max(dtheta);
+        assert!(d < 1e-9, "{what}: scan {i}: pose differs by {d}");
+    }
+}
+
+/// The same map: points within 1e-9 m, segment count, ends within 1 um, errors within
+/// 1e-9 m.
+fn assert_same_map(a: &Output, b: &Output, what: &str) {
+    assert_eq!(a.map.points.len(), b.map.points.len(), "{what}: points");
+    let dp = a
+        .map
+        .points
+        .iter()
+        .zip(&b.map.points)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max);
+    assert!(dp <= 1e-9, "{what}: a point moved by {dp} m");
+    assert_eq!(a.segments.len(), b.segments.len(), "{what}: segments");
+    let ds = a
+        .segments
+        .iter()
+        .zip(&b.segments)
+        .map(|(s, t)| (s.start - t.start).norm().max((s.end - t.end).norm()))
+        .fold(0.0, f64::max);
+    assert!(ds <= 1e-6, "{what}: an end moved by {ds} m");
+    let (e, f) = (&a.report.error, &b.report.error);
+    assert!(
+        (e.mean_m - f.mean_m).abs() <= 1e-9 && (e.p95_m - f.p95_m).abs() <= 1e-9,
+        "{what}: error {} / {} vs {} / {}",
+        e.mean_m,
+        e.p95_m,
+        f.mean_m,
+        f.p95_m
+    );
+}
+
+/// Issue 12, must show: every CARMEN log in ../shared/data, converted to a bag, builds
+/// the same map as the log (incremental on all; the three methods on intel and the
+/// bundled office).
+#[test]
+fn every_shared_log_round_trips_through_a_bag() {
+    let office_path = repo("data/office.log.gz");
+    let mut logs = vec![("bundled".to_string(), office_path)];
+    if shared_data_or_skip("every_shared_log_round_trips_through_a_bag").is_some() {
+        logs.extend(real_logs());
+        assert!(logs.len() > 10, "{} logs", logs.len());
+    }
+    for (folder, path) in &logs {
+        let scans = scans_of(path);
+        let bag = write_bag(&scans, &BagOptions::default()).unwrap();
+        let (back, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
+        assert!(stats.warnings.is_empty(), "{folder}: {:?}", stats.warnings);
+        assert_same_scans(&scans, &back, folder);
+        let methods: &[Method] = if folder == "bundled" || folder == "intel-gfs" {
+            &[Method::Incremental, Method::Offline, Method::Em]
+        } else {
+            &[Method::Incremental]
+        };
+        for &m in methods {
+            let (a, b) = (build(scans.clone(), m), build(back.clone(), m));
+            assert_same_map(&a, &b, &format!("{folder}/{m}"));
+            eprintln!(
+                "{folder}/{m}: {} scans, {} bag bytes, {} points, {} segments, same map",
+                scans.len(),
+                bag.len(),
+                a.map.points.len(),
+                a.segments.len()
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Bags built here
+
+/// A bag under construction: schemas registered, messages appended in time order.
+struct Bag {
+    w: mcap::Writer<std::io::Cursor<Vec<u8>>>,
+    schemas: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
+    seq: u32,
+}
+
+impl Bag {
+    fn new(compression: Option<mcap::Compression>, chunked: bool) -> Bag {
+        let w = mcap::WriteOptions::new()
+            .compression(compression)
+            .use_chunks(chunked)
+            .profile("ros2")
+            .create(std::io::Cursor::new(Vec::new()))
+            .unwrap();
+        Bag {
+            w,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            seq: 0,
+        }
+    }
+
+    fn channel(&mut self, topic: &str, schema: &'static str, encoding: &str) -> u16 {
+        if let Some(&c) = self.channels.get(topic) {
+            return c;
+        }
+        let sid = match self.schemas.get(schema) {
+            Some(&s) => s,
+            None => {
+                let s = self.w.add_schema(schema, "ros2msg", b"").unwrap();
+                self.schemas.insert(schema, s);
+                s
+            }
+        };
+        let c = self
+            .w
+            .add_channel(sid, topic, encoding, &BTreeMap::new())
+            .unwrap();
+        self.channels.insert(topic.to_string(), c);
+        c
+    }
+
+    fn put(&mut self, topic: &str, schema: &'static str, t_ns: u64, data: &[u8]) {
+        self.put_enc(topic, schema, "cdr", t_ns, data);
+    }
+
+    fn put_enc(&mut self, topic: &str, schema: &'static str, enc: &str, t_ns: u64, data: &[u8]) {
+        let ch = self.channel(topic, schema, enc);
+        self.seq += 1;
+        self.w
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: self.seq,
+                    log_time: t_ns,
+                    publish_time: t_ns,
+                },
+                data,
+            )
+            .unwrap();
+    }
+
+    fn finish(mut self) -> Vec<u8> {
+        self.w.finish().unwrap();
+        self.w.into_inner().into_inner()
+    }
+}
+
+/// Scan `i`'s stamp: 10 Hz from t = 1000 s.
+fn t_ns(i: usize) -> u64 {
+    1_000_000_000_000 + i as u64 * 100_000_000
+}
+
+fn header(t: u64, frame: &str) -> Header {
+    Header {
+        stamp_s: t as f64 * 1e-9,
+        frame_id: frame.into(),
+        stamp_ns: t as i64,
+    }
+}
+
+fn laser_msg(s: &Scan, t: u64, frame: &str) -> Vec<u8> {
+    let n = s.ranges_m.len();
+    LaserScan {
+        header: header(t, frame),
+        angle_min: s.angle_min_rad as f32,
+        angle_max: (s.angle_min_rad + (n - 1) as f64 * s.angle_increment_rad) as f32,
+        angle_increment: s.angle_increment_rad as f32,
+        range_min: 0.0,
+        range_max: 1000.0,
+        ranges: s.ranges_m.clone(),
+    }
+    .encode()
+}
+
+fn tf(parent: &str, child: &str, t: u64, p: Planar) -> Vec<u8> {
+    cdr::encode_tf(&[TransformStamped {
+        header: header(t, parent),
+        child_frame_id: child.into(),
+        transform: p,
+    }])
+}
+
+fn planar(s: &Scan) -> Planar {
+    let p = s.world_from_sensor;
+    Planar {
+        x: p.x_m,
+        y: p.y_m,
+        yaw: p.theta_rad,
+    }
+}
+
+fn compose(a: &Planar, b: &Planar) -> Planar {
+    let (s, c) = a.yaw.sin_cos();
+    Planar {
+        x: a.x + c * b.x - s * b.y,
+        y: a.y + s * b.x + c * b.y,
+        yaw: a.yaw + b.yaw,
+    }
+}
+
+fn inverse(a: &Planar) -> Planar {
+    let (s, c) = a.yaw.sin_cos();
+    Planar {
+        x: -(c * a.x + s * a.y),
+        y: s * a.x - c * a.y,
+        yaw: -a.yaw,
+    }
+}
+
+/// The office with poses from /tf only: map -> laser at every scan's stamp.
+fn tf_only(scans: &[Scan], compression: Option<mcap::Compression>, chunked: bool) -> Vec<u8> {
+    let mut bag = Bag::new(compression, chunked);
+    for (i, s) in scans.iter().enumerate() {
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("map", "laser", t_ns(i), planar(s)),
+        );
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "laser"),
+        );
+    }
+    bag.finish()
+}
+
+/// Poses from tf only, in every chunk layout: uncompressed, zstd and lz4 chunks, and no
+/// chunks at all; each gives the log's scans and map.
+#[test]
+fn tf_only_bags_in_every_chunk_layout() {
+    let scans = office();
+    let reference = build(scans.clone(), Method::Incremental);
+    for (name, compression, chunked) in [
+        ("uncompressed chunks", None, true),
+        ("zstd chunks", Some(mcap::Compression::Zstd), true),
+        ("lz4 chunks", Some(mcap::Compression::Lz4), true),
+        ("no chunks", None, false),
+    ] {
+        let bag = tf_only(&scans, compression, chunked);
+        let (back, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
+        assert_eq!(stats.format, "mcap");
+        assert_same_scans(&scans, &back, name);
+        assert_same_map(&reference, &build(back, Method::Incremental), name);
+    }
+}
+
+/// Poses from Odometry only (no /tf at all; the scans are in base_link): found
+/// automatically, and named with --pose-topic.
+#[test]
+fn odometry_only_bags() {
+    let scans = office();
+    let mut bag = Bag::new(Some(mcap::Compression::Zstd), true);
+    for (i, s) in scans.iter().enumerate() {
+        let odom = StampedPose {
+            header: header(t_ns(i), "odom"),
+            child_frame: Some("base_link".into()),
+            pose: planar(s),
+        };
+        bag.put(
+            "/odom",
+            ros2::ODOMETRY,
+            t_ns(i),
+            &cdr::encode_odometry(&odom),
+        );
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "base_link"),
+        );
+    }
+    let bag = bag.finish();
+    let (auto, _) = read_bag(&bag, &IoConfig::default()).unwrap();
+    assert_same_scans(&scans, &auto, "odometry found automatically");
+    let io = IoConfig {
+        pose_topic: Some("/odom".into()),
+        ..IoConfig::default()
+    };
+    let (named, _) = read_bag(&bag, &io).unwrap();
+    assert_same_scans(&scans, &named, "odometry named");
+}
+
+/// The chain map -> odom -> base_link -> laser: map -> odom drifts (its own stamps,
+/// every 5th scan, interpolated), odom -> base_link at each scan, base_link -> laser a
+/// static 20 cm / 6 degree offset on /tf_static. The composed laser poses are the log's
+/// within 1e-9, and the map is the log's. PoseStamped on a topic with the same static
+/// offset gives them too.
+#[test]
+fn a_tf_chain_with_a_static_laser_offset() {
+    let scans = office();
+    let offset = Planar {
+        x: 0.2,
+        y: 0.05,
+        yaw: 0.1,
+    };
+    // map -> odom: a slow linear drift, so linear interpolation between its samples is
+    // exact.
+    let drift = |t: u64| {
+        let f = (t - t_ns(0)) as f64 * 1e-9;
+        Planar {
+            x: 0.5 + 0.01 * f,
+            y: -0.2 + 0.02 * f,
+            yaw: 0.0,
+        }
+    };
+    let mut bag = Bag::new(Some(mcap::Compression::Lz4), true);
+    bag.put(
+        "/tf_static",
+        ros2::TF_MESSAGE,
+        t_ns(0),
+        &tf("base_link", "laser", t_ns(0), offset),
+    );
+    for (i, s) in scans.iter().enumerate() {
+        let t = t_ns(i);
+        let base = compose(&planar(s), &inverse(&offset));
+        if i % 5 == 0 || i == scans.len() - 1 {
+            bag.put("/tf", ros2::TF_MESSAGE, t, &tf("map", "odom", t, drift(t)));
+        }
+        let odom_base = compose(&inverse(&drift(t)), &base);
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t,
+            &tf("odom", "base_link", t, odom_base),
+        );
+        bag.put("/scan", ros2::LASER_SCAN, t, &laser_msg(s, t, "laser"));
+        let pose = StampedPose {
+            header: header(t, "map"),
+            child_frame: None,
+            pose: base,
+        };
+        bag.put(
+            "/amcl_pose",
+            ros2::POSE_STAMPED,
+            t,
+            &cdr::encode_pose_stamped(&pose),
+        );
+    }
+    let bag = bag.finish();
+    let (back, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
+    assert!(stats.warnings.is_empty(), "{:?}", stats.warnings);
+    assert_same_scans(&scans, &back, "tf chain");
+    assert_same_map(
+        &build(scans.clone(), Method::Incremental),
+        &build(back, Method::Incremental),
+        "tf chain",
+    );
+    let io = IoConfig {
+        pose_topic: Some("/amcl_pose".into()),
+        ..IoConfig::default()
+    };
+    let (posed, _) = read_bag(&bag, &io).unwrap();
+    assert_same_scans(&scans, &posed, "PoseStamped with the static offset");
+}
+
+/// Transforms on every second scan only: the scans between are interpolated, the ones
+/// after the last transform are skipped and counted with a warning.
+#[test]
+fn scans_outside_the_transforms_are_skipped_and_counted() {
+    let scans = office();
+    let mut bag = Bag::new(None, true);
+    let last_tf = scans.len() - 11;
+    for (i, s) in scans.iter().enumerate() {
+        if i % 2 == 0 && i <= last_tf {
+            bag.put(
+                "/tf",
+                ros2::TF_MESSAGE,
+                t_ns(i),
+                &tf("map", "laser", t_ns(i), planar(s)),
+            );
+        }
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "laser"),
+        );
+    }
+    let (back, stats) = read_bag(&bag.finish(), &IoConfig::default()).unwrap();
+    let last_tf = last_tf - last_tf % 2;
+    let skipped = (scans.len() - 1 - last_tf) as u64;
+    assert_eq!(back.len() as u64, scans.len() as u64 - skipped);
+    assert_eq!(stats.skipped_messages["scans without a pose"], skipped);
+    assert!(
+        stats.warnings[0].contains("skipped"),
+        "{:?}",
+        stats.warnings
+    );
+    // Scan 2 has its own transform, exactly.
+    assert_eq!(
+        back[2].world_from_sensor.x_m,
+        scans[2].world_from_sensor.x_m
+    );
+    // Scan 1 lies between the transforms of scans 0 and 2.
+    let (a, b, m) = (
+        scans[0].world_from_sensor.x_m,
+        scans[2].world_from_sensor.x_m,
+        back[1].world_from_sensor.x_m,
+    );
+    assert!((m - 0.5 * (a + b)).abs() < 1e-9, "{a} {m} {b}");
+}
+
+/// A bag cut short gives every scan before the cut and a warning with the byte offset
+/// and the bytes lost.
+#[test]
+fn a_truncated_bag_yields_what_came_before_the_cut() {
+    let scans = office();
+    let whole = tf_only(&scans, Some(mcap::Compression::Zstd), true);
+    let (all, _) = read_bag(&whole, &IoConfig::default()).unwrap();
+    for share in [0.9, 0.5, 0.2] {
+        let cut = &whole[..(whole.len() as f64 * share) as usize];
+        let (part, stats) = read_bag(cut, &IoConfig::default()).unwrap();
+        assert!(
+            !part.is_empty() && part.len() < all.len(),
+            "{share}: {}",
+            part.len()
+        );
+        assert_same_scans(&all[..part.len()], &part, "the scans before the cut");
+        let w = stats.warnings.join("; ");
+        assert!(
+            w.contains("cut short at byte") && w.contains("bytes lost"),
+            "{w}"
+        );
+    }
+    // Cut inside the first chunk: nothing to read, an error that says so.
+    let e = read_bag(&whole[..60], &IoConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no sensor_msgs/msg/LaserScan"), "{e}");
+}
+
+fn err(bytes: &[u8], io: &IoConfig) -> String {
+    read_bag(bytes, io).unwrap_err().to_string()
+}
+
+/// Bad input: each a clear error naming the topic and message and what was expected.
+#[test]
+fn bad_bags_are_clear_errors() {
+    let scans = office();
+    let s = &scans[0];
+    let one = |f: &dyn Fn(&mut Bag)| {
+        let mut bag = Bag::new(None, true);
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(0),
+            &tf("map", "laser", t_ns(0), planar(s)),
+        );
+        f(&mut bag);
+        bag.finish()
+    };
+    let io = IoConfig::default();
+
+    // Missing topic, and the topics there are.
+    let bag = one(&|b| {
+        b.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(0),
+            &laser_msg(s, t_ns(0), "laser"),
+        )
+    });
+    let with_topic = |t: &str| IoConfig {
+        scan_topic: Some(t.into()),
+        ..IoConfig::default()
+    };
+    let e = err(&bag, &with_topic("/front_scan"));
+    assert!(e.contains("/front_scan") && e.contains("/scan"), "{e}");
+    // A topic with the wrong schema.
+    let e = err(&bag, &with_topic("/tf"));
+    assert!(
+        e.contains("/tf") && e.contains("tf2_msgs/msg/TFMessage") && e.contains("expected"),
+        "{e}"
+    );
+    // Several scan topics without --topic.
+    let bag2 = one(&|b| {
+        b.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(0),
+            &laser_msg(s, t_ns(0), "laser"),
+        );
+        b.put(
+            "/rear",
+            ros2::LASER_SCAN,
+            t_ns(0),
+            &laser_msg(s, t_ns(0), "laser"),
+        );
+    });
+    let e = err(&bag2, &io);
+    assert!(
+        e.contains("several") && e.contains("/rear") && e.contains("--topic"),
+        "{e}"
+    );
+    assert!(read_bag(&bag2, &with_topic("/rear")).is_ok());
+    // An unknown message encoding.
+    let bag = one(&|b| b.put_enc("/scan", ros2::LASER_SCAN, "json", t_ns(0), b"{}"));
+    let e = err(&bag, &io);
+    assert!(e.contains("'json'") && e.contains("/scan"), "{e}");
+    // Ranges that do not match the angles.
+    let mut wrong = LaserScan::decode(&laser_msg(s, t_ns(0), "laser")).unwrap();
+    wrong.ranges.truncate(wrong.ranges.len() / 2);
+    let bag = one(&|b| b.put("/scan", ros2::LASER_SCAN, t_ns(0), &wrong.encode()));
+    let e = err(&bag, &io);
+    assert!(
+        e.contains("message") && e.contains("ranges") && e.contains("beams"),
+        "{e}"
+    );
+    // A message cut inside: the field and the byte offset.
+    let msg = laser_msg(s, t_ns(0), "laser");
+    let bag = one(&|b| b.put("/scan", ros2::LASER_SCAN, t_ns(0), &msg[..msg.len() / 2]));
+    let e = err(&bag, &io);
+    assert!(e.contains("/scan, message") && e.contains("byte"), "{e}");
+    // Transforms that never reach the scan frame.
+    let bag = one(&|b| {
+        b.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(0),
+            &laser_msg(s, t_ns(0), "front_laser"),
+        )
+    });
+    let e = err(&bag, &io);
+    assert!(
+        e.contains("never reach") && e.contains("front_laser") && e.contains("map"),
+        "{e}"
+    );
+    // Corrupt bytes inside the data section: an error or fewer scans, never a panic.
+    let good = tf_only(&scans[..20], None, true);
+    for at in (8..good.len()).step_by(97) {
+        let mut bad = good.clone();
+        bad[at] ^= 0xff;
+        let _ = read_bag(&bad, &io);
+    }
+}
+
+/// A chunk that claims to inflate beyond io.max_input_bytes is refused before it is
+/// decompressed.
+#[test]
+fn chunk_sizes_are_checked_against_the_input_limit() {
+    let scans = office();
+    let bag = tf_only(&scans, Some(mcap::Compression::Zstd), true);
+    let io = IoConfig {
+        max_input_bytes: 100_000,
+        ..IoConfig::default()
+    };
+    let e = err(&bag, &io);
+    assert!(e.contains("io.max_input_bytes"), "{e}");
+}
