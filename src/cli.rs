@@ -190,6 +190,18 @@ pub struct BuildArgs {
     /// Also export the map as DXF (R12 ASCII, LINE entities on layer WALLS, metres).
     #[arg(long)]
     pub dxf: bool,
+    /// Also write `<stem>.<method>.geojson`: a FeatureCollection of LineStrings in the
+    /// map frame (metres), with each segment's support, length and covariance.
+    #[arg(long)]
+    pub geojson: bool,
+    /// Also write `<stem>.<method>.mcap`: the map for Foxglove (foxglove.SceneUpdate) and
+    /// RViz (visualization_msgs/MarkerArray), with the static points as a PointCloud2.
+    #[arg(long)]
+    pub mcap: bool,
+    /// Also write `<stem>.<method>.map.yaml` and `.map.pgm`: the occupancy grid as a ROS
+    /// map_server map (needs scans and the filter on).
+    #[arg(long)]
+    pub ros_map: bool,
     /// A JSON or TOML config file; keys not given keep their defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -576,6 +588,38 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     if args.dxf {
         let dxf = crate::export::to_dxf(&out.segments);
         set.stage(&format!("{stem}.dxf"), dxf.as_bytes())?;
+    }
+    let frame = cfg.io.fixed_frame.trim_start_matches('/');
+    if args.geojson {
+        let g =
+            crate::export::robotics::to_geojson(&out.segments, frame, cfg.extract.method.name());
+        set.stage(&format!("{stem}.geojson"), &json_bytes(&g)?)?;
+    }
+    if args.mcap {
+        let r = &out.report;
+        let metadata = [
+            ("method", cfg.extract.method.name().to_string()),
+            ("segments", out.segments.len().to_string()),
+            ("error_mean_m", format!("{:.5}", r.error.mean_m)),
+            ("input", input.display().to_string()),
+        ];
+        let bytes =
+            crate::export::robotics::to_mcap(&out.segments, &out.map.points, frame, &metadata)?;
+        set.stage(&format!("{stem}.mcap"), &bytes)?;
+    }
+    if args.ros_map {
+        let Some(grid) = out.grid.as_ref() else {
+            return Err(Error::Unsupported {
+                reason: "--ros-map needs the filter's occupancy grid: a log with scans, \
+                         without --no-filter"
+                    .into(),
+                path: input.to_path_buf(),
+            });
+        };
+        let pgm_name = format!("{stem}.map.pgm");
+        let (yaml, pgm) = crate::export::robotics::to_ros_map(grid, &pgm_name);
+        set.stage(&pgm_name, &pgm)?;
+        set.stage(&format!("{stem}.map.yaml"), yaml.as_bytes())?;
     }
     if let Some(grid) = out
         .grid

@@ -1,6 +1,6 @@
 //! Integration tests: cli (the `linemap` binary: eval, exit codes, error messages).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn linemap() -> Command {
@@ -530,5 +530,137 @@ fn a_batch_build_goes_past_a_failing_input() {
             .iter()
             .filter(|e| e["ok"] == true)
             .all(|e| e["segments"].as_u64() > Some(0))
+    );
+}
+
+/// Issue 12: `convert` writes a bag that `build` reads back into the same map, and
+/// `build --mcap --ros-map --geojson` writes the robotics outputs: a GeoJSON
+/// FeatureCollection with one LineString per segment, a map_server YAML naming its PGM
+/// with a grid of the filter's size holding occupied, free and unknown cells, an MCAP
+/// file with the three map topics.
+#[test]
+fn convert_and_the_robotics_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let bag = d.join("office.mcap");
+    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    let st = linemap()
+        .args([
+            "convert",
+            log.to_str().unwrap(),
+            "-o",
+            bag.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    for (input, out) in [(&bag, d.join("a")), (&log, d.join("b"))] {
+        let st = linemap()
+            .args([
+                "build",
+                input.to_str().unwrap(),
+                "-q",
+                "--mcap",
+                "--ros-map",
+                "--geojson",
+            ])
+            .arg("--out-dir")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+    }
+    let lines = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let (a, b) = (
+        lines(d.join("a/office.incremental.lines.json")),
+        lines(d.join("b/office.incremental.lines.json")),
+    );
+    assert_eq!(a["segments"], b["segments"], "the bag's map is the log's");
+    let n = a["segments"].as_array().unwrap().len();
+
+    let g = lines(d.join("a/office.incremental.geojson"));
+    assert_eq!(g["type"], "FeatureCollection");
+    let f = g["features"].as_array().unwrap();
+    assert_eq!(f.len(), n);
+    assert_eq!(f[0]["geometry"]["type"], "LineString");
+    assert_eq!(
+        f[0]["geometry"]["coordinates"][0],
+        a["segments"][0]["start"]
+    );
+    assert!(f[0]["properties"]["support"].as_u64().unwrap() > 0);
+    assert!(f[0]["properties"]["cov"].is_array());
+
+    let yaml = std::fs::read_to_string(d.join("a/office.incremental.map.yaml")).unwrap();
+    assert!(yaml.contains("image: office.incremental.map.pgm"), "{yaml}");
+    for key in [
+        "resolution: 0.05",
+        "origin: [",
+        "negate: 0",
+        "occupied_thresh: 0.65",
+        "free_thresh: 0.196",
+    ] {
+        assert!(yaml.contains(key), "{key}: {yaml}");
+    }
+    let pgm = std::fs::read(d.join("a/office.incremental.map.pgm")).unwrap();
+    let text = String::from_utf8_lossy(&pgm[..20]).into_owned();
+    let mut it = text.split_whitespace();
+    assert_eq!(it.next(), Some("P5"));
+    let (w, h): (usize, usize) = (
+        it.next().unwrap().parse().unwrap(),
+        it.next().unwrap().parse().unwrap(),
+    );
+    let report = lines(d.join("a/office.incremental.report.json"));
+    assert_eq!(
+        w as u64,
+        report["filter"]["grid_width_cells"].as_u64().unwrap()
+    );
+    assert_eq!(
+        h as u64,
+        report["filter"]["grid_height_cells"].as_u64().unwrap()
+    );
+    let cells = &pgm[pgm.len() - w * h..];
+    let count = |v: u8| cells.iter().filter(|&&c| c == v).count();
+    let (occ, free, unknown) = (count(0), count(254), count(205));
+    assert_eq!(occ + free + unknown, w * h);
+    assert!(
+        occ > 1000 && free > 10 * occ && unknown > 0,
+        "{occ} {free} {unknown}"
+    );
+
+    let m = std::fs::read(d.join("a/office.incremental.mcap")).unwrap();
+    let topics: std::collections::BTreeSet<String> = mcap::MessageStream::new(&m)
+        .unwrap()
+        .map(|msg| msg.unwrap().channel.topic.clone())
+        .collect();
+    let want = ["/linemap/markers", "/linemap/points", "/linemap/scene"];
+    assert_eq!(topics.iter().map(String::as_str).collect::<Vec<_>>(), want);
+
+    // --ros-map without the filter's grid is a clear error naming the input.
+    let st = linemap()
+        .args([
+            "build",
+            bag.to_str().unwrap(),
+            "-q",
+            "--ros-map",
+            "--no-filter",
+        ])
+        .arg("--out-dir")
+        .arg(d.join("c"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        !st.status.success() && err.contains("--ros-map") && err.contains("office.mcap"),
+        "{err}"
     );
 }

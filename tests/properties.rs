@@ -69,7 +69,7 @@ fn samples(segs: &[(Point2, Point2)]) -> Vec<(Point2, nalgebra::Vector2<f64>)> {
 
 /// Share of `a`'s length that lies within 3 cm of a segment of `b` running within 5
 /// degrees of the same direction.
-fn covered(a: &[(Point2, Point2)], b: &[(Point2, Point2)]) -> f64 {
+pub(crate) fn covered(a: &[(Point2, Point2)], b: &[(Point2, Point2)]) -> f64 {
     let s = samples(a);
     let cos_max = 5f64.to_radians().cos();
     let hit = s

@@ -606,3 +606,148 @@ fn chunk_sizes_are_checked_against_the_input_limit() {
     let e = err(&bag, &io);
     assert!(e.contains("io.max_input_bytes"), "{e}");
 }
+
+// ---------------------------------------------------------------------------------
+// Another writer and another reader: the official Python MCAP ROS 2 library
+
+fn python(args: &[&str]) -> String {
+    let out = std::process::Command::new("python3")
+        .arg(repo("tools/ros2_bag.py"))
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "tools/ros2_bag.py {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Issue 12, must show: a bag written by the official Python writer (`mcap-ros2-support`,
+/// scripted in tools/ros2_bag.py with its own message definitions) builds the same map
+/// as its source log. The script is told the no-return threshold linemap's loader found
+/// (the sentinel minus its margin). Its quaternions are `sin`/`cos` of the half heading,
+/// so about 8 % of the headings read back one unit in the last place (2e-16 rad) off
+/// the log's, and it parses ranges through float64 (3 of fr-campus's 730,000 readings
+/// round differently); the incremental method's threshold decisions can flip on such a
+/// difference (csail: one merge, 391 vs 390 segments). So: the bundled office (all three
+/// methods) must give the same map, every FLASER log in ../shared/data (incremental) the
+/// same points within 1e-6 m (fr-campus: 4 of 485,105 change sides of the filter's
+/// thresholds, so there the counts agree within 0.01 %), a segment count within 1 %,
+/// maps that cover each other
+/// (>= 98 % of the length within 3 cm) and a mean error within 1 %.
+#[test]
+fn a_bag_from_the_python_ros2_writer_builds_the_same_map() {
+    let test = "a_bag_from_the_python_ros2_writer_builds_the_same_map";
+    if !crate::support::python_ros2_or_skip(test) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut logs = vec![("bundled".to_string(), repo("data/office.log.gz"))];
+    if shared_data_or_skip(test).is_some() {
+        logs.extend(real_logs().into_iter().filter(|(f, _)| f.ends_with("-gfs")));
+    }
+    for (folder, path) in &logs {
+        let (input, stats) = load(path, &IoConfig::default()).unwrap();
+        let Input::Scans(scans) = input else {
+            panic!("{folder}: no scans")
+        };
+        let bag = dir.path().join(format!("{folder}.mcap"));
+        let mut args = vec![
+            "write".to_string(),
+            path.display().to_string(),
+            bag.display().to_string(),
+        ];
+        if let Some(s) = stats.sentinel_m {
+            args.push("--no-return-from".into());
+            args.push((s - IoConfig::default().sentinel_margin_m).to_string());
+        }
+        python(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let back = scans_of(&bag);
+        if folder == "bundled" {
+            for m in [Method::Incremental, Method::Offline, Method::Em] {
+                let (a, b) = (build(scans.clone(), m), build(back.clone(), m));
+                assert_same_map(&a, &b, &format!("python writer, {folder}/{m}"));
+            }
+            continue;
+        }
+        let (a, b) = (
+            build(scans.clone(), Method::Incremental),
+            build(back, Method::Incremental),
+        );
+        let what = format!("python writer, {folder}");
+        let (p0, p1) = (a.map.points.len() as f64, b.map.points.len() as f64);
+        assert!((p0 - p1).abs() <= 1e-4 * p0, "{what}: {p0} vs {p1} points");
+        let dp = if p0 == p1 {
+            a.map
+                .points
+                .iter()
+                .zip(&b.map.points)
+                .map(|(p, q)| (p - q).norm())
+                .fold(0.0, f64::max)
+        } else {
+            f64::NAN
+        };
+        let ends = |o: &Output| -> Vec<_> { o.segments.iter().map(|s| (s.start, s.end)).collect() };
+        let (fwd, back) = (
+            crate::properties::covered(&ends(&a), &ends(&b)),
+            crate::properties::covered(&ends(&b), &ends(&a)),
+        );
+        let (n0, n1) = (a.segments.len() as f64, b.segments.len() as f64);
+        let (e0, e1) = (a.report.error.mean_m, b.report.error.mean_m);
+        eprintln!(
+            "{what}: {p0} vs {p1} points (within {dp:.1e} m), {n0} vs {n1} segments, covered {fwd:.4} / {back:.4}, error {e0:.6} vs {e1:.6} m"
+        );
+        assert!(dp.is_nan() || dp <= 1e-6, "{what}: a point moved by {dp} m");
+        assert!(
+            (n0 - n1).abs() <= 0.01 * n0,
+            "{what}: {n0} vs {n1} segments"
+        );
+        assert!(
+            fwd >= 0.98 && back >= 0.98,
+            "{what}: covered {fwd} / {back}"
+        );
+        assert!((e0 - e1).abs() <= 0.01 * e0, "{what}: error {e0} vs {e1}");
+    }
+}
+
+/// linemap's --mcap output decoded by the official Python library from the file's own
+/// schema texts: the MarkerArray's LINE_LIST holds each segment's two ends, the
+/// PointCloud2 every static point, the Foxglove scene two points per segment.
+#[test]
+fn the_map_mcap_decodes_with_the_official_library() {
+    if !crate::support::python_ros2_or_skip("the_map_mcap_decodes_with_the_official_library") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = build(office(), Method::Incremental);
+    let bytes = linemap::export::robotics::to_mcap(
+        &out.segments,
+        &out.map.points,
+        "map",
+        &[("method", "incremental".into())],
+    )
+    .unwrap();
+    let path = dir.path().join("office.mcap");
+    std::fs::write(&path, bytes).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&python(&["read", &path.display().to_string()])).unwrap();
+    assert_eq!(summary["marker_type"], 5, "{summary}");
+    assert_eq!(summary["marker_frame"], "map");
+    assert_eq!(summary["scene_type"], 2);
+    assert_eq!(summary["scene_points"], 2 * out.segments.len());
+    assert_eq!(summary["cloud_points"], out.map.points.len());
+    assert_eq!(summary["cloud_fields"], serde_json::json!(["x", "y", "z"]));
+    let pts = summary["marker_points"].as_array().unwrap();
+    assert_eq!(pts.len(), 2 * out.segments.len());
+    for (k, s) in out.segments.iter().enumerate() {
+        for (p, q) in [(s.start, &pts[2 * k]), (s.end, &pts[2 * k + 1])] {
+            let (x, y) = (q[0].as_f64().unwrap(), q[1].as_f64().unwrap());
+            assert!(
+                (p.x - x).abs() < 1e-12 && (p.y - y).abs() < 1e-12,
+                "segment {k}"
+            );
+        }
+    }
+}

@@ -71,3 +71,22 @@ pub fn real_logs() -> Vec<(String, PathBuf)> {
     out.sort();
     out
 }
+
+/// True when `python3` with the official MCAP ROS 2 library (`mcap-ros2-support`) is
+/// there; otherwise tells the terminal that `test` is skipped and how to get it.
+#[allow(dead_code)]
+pub fn python_ros2_or_skip(test: &str) -> bool {
+    use std::io::Write;
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import mcap_ros2.writer, mcap_ros2.decoder"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED {test}: needs python3 with the official MCAP ROS 2 library \
+             (`pip install mcap-ros2-support`; .ci/run installs it)"
+        );
+    }
+    ok
+}

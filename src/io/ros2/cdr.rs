@@ -235,6 +235,22 @@ impl Writer {
         self.buf.push(0);
     }
 
+    /// A `bool`.
+    pub fn bool(&mut self, v: bool) {
+        self.buf.push(u8::from(v));
+    }
+
+    /// A `sequence<uint8>`.
+    pub fn bytes(&mut self, v: &[u8]) {
+        self.u32(v.len() as u32);
+        self.buf.extend_from_slice(v);
+    }
+
+    /// Room for `n` more bytes.
+    pub fn reserve(&mut self, n: usize) {
+        self.buf.reserve(n);
+    }
+
     /// A `sequence<float32>`.
     pub fn f32_seq(&mut self, v: &[f32]) {
         self.u32(v.len() as u32);
@@ -287,7 +303,7 @@ fn header(r: &mut Reader) -> CdrResult<Header> {
 
 /// Writes the header with its exact nanosecond stamp (`stamp_ns`; `stamp_s` is not
 /// read, so stamps one nanosecond apart stay apart).
-fn write_header(w: &mut Writer, h: &Header) {
+pub fn write_header(w: &mut Writer, h: &Header) {
     let sec = h.stamp_ns.div_euclid(1_000_000_000);
     let nanosec = h.stamp_ns.rem_euclid(1_000_000_000);
     w.i32(sec.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32);
@@ -422,7 +438,8 @@ pub fn yaw_quaternion(yaw: f64) -> (f64, f64) {
     (z, w)
 }
 
-fn write_pose(w: &mut Writer, p: &Planar) {
+/// Writes `geometry_msgs/msg/Pose` (z = 0, a rotation about z by the yaw).
+pub fn write_pose(w: &mut Writer, p: &Planar) {
     w.f64(p.x);
     w.f64(p.y);
     w.f64(0.0);

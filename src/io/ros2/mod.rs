@@ -767,7 +767,8 @@ impl Default for BagOptions {
     }
 }
 
-fn mcap_error(e: mcap::McapError) -> Error {
+/// An error of the `mcap` writer.
+pub(crate) fn mcap_error(e: mcap::McapError) -> Error {
     Error::Bag {
         reason: format!("writing MCAP: {e}"),
         path: std::path::PathBuf::from("(in memory)"),

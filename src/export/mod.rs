@@ -1,4 +1,5 @@
-//! Map export for CAD and the web: SVG and DXF, both in metres.
+//! Map export for CAD and the web: SVG and DXF, both in metres; for robotics tools
+//! (GeoJSON, a ROS map_server map, an MCAP file for Foxglove and RViz) see [`robotics`].
 //!
 //! - **SVG**: one `<line>` per segment inside a `<g>` that carries the stroke. SVG's y
 //!   axis points down, so every y is written negated (`y_svg = -y_world`); the `viewBox`
@@ -12,6 +13,8 @@
 //!   comment says the unit is metres.
 //!
 //! Numbers are written with 6 decimals (1 µm), enough for any floor plan.
+
+pub mod robotics;
 
 use std::fmt::Write as _;
 
