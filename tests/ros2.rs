@@ -141,9 +141,32 @@ struct Bag {
 
 impl Bag {
     fn new(compression: Option<mcap::Compression>, chunked: bool) -> Bag {
-        let w = mcap::WriteOptions::new()
-            .compression(compression)
-            .use_chunks(chunked)
+        Bag::with(
+            mcap::WriteOptions::new()
+                .compression(compression)
+                .use_chunks(chunked),
+        )
+    }
+
+    /// A bag without any index or summary: message and chunk indexes, statistics and
+    /// summary offsets all left out, as a recorder killed before it closed the file
+    /// would not write them.
+    fn unindexed() -> Bag {
+        Bag::with(
+            mcap::WriteOptions::new()
+                .compression(Some(mcap::Compression::Zstd))
+                .emit_message_indexes(false)
+                .emit_chunk_indexes(false)
+                .emit_statistics(false)
+                .emit_summary_offsets(false)
+                .emit_summary_records(false)
+                .emit_attachment_indexes(false)
+                .emit_metadata_indexes(false),
+        )
+    }
+
+    fn with(opts: mcap::WriteOptions) -> Bag {
+        let w = opts
             .profile("ros2")
             .create(std::io::Cursor::new(Vec::new()))
             .unwrap();
@@ -265,7 +288,10 @@ fn inverse(a: &Planar) -> Planar {
 
 /// The office with poses from /tf only: map -> laser at every scan's stamp.
 fn tf_only(scans: &[Scan], compression: Option<mcap::Compression>, chunked: bool) -> Vec<u8> {
-    let mut bag = Bag::new(compression, chunked);
+    tf_only_in(scans, Bag::new(compression, chunked))
+}
+
+fn tf_only_in(scans: &[Scan], mut bag: Bag) -> Vec<u8> {
     for (i, s) in scans.iter().enumerate() {
         bag.put(
             "/tf",
@@ -283,8 +309,8 @@ fn tf_only(scans: &[Scan], compression: Option<mcap::Compression>, chunked: bool
     bag.finish()
 }
 
-/// Poses from tf only, in every chunk layout: uncompressed, zstd and lz4 chunks, and no
-/// chunks at all; each gives the log's scans and map.
+/// Poses from tf only, in every chunk layout: uncompressed, zstd and lz4 chunks, no
+/// chunks at all, and no index or summary; each gives the log's scans and map.
 #[test]
 fn tf_only_bags_in_every_chunk_layout() {
     let scans = office();
@@ -301,6 +327,9 @@ fn tf_only_bags_in_every_chunk_layout() {
         assert_same_scans(&scans, &back, name);
         assert_same_map(&reference, &build(back, Method::Incremental), name);
     }
+    let bag = tf_only_in(&scans, Bag::unindexed());
+    let (back, _) = read_bag(&bag, &IoConfig::default()).unwrap();
+    assert_same_scans(&scans, &back, "unindexed");
 }
 
 /// Poses from Odometry only (no /tf at all; the scans are in base_link): found
