@@ -39,6 +39,59 @@ pub enum Command {
     /// Write a CARMEN log (or a bag) as a ROS 2 bag in MCAP: LaserScan on /scan, poses on
     /// /tf and /tf_static, with the ROS 2 schema texts.
     Convert(ConvertArgs),
+    /// Every scan's lines in the laser frame from one per-scan extractor (Nguyen et al.
+    /// 2005), as JSON.
+    Scanlines(ScanLinesArgs),
+    /// Nguyen et al.'s Table I: every per-scan extractor, with and without clustering, on
+    /// simulated scans with truth lines (or on a log's scans: speed and line counts).
+    Scanbench(ScanBenchArgs),
+}
+
+/// Arguments of `linemap scanlines`.
+#[derive(Debug, clap::Args)]
+pub struct ScanLinesArgs {
+    /// The log (CARMEN or a ROS 2 bag).
+    pub log: PathBuf,
+    /// The extractor: split-merge, iepf, incremental, line-regression, ransac,
+    /// ransac-ist, hough, em.
+    #[arg(long, default_value = "split-merge")]
+    pub extractor: String,
+    /// Run on the whole scan instead of on each cluster (range-jump segment).
+    #[arg(long)]
+    pub no_cluster: bool,
+    /// Seed of the randomised extractors (ransac, ransac-ist, em).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The JSON file to write.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Reading a bag: topic, poses, frame.
+    #[command(flatten)]
+    pub bag: BagArgs,
+}
+
+/// Arguments of `linemap scanbench`.
+#[derive(Debug, clap::Args)]
+pub struct ScanBenchArgs {
+    /// A log to time the extractors on (no truth: speed and line counts). Default: the
+    /// simulator's office with truth lines per scan.
+    pub log: Option<PathBuf>,
+    /// Only these extractors (repeat the flag); default all.
+    #[arg(long)]
+    pub extractor: Vec<String>,
+    /// Seeds 1..=N for the randomised extractors, averaged (Nguyen et al.: 10 runs).
+    #[arg(long, default_value_t = 10)]
+    pub seeds: u64,
+    /// Take every N-th scan (default: 4 for the simulator, about 110 scans as Nguyen et
+    /// al.'s 100; 1 for a log).
+    #[arg(long)]
+    pub every: Option<usize>,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 1)]
+    pub sim_seed: u64,
+    /// Also write the table as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }
 
 /// Reading ROS 2 bags (MCAP): which topic, which poses, which frame.
@@ -346,6 +399,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Compare(args) => compare(args),
         Command::Render(args) => render_map(args),
         Command::Convert(args) => convert(args),
+        Command::Scanlines(args) => scanlines(args),
+        Command::Scanbench(args) => scanbench(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -377,6 +432,133 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     args.bag.apply(&mut cfg.io);
     cfg.validate()?;
     Ok(cfg)
+}
+
+fn extractor_named(name: &str) -> Result<Box<dyn crate::scan_lines::ScanExtractor>> {
+    crate::scan_lines::by_name(name).ok_or_else(|| {
+        Error::Config(format!(
+            "unknown per-scan extractor '{name}' (known: {})",
+            crate::scan_lines::names().join(", ")
+        ))
+    })
+}
+
+fn log_scans(path: &Path, bag: &BagArgs) -> Result<Vec<crate::scan::Scan>> {
+    let mut cfg = Config::default();
+    bag.apply(&mut cfg.io);
+    cfg.validate()?;
+    match crate::io::load(path, &cfg.io)?.0 {
+        crate::io::Input::Scans(s) => Ok(s),
+        crate::io::Input::Points(_) => Err(Error::Unsupported {
+            reason: "a point file has no scans".into(),
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+fn scanlines(args: ScanLinesArgs) -> Result<()> {
+    use crate::scan_lines::{Common, Rng, extract_scan, scan_points};
+    let e = extractor_named(&args.extractor)?;
+    let scans = log_scans(&args.log, &args.bag)?;
+    let common = Common::default();
+    let mut rng = Rng::new(args.seed);
+    let lines: Vec<Vec<serde_json::Value>> = scans
+        .iter()
+        .map(|s| {
+            extract_scan(
+                e.as_ref(),
+                &scan_points(s),
+                !args.no_cluster,
+                &common,
+                &mut rng,
+            )
+            .iter()
+            .map(|l| {
+                serde_json::json!({
+                    "r": l.line.r_m, "alpha": l.line.alpha_rad,
+                    "start": [l.start.x, l.start.y], "end": [l.end.x, l.end.y],
+                    "cov": l.cov, "support": l.support,
+                })
+            })
+            .collect()
+        })
+        .collect();
+    let n: usize = lines.iter().map(Vec::len).sum();
+    write_json(
+        &args.output,
+        &serde_json::json!({
+            "extractor": e.name(), "clustered": !args.no_cluster, "seed": args.seed,
+            "frame": "laser", "units": "m", "scans": lines,
+        }),
+    )?;
+    println!(
+        "{}: {} scans, {n} lines ({}): {}",
+        args.log.display(),
+        scans.len(),
+        e.name(),
+        args.output.display()
+    );
+    Ok(())
+}
+
+fn scanbench(args: ScanBenchArgs) -> Result<()> {
+    use crate::scan_lines::bench::{BenchScan, markdown, sim_scans, table};
+    use crate::scan_lines::{Common, all, scan_points};
+    let common = Common::default();
+    let extractors = if args.extractor.is_empty() {
+        all()
+    } else {
+        args.extractor
+            .iter()
+            .map(|n| extractor_named(n))
+            .collect::<Result<Vec<_>>>()?
+    };
+    let (what, scans) = match &args.log {
+        Some(p) => {
+            let every = args.every.unwrap_or(1).max(1);
+            let scans: Vec<BenchScan> = log_scans(p, &BagArgs::default())?
+                .iter()
+                .step_by(every)
+                .map(|s| BenchScan {
+                    points: scan_points(s),
+                    truth: None,
+                })
+                .collect();
+            (format!("{} (every {every}. scan)", p.display()), scans)
+        }
+        None => {
+            let sim = crate::synth::simulate(crate::synth::World::Office, args.sim_seed);
+            let every = args.every.unwrap_or(4).max(1);
+            let scans = sim_scans(&sim, every, &common);
+            (
+                format!(
+                    "simulated office, seed {}, every {every}. scan",
+                    args.sim_seed
+                ),
+                scans,
+            )
+        }
+    };
+    let truth: usize = scans
+        .iter()
+        .filter_map(|s| s.truth.as_ref())
+        .map(Vec::len)
+        .sum();
+    let points: usize = scans.iter().map(|s| s.points.len()).sum();
+    let rows = table(&extractors, &scans, &common, args.seeds);
+    println!(
+        "{what}: {} scans, {points} returns, {truth} truth lines; randomised extractors averaged over seeds 1-{}\n",
+        scans.len(),
+        args.seeds
+    );
+    println!("{}", markdown(&rows));
+    if let Some(p) = &args.json {
+        write_json(
+            p,
+            &serde_json::json!({"scans": scans.len(), "truth_lines": truth, "rows": rows}),
+        )?;
+    }
+    Ok(())
 }
 
 fn convert(args: ConvertArgs) -> Result<()> {

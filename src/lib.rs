@@ -33,6 +33,7 @@ pub mod render;
 pub mod report;
 mod rng;
 pub mod scan;
+pub mod scan_lines;
 pub mod segment;
 pub mod segment_index;
 pub mod synth;

@@ -15,5 +15,6 @@ mod io;
 mod pipeline;
 mod properties;
 mod ros2;
+mod scan_lines;
 mod support;
 mod synth;

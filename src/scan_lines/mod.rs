@@ -1,0 +1,389 @@
+//! The per-scan line extractors compared by Nguyen et al., *A comparison of line
+//! extraction algorithms using 2D laser rangefinder for indoor mobile robotics* (2005),
+//! and the RANSAC variant of the IST Lisbon landmark-matching paper (*Discussion of the
+//! application of several landmark extraction and matching algorithms*), behind one
+//! trait, [`ScanExtractor`], each in its own file:
+//!
+//! | name | file | Nguyen et al. |
+//! |---|---|---|
+//! | `split-merge` | [`split_merge`] | Algorithm 1, least-squares line per set |
+//! | `iepf` | [`split_merge`] | Algorithm 1 with the end-point line (iterative end-point fit) |
+//! | `incremental` | [`incremental`] | Algorithm 3 (line tracking), 5 points a step |
+//! | `line-regression` | [`line_regression`] | Algorithm 2: windows, fidelity array, clustering |
+//! | `ransac` | [`ransac`] | Algorithm 4 |
+//! | `ransac-ist` | [`ransac`] | the IST paper's Algorithm 1: samples within D degrees, r^2 >= 0.9 |
+//! | `hough` | [`hough`] | Algorithm 5 |
+//! | `em` | [`em`] | Algorithm 6 |
+//!
+//! Shared, as in Nguyen et al. s III-G: the clustering at range jumps ([`clusters`],
+//! optional: their "+ Clus." rows), the total-least-squares fit with its `(r, alpha)`
+//! covariance ([`Segment::fit`]), and the chi-square merge of collinear segments of a scan
+//! ([`merge_collinear`], `ValidGate` 2.77) applied to every extractor's output, then
+//! `MinNumPoints` (9), `MinLength` (0.4 m) and an rms residual of at most
+//! InlierThreshold. Two additions to Nguyen et al., both measured in the benchmark:
+//! segments whose union is one line within the noise merge even when the gate refuses
+//! them ([`Common::union_rms_sigmas`]), and the points near a line that RANSAC, Hough or
+//! EM keep are removed within 3 InlierThresholds ([`Common::remove_factor`]). Points are in the sensor frame, in beam
+//! order; every randomised extractor takes its random numbers from a seeded generator.
+//! [`bench`] scores them against truth lines as Nguyen et al.'s Table I does.
+
+pub mod bench;
+pub mod em;
+pub mod hough;
+pub mod incremental;
+pub mod line_regression;
+pub mod ransac;
+pub mod split_merge;
+
+use serde::{Deserialize, Serialize};
+
+use crate::geom::{Moments, Point2, line_angle_between, wrap_angle};
+
+/// Largest direction difference of two segments merged by their union's residual,
+/// degrees.
+pub const UNION_MAX_ANGLE_DEG: f64 = 2.0;
+use crate::rng::SplitMix64;
+use crate::segment::Segment;
+
+/// The parameters every extractor shares (Nguyen et al. s IV-A).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Common {
+    /// MinNumPoints. Default 9.
+    pub min_points: usize,
+    /// MinLength, metres. Default 0.4.
+    pub min_length_m: f64,
+    /// sigma_sensor, metres: the noise floor of the line covariance. Default 0.01.
+    pub sigma_m: f64,
+    /// InlierThreshold, metres: the largest distance of a point from its line. Default
+    /// 0.02.
+    pub inlier_m: f64,
+    /// Points within this many InlierThresholds of a line that RANSAC, Hough or EM keep
+    /// are removed from the set (the IST paper's 3X). Nguyen et al. remove the inliers
+    /// only, which leaves a wall's noise tail beyond InlierThreshold (5 % of its points at
+    /// 1 cm noise and 2 cm) to form false lines beside it. Default 3.
+    pub remove_factor: f64,
+    /// ValidGate: the chi-square gate of the merge (75 % for 2 degrees of freedom).
+    /// Default 2.77.
+    pub valid_gate: f64,
+    /// Two segments within 2 degrees also merge when the TLS line of their union keeps
+    /// an rms residual of at most this many `sigma_m`: one wall cut by a door or an
+    /// occlusion, whose pieces' lines are too precise for the gate (their covariances
+    /// allow 0.2 degrees, they differ by 0.3-0.6 on the simulated office). 0 switches it
+    /// off. Default 1.3 (split-and-merge + clustering on the office: FalsePos 3.6 % ->
+    /// 2.0 %, TruePos unchanged).
+    pub union_rms_sigmas: f64,
+    /// Lines whose points lie farther than this from them (rms), metres, are dropped:
+    /// Nguyen et al. let only inliers (within InlierThreshold) make a line. Default 0.02.
+    pub max_rms_m: f64,
+    /// Clustering: a gap between consecutive points larger than `cluster_gap_m` +
+    /// `cluster_gap_per_m` x range breaks the scan. Defaults 0.3 and 0.03 (the
+    /// incremental method's; Nguyen et al. used "very large values").
+    pub cluster_gap_m: f64,
+    /// See `cluster_gap_m`.
+    pub cluster_gap_per_m: f64,
+}
+
+impl Default for Common {
+    fn default() -> Self {
+        Common {
+            min_points: 9,
+            min_length_m: 0.4,
+            sigma_m: 0.01,
+            inlier_m: 0.02,
+            remove_factor: 3.0,
+            valid_gate: 2.77,
+            union_rms_sigmas: 1.3,
+            max_rms_m: 0.02,
+            cluster_gap_m: 0.3,
+            cluster_gap_per_m: 0.03,
+        }
+    }
+}
+
+/// The random numbers of the randomised extractors (RANSAC, EM), seeded.
+pub struct Rng(SplitMix64);
+
+impl Rng {
+    /// A generator seeded with `seed`.
+    pub fn new(seed: u64) -> Rng {
+        Rng(SplitMix64::new(seed))
+    }
+
+    /// Uniform in `0..n` (`n > 0`).
+    pub fn below(&mut self, n: usize) -> usize {
+        self.0.below(n)
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f64 {
+        self.0.next_f64()
+    }
+}
+
+/// A per-scan line extractor.
+pub trait ScanExtractor: Send + Sync {
+    /// Stable name, as on the command line.
+    fn name(&self) -> &'static str;
+    /// True when it draws random numbers (its benchmark figures are averaged over seeds).
+    fn randomised(&self) -> bool {
+        false
+    }
+    /// Appends the lines of `points` (sensor frame, beam order, one cluster or a whole
+    /// scan) to `out`. Each segment is the TLS fit of its points ([`fit`]).
+    fn extract(&self, points: &[Point2], common: &Common, rng: &mut Rng, out: &mut Vec<Segment>);
+}
+
+/// Every extractor with its default parameters, in Nguyen et al.'s order.
+pub fn all() -> Vec<Box<dyn ScanExtractor>> {
+    vec![
+        Box::new(split_merge::SplitMerge::default()),
+        Box::new(split_merge::SplitMerge::iepf()),
+        Box::new(incremental::Incremental::default()),
+        Box::new(line_regression::LineRegression::default()),
+        Box::new(ransac::Ransac::default()),
+        Box::new(ransac::RansacIst::default()),
+        Box::new(hough::Hough::default()),
+        Box::new(em::Em::default()),
+    ]
+}
+
+/// The names [`by_name`] knows.
+pub fn names() -> Vec<&'static str> {
+    all().iter().map(|e| e.name()).collect()
+}
+
+/// The extractor called `name`.
+pub fn by_name(name: &str) -> Option<Box<dyn ScanExtractor>> {
+    all().into_iter().find(|e| e.name() == name)
+}
+
+/// The TLS segment of `points` (moments and extent), `None` when degenerate.
+pub fn fit(points: &[Point2], common: &Common) -> Option<Segment> {
+    let mut m = Moments::default();
+    for p in points {
+        m.push(p, 1.0);
+    }
+    Segment::fit(m, points, common.sigma_m)
+}
+
+/// The TLS segment of the points `idx` of `points`.
+pub fn fit_indices(points: &[Point2], idx: &[usize], common: &Common) -> Option<Segment> {
+    let mut m = Moments::default();
+    for &i in idx {
+        m.push(&points[i], 1.0);
+    }
+    Segment::fit(m, idx.iter().map(|&i| &points[i]), common.sigma_m)
+}
+
+/// Index ranges of the clusters of a scan: breaks at gaps larger than the clustering
+/// threshold; clusters of fewer than `min_points` points are dropped (Nguyen et al.
+/// s III-G).
+pub fn clusters(points: &[Point2], common: &Common) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=points.len() {
+        let boundary = i == points.len() || {
+            let gap = (points[i] - points[i - 1]).norm();
+            let range = points[i - 1].coords.norm().min(points[i].coords.norm());
+            gap > common.cluster_gap_m + common.cluster_gap_per_m * range
+        };
+        if boundary {
+            if i - start >= common.min_points {
+                out.push(start..i);
+            }
+            start = i;
+        }
+    }
+    out
+}
+
+/// The chi-square distance of two lines' `(r, alpha)` under their summed covariance.
+pub fn chi2(a: &Segment, b: &Segment) -> f64 {
+    let dr = a.line.r_m - b.line.r_m;
+    let da = wrap_angle(a.line.alpha_rad - b.line.alpha_rad);
+    let c = [
+        [a.cov[0][0] + b.cov[0][0], a.cov[0][1] + b.cov[0][1]],
+        [a.cov[1][0] + b.cov[1][0], a.cov[1][1] + b.cov[1][1]],
+    ];
+    let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+    if det <= 0.0 {
+        return f64::INFINITY;
+    }
+    (dr * dr * c[1][1] - 2.0 * dr * da * c[0][1] + da * da * c[0][0]) / det
+}
+
+/// Nguyen et al.'s merge: while two segments' lines are within the chi-square gate (or
+/// their union is one line within the noise, [`Common::union_rms_sigmas`]), the closest
+/// pair is replaced by the fit of their points (the moments add exactly), its ends the
+/// extreme projections of both.
+pub fn merge_collinear(segs: &mut Vec<Segment>, common: &Common) {
+    loop {
+        let mut best: Option<(usize, usize, f64)> = None;
+        let union_rms = common.union_rms_sigmas * common.sigma_m;
+        for i in 0..segs.len() {
+            for j in i + 1..segs.len() {
+                let mut d = chi2(&segs[i], &segs[j]);
+                if d >= common.valid_gate
+                    && union_rms > 0.0
+                    && line_angle_between(segs[i].line.alpha_rad, segs[j].line.alpha_rad)
+                        < UNION_MAX_ANGLE_DEG.to_radians()
+                    && segs[i]
+                        .moments
+                        .combine(&segs[j].moments)
+                        .fit(0.0)
+                        .is_some_and(|f| f.rms_residual_m <= union_rms)
+                {
+                    // One line as good as the noise allows: merged, after the pairs the
+                    // gate itself accepts.
+                    d = common.valid_gate * (1.0 - 1e-9);
+                }
+                if d < common.valid_gate && best.is_none_or(|(_, _, b)| d < b) {
+                    best = Some((i, j, d));
+                }
+            }
+        }
+        let Some((i, j, _)) = best else { return };
+        let m = segs[i].moments.combine(&segs[j].moments);
+        let ends = [segs[i].start, segs[i].end, segs[j].start, segs[j].end];
+        match Segment::fit(m, &ends, common.sigma_m) {
+            Some(s) => {
+                segs[i] = s;
+                segs.swap_remove(j);
+            }
+            None => return,
+        }
+    }
+}
+
+/// The lines of one scan: `points` in the sensor frame in beam order; with `cluster`,
+/// the extractor runs on each cluster, otherwise on the whole scan; then the merge and
+/// the MinNumPoints / MinLength filter.
+pub fn extract_scan(
+    extractor: &dyn ScanExtractor,
+    points: &[Point2],
+    cluster: bool,
+    common: &Common,
+    rng: &mut Rng,
+) -> Vec<Segment> {
+    let mut out = Vec::new();
+    if cluster {
+        for c in clusters(points, common) {
+            extractor.extract(&points[c], common, rng, &mut out);
+        }
+    } else if points.len() >= common.min_points {
+        extractor.extract(points, common, rng, &mut out);
+    }
+    merge_collinear(&mut out, common);
+    out.retain(|s| {
+        s.support as usize >= common.min_points
+            && s.length() >= common.min_length_m
+            && s.moments
+                .fit(0.0)
+                .is_some_and(|f| f.rms_residual_m <= common.max_rms_m)
+    });
+    out.sort_by(|a, b| {
+        (a.line.alpha_rad, a.line.r_m)
+            .partial_cmp(&(b.line.alpha_rad, b.line.r_m))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    out
+}
+
+/// The returns of a scan in its sensor frame, in beam order.
+pub fn scan_points(scan: &crate::scan::Scan) -> Vec<Point2> {
+    (0..scan.ranges_m.len())
+        .filter(|&i| scan.is_return(i))
+        .map(|i| {
+            let a = scan.angle_min_rad + i as f64 * scan.angle_increment_rad;
+            let r = f64::from(scan.ranges_m[i]);
+            Point2::new(r * a.cos(), r * a.sin())
+        })
+        .collect()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A scan of a square room of side `side` seen from its centre, 0.5 degree beams over
+    /// 360 degrees, range noise `sigma` from `seed`.
+    pub(crate) fn square_room(side: f64, sigma: f64, seed: u64) -> Vec<Point2> {
+        let mut rng = SplitMix64::new(seed);
+        let h = side / 2.0;
+        (0..720)
+            .map(|i| {
+                let a = -std::f64::consts::PI + (i as f64 + 0.25) * 0.5f64.to_radians();
+                let (c, s) = (a.cos(), a.sin());
+                let t = (h / c.abs()).min(h / s.abs());
+                let r = t + sigma * rng.normal();
+                Point2::new(r * c, r * s)
+            })
+            .collect()
+    }
+
+    /// Each extractor, with and without clustering, finds the 4 walls of a square room
+    /// within 2 cm and 1 degree and nothing else.
+    #[test]
+    fn every_extractor_finds_the_four_walls_of_a_square_room() {
+        let pts = square_room(6.0, 0.01, 3);
+        let common = Common::default();
+        for e in all() {
+            for cluster in [false, true] {
+                let lines = extract_scan(e.as_ref(), &pts, cluster, &common, &mut Rng::new(1));
+                let brief: Vec<String> = lines
+                    .iter()
+                    .map(|l| {
+                        format!(
+                            "r {:.3} a {:.2} n {} len {:.2}",
+                            l.line.r_m,
+                            l.line.alpha_rad.to_degrees(),
+                            l.support,
+                            l.length()
+                        )
+                    })
+                    .collect();
+                assert_eq!(
+                    lines.len(),
+                    4,
+                    "{} (cluster {cluster}): {brief:#?}",
+                    e.name()
+                );
+                for want in [0.0, 90.0, 180.0, -90.0f64] {
+                    let a = want.to_radians();
+                    let hit = lines.iter().any(|l| {
+                        (l.line.r_m - 3.0).abs() < 0.02
+                            && wrap_angle(l.line.alpha_rad - a).abs() < 1f64.to_radians()
+                    });
+                    assert!(
+                        hit,
+                        "{} (cluster {cluster}): no wall at {want} deg: {brief:#?}",
+                        e.name()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn merge_joins_collinear_pieces_only() {
+        let common = Common::default();
+        let wall = |x0: f64, x1: f64, y: f64| {
+            let pts: Vec<Point2> = (0..=40)
+                .map(|i| Point2::new(x0 + (x1 - x0) * i as f64 / 40.0, y))
+                .collect();
+            fit(&pts, &common).unwrap()
+        };
+        let mut segs = vec![
+            wall(-2.0, -0.5, 2.0),
+            wall(0.5, 2.0, 2.0),
+            wall(-2.0, 2.0, 3.0),
+        ];
+        merge_collinear(&mut segs, &common);
+        assert_eq!(segs.len(), 2);
+        assert!(
+            segs.iter()
+                .any(|s| (s.length() - 4.0).abs() < 1e-9 && (s.line.r_m - 2.0).abs() < 1e-9)
+        );
+    }
+}

@@ -1,0 +1,121 @@
+//! Issue 13: the per-scan extractors of Nguyen et al. and the IST Lisbon paper, scored
+//! as in Nguyen et al.'s Table I on simulated office scans with truth lines.
+
+use linemap::scan_lines::bench::{markdown, sim_scans, table};
+use linemap::scan_lines::{Common, Rng, all, by_name, extract_scan, scan_points};
+use linemap::synth::{World, simulate};
+
+/// Must show: on the office scans split-and-merge (with clustering) reaches TruePos >=
+/// 0.90 with FalsePos <= 0.03; every extractor with clustering keeps TruePos >= 0.85
+/// and FalsePos <= 0.10, and the table has a row per extractor and mode.
+#[test]
+fn office_scans_table_one() {
+    let sim = simulate(World::Office, 1);
+    let common = Common::default();
+    let scans = sim_scans(&sim, 4, &common);
+    let truth: usize = scans.iter().map(|s| s.truth.as_ref().unwrap().len()).sum();
+    assert!(
+        scans.len() > 100 && truth > 400,
+        "{} scans, {truth} truth lines",
+        scans.len()
+    );
+    let rows = table(&all(), &scans, &common, 2);
+    eprintln!("{}", markdown(&rows));
+    assert_eq!(rows.len(), 2 * all().len());
+    for r in &rows {
+        let (tp, fp) = (r.true_pos_pct.unwrap(), r.false_pos_pct.unwrap());
+        if r.algorithm == "split-merge + clus." || r.algorithm == "iepf + clus." {
+            assert!(
+                tp >= 90.0 && fp <= 3.0,
+                "{}: TruePos {tp} FalsePos {fp}",
+                r.algorithm
+            );
+        }
+        if r.algorithm.ends_with("+ clus.") {
+            assert!(
+                tp >= 85.0 && fp <= 10.0,
+                "{}: TruePos {tp} FalsePos {fp}",
+                r.algorithm
+            );
+        }
+        assert!(
+            r.sigma_dr_cm.unwrap() < 2.0 && r.sigma_dalpha_deg.unwrap() < 1.0,
+            "{r:?}"
+        );
+    }
+}
+
+/// The randomised extractors give the same lines for the same seed.
+#[test]
+fn randomised_extractors_repeat_with_their_seed() {
+    let sim = simulate(World::Office, 1);
+    let pts = scan_points(&sim.scans[40]);
+    let common = Common::default();
+    for name in ["ransac", "ransac-ist", "em"] {
+        let e = by_name(name).unwrap();
+        assert!(e.randomised());
+        let run = |seed| {
+            extract_scan(e.as_ref(), &pts, true, &common, &mut Rng::new(seed))
+                .iter()
+                .map(|s| (s.line.r_m, s.line.alpha_rad, s.support))
+                .collect::<Vec<_>>()
+        };
+        let a = run(7);
+        assert!(!a.is_empty(), "{name}");
+        assert_eq!(a, run(7), "{name}");
+    }
+}
+
+/// `linemap scanlines` writes one list of lines per scan, in log order, with r, alpha,
+/// start, end and cov; an unknown extractor is an error that lists the known ones.
+#[test]
+fn scanlines_writes_every_scans_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lines.json");
+    let log = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    let bin = env!("CARGO_BIN_EXE_linemap");
+    let st = std::process::Command::new(bin)
+        .args([
+            "scanlines",
+            log.to_str().unwrap(),
+            "--extractor",
+            "line-regression",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(v["extractor"], "line-regression");
+    assert_eq!(v["frame"], "laser");
+    let scans = v["scans"].as_array().unwrap();
+    assert_eq!(scans.len(), 439);
+    let first = &scans
+        .iter()
+        .find(|s| !s.as_array().unwrap().is_empty())
+        .unwrap()[0];
+    for key in ["r", "alpha", "start", "end", "cov", "support"] {
+        assert!(!first[key].is_null(), "{key}: {first}");
+    }
+    let st = std::process::Command::new(bin)
+        .args([
+            "scanlines",
+            log.to_str().unwrap(),
+            "--extractor",
+            "magic",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        !st.status.success() && err.contains("magic") && err.contains("ransac-ist"),
+        "{err}"
+    );
+}
