@@ -25,7 +25,7 @@
 //! them ([`Common::union_rms_sigmas`]), and the points near a line that RANSAC, Hough or
 //! EM keep are removed within 3 InlierThresholds ([`Common::remove_factor`]). Points are in the sensor frame, in beam
 //! order; every randomised extractor takes its random numbers from a seeded generator.
-//! [`bench`] scores them against truth lines as Nguyen et al.'s Table I does.
+//! [`mod@bench`] scores them against truth lines as Nguyen et al.'s Table I does.
 
 pub mod bench;
 pub mod em;
