@@ -228,6 +228,11 @@ pub struct BuildArgs {
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
     pub method: Option<Method>,
+    /// The per-scan extractor inside the incremental method (Nguyen et al. 2005):
+    /// split-merge, iepf, incremental, line-regression, ransac, ransac-ist, hough, em.
+    /// Default: the built-in split-and-merge.
+    #[arg(long, value_name = "NAME")]
+    pub scan_extractor: Option<String>,
     /// Folder for the map, report and PNG.
     #[arg(long, default_value = "out")]
     pub out_dir: PathBuf,
@@ -418,6 +423,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     };
     if let Some(m) = args.method {
         cfg.extract.method = m;
+    }
+    if let Some(e) = &args.scan_extractor {
+        cfg.extract.incremental.scan_extractor = Some(e.clone());
     }
     if args.no_filter {
         cfg.grid.enabled = false;

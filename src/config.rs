@@ -96,6 +96,14 @@ impl Config {
         self.render.validate()?;
         self.eval.validate()?;
         let inc = &self.extract.incremental;
+        if let Some(name) = &inc.scan_extractor
+            && crate::scan_lines::by_name(name).is_none()
+        {
+            return Err(Error::Config(format!(
+                "extract.incremental.scan_extractor must be one of {}, got '{name}'",
+                crate::scan_lines::names().join(", ")
+            )));
+        }
         let sm = &inc.split_merge;
         let m = &self.merge;
         let pre = "extract.incremental.split_merge";

@@ -119,3 +119,45 @@ fn scanlines_writes_every_scans_lines() {
         "{err}"
     );
 }
+
+/// `extract.incremental.scan_extractor` (`build --scan-extractor`): the incremental map
+/// of the bundled office with each per-scan extractor covers the truth walls (>= 0.95,
+/// precision >= 0.98) with about one segment per wall (45-52 segments, 48 with the
+/// built-in one).
+#[test]
+fn the_incremental_map_with_each_scan_extractor() {
+    use linemap::eval::{EvalConfig, evaluate_truth, read_line_map};
+    let repo = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let (_, truth) = read_line_map(&repo.join("data/office.truth.json")).unwrap();
+    for name in linemap::scan_lines::names() {
+        let mut cfg = linemap::Config::default();
+        cfg.extract.incremental.scan_extractor = Some(name.to_string());
+        let out = linemap::run(&repo.join("data/office.log.gz"), &cfg).unwrap();
+        let e = evaluate_truth(
+            &out.segments,
+            &truth,
+            Some(&out.map.points),
+            &EvalConfig::default(),
+        );
+        eprintln!(
+            "{name}: {} segments, coverage {:.3}, precision {:.3}, error {:.2} cm",
+            out.segments.len(),
+            e.coverage,
+            e.precision,
+            out.report.error.mean_m * 100.0
+        );
+        assert!(
+            (45..=52).contains(&out.segments.len()),
+            "{name}: {}",
+            out.segments.len()
+        );
+        assert!(e.coverage >= 0.95 && e.precision >= 0.98, "{name}: {e:?}");
+    }
+    let mut cfg = linemap::Config::default();
+    cfg.extract.incremental.scan_extractor = Some("magic".into());
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("scan_extractor") && err.contains("hough"),
+        "{err}"
+    );
+}

@@ -71,6 +71,12 @@ pub struct IncrementalConfig {
     pub band: BandConfig,
     /// Largest direction difference for giving up overlapped points, degrees. Default 20.
     pub reconcile_angle_deg: f64,
+    /// Another per-scan extractor of [`crate::scan_lines`] (`split-merge`, `iepf`,
+    /// `incremental`, `line-regression`, `ransac`, `ransac-ist`, `hough`, `em`) instead of
+    /// the built-in split-and-merge, run on each cluster with Nguyen et al.'s common
+    /// parameters (MinNumPoints, MinLength and the noise floor from `split_merge`);
+    /// randomised ones are seeded by the scan's index. Default none: the built-in one.
+    pub scan_extractor: Option<String>,
 }
 
 impl Default for IncrementalConfig {
@@ -81,6 +87,7 @@ impl Default for IncrementalConfig {
             combine_overlap_m: 0.0,
             band: BandConfig::default(),
             reconcile_angle_deg: 20.0,
+            scan_extractor: None,
         }
     }
 }
@@ -118,27 +125,42 @@ impl LineExtractor for IncrementalConfig {
             });
         }
         // Step 1: per-scan split-and-merge, in parallel; order is kept by collect.
-        let per_scan: Vec<Vec<Piece>> = map
-            .scans
-            .par_iter()
-            .map_init(Scratch::default, |scratch, span| {
-                let mut out = Vec::new();
-                extract_scan_with(
-                    &map.points[span.range()],
-                    &span.origin,
-                    &self.split_merge,
-                    scratch,
-                    &mut |seg, r| {
-                        out.push(Piece {
-                            seg: seg.seen_from_origin(&span.origin),
-                            points: span.start + r.start..span.start + r.end,
-                            origin: span.origin,
-                        });
-                    },
-                );
-                out
-            })
-            .collect();
+        let per_scan: Vec<Vec<Piece>> = match &self.scan_extractor {
+            None => map
+                .scans
+                .par_iter()
+                .map_init(Scratch::default, |scratch, span| {
+                    let mut out = Vec::new();
+                    extract_scan_with(
+                        &map.points[span.range()],
+                        &span.origin,
+                        &self.split_merge,
+                        scratch,
+                        &mut |seg, r| {
+                            out.push(Piece {
+                                seg: seg.seen_from_origin(&span.origin),
+                                points: span.start + r.start..span.start + r.end,
+                                origin: span.origin,
+                            });
+                        },
+                    );
+                    out
+                })
+                .collect(),
+            Some(name) => {
+                let e = crate::scan_lines::by_name(name).ok_or_else(|| {
+                    Error::Config(format!(
+                        "extract.incremental.scan_extractor: unknown extractor '{name}' (known: {})",
+                        crate::scan_lines::names().join(", ")
+                    ))
+                })?;
+                map.scans
+                    .par_iter()
+                    .enumerate()
+                    .map(|(k, span)| self.scan_pieces(e.as_ref(), map, span, k as u64))
+                    .collect()
+            }
+        };
         let scan_segments: usize = per_scan.iter().map(Vec::len).sum();
 
         // Steps 2-4: sequential integration in log order.
@@ -283,6 +305,86 @@ impl IncrementalConfig {
                 None => counts.pieces_dropped += 1,
             }
         }
+    }
+}
+
+impl IncrementalConfig {
+    /// The pieces of one scan from a [`crate::scan_lines`] extractor: it runs on the
+    /// scan's points relative to the sensor (lines do not depend on the frame's heading);
+    /// each line's points are those within `split_threshold_m` of it inside its extent,
+    /// cut into runs of consecutive beams (at a skip of more than one beam or a cluster
+    /// gap); each run of at least MinNumPoints and MinLength is a piece, its segment the
+    /// runs' TLS fit in the world frame.
+    fn scan_pieces(
+        &self,
+        e: &dyn crate::scan_lines::ScanExtractor,
+        map: &PointMap,
+        span: &crate::point_map::ScanSpan,
+        index: u64,
+    ) -> Vec<Piece> {
+        let sm = &self.split_merge;
+        let common = crate::scan_lines::Common {
+            min_points: sm.min_points,
+            min_length_m: sm.min_length_m,
+            sigma_m: sm.sigma_floor_m,
+            cluster_gap_m: sm.cluster_gap_m,
+            cluster_gap_per_m: sm.cluster_gap_per_m,
+            ..crate::scan_lines::Common::default()
+        };
+        let world = &map.points[span.range()];
+        let local: Vec<Point2> = world
+            .iter()
+            .map(|p| Point2::from(p - span.origin))
+            .collect();
+        let mut rng = crate::scan_lines::Rng::new(index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let lines = crate::scan_lines::extract_scan(e, &local, true, &common, &mut rng);
+        let mut out = Vec::with_capacity(lines.len());
+        for l in lines {
+            let (lo, hi) = l.interval();
+            let idx: Vec<usize> = (0..local.len())
+                .filter(|&i| {
+                    let t = l.line.along(&local[i]);
+                    l.line.distance(&local[i]) <= sm.split_threshold_m
+                        && t >= lo - 1e-9
+                        && t <= hi + 1e-9
+                })
+                .collect();
+            // One piece per run of beams: the shared merge joins collinear pieces across
+            // doors and gaps, and a piece must be a contiguous stretch of the scan.
+            let mut a = 0;
+            for b in 1..=idx.len() {
+                let cut = b == idx.len() || {
+                    let (p, q) = (idx[b - 1], idx[b]);
+                    let range = local[p].coords.norm().min(local[q].coords.norm());
+                    q - p > 2
+                        || (local[q] - local[p]).norm()
+                            > sm.cluster_gap_m + sm.cluster_gap_per_m * range
+                };
+                if !cut {
+                    continue;
+                }
+                let run = &idx[a..b];
+                a = b;
+                if run.len() < sm.min_points {
+                    continue;
+                }
+                let (i0, i1) = (run[0], run[run.len() - 1]);
+                let mut m = Moments::default();
+                for &i in run {
+                    m.push(&world[i], 1.0);
+                }
+                if let Some(seg) = Segment::fit(m, [&world[i0], &world[i1]], sm.sigma_floor_m)
+                    .filter(|s| s.length() >= sm.min_length_m)
+                {
+                    out.push(Piece {
+                        seg: seg.seen_from_origin(&span.origin),
+                        points: span.start + i0..span.start + i1 + 1,
+                        origin: span.origin,
+                    });
+                }
+            }
+        }
+        out
     }
 }
 
