@@ -376,6 +376,9 @@ pub struct CompareArgs {
     /// Skip the error-versus-segments sweep.
     #[arg(long)]
     pub no_sweep: bool,
+    /// Skip the incremental method with each per-scan extractor of Nguyen et al.
+    #[arg(long)]
+    pub no_scan_extractors: bool,
     /// Override a method's sweep: `METHOD:CONFIG.PATH=V1,V2,...`, e.g.
     /// `em:extract.em.penalty_scale=0.5,1,2` (repeatable).
     #[arg(long)]
@@ -963,6 +966,14 @@ fn compare(args: CompareArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(" "),
         baseline: args.baseline,
+        scan_extractors: if args.no_scan_extractors {
+            Vec::new()
+        } else {
+            crate::scan_lines::names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect()
+        },
     };
     let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
     if !args.quiet {

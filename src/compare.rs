@@ -148,6 +148,9 @@ pub struct CompareOptions {
     /// A folder of earlier maps (`<dataset>.<method>.lines.json`, or `.lines.json.gz`,
     /// e.g. of an earlier version) whose duplicated share is shown beside each run's.
     pub baseline: Option<PathBuf>,
+    /// Per-scan extractors ([`crate::scan_lines`]) to run inside the incremental method
+    /// on each dataset with scans, beside the built-in one (empty: none).
+    pub scan_extractors: Vec<String>,
 }
 
 /// Truth figures of one run.
@@ -228,6 +231,21 @@ pub struct SweepResult {
     pub points: Vec<SweepPoint>,
 }
 
+/// The incremental method with one per-scan extractor on one dataset.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanExtractorRun {
+    /// The extractor's name.
+    pub extractor: String,
+    /// Segments, when the run succeeded.
+    pub segments: Option<usize>,
+    /// Mean per-point error, metres.
+    pub error_mean_m: Option<f64>,
+    /// Extraction + merge, seconds.
+    pub runtime_s: Option<f64>,
+    /// Why it failed, when it did.
+    pub failed: Option<String>,
+}
+
 /// Everything about one dataset.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DatasetResult {
@@ -249,6 +267,9 @@ pub struct DatasetResult {
     pub runs: Vec<MethodRun>,
     /// Per swept method.
     pub sweeps: Vec<SweepResult>,
+    /// The incremental method with each per-scan extractor: (extractor, segments, mean
+    /// error in metres, extraction + merge seconds), or the failure.
+    pub scan_extractors: Vec<ScanExtractorRun>,
     /// The side-by-side maps PNG, relative to the output folder.
     pub maps_png: Option<String>,
 }
@@ -266,6 +287,7 @@ impl DatasetResult {
             failed: None,
             runs: Vec::new(),
             sweeps: Vec::new(),
+            scan_extractors: Vec::new(),
             maps_png: None,
         }
     }
@@ -527,6 +549,35 @@ pub fn compare_map(
             path: sweep.path.clone(),
             points,
         });
+    }
+
+    if map.has_scans() {
+        for name in &opts.scan_extractors {
+            let mut c = cfg.clone();
+            c.extract.method = Method::Incremental;
+            c.extract.incremental.scan_extractor = Some(name.clone());
+            if !opts.quiet {
+                eprintln!("compare: {}: incremental with {name}", ds.name);
+            }
+            ds.scan_extractors.push(match run_method(map, &c) {
+                Ok(out) => ScanExtractorRun {
+                    extractor: name.clone(),
+                    segments: Some(out.segments.len()),
+                    error_mean_m: Some(out.report.error.mean_m),
+                    runtime_s: Some(
+                        out.report.timings_secs.extract + out.report.timings_secs.merge,
+                    ),
+                    failed: None,
+                },
+                Err(e) => ScanExtractorRun {
+                    extractor: name.clone(),
+                    segments: None,
+                    error_mean_m: None,
+                    runtime_s: None,
+                    failed: Some(e),
+                },
+            });
+        }
     }
     maps
 }
@@ -1110,6 +1161,56 @@ fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
             );
         }
     }
+    let extractors: Vec<&str> = cmp
+        .datasets
+        .iter()
+        .flat_map(|d| d.scan_extractors.iter().map(|r| r.extractor.as_str()))
+        .fold(Vec::new(), |mut v, n| {
+            if !v.contains(&n) {
+                v.push(n);
+            }
+            v
+        });
+    if !extractors.is_empty() {
+        let _ = writeln!(
+            s,
+            "## The incremental method with each per-scan extractor\n"
+        );
+        let _ = writeln!(
+            s,
+            "Nguyen et al.'s per-scan extractors (`--scan-extractor`, `src/scan_lines/`) in place of \
+             the incremental method's built-in split-and-merge (its row above); each cell is \
+             segments / error (cm) / extraction + merge (s).\n"
+        );
+        let _ = writeln!(s, "| dataset | {} |", extractors.join(" | "));
+        let _ = writeln!(s, "|---|{}", "---:|".repeat(extractors.len()));
+        for d in cmp
+            .datasets
+            .iter()
+            .filter(|d| !d.scan_extractors.is_empty())
+        {
+            let cells: Vec<String> = extractors
+                .iter()
+                .map(
+                    |n| match d.scan_extractors.iter().find(|r| r.extractor == *n) {
+                        Some(ScanExtractorRun {
+                            segments: Some(k),
+                            error_mean_m: Some(e),
+                            runtime_s: Some(t),
+                            ..
+                        }) => format!("{k} / {:.2} / {}", e * 100.0, fmt_secs(*t)),
+                        Some(r) => format!(
+                            "failed: {}",
+                            md_escape(r.failed.as_deref().unwrap_or("unknown"))
+                        ),
+                        None => "-".into(),
+                    },
+                )
+                .collect();
+            let _ = writeln!(s, "| {} | {} |", d.name, cells.join(" | "));
+        }
+        let _ = writeln!(s);
+    }
     if has_sweep {
         let _ = writeln!(s, "## Error versus number of segments\n");
         let _ = writeln!(
@@ -1284,6 +1385,7 @@ mod tests {
             quiet: true,
             command: String::new(),
             baseline: None,
+            scan_extractors: vec!["ransac".into()],
         };
         let mut ds = DatasetResult::new("room", Path::new("room.log"));
         ds.points = map.points.len() as u64;
@@ -1310,8 +1412,12 @@ mod tests {
         let md_path = write_report(&cmp, &out).unwrap();
         let md = std::fs::read_to_string(md_path).unwrap();
         assert!(md.contains("| room | "), "{md}");
-        // Three method rows, then one row per sweep value (3 + 6 + 6).
-        assert_eq!(md.matches("| room | ").count(), 3 + 3 + 6 + 6, "{md}");
+        // Three method rows, one row of per-scan extractor runs, then one row per sweep
+        // value (3 + 6 + 6).
+        assert_eq!(md.matches("| room | ").count(), 3 + 1 + 3 + 6 + 6, "{md}");
+        assert!(md.contains("## The incremental method with each per-scan extractor"));
+        let r = &cmp.datasets[0].scan_extractors[0];
+        assert!(r.extractor == "ransac" && r.segments.unwrap() >= 4, "{r:?}");
         for f in ["figures.png", "sweep.png", "compare.json"] {
             assert!(out.join(f).is_file(), "{f}");
         }
