@@ -42,9 +42,32 @@ pub enum Command {
     /// Every scan's lines in the laser frame from one per-scan extractor (Nguyen et al.
     /// 2005), as JSON.
     Scanlines(ScanLinesArgs),
+    /// Replace a registered log's poses by drifting odometry (a test input for
+    /// `build --register`); writes a ROS 2 bag (`.mcap`) or a CARMEN FLASER log.
+    Drift(DriftArgs),
     /// Nguyen et al.'s Table I: every per-scan extractor, with and without clustering, on
     /// simulated scans with truth lines (or on a log's scans: speed and line counts).
     Scanbench(ScanBenchArgs),
+}
+
+/// Arguments of `linemap drift`.
+#[derive(Debug, clap::Args)]
+pub struct DriftArgs {
+    /// The registered log.
+    pub log: PathBuf,
+    /// The drifted log to write: `.mcap` (any beam layout) or a CARMEN log (`.log`,
+    /// `.log.gz`; FLASER, so 180/181/360/361 beams over 180 degrees only).
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Seed of the drift.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Standard deviation of the increments' scale error.
+    #[arg(long, default_value_t = 0.03)]
+    pub scale_sigma: f64,
+    /// Bias of the rotation increments.
+    #[arg(long, default_value_t = 0.02)]
+    pub rotation_bias: f64,
 }
 
 /// Arguments of `linemap scanlines`.
@@ -228,6 +251,10 @@ pub struct BuildArgs {
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
     pub method: Option<Method>,
+    /// Register the scans first (their logged poses become odometry): scan-to-map ICP.
+    /// Writes `<stem>.<method>.poses.tum` beside the map.
+    #[arg(long, value_enum)]
+    pub register: Option<crate::register::Register>,
     /// The per-scan extractor inside the incremental method (Nguyen et al. 2005):
     /// split-merge, iepf, incremental, line-regression, ransac, ransac-ist, hough, em.
     /// Default: the built-in split-and-merge.
@@ -408,6 +435,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render_map(args),
         Command::Convert(args) => convert(args),
         Command::Scanlines(args) => scanlines(args),
+        Command::Drift(args) => drift(args),
         Command::Scanbench(args) => scanbench(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
@@ -426,6 +454,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     };
     if let Some(m) = args.method {
         cfg.extract.method = m;
+    }
+    if let Some(r) = args.register {
+        cfg.register.method = Some(r);
     }
     if let Some(e) = &args.scan_extractor {
         cfg.extract.incremental.scan_extractor = Some(e.clone());
@@ -465,6 +496,59 @@ fn log_scans(path: &Path, bag: &BagArgs) -> Result<Vec<crate::scan::Scan>> {
             path: path.to_path_buf(),
         }),
     }
+}
+
+fn drift(args: DriftArgs) -> Result<()> {
+    for (name, v) in [
+        ("--scale-sigma", args.scale_sigma),
+        ("--rotation-bias", args.rotation_bias),
+    ] {
+        if !(v.is_finite() && v.abs() <= 1.0) {
+            return Err(Error::Config(format!(
+                "{name} must be within -1..=1, got {v}"
+            )));
+        }
+    }
+    let scans = log_scans(&args.log, &BagArgs::default())?;
+    let drifted = crate::register::drift(&scans, args.seed, args.scale_sigma, args.rotation_bias);
+    let is_mcap = args.output.extension().is_some_and(|e| e == "mcap");
+    let bytes = if is_mcap {
+        crate::io::ros2::write_bag(&drifted, &crate::io::ros2::BagOptions::default())?
+    } else {
+        let mut text = Vec::new();
+        crate::io::carmen::write_flaser(&mut text, &drifted, 81.91).map_err(|source| {
+            Error::Io {
+                action: "writing log",
+                source,
+                path: args.output.clone(),
+            }
+        })?;
+        if args.output.extension().is_some_and(|e| e == "gz") {
+            use std::io::Write as _;
+            let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+            gz.write_all(&text)
+                .and_then(|_| gz.finish())
+                .map_err(|source| Error::Io {
+                    action: "compressing log",
+                    source,
+                    path: args.output.clone(),
+                })?
+        } else {
+            text
+        }
+    };
+    crate::pipeline::write_atomic(&args.output, &bytes)?;
+    let before: Vec<_> = scans.iter().map(|s| s.world_from_sensor).collect();
+    let after: Vec<_> = drifted.iter().map(|s| s.world_from_sensor).collect();
+    println!(
+        "{}: {} scans with drifting odometry (seed {}), ATE against the original {:.3} m: {}",
+        args.log.display(),
+        scans.len(),
+        args.seed,
+        crate::register::ate_rmse(&after, &before),
+        args.output.display()
+    );
+    Ok(())
 }
 
 fn scanlines(args: ScanLinesArgs) -> Result<()> {
@@ -827,6 +911,12 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
             let png = encode_png(&crate::grid::render_filter(&out.map, removed, grid))?;
             set.stage(&format!("{stem}.filter.png"), &png)?;
         }
+    }
+    if let Some(poses) = &out.registered {
+        set.stage(
+            &format!("{stem}.poses.tum"),
+            crate::register::to_tum(poses).as_bytes(),
+        )?;
     }
     set.stage(&format!("{stem}.report.json"), &json_bytes(&out.report)?)?;
     set.stage(&format!("{stem}.lines.json"), &json_bytes(&out.line_map())?)?;

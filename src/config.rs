@@ -14,6 +14,8 @@ use crate::error::{Error, Result};
 pub struct Config {
     /// Loading.
     pub io: crate::io::IoConfig,
+    /// Registration of odometry-only logs.
+    pub register: crate::register::RegisterConfig,
     /// Occupancy grid and dynamic-beam filter.
     pub grid: crate::grid::GridConfig,
     /// Line extraction: the method and its parameters.
@@ -91,6 +93,7 @@ impl Config {
         // The filter, offline and EM sections, whether this run uses them or not: a
         // batch of runs fails on its first build, not on the one that switches method.
         self.grid.validate()?;
+        self.register.validate()?;
         self.extract.offline.validate()?;
         self.extract.em.validate()?;
         self.render.validate()?;

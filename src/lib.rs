@@ -29,6 +29,7 @@ pub mod merge;
 pub mod output;
 pub mod pipeline;
 pub mod point_map;
+pub mod register;
 pub mod render;
 pub mod report;
 mod rng;

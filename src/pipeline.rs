@@ -25,6 +25,9 @@ pub struct Report {
     pub method: Method,
     /// What loading found.
     pub input: LoadStats,
+    /// What registration did, when it ran (`register.method`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub register: Option<crate::register::RegisterStats>,
     /// What the dynamic-beam filter did, when it ran.
     pub filter: Option<FilterStats>,
     /// Points handed to the method.
@@ -56,6 +59,8 @@ pub struct Output {
     pub grid: Option<crate::grid::OccupancyGrid>,
     /// The points the filter removed, when it ran.
     pub removed: Option<PointMap>,
+    /// The scans' registered poses, when registration ran.
+    pub registered: Option<Vec<crate::scan::Scan>>,
 }
 
 impl Output {
@@ -88,6 +93,28 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     cfg.validate()?;
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
+
+    // Registration of odometry-only poses (scan-to-map ICP), before everything else.
+    let (input, register, registered) = match (input, cfg.register.method) {
+        (Input::Scans(mut scans), Some(crate::register::Register::Icp)) => {
+            let stats = crate::register::icp(&mut scans, &cfg.register);
+            let poses = scans
+                .iter()
+                .map(|s| crate::scan::Scan {
+                    ranges_m: Vec::new(),
+                    ..s.clone()
+                })
+                .collect();
+            (Input::Scans(scans), Some(stats), Some(poses))
+        }
+        (Input::Points(_), Some(_)) => {
+            return Err(Error::Method {
+                method: "register",
+                reason: "registration needs scans (a log), not a point file".into(),
+            });
+        }
+        (input, _) => (input, None, None),
+    };
 
     // Sack & Burgard s2.2: occupancy grid over all scans, drop beams ending in free space.
     let t = Instant::now();
@@ -133,6 +160,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         tool_version: env!("CARGO_PKG_VERSION"),
         method: cfg.extract.method,
         input: load_stats,
+        register,
         filter,
         points: map.points.len() as u64,
         method_stats,
@@ -148,6 +176,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         report,
         grid,
         removed,
+        registered,
     })
 }
 

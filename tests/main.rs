@@ -14,6 +14,7 @@ mod hough;
 mod io;
 mod pipeline;
 mod properties;
+mod register;
 mod ros2;
 mod scan_lines;
 mod support;

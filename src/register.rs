@@ -1,0 +1,465 @@
+//! Registration of logs whose poses are only odometry: scan-to-map ICP, and the tools
+//! to test it (drifting odometry, the absolute trajectory error, TUM trajectories).
+//!
+//! **ICP** ([`icp`], `build --register icp`), in log order: each scan's pose is
+//! predicted from the previous corrected pose and the logged odometry increment, then
+//! refined against the map of all scans registered so far by point-to-line ICP. The
+//! map keeps, per 5 cm cell, the first point with a reliable normal (the TLS line of its
+//! +-3 neighbouring beams within 0.3 m, rms below 3 cm); a scan uses every second beam
+//! with a reliable normal. Each iteration pairs every scan point with the nearest map
+//! point within `max_distance_m` (grid cells of that size), weights the pair by a
+//! Huber kernel (`huber_m`) and solves the 3x3 Gauss-Newton system of the point-to-line
+//! residuals `n . (R q + t - p)` with a weak odometry prior (`prior_weight` per point
+//! pair, so a scan of a featureless corridor keeps its predicted motion along it), up to
+//! `iterations` times or until the step is below 0.1 mm and 0.001 degrees. The
+//! correspondence search runs in parallel; the sums are taken in point order, so the
+//! trajectory does not depend on the number of threads.
+//!
+//! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
+//! each increment (in the previous pose's frame) has its translation and rotation scaled
+//! by `1 + N(0, 3 %)` and its rotation by another 2 % (a biased gyro or wheel base),
+//! from a seeded generator. The original poses stay the reference.
+//!
+//! **ATE** ([`ate_rmse`]): the RMSE of the position differences after the rigid (no
+//! scale) alignment that minimises it (Horn / Umeyama in 2-D), as `evo_ape --align`
+//! computes.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::geom::{Moments, Point2, Vector2, wrap_angle};
+use crate::rng::SplitMix64;
+use crate::scan::{Pose2, Scan};
+
+/// How poses are registered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Register {
+    /// Scan-to-map point-to-line ICP with the logged poses as odometry.
+    Icp,
+}
+
+/// Parameters of registration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegisterConfig {
+    /// The registration to run; `None` = use the logged poses as they are. Default none.
+    pub method: Option<Register>,
+    /// Largest point-to-map distance of a pair in the first, coarse stage, metres (the
+    /// odometry of sparse logs can be off by this much between two scans). Default 1.0.
+    pub coarse_distance_m: f64,
+    /// Largest point-to-map distance of a pair in the fine stage, metres. Default 0.3.
+    pub max_distance_m: f64,
+    /// Huber kernel width, metres. Default 0.05.
+    pub huber_m: f64,
+    /// Gauss-Newton iterations per scan at most. Default 30.
+    pub iterations: usize,
+    /// Weight of the odometry prior per point pair (dimensionless; 0 = none). Default
+    /// 0.01.
+    pub prior_weight: f64,
+    /// Map cell: one map point per cell, metres. Default 0.05.
+    pub map_cell_m: f64,
+}
+
+impl Default for RegisterConfig {
+    fn default() -> Self {
+        RegisterConfig {
+            method: None,
+            coarse_distance_m: 1.0,
+            max_distance_m: 0.3,
+            huber_m: 0.05,
+            iterations: 30,
+            prior_weight: 0.01,
+            map_cell_m: 0.05,
+        }
+    }
+}
+
+impl RegisterConfig {
+    pub(crate) fn validate(&self) -> Result<()> {
+        for (key, v) in [
+            ("coarse_distance_m", self.coarse_distance_m),
+            ("max_distance_m", self.max_distance_m),
+            ("huber_m", self.huber_m),
+            ("map_cell_m", self.map_cell_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!(
+                    "register.{key} must be > 0 (m), got {v}"
+                )));
+            }
+        }
+        if !(self.prior_weight.is_finite() && self.prior_weight >= 0.0) {
+            return Err(Error::Config(format!(
+                "register.prior_weight must be >= 0, got {}",
+                self.prior_weight
+            )));
+        }
+        if !(1..=1000).contains(&self.iterations) {
+            return Err(Error::Config(format!(
+                "register.iterations must be from 1 to 1000, got {}",
+                self.iterations
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What registration did, for the report.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RegisterStats {
+    /// The method.
+    pub method: String,
+    /// Scans registered.
+    pub scans: usize,
+    /// Share of the used scan points that found a map point.
+    pub matched_share: f64,
+    /// Mean absolute point-to-line residual of the matched points at the end, metres.
+    pub mean_residual_m: f64,
+    /// Gauss-Newton iterations in all.
+    pub iterations: u64,
+    /// Seconds.
+    pub time_s: f64,
+}
+
+fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
+    let (s, c) = a.theta_rad.sin_cos();
+    Pose2 {
+        x_m: a.x_m + c * b.x_m - s * b.y_m,
+        y_m: a.y_m + s * b.x_m + c * b.y_m,
+        theta_rad: wrap_angle(a.theta_rad + b.theta_rad),
+    }
+}
+
+fn inverse(a: &Pose2) -> Pose2 {
+    let (s, c) = a.theta_rad.sin_cos();
+    Pose2 {
+        x_m: -(c * a.x_m + s * a.y_m),
+        y_m: s * a.x_m - c * a.y_m,
+        theta_rad: -a.theta_rad,
+    }
+}
+
+fn apply(p: &Pose2, q: &Point2) -> Point2 {
+    let (s, c) = p.theta_rad.sin_cos();
+    Point2::new(p.x_m + c * q.x - s * q.y, p.y_m + s * q.x + c * q.y)
+}
+
+/// `scans` with drifting odometry in place of their poses (see the module docs).
+pub fn drift(scans: &[Scan], seed: u64, scale_sigma: f64, rotation_bias: f64) -> Vec<Scan> {
+    let mut rng = SplitMix64::new(seed);
+    let mut out: Vec<Scan> = Vec::with_capacity(scans.len());
+    for (k, s) in scans.iter().enumerate() {
+        let mut d = s.clone();
+        if k > 0 {
+            let inc = compose(
+                &inverse(&scans[k - 1].world_from_sensor),
+                &s.world_from_sensor,
+            );
+            let st = 1.0 + scale_sigma * rng.normal();
+            let sr = (1.0 + scale_sigma * rng.normal()) * (1.0 + rotation_bias);
+            let noisy = Pose2 {
+                x_m: inc.x_m * st,
+                y_m: inc.y_m * st,
+                theta_rad: inc.theta_rad * sr,
+            };
+            d.world_from_sensor = compose(&out[k - 1].world_from_sensor, &noisy);
+        }
+        out.push(d);
+    }
+    out
+}
+
+/// The absolute trajectory error: RMSE of the positions of `est` against `reference`
+/// after the best rigid alignment (no scale), metres.
+pub fn ate_rmse(est: &[Pose2], reference: &[Pose2]) -> f64 {
+    let n = est.len().min(reference.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = |v: &[Pose2]| {
+        v[..n]
+            .iter()
+            .fold(Vector2::zeros(), |a, p| a + Vector2::new(p.x_m, p.y_m))
+            / n as f64
+    };
+    let (me, mr) = (mean(est), mean(reference));
+    // The rotation maximising sum r . R e: angle atan2(sum e x r, sum e . r).
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (e, r) in est[..n].iter().zip(&reference[..n]) {
+        let (a, b) = (
+            Vector2::new(e.x_m, e.y_m) - me,
+            Vector2::new(r.x_m, r.y_m) - mr,
+        );
+        sxx += a.dot(&b);
+        sxy += a.x * b.y - a.y * b.x;
+    }
+    let th = sxy.atan2(sxx);
+    let (s, c) = th.sin_cos();
+    let mut sum = 0.0;
+    for (e, r) in est[..n].iter().zip(&reference[..n]) {
+        let a = Vector2::new(e.x_m, e.y_m) - me;
+        let aligned = Vector2::new(c * a.x - s * a.y, s * a.x + c * a.y) + mr;
+        sum += (aligned - Vector2::new(r.x_m, r.y_m)).norm_squared();
+    }
+    (sum / n as f64).sqrt()
+}
+
+/// Poses as a TUM trajectory: `t x y z qx qy qz qw` per line.
+pub fn to_tum(scans: &[Scan]) -> String {
+    let mut s = String::from("# timestamp x y z qx qy qz qw\n");
+    for (k, scan) in scans.iter().enumerate() {
+        let p = &scan.world_from_sensor;
+        let t = if scan.stamp_s != 0.0 {
+            scan.stamp_s
+        } else {
+            k as f64
+        };
+        let (qz, qw) = (0.5 * p.theta_rad).sin_cos();
+        s.push_str(&format!(
+            "{t:.6} {:.6} {:.6} 0 0 0 {qz:.9} {qw:.9}\n",
+            p.x_m, p.y_m
+        ));
+    }
+    s
+}
+
+/// A scan's points (sensor frame) with reliable normals: every `step`-th beam.
+fn points_with_normals(scan: &Scan, step: usize) -> Vec<(Point2, Vector2)> {
+    let pts = crate::scan_lines::scan_points(scan);
+    let mut out = Vec::new();
+    for i in (0..pts.len()).step_by(step.max(1)) {
+        let p = pts[i];
+        let mut m = Moments::default();
+        for q in &pts[i.saturating_sub(3)..(i + 4).min(pts.len())] {
+            if (q - p).norm_squared() <= 0.09 {
+                m.push(q, 1.0);
+            }
+        }
+        if m.weight < 4.0 {
+            continue;
+        }
+        if let Some(f) = m.fit(0.0)
+            && f.rms_residual_m <= 0.03
+        {
+            out.push((p, f.line.normal()));
+        }
+    }
+    out
+}
+
+/// The map: one point with its normal per cell, and a coarser grid for the search.
+struct MapGrid {
+    cell: f64,
+    search: f64,
+    occupied: std::collections::HashSet<(i64, i64)>,
+    buckets: std::collections::HashMap<(i64, i64), Vec<u32>>,
+    points: Vec<(Point2, Vector2)>,
+}
+
+impl MapGrid {
+    fn new(cell: f64, search: f64) -> MapGrid {
+        MapGrid {
+            cell,
+            search,
+            occupied: Default::default(),
+            buckets: Default::default(),
+            points: Vec::new(),
+        }
+    }
+
+    fn key(p: &Point2, size: f64) -> (i64, i64) {
+        ((p.x / size).floor() as i64, (p.y / size).floor() as i64)
+    }
+
+    fn insert(&mut self, p: Point2, n: Vector2) {
+        if self.occupied.insert(Self::key(&p, self.cell)) {
+            self.buckets
+                .entry(Self::key(&p, self.search))
+                .or_default()
+                .push(self.points.len() as u32);
+            self.points.push((p, n));
+        }
+    }
+
+    fn nearest(&self, p: &Point2, radius: f64) -> Option<(usize, f64)> {
+        let (i, j) = Self::key(p, self.search);
+        let mut best: Option<(usize, f64)> = None;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                if let Some(b) = self.buckets.get(&(i + di, j + dj)) {
+                    for &k in b {
+                        let d = (self.points[k as usize].0 - p).norm_squared();
+                        if best.is_none_or(|(_, bd)| d < bd) {
+                            best = Some((k as usize, d));
+                        }
+                    }
+                }
+            }
+        }
+        best.filter(|(_, d)| *d <= radius * radius)
+            .map(|(k, d)| (k, d.sqrt()))
+    }
+}
+
+/// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
+/// poses are the odometry.
+pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
+    let t0 = std::time::Instant::now();
+    let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
+    let coarse = cfg.coarse_distance_m.max(cfg.max_distance_m);
+    let mut maps = [
+        MapGrid::new(cfg.map_cell_m, coarse),
+        MapGrid::new(cfg.map_cell_m, cfg.max_distance_m),
+    ];
+    let (mut matched, mut used, mut resid_sum, mut iters) = (0u64, 0u64, 0.0, 0u64);
+    for k in 0..scans.len() {
+        let local = points_with_normals(&scans[k], 2);
+        let pred = if k == 0 {
+            odom[0]
+        } else {
+            compose(
+                &scans[k - 1].world_from_sensor,
+                &compose(&inverse(&odom[k - 1]), &odom[k]),
+            )
+        };
+        let mut pose = pred;
+        let mut last: Option<(u64, f64)> = None;
+        if k > 0 && !maps[1].points.is_empty() && local.len() >= 10 {
+            for (stage, map) in maps.iter().enumerate() {
+                let radius = if stage == 0 {
+                    coarse
+                } else {
+                    cfg.max_distance_m
+                };
+                let huber = if stage == 0 {
+                    cfg.huber_m.max(0.25 * coarse)
+                } else {
+                    cfg.huber_m
+                };
+                for _ in 0..cfg.iterations {
+                    iters += 1;
+                    // Pairs in point order: (J row, residual, weight).
+                    let terms: Vec<Option<([f64; 3], f64, f64)>> = local
+                        .par_iter()
+                        .map(|(q, _)| {
+                            let w = apply(&pose, q);
+                            let (m, _) = map.nearest(&w, radius)?;
+                            let (p, n) = map.points[m];
+                            let r = n.dot(&(w - p));
+                            let (s, c) = pose.theta_rad.sin_cos();
+                            // d(R q)/d theta = (-s qx - c qy, c qx - s qy).
+                            let dth = n.x * (-s * q.x - c * q.y) + n.y * (c * q.x - s * q.y);
+                            let wt = if r.abs() <= huber {
+                                1.0
+                            } else {
+                                huber / r.abs()
+                            };
+                            Some(([n.x, n.y, dth], r, wt))
+                        })
+                        .collect();
+                    let mut h = nalgebra::Matrix3::<f64>::zeros();
+                    let mut g = nalgebra::Vector3::<f64>::zeros();
+                    let (mut cnt, mut rs) = (0u64, 0.0);
+                    for &(j, r, w) in terms.iter().flatten() {
+                        let jv = nalgebra::Vector3::new(j[0], j[1], j[2]);
+                        h += w * jv * jv.transpose();
+                        g += w * r * jv;
+                        cnt += 1;
+                        rs += r.abs();
+                    }
+                    last = Some((cnt, rs));
+                    if cnt < 10 {
+                        break;
+                    }
+                    // The odometry prior pulls towards the prediction.
+                    let lam = cfg.prior_weight * cnt as f64;
+                    let dp = nalgebra::Vector3::new(
+                        pose.x_m - pred.x_m,
+                        pose.y_m - pred.y_m,
+                        wrap_angle(pose.theta_rad - pred.theta_rad),
+                    );
+                    h += nalgebra::Matrix3::identity() * lam;
+                    g += dp * lam;
+                    let Some(step) = h.lu().solve(&(-g)) else {
+                        break;
+                    };
+                    pose.x_m += step[0];
+                    pose.y_m += step[1];
+                    pose.theta_rad = wrap_angle(pose.theta_rad + step[2]);
+                    if step[0].abs().max(step[1].abs()) < 1e-4
+                        && step[2].abs() < 1e-3f64.to_radians()
+                    {
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some((cnt, rs)) = last {
+            matched += cnt;
+            resid_sum += rs;
+        }
+        used += local.len() as u64;
+        scans[k].world_from_sensor = pose;
+        for (q, n) in &local {
+            let (s, c) = pose.theta_rad.sin_cos();
+            let nw = Vector2::new(c * n.x - s * n.y, s * n.x + c * n.y);
+            for map in &mut maps {
+                map.insert(apply(&pose, q), nw);
+            }
+        }
+    }
+    RegisterStats {
+        method: "icp".into(),
+        scans: scans.len(),
+        matched_share: matched as f64 / used.max(1) as f64,
+        mean_residual_m: resid_sum / matched.max(1) as f64,
+        iterations: iters,
+        time_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pose(x: f64, y: f64, t: f64) -> Pose2 {
+        Pose2 {
+            x_m: x,
+            y_m: y,
+            theta_rad: t,
+        }
+    }
+
+    #[test]
+    fn ate_is_zero_for_a_moved_copy_and_positive_for_a_bent_one() {
+        let reference: Vec<Pose2> = (0..50)
+            .map(|i| pose(i as f64 * 0.1, (i as f64 * 0.2).sin(), 0.0))
+            .collect();
+        let moved: Vec<Pose2> = reference
+            .iter()
+            .map(|p| compose(&pose(5.0, -3.0, 0.7), p))
+            .collect();
+        assert!(ate_rmse(&moved, &reference) < 1e-9);
+        let mut bent = reference.clone();
+        bent[49].y_m += 1.0;
+        let e = ate_rmse(&bent, &reference);
+        assert!(e > 0.05 && e < 0.2, "{e}");
+    }
+
+    #[test]
+    fn tum_lines_have_eight_fields() {
+        let s = Scan {
+            stamp_s: 12.5,
+            world_from_sensor: pose(1.0, 2.0, 0.5),
+            angle_min_rad: 0.0,
+            angle_increment_rad: 0.01,
+            ranges_m: vec![1.0],
+        };
+        let t = to_tum(&[s]);
+        let line = t.lines().nth(1).unwrap();
+        assert_eq!(line.split_whitespace().count(), 8);
+        assert!(line.starts_with("12.500000 1.000000 2.000000 0 0 0"));
+    }
+}

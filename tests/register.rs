@@ -1,0 +1,170 @@
+//! Issue 14: maps from unregistered logs. Every log here is made unregistered by
+//! `register::drift` (seed 1: increments scaled by 1 + N(0, 3 %), a 2 % rotation bias);
+//! ICP must bring the trajectory back.
+
+use std::path::{Path, PathBuf};
+
+use linemap::io::{Input, IoConfig, LoadStats, load};
+use linemap::pipeline::run_input;
+use linemap::register::{Register, ate_rmse, drift};
+use linemap::scan::{Pose2, Scan};
+use linemap::{Config, Output};
+
+use crate::support::shared_file_or_skip;
+
+fn scans_of(path: &Path) -> Vec<Scan> {
+    match load(path, &IoConfig::default()).unwrap_or_else(|e| panic!("{e}")) {
+        (Input::Scans(s), _) => s,
+        (Input::Points(_), _) => panic!("no scans"),
+    }
+}
+
+fn poses(scans: &[Scan]) -> Vec<Pose2> {
+    scans.iter().map(|s| s.world_from_sensor).collect()
+}
+
+fn build(scans: Vec<Scan>, register: bool, threads: usize) -> Output {
+    let mut cfg = Config::default();
+    cfg.threads = threads;
+    if register {
+        cfg.register.method = Some(Register::Icp);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| run_input(Input::Scans(scans), LoadStats::default(), &cfg).unwrap())
+}
+
+/// One log: (odometry ATE, ICP ATE, map error from the original poses, from ICP's),
+/// with a README table row printed.
+fn one(name: &str, scans: Vec<Scan>) -> (f64, f64, f64, f64) {
+    let reference = poses(&scans);
+    let drifted = drift(&scans, 1, 0.03, 0.02);
+    let odo = ate_rmse(&poses(&drifted), &reference);
+    let t = std::time::Instant::now();
+    let reg = build(drifted, true, 2);
+    let secs = t.elapsed().as_secs_f64();
+    let icp = ate_rmse(&poses(reg.registered.as_ref().unwrap()), &reference);
+    let base = build(scans, false, 2);
+    let (e0, e1) = (base.report.error.mean_m, reg.report.error.mean_m);
+    let st = reg.report.register.as_ref().unwrap();
+    eprintln!(
+        "| {name} | {odo:.3} | {icp:.3} | {:.1} % | {:.2} / {:.2} | {:.0} % | {secs:.1} |",
+        100.0 * icp / odo,
+        e0 * 100.0,
+        e1 * 100.0,
+        st.matched_share * 100.0
+    );
+    (odo, icp, e0, e1)
+}
+
+fn repo(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// Issue 14 (in part): ICP on the drifted office and shared logs. Printed as the README
+/// table. Asserted: on the simulated office, fr079 and fr101 the ATE is at most 0.3 m and
+/// 10 % of the drifted odometry's; on every log the map's per-point error is within 1.5x
+/// of the map from the original poses. intel, aces and csail are printed, not asserted:
+/// scan-to-map ICP without loop closure does not meet the bound there (see README).
+#[test]
+fn icp_on_drifted_logs() {
+    eprintln!(
+        "| log | odometry ATE m | ICP ATE m | ICP / odometry | map error cm: original / ICP | matched | s |"
+    );
+    let mut logs: Vec<(String, PathBuf, bool)> = vec![(
+        "office (simulated)".into(),
+        repo("data/office.log.gz"),
+        true,
+    )];
+    for (rel, bound) in [
+        ("fr079-gfs/freiburg-079-corrected.log.gz", true),
+        ("fr101-gfs/freiburg-101-corrected.log.gz", true),
+        ("intel-gfs/intel-corrected.log.gz", false),
+        ("aces-gfs/aces-corrected.log.gz", false),
+        ("csail-gfs/csail-corrected.log.gz", false),
+    ] {
+        if let Some(p) = shared_file_or_skip("icp_on_drifted_logs", rel) {
+            logs.push((rel.split('/').next().unwrap().to_string(), p, bound));
+        }
+    }
+    for (name, path, bound) in logs {
+        let (odo, icp, e0, e1) = one(&name, scans_of(&path));
+        assert!(
+            odo > 0.3,
+            "{name}: the drift is too small to test ({odo} m)"
+        );
+        if bound {
+            assert!(
+                icp <= 0.3 && icp <= 0.1 * odo,
+                "{name}: ICP ATE {icp} m, odometry {odo} m"
+            );
+        }
+        assert!(
+            e1 <= 1.5 * e0,
+            "{name}: map error {e1} m vs {e0} m from the original poses"
+        );
+    }
+}
+
+/// Same seed, same trajectory, on 1 and 2 threads: the registered poses are equal bit
+/// for bit.
+#[test]
+fn icp_does_not_depend_on_the_thread_count() {
+    let scans = drift(&scans_of(&repo("data/office.log.gz")), 1, 0.03, 0.02);
+    let a = build(scans.clone(), true, 1);
+    let b = build(scans, true, 2);
+    assert_eq!(
+        poses(a.registered.as_ref().unwrap()),
+        poses(b.registered.as_ref().unwrap())
+    );
+    assert_eq!(a.segments.len(), b.segments.len());
+}
+
+/// `build --register icp` writes the TUM trajectory beside the map; `drift` writes a
+/// log that `build` reads back.
+#[test]
+fn register_cli_writes_a_tum_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_linemap");
+    let drifted = dir.path().join("office-drift.mcap");
+    let st = std::process::Command::new(bin)
+        .args(["drift", repo("data/office.log.gz").to_str().unwrap(), "-o"])
+        .arg(&drifted)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let st = std::process::Command::new(bin)
+        .args([
+            "build",
+            drifted.to_str().unwrap(),
+            "--register",
+            "icp",
+            "-q",
+            "--out-dir",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let tum =
+        std::fs::read_to_string(dir.path().join("office-drift.incremental.poses.tum")).unwrap();
+    let lines: Vec<&str> = tum.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(lines.len(), 439);
+    assert!(lines.iter().all(|l| l.split_whitespace().count() == 8));
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("office-drift.incremental.report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report["register"]["method"], "icp");
+    assert!(report["register"]["matched_share"].as_f64().unwrap() > 0.9);
+}
