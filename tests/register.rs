@@ -24,8 +24,10 @@ fn poses(scans: &[Scan]) -> Vec<Pose2> {
 }
 
 fn build(scans: Vec<Scan>, register: bool, threads: usize) -> Output {
-    let mut cfg = Config::default();
-    cfg.threads = threads;
+    let mut cfg = Config {
+        threads,
+        ..Config::default()
+    };
     if register {
         cfg.register.method = Some(Register::Icp);
     }
