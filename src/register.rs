@@ -11,9 +11,14 @@
 //! Huber kernel (`huber_m`) and solves the 3x3 Gauss-Newton system of the point-to-line
 //! residuals `n . (R q + t - p)` with a weak odometry prior (`prior_weight` per point
 //! pair, so a scan of a featureless corridor keeps its predicted motion along it), up to
-//! `iterations` times or until the step is below 0.1 mm and 0.001 degrees. The
+//! `iterations` times or until the step is below 0.1 mm and 0.001 degrees. A result
+//! farther from the prediction than odometry can be wrong (`max_correction_*`) is a
+//! wrong minimum: the fine stage alone is tried, then the prediction kept. The
 //! correspondence search runs in parallel; the sums are taken in point order, so the
 //! trajectory does not depend on the number of threads.
+//!
+//! There is no loop closure: on logs with long loops (intel, aces) the error that
+//! accumulates before the robot returns is not taken out (README, registration).
 //!
 //! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
 //! each increment (in the previous pose's frame) has its translation and rotation scaled
@@ -60,6 +65,19 @@ pub struct RegisterConfig {
     pub prior_weight: f64,
     /// Map cell: one map point per cell, metres. Default 0.05.
     pub map_cell_m: f64,
+    /// The most ICP may move a scan away from its odometry prediction: this fixed part,
+    /// metres and degrees, plus `max_correction_share` of the odometry increment's length
+    /// and rotation. A larger correction is a wrong minimum (a corridor, a symmetric
+    /// room): the fine stage is tried alone, and if that too moves too far, the
+    /// prediction is kept. Defaults 0.2 m and 3 degrees (measured on the drifted logs:
+    /// without the gate intel's ICP turned single scans by 20 degrees; a tighter gate,
+    /// 0.1 m / 1 degree / 10 %, kept 118 of fr079's scans at their prediction).
+    pub max_correction_m: f64,
+    /// See `max_correction_m`, degrees.
+    pub max_correction_deg: f64,
+    /// See `max_correction_m`: share of the increment. Default 0.3 (the drift's 3 %
+    /// scale noise and 2 % bias are far below; real wheel slip can reach it).
+    pub max_correction_share: f64,
 }
 
 impl Default for RegisterConfig {
@@ -72,6 +90,9 @@ impl Default for RegisterConfig {
             iterations: 30,
             prior_weight: 0.01,
             map_cell_m: 0.05,
+            max_correction_m: 0.2,
+            max_correction_deg: 3.0,
+            max_correction_share: 0.3,
         }
     }
 }
@@ -83,6 +104,9 @@ impl RegisterConfig {
             ("max_distance_m", self.max_distance_m),
             ("huber_m", self.huber_m),
             ("map_cell_m", self.map_cell_m),
+            ("max_correction_m", self.max_correction_m),
+            ("max_correction_deg", self.max_correction_deg),
+            ("max_correction_share", self.max_correction_share),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Config(format!(
@@ -119,6 +143,11 @@ pub struct RegisterStats {
     pub mean_residual_m: f64,
     /// Gauss-Newton iterations in all.
     pub iterations: u64,
+    /// Scans whose coarse-and-fine result moved too far from the prediction and were
+    /// matched by the fine stage alone.
+    pub fine_only: u64,
+    /// Scans left at their odometry prediction (no match, or every result too far).
+    pub kept_prediction: u64,
     /// Seconds.
     pub time_s: f64,
 }
@@ -314,6 +343,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         MapGrid::new(cfg.map_cell_m, cfg.max_distance_m),
     ];
     let (mut matched, mut used, mut resid_sum, mut iters) = (0u64, 0u64, 0.0, 0u64);
+    let (mut fine_only, mut kept) = (0u64, 0u64);
     for k in 0..scans.len() {
         let local = points_with_normals(&scans[k], 2);
         let pred = if k == 0 {
@@ -324,76 +354,32 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
                 &compose(&inverse(&odom[k - 1]), &odom[k]),
             )
         };
+        let inc = compose(&inverse(&odom[k.saturating_sub(1)]), &odom[k]);
+        let ok = |p: &Pose2| {
+            let d = compose(&inverse(&pred), p);
+            let step = inc.x_m.hypot(inc.y_m);
+            d.x_m.hypot(d.y_m) <= cfg.max_correction_m + cfg.max_correction_share * step
+                && wrap_angle(d.theta_rad).abs().to_degrees()
+                    <= cfg.max_correction_deg
+                        + cfg.max_correction_share * inc.theta_rad.abs().to_degrees()
+        };
         let mut pose = pred;
         let mut last: Option<(u64, f64)> = None;
         if k > 0 && !maps[1].points.is_empty() && local.len() >= 10 {
-            for (stage, map) in maps.iter().enumerate() {
-                let radius = if stage == 0 {
-                    coarse
-                } else {
-                    cfg.max_distance_m
-                };
-                let huber = if stage == 0 {
-                    cfg.huber_m.max(0.25 * coarse)
-                } else {
-                    cfg.huber_m
-                };
-                for _ in 0..cfg.iterations {
-                    iters += 1;
-                    // Pairs in point order: (J row, residual, weight).
-                    let terms: Vec<Option<([f64; 3], f64, f64)>> = local
-                        .par_iter()
-                        .map(|(q, _)| {
-                            let w = apply(&pose, q);
-                            let (m, _) = map.nearest(&w, radius)?;
-                            let (p, n) = map.points[m];
-                            let r = n.dot(&(w - p));
-                            let (s, c) = pose.theta_rad.sin_cos();
-                            // d(R q)/d theta = (-s qx - c qy, c qx - s qy).
-                            let dth = n.x * (-s * q.x - c * q.y) + n.y * (c * q.x - s * q.y);
-                            let wt = if r.abs() <= huber {
-                                1.0
-                            } else {
-                                huber / r.abs()
-                            };
-                            Some(([n.x, n.y, dth], r, wt))
-                        })
-                        .collect();
-                    let mut h = nalgebra::Matrix3::<f64>::zeros();
-                    let mut g = nalgebra::Vector3::<f64>::zeros();
-                    let (mut cnt, mut rs) = (0u64, 0.0);
-                    for &(j, r, w) in terms.iter().flatten() {
-                        let jv = nalgebra::Vector3::new(j[0], j[1], j[2]);
-                        h += w * jv * jv.transpose();
-                        g += w * r * jv;
-                        cnt += 1;
-                        rs += r.abs();
-                    }
+            let both = refine(&maps, &[0, 1], &local, pred, coarse, cfg, &mut iters);
+            match both {
+                Some((p, cnt, rs)) if ok(&p) => {
+                    pose = p;
                     last = Some((cnt, rs));
-                    if cnt < 10 {
-                        break;
-                    }
-                    // The odometry prior pulls towards the prediction.
-                    let lam = cfg.prior_weight * cnt as f64;
-                    let dp = nalgebra::Vector3::new(
-                        pose.x_m - pred.x_m,
-                        pose.y_m - pred.y_m,
-                        wrap_angle(pose.theta_rad - pred.theta_rad),
-                    );
-                    h += nalgebra::Matrix3::identity() * lam;
-                    g += dp * lam;
-                    let Some(step) = h.lu().solve(&(-g)) else {
-                        break;
-                    };
-                    pose.x_m += step[0];
-                    pose.y_m += step[1];
-                    pose.theta_rad = wrap_angle(pose.theta_rad + step[2]);
-                    if step[0].abs().max(step[1].abs()) < 1e-4
-                        && step[2].abs() < 1e-3f64.to_radians()
-                    {
-                        break;
-                    }
                 }
+                _ => match refine(&maps, &[1], &local, pred, coarse, cfg, &mut iters) {
+                    Some((p, cnt, rs)) if ok(&p) => {
+                        fine_only += 1;
+                        pose = p;
+                        last = Some((cnt, rs));
+                    }
+                    _ => kept += 1,
+                },
             }
         }
         if let Some((cnt, rs)) = last {
@@ -416,8 +402,95 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         matched_share: matched as f64 / used.max(1) as f64,
         mean_residual_m: resid_sum / matched.max(1) as f64,
         iterations: iters,
+        fine_only,
+        kept_prediction: kept,
         time_s: t0.elapsed().as_secs_f64(),
     }
+}
+
+/// Gauss-Newton point-to-line ICP of `local` (sensor frame, with normals) against the
+/// maps `stages` in turn (0: coarse radius, 1: fine), from `pred`. Returns the pose, the
+/// matched pairs and the sum of their absolute residuals in the last iteration; `None`
+/// when too few points matched.
+fn refine(
+    maps: &[MapGrid; 2],
+    stages: &[usize],
+    local: &[(Point2, Vector2)],
+    pred: Pose2,
+    coarse: f64,
+    cfg: &RegisterConfig,
+    iters: &mut u64,
+) -> Option<(Pose2, u64, f64)> {
+    let mut pose = pred;
+    let mut last = None;
+    for &stage in stages {
+        let map = &maps[stage];
+        let radius = if stage == 0 {
+            coarse
+        } else {
+            cfg.max_distance_m
+        };
+        let huber = if stage == 0 {
+            cfg.huber_m.max(0.25 * coarse)
+        } else {
+            cfg.huber_m
+        };
+        for _ in 0..cfg.iterations {
+            *iters += 1;
+            // Pairs in point order: (J row, residual, weight).
+            let terms: Vec<Option<([f64; 3], f64, f64)>> = local
+                .par_iter()
+                .map(|(q, _)| {
+                    let w = apply(&pose, q);
+                    let (m, _) = map.nearest(&w, radius)?;
+                    let (p, n) = map.points[m];
+                    let r = n.dot(&(w - p));
+                    let (s, c) = pose.theta_rad.sin_cos();
+                    // d(R q)/d theta = (-s qx - c qy, c qx - s qy).
+                    let dth = n.x * (-s * q.x - c * q.y) + n.y * (c * q.x - s * q.y);
+                    let wt = if r.abs() <= huber {
+                        1.0
+                    } else {
+                        huber / r.abs()
+                    };
+                    Some(([n.x, n.y, dth], r, wt))
+                })
+                .collect();
+            let mut h = nalgebra::Matrix3::<f64>::zeros();
+            let mut g = nalgebra::Vector3::<f64>::zeros();
+            let (mut cnt, mut rs) = (0u64, 0.0);
+            for &(j, r, w) in terms.iter().flatten() {
+                let jv = nalgebra::Vector3::new(j[0], j[1], j[2]);
+                h += w * jv * jv.transpose();
+                g += w * r * jv;
+                cnt += 1;
+                rs += r.abs();
+            }
+            if cnt < 10 {
+                return None;
+            }
+            last = Some((cnt, rs));
+            // The odometry prior pulls towards the prediction.
+            let lam = cfg.prior_weight * cnt as f64;
+            let dp = nalgebra::Vector3::new(
+                pose.x_m - pred.x_m,
+                pose.y_m - pred.y_m,
+                wrap_angle(pose.theta_rad - pred.theta_rad),
+            );
+            h += nalgebra::Matrix3::identity() * lam;
+            g += dp * lam;
+            let Some(step) = h.lu().solve(&(-g)) else {
+                break;
+            };
+            pose.x_m += step[0];
+            pose.y_m += step[1];
+            pose.theta_rad = wrap_angle(pose.theta_rad + step[2]);
+            if step[0].abs().max(step[1].abs()) < 1e-4 && step[2].abs() < 1e-3f64.to_radians() {
+                break;
+            }
+        }
+    }
+    last.map(|(cnt, rs)| (pose, cnt, rs))
 }
 
 #[cfg(test)]

@@ -52,11 +52,13 @@ fn one(name: &str, scans: Vec<Scan>) -> (f64, f64, f64, f64) {
     let (e0, e1) = (base.report.error.mean_m, reg.report.error.mean_m);
     let st = reg.report.register.as_ref().unwrap();
     eprintln!(
-        "| {name} | {odo:.3} | {icp:.3} | {:.1} % | {:.2} / {:.2} | {:.0} % | {secs:.1} |",
+        "| {name} | {odo:.3} | {icp:.3} | {:.1} % | {:.2} / {:.2} | {:.0} % | {} / {} | {secs:.1} |",
         100.0 * icp / odo,
         e0 * 100.0,
         e1 * 100.0,
-        st.matched_share * 100.0
+        st.matched_share * 100.0,
+        st.fine_only,
+        st.kept_prediction
     );
     (odo, icp, e0, e1)
 }
@@ -73,7 +75,7 @@ fn repo(rel: &str) -> PathBuf {
 #[test]
 fn icp_on_drifted_logs() {
     eprintln!(
-        "| log | odometry ATE m | ICP ATE m | ICP / odometry | map error cm: original / ICP | matched | s |"
+        "| log | odometry ATE m | ICP ATE m | ICP / odometry | map error cm: original / ICP | matched | fine only / kept | s |"
     );
     let mut logs: Vec<(String, PathBuf, bool)> = vec![(
         "office (simulated)".into(),
