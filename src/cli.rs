@@ -251,10 +251,22 @@ pub struct BuildArgs {
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
     pub method: Option<Method>,
-    /// Register the scans first (their logged poses become odometry): scan-to-map ICP.
-    /// Writes `<stem>.<method>.poses.tum` beside the map.
+    /// Register the scans first (their logged poses become odometry): scan-to-map ICP,
+    /// or FastSLAM with line landmarks. Writes `<stem>.<method>.poses.tum` beside the map.
     #[arg(long, value_enum)]
     pub register: Option<crate::register::Register>,
+    /// FastSLAM: the per-scan extractor of its line landmarks (ransac or hough).
+    #[arg(long, value_name = "NAME")]
+    pub landmarks: Option<String>,
+    /// FastSLAM: landmark association, nearest neighbour or maximum likelihood.
+    #[arg(long, value_enum)]
+    pub association: Option<crate::register::fastslam::Association>,
+    /// FastSLAM: particles.
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// FastSLAM: seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// The per-scan extractor inside the incremental method (Nguyen et al. 2005):
     /// split-merge, iepf, incremental, line-regression, ransac, ransac-ist, hough, em.
     /// Default: the built-in split-and-merge.
@@ -457,6 +469,19 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if let Some(r) = args.register {
         cfg.register.method = Some(r);
+    }
+    let f = &mut cfg.register.fastslam;
+    if let Some(l) = &args.landmarks {
+        f.landmarks = l.clone();
+    }
+    if let Some(a) = args.association {
+        f.association = a;
+    }
+    if let Some(n) = args.particles {
+        f.particles = n;
+    }
+    if let Some(s) = args.seed {
+        f.seed = s;
     }
     if let Some(e) = &args.scan_extractor {
         cfg.extract.incremental.scan_extractor = Some(e.clone());

@@ -364,6 +364,7 @@ mod every_field {
         "extract.offline.refine_iterations",
         "extract.offline.reject_neighbours",
         "extract.em.seed",
+        "register.fastslam.seed",
         "render.margin_px",
         "grid.neighbourhood_cells",
     ];

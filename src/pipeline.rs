@@ -96,8 +96,27 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
 
     // Registration of odometry-only poses (scan-to-map ICP), before everything else.
     let (input, register, registered) = match (input, cfg.register.method) {
-        (Input::Scans(mut scans), Some(crate::register::Register::Icp)) => {
-            let stats = crate::register::icp(&mut scans, &cfg.register);
+        (Input::Scans(mut scans), Some(method)) => {
+            let stats = match method {
+                crate::register::Register::Icp => crate::register::icp(&mut scans, &cfg.register),
+                crate::register::Register::Fastslam => {
+                    let t = Instant::now();
+                    let f = crate::register::fastslam::fastslam(&mut scans, &cfg.register.fastslam);
+                    crate::register::RegisterStats {
+                        method: format!(
+                            "fastslam ({}, {:?}, {} particles)",
+                            cfg.register.fastslam.landmarks,
+                            cfg.register.fastslam.association,
+                            cfg.register.fastslam.particles
+                        ),
+                        scans: scans.len(),
+                        landmarks: Some(f.landmarks),
+                        resamplings: Some(f.resamplings),
+                        time_s: t.elapsed().as_secs_f64(),
+                        ..Default::default()
+                    }
+                }
+            };
             let poses = scans
                 .iter()
                 .map(|s| crate::scan::Scan {

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use linemap::io::{Input, IoConfig, LoadStats, load};
 use linemap::pipeline::run_input;
+use linemap::register::fastslam::{Association, FastSlamConfig};
 use linemap::register::{Register, ate_rmse, drift};
 use linemap::scan::{Pose2, Scan};
 use linemap::{Config, Output};
@@ -171,4 +172,170 @@ fn register_cli_writes_a_tum_trajectory() {
     .unwrap();
     assert_eq!(report["register"]["method"], "icp");
     assert!(report["register"]["matched_share"].as_f64().unwrap() > 0.9);
+    let out = dir.path().join("fs");
+    let st = std::process::Command::new(bin)
+        .args([
+            "build",
+            drifted.to_str().unwrap(),
+            "--register",
+            "fastslam",
+            "--landmarks",
+            "hough",
+        ])
+        .args([
+            "--association",
+            "nn",
+            "--particles",
+            "20",
+            "-q",
+            "--out-dir",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("office-drift.incremental.report.json")).unwrap(),
+    )
+    .unwrap();
+    let method = report["register"]["method"].as_str().unwrap();
+    assert!(
+        method.contains("fastslam") && method.contains("hough") && method.contains("20"),
+        "{method}"
+    );
+    assert!(report["register"]["landmarks"].as_u64().unwrap() > 10);
+    assert!(out.join("office-drift.incremental.poses.tum").is_file());
+}
+
+fn fastslam_ate(
+    drifted: &[Scan],
+    reference: &[Pose2],
+    landmarks: &str,
+    assoc: Association,
+    threads: usize,
+) -> (f64, f64) {
+    fastslam_seed(drifted, reference, landmarks, assoc, threads, 1)
+}
+
+fn fastslam_seed(
+    drifted: &[Scan],
+    reference: &[Pose2],
+    landmarks: &str,
+    assoc: Association,
+    threads: usize,
+    seed: u64,
+) -> (f64, f64) {
+    let mut s = drifted.to_vec();
+    let cfg = FastSlamConfig {
+        landmarks: landmarks.into(),
+        association: assoc,
+        seed,
+        ..FastSlamConfig::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let t = std::time::Instant::now();
+    pool.install(|| linemap::register::fastslam::fastslam(&mut s, &cfg));
+    (ate_rmse(&poses(&s), reference), t.elapsed().as_secs_f64())
+}
+
+const MODELS: [(&str, Association, &str); 4] = [
+    ("ransac", Association::Nn, "I: RANSAC + NN"),
+    ("ransac", Association::Ml, "II: RANSAC + ML"),
+    ("hough", Association::Nn, "III: Hough + NN"),
+    ("hough", Association::Ml, "IV: Hough + ML"),
+];
+
+/// FastSLAM's four models (the IST paper's) on the drifted office: the best within 0.3 m
+/// and 10 % of the odometry's ATE, every model better than odometry; the same trajectory
+/// on 1 and 2 threads.
+#[test]
+fn fastslam_models_on_the_drifted_office() {
+    let scans = scans_of(&repo("data/office.log.gz"));
+    let reference = poses(&scans);
+    let drifted = drift(&scans, 1, 0.03, 0.02);
+    let odo = ate_rmse(&poses(&drifted), &reference);
+    let mut best = f64::INFINITY;
+    for (lm, assoc, name) in MODELS {
+        let (e, _) = fastslam_ate(&drifted, &reference, lm, assoc, 2);
+        eprintln!("office, {name}: {e:.3} m (odometry {odo:.3} m)");
+        assert!(e < odo, "{name}: {e} m, odometry {odo} m");
+        best = best.min(e);
+    }
+    assert!(
+        best <= 0.3 && best <= 0.1 * odo,
+        "best {best} m, odometry {odo} m"
+    );
+    let one = {
+        let mut s = drifted.clone();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        pool.install(|| linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default()));
+        poses(&s)
+    };
+    let two = {
+        let mut s = drifted.clone();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default()));
+        poses(&s)
+    };
+    assert_eq!(one, two);
+}
+
+/// The README's registration table: odometry, ICP and the four FastSLAM models (mean and
+/// range over seeds 1-3) on the drifted office and shared logs (`--ignored`: about 5
+/// minutes).
+#[test]
+#[ignore]
+fn registration_table() {
+    eprintln!(
+        "| log | odometry | ICP | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+    );
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|");
+    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
+    for rel in [
+        "fr079-gfs/freiburg-079-corrected.log.gz",
+        "fr101-gfs/freiburg-101-corrected.log.gz",
+        "intel-gfs/intel-corrected.log.gz",
+        "aces-gfs/aces-corrected.log.gz",
+        "csail-gfs/csail-corrected.log.gz",
+    ] {
+        if let Some(p) = shared_file_or_skip("registration_table", rel) {
+            logs.push((rel.split('/').next().unwrap().to_string(), p));
+        }
+    }
+    for (name, path) in logs {
+        let scans = scans_of(&path);
+        let reference = poses(&scans);
+        let drifted = drift(&scans, 1, 0.03, 0.02);
+        let odo = ate_rmse(&poses(&drifted), &reference);
+        let t = std::time::Instant::now();
+        let reg = build(drifted.clone(), true, 2);
+        let icp = ate_rmse(&poses(reg.registered.as_ref().unwrap()), &reference);
+        let icp_s = t.elapsed().as_secs_f64();
+        let mut cells = vec![format!("{odo:.3}"), format!("{icp:.3} ({icp_s:.1} s)")];
+        for (lm, assoc, _) in MODELS {
+            let runs: Vec<(f64, f64)> = (1..=3)
+                .map(|seed| fastslam_seed(&drifted, &reference, lm, assoc, 2, seed))
+                .collect();
+            let mean = runs.iter().map(|r| r.0).sum::<f64>() / 3.0;
+            let (lo, hi) = runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+                (a.min(r.0), b.max(r.0))
+            });
+            let secs = runs.iter().map(|r| r.1).sum::<f64>() / 3.0;
+            cells.push(format!("{mean:.3} ({lo:.2}-{hi:.2}; {secs:.1} s)"));
+        }
+        eprintln!("| {name} | {} |", cells.join(" | "));
+    }
 }

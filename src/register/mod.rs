@@ -29,6 +29,8 @@
 //! scale) alignment that minimises it (Horn / Umeyama in 2-D), as `evo_ape --align`
 //! computes.
 
+pub mod fastslam;
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +45,8 @@ use crate::scan::{Pose2, Scan};
 pub enum Register {
     /// Scan-to-map point-to-line ICP with the logged poses as odometry.
     Icp,
+    /// FastSLAM 1.0 with line landmarks (the IST Lisbon paper), see [`fastslam`].
+    Fastslam,
 }
 
 /// Parameters of registration.
@@ -78,6 +82,8 @@ pub struct RegisterConfig {
     /// See `max_correction_m`: share of the increment. Default 0.3 (the drift's 3 %
     /// scale noise and 2 % bias are far below; real wheel slip can reach it).
     pub max_correction_share: f64,
+    /// FastSLAM's settings.
+    pub fastslam: fastslam::FastSlamConfig,
 }
 
 impl Default for RegisterConfig {
@@ -93,6 +99,7 @@ impl Default for RegisterConfig {
             max_correction_m: 0.2,
             max_correction_deg: 3.0,
             max_correction_share: 0.3,
+            fastslam: fastslam::FastSlamConfig::default(),
         }
     }
 }
@@ -118,6 +125,33 @@ impl RegisterConfig {
             return Err(Error::Config(format!(
                 "register.prior_weight must be >= 0, got {}",
                 self.prior_weight
+            )));
+        }
+        let f = &self.fastslam;
+        for (key, v) in [
+            ("motion_share", f.motion_share),
+            ("gate", f.gate),
+            ("new_likelihood", f.new_likelihood),
+            ("sigma_r_m", f.sigma_r_m),
+            ("sigma_alpha_deg", f.sigma_alpha_deg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!(
+                    "register.fastslam.{key} must be > 0, got {v}"
+                )));
+            }
+        }
+        if !(1..=10_000).contains(&f.particles) {
+            return Err(Error::Config(format!(
+                "register.fastslam.particles must be from 1 to 10000, got {}",
+                f.particles
+            )));
+        }
+        if crate::scan_lines::by_name(&f.landmarks).is_none() {
+            return Err(Error::Config(format!(
+                "register.fastslam.landmarks must be one of {}, got '{}'",
+                crate::scan_lines::names().join(", "),
+                f.landmarks
             )));
         }
         if !(1..=1000).contains(&self.iterations) {
@@ -148,6 +182,12 @@ pub struct RegisterStats {
     pub fine_only: u64,
     /// Scans left at their odometry prediction (no match, or every result too far).
     pub kept_prediction: u64,
+    /// FastSLAM: landmarks of the best particle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub landmarks: Option<usize>,
+    /// FastSLAM: resamplings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resamplings: Option<usize>,
     /// Seconds.
     pub time_s: f64,
 }
@@ -404,6 +444,8 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         iterations: iters,
         fine_only,
         kept_prediction: kept,
+        landmarks: None,
+        resamplings: None,
         time_s: t0.elapsed().as_secs_f64(),
     }
 }
