@@ -860,8 +860,22 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 
 /// Builds one input and writes its output set; returns its report.
 fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipeline::Report> {
+    // Progress: a spinner naming the last finished stage on a terminal, a line per stage
+    // on stderr otherwise (batch jobs, CI logs), nothing with --quiet.
+    use std::io::IsTerminal;
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
-    let mut out = with_threads(cfg.threads, || crate::pipeline::run(input, cfg))?;
+    let lines = !args.quiet && !std::io::stderr().is_terminal();
+    let shown = input.display().to_string();
+    let on_stage = |stage: &str, secs: f64| {
+        if lines {
+            eprintln!("linemap: {shown}: {stage} {secs:.3} s");
+        } else {
+            spinner.set_message(format!("building {shown}: {stage} done ({secs:.2} s)"));
+        }
+    };
+    let mut out = with_threads(cfg.threads, || {
+        crate::pipeline::run_observed(input, cfg, &on_stage)
+    })?;
     spinner.finish_and_clear();
     for w in &out.report.input.warnings {
         eprintln!("linemap: warning: {}: {w}", input.display());
@@ -948,35 +962,28 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     let stale = set.stale_removed();
     let written = set.commit()?;
     if !args.quiet {
+        // One summary line.
         let r = &out.report;
+        let dynamic = r.filter.as_ref().map_or(String::new(), |f| {
+            format!(" ({:.2} % of returns dynamic)", f.dynamic_fraction * 100.0)
+        });
+        let stale = if stale > 0 {
+            format!("; removed {stale} stale temporary files of earlier runs")
+        } else {
+            String::new()
+        };
         println!(
-            "{}: {} points, {} segments ({:.1} m), error {:.2} cm mean / {:.2} cm p95, {:.3} s",
+            "{}: {} points{dynamic}, {} segments ({:.1} m), error {:.2} cm mean / {:.2} cm p95, {:.3} s; wrote {} files {}{stale}",
             input.display(),
             r.points,
             r.segments.count,
             r.segments.total_length_m,
             r.error.mean_m * 100.0,
             r.error.p95_m * 100.0,
-            r.timings_secs.total
+            r.timings_secs.total,
+            written.len(),
+            args.out_dir.join(format!("{stem}.*")).display(),
         );
-        for p in written.iter().rev() {
-            println!("wrote {}", p.display());
-        }
-        if stale > 0 {
-            println!("removed {stale} stale temporary files of earlier runs");
-        }
-        if let Some(f) = &r.filter {
-            println!(
-                "filter: {} of {} returns dynamic ({:.2} %), grid {}x{} cells at {} m, {:.3} s",
-                f.dynamic_beams,
-                f.returns,
-                f.dynamic_fraction * 100.0,
-                f.grid_width_cells,
-                f.grid_height_cells,
-                f.resolution_m,
-                f.time_s
-            );
-        }
     }
     Ok(out.report)
 }

@@ -75,14 +75,24 @@ impl Output {
     }
 }
 
+/// A stage of the pipeline as it ends: its name and its seconds (for progress output).
+pub type StageObserver<'a> = &'a (dyn Fn(&str, f64) + Sync);
+
 /// Runs the pipeline on the file at `path`.
 pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
+    run_observed(path, cfg, &|_, _| {})
+}
+
+/// [`run`], telling `on_stage` as each stage ends (load, register, filter, extract,
+/// merge, evaluate).
+pub fn run_observed(path: &Path, cfg: &Config, on_stage: StageObserver) -> Result<Output> {
     cfg.validate()?;
     let t0 = Instant::now();
     // Load the log (or point file).
     let (input, load_stats) = crate::io::load(path, &cfg.io)?;
     let load = t0.elapsed().as_secs_f64();
-    let mut out = run_input(input, load_stats, cfg).map_err(|e| e.in_file(path))?;
+    on_stage("load", load);
+    let mut out = run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?;
     out.report.timings_secs.load = load;
     out.report.timings_secs.total = t0.elapsed().as_secs_f64();
     Ok(out)
@@ -90,6 +100,16 @@ pub fn run(path: &Path, cfg: &Config) -> Result<Output> {
 
 /// Runs the pipeline from filtering on, on an already loaded input.
 pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Output> {
+    run_input_observed(input, load_stats, cfg, &|_, _| {})
+}
+
+/// [`run_input`], telling `on_stage` as each stage ends.
+pub fn run_input_observed(
+    input: Input,
+    load_stats: LoadStats,
+    cfg: &Config,
+    on_stage: StageObserver,
+) -> Result<Output> {
     cfg.validate()?;
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
@@ -124,6 +144,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
                     ..s.clone()
                 })
                 .collect();
+            on_stage("register", stats.time_s);
             (Input::Scans(scans), Some(stats), Some(poses))
         }
         (Input::Points(_), Some(_)) => {
@@ -146,6 +167,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         Input::Points(map) => (map, None, None, None),
     };
     timings.filter = t.elapsed().as_secs_f64();
+    on_stage("filter", timings.filter);
     if map.points.is_empty() {
         return Err(Error::EmptyInput {
             reason: "no points left after filtering".into(),
@@ -161,6 +183,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
         .extractor(&cfg.merge)
         .extract(&map, &mut method_stats)?;
     timings.extract = t.elapsed().as_secs_f64();
+    on_stage(cfg.extract.method.name(), timings.extract);
 
     // Sack & Burgard s2.2: merge collinear segments, extend them to meet at corners. Merging needs
     // to know from which side each segment was seen.
@@ -168,11 +191,13 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
     crate::merge::observe(&mut raw, &map, &cfg.merge);
     let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
     timings.merge = t.elapsed().as_secs_f64();
+    on_stage("merge", timings.merge);
 
     // Sack & Burgard Fig. 3: per-point approximation error.
     let t = Instant::now();
     let error = crate::report::evaluate(&map.points, &segments, &cfg.report);
     timings.evaluate = t.elapsed().as_secs_f64();
+    on_stage("evaluate", timings.evaluate);
     timings.total = t0.elapsed().as_secs_f64();
 
     let report = Report {
