@@ -92,7 +92,8 @@ pub fn run_observed(path: &Path, cfg: &Config, on_stage: StageObserver) -> Resul
     let (input, load_stats) = crate::io::load(path, &cfg.io)?;
     let load = t0.elapsed().as_secs_f64();
     on_stage("load", load);
-    let mut out = run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?;
+    let mut out =
+        run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?;
     out.report.timings_secs.load = load;
     out.report.timings_secs.total = t0.elapsed().as_secs_f64();
     Ok(out)
