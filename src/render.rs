@@ -99,6 +99,26 @@ impl RenderConfig {
     }
 }
 
+/// The colour of a segment whose normal points at `alpha_rad`: the direction modulo 180
+/// degrees, doubled, as the hue of a saturated, fairly dark colour (value 0.8).
+pub fn orientation_colour(alpha_rad: f64) -> [u8; 3] {
+    let d = alpha_rad.rem_euclid(std::f64::consts::PI) / std::f64::consts::PI; // 0..1
+    let h = 6.0 * d;
+    let (sat, val) = (0.9, 0.8);
+    let c = val * sat;
+    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = val - c;
+    [r, g, b].map(|v| ((v + m) * 255.0).round() as u8)
+}
+
 /// The segment palette (Tableau-like, dark enough on white), cycled by segment index.
 pub const PALETTE: [[u8; 3]; 8] = [
     [31, 119, 180],
@@ -232,8 +252,9 @@ pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Resul
     let mut buf = vec![255u8; w * h * 3];
     for (k, &c) in counts.iter().enumerate() {
         if c > 0 {
-            // 1 hit: 200; darker by 12 per doubling, down to 150.
-            let g = (200.0 - 12.0 * f64::from(c).log2()).max(150.0) as u8;
+            // 1 hit: 150; darker by 15 per doubling, down to 60: dark enough beside the
+            // segments to judge the fit.
+            let g = (150.0 - 15.0 * f64::from(c).log2()).max(60.0) as u8;
             buf[3 * k..3 * k + 3].copy_from_slice(&[g, g, g]);
         }
     }
@@ -241,8 +262,9 @@ pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Resul
     let mut img = image::RgbImage::from_raw(frame.width, frame.height, buf)
         .expect("buffer sized width * height * 3");
 
-    // Segments.
-    for (i, s) in segments.iter().enumerate() {
+    // Segments, coloured by orientation: parallel walls share a colour, walls at right
+    // angles get opposite ones, so a skewed duplicate or a kink stands out.
+    for s in segments {
         let a = frame.pixel_from_world(&s.start);
         let b = frame.pixel_from_world(&s.end);
         draw_line(
@@ -250,7 +272,7 @@ pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Resul
             a,
             b,
             cfg.line_width_px,
-            PALETTE[i % PALETTE.len()],
+            orientation_colour(s.line.alpha_rad),
         );
     }
 
@@ -525,7 +547,7 @@ mod tests {
         let mut full = 0;
         let mut partial = 0;
         for p in img.pixels() {
-            if p.0 == PALETTE[0] {
+            if p.0 == orientation_colour(segs[0].line.alpha_rad) {
                 full += 1;
             } else if !is_white(p) {
                 partial += 1;

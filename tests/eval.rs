@@ -269,11 +269,18 @@ fn render_draws_points_and_segments_where_they_are() {
     let (lo, hi) = linemap::render::extent(&map, &t).unwrap();
     let frame = linemap::render::Frame::fit(lo, hi, 24, &cfg).unwrap();
     assert_eq!((frame.width, frame.height), (img.width(), img.height()));
-    // The middle of the divider (5, 2) is drawn in its palette colour; the room centre
-    // of the right half (7.5, 4) is empty.
+    // The middle of the divider (5, 2) is drawn in its orientation's colour; the room
+    // centre of the right half (7.5, 4) is empty.
     let (x, y) = frame.pixel_from_world(&Point2::new(5.0, 2.0));
     let p = img.get_pixel(x as u32, y as u32).0;
-    assert_eq!(p, linemap::render::PALETTE[4]);
+    let divider = t
+        .iter()
+        .find(|s| s.distance(&Point2::new(5.0, 2.0)) < 1e-6)
+        .expect("the divider");
+    assert_eq!(
+        p,
+        linemap::render::orientation_colour(divider.line.alpha_rad)
+    );
     let (x, y) = frame.pixel_from_world(&Point2::new(7.5, 4.0));
     assert_eq!(img.get_pixel(x as u32, y as u32).0, [255, 255, 255]);
 }
