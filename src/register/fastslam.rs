@@ -27,6 +27,7 @@ use rayon::prelude::*;
 
 use crate::geom::wrap_angle;
 use crate::rng::SplitMix64;
+use super::{compose, inverse};
 use crate::scan::{Pose2, Scan};
 
 /// Landmark association.
@@ -97,24 +98,6 @@ struct Particle {
     node: u32,
     landmarks: Vec<Landmark>,
     log_w: f64,
-}
-
-fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose2 {
-        x_m: a.x_m + c * b.x_m - s * b.y_m,
-        y_m: a.y_m + s * b.x_m + c * b.y_m,
-        theta_rad: wrap_angle(a.theta_rad + b.theta_rad),
-    }
-}
-
-fn inverse(a: &Pose2) -> Pose2 {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose2 {
-        x_m: -(c * a.x_m + s * a.y_m),
-        y_m: s * a.x_m - c * a.y_m,
-        theta_rad: -a.theta_rad,
-    }
 }
 
 /// The landmark `(r, a)` seen from `pose`: `(r_s, a_s, flipped)`.

@@ -192,7 +192,8 @@ pub struct RegisterStats {
     pub time_s: f64,
 }
 
-fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
+/// `a * b` for planar poses.
+pub(crate) fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
     let (s, c) = a.theta_rad.sin_cos();
     Pose2 {
         x_m: a.x_m + c * b.x_m - s * b.y_m,
@@ -201,7 +202,8 @@ fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
     }
 }
 
-fn inverse(a: &Pose2) -> Pose2 {
+/// The inverse of a planar pose.
+pub(crate) fn inverse(a: &Pose2) -> Pose2 {
     let (s, c) = a.theta_rad.sin_cos();
     Pose2 {
         x_m: -(c * a.x_m + s * a.y_m),
