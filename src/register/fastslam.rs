@@ -25,9 +25,9 @@
 
 use rayon::prelude::*;
 
+use super::{compose, inverse};
 use crate::geom::wrap_angle;
 use crate::rng::SplitMix64;
-use super::{compose, inverse};
 use crate::scan::{Pose2, Scan};
 
 /// Landmark association.
