@@ -20,6 +20,11 @@ pub(crate) struct PointGrid {
     items: Vec<u32>,
     /// The points' coordinates in the same order, so a query reads memory in sequence.
     coords: Vec<[f64; 2]>,
+    /// Removed points, in the same order (read in sequence by a query, unlike a flag per
+    /// point index).
+    removed: Vec<bool>,
+    /// The slot in `items` of each point index, `u32::MAX` for points not held.
+    slot_of: Vec<u32>,
 }
 
 /// Largest number of grid cells; the cell grows beyond the configured size to stay below.
@@ -54,6 +59,8 @@ impl PointGrid {
             start: vec![0; nx * ny + 1],
             items: Vec::new(),
             coords: Vec::new(),
+            removed: Vec::new(),
+            slot_of: vec![u32::MAX; points.len()],
         };
         let kept: Vec<(u32, u32)> = (0..points.len())
             .filter(|&i| keep(i))
@@ -71,16 +78,27 @@ impl PointGrid {
         for &(i, c) in &kept {
             let slot = &mut fill[c as usize];
             grid.items[*slot as usize] = i;
+            grid.slot_of[i as usize] = *slot;
             let p = &points[i as usize];
             grid.coords[*slot as usize] = [p.x, p.y];
             *slot += 1;
         }
+        grid.removed = vec![false; kept.len()];
         grid
     }
 
-    /// Points held.
+    /// Points held, removed ones included.
     pub fn len(&self) -> usize {
         self.items.len()
+    }
+
+    /// Removes point `i` from later queries (no-op for a point not held).
+    pub fn remove(&mut self, i: usize) {
+        if let Some(&slot) = self.slot_of.get(i)
+            && slot != u32::MAX
+        {
+            self.removed[slot as usize] = true;
+        }
     }
 
     fn cell_of(&self, p: &Point2) -> usize {
@@ -89,9 +107,9 @@ impl PointGrid {
         iy * self.nx + ix
     }
 
-    /// Calls `f(index, [x, y])` for every point in a cell the band of half-width `h`
-    /// around `line` touches, restricted to the box `[lo, hi]` (world frame). The caller
-    /// tests the exact distance; cells are visited in a fixed order.
+    /// Calls `f(index, [x, y])` for every point not removed in a cell the band of
+    /// half-width `h` around `line` touches, restricted to the box `[lo, hi]` (world
+    /// frame). The caller tests the exact distance; cells are visited in a fixed order.
     pub fn for_each_near_line(
         &self,
         line: &Line,
@@ -161,8 +179,11 @@ impl PointGrid {
                     col * self.nx + row
                 };
                 let (s0, s1) = (self.start[idx] as usize, self.start[idx + 1] as usize);
-                for (&i, &q) in self.items[s0..s1].iter().zip(&self.coords[s0..s1]) {
-                    f(i as usize, q);
+                let cell_items = self.items[s0..s1].iter().zip(&self.coords[s0..s1]);
+                for ((&i, &q), &gone) in cell_items.zip(&self.removed[s0..s1]) {
+                    if !gone {
+                        f(i as usize, q);
+                    }
                 }
             }
         }

@@ -295,7 +295,6 @@ impl HoughConfig {
     #[allow(clippy::too_many_arguments)]
     fn band(
         &self,
-        used: &[bool],
         grid: &PointGrid,
         line: &Line,
         lo: Point2,
@@ -309,7 +308,7 @@ impl HoughConfig {
         let mut visited = 0u64;
         grid.for_each_near_line(line, h, lo, hi, |i, [x, y]| {
             visited += 1;
-            if (x * c + y * s - line.r_m).abs() > h || used[i] {
+            if (x * c + y * s - line.r_m).abs() > h {
                 return;
             }
             let ti = c * y - s * x;
@@ -350,13 +349,12 @@ impl HoughConfig {
     fn segment_at(
         &self,
         points: &[Point2],
-        used: &[bool],
         grid: &PointGrid,
         bounds: (Point2, Point2),
         line: Line,
         counters: &mut Counters,
     ) -> Option<(Segment, Vec<usize>)> {
-        let band = self.band(used, grid, &line, bounds.0, bounds.1, None, counters);
+        let band = self.band(grid, &line, bounds.0, bounds.1, None, counters);
         counters.first_band_points += band.len() as u64;
         let mut run = self.largest_run(&band);
         let mut query_line = line;
@@ -393,7 +391,6 @@ impl HoughConfig {
             let lo = Point2::new(lo.x - grow, lo.y - grow);
             let hi = Point2::new(hi.x + grow, hi.y + grow);
             let band = self.band(
-                used,
                 grid,
                 &fitted,
                 lo,
@@ -521,10 +518,11 @@ impl LineExtractor for HoughConfig {
         let mut counters = Counters::default();
         while let Some((count, cell)) = acc.max(self.accu_min) {
             let line = acc.line_of(cell);
-            match self.segment_at(points, &used, &grid, (lo, hi), line, &mut counters) {
+            match self.segment_at(points, &grid, (lo, hi), line, &mut counters) {
                 Some((seg, run)) => {
                     for &i in &run {
                         used[i] = true;
+                        grid.remove(i);
                         acc.unvote(&points[i], windows[i]);
                     }
                     live -= run.len();
