@@ -25,12 +25,17 @@ fn poses(scans: &[Scan]) -> Vec<Pose2> {
 }
 
 fn build(scans: Vec<Scan>, register: bool, threads: usize) -> Output {
+    build_with(scans, register, false, threads)
+}
+
+fn build_with(scans: Vec<Scan>, register: bool, loops: bool, threads: usize) -> Output {
     let mut cfg = Config {
         threads,
         ..Config::default()
     };
     if register {
         cfg.register.method = Some(Register::Icp);
+        cfg.register.loop_closure = loops;
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -71,8 +76,9 @@ fn repo(rel: &str) -> PathBuf {
 /// Issue 14 (in part): ICP on the drifted office and shared logs. Printed as the README
 /// table. Asserted: on the simulated office, fr079 and fr101 the ATE is at most 0.3 m and
 /// 10 % of the drifted odometry's; on every log the map's per-point error is within 1.5x
-/// of the map from the original poses. intel, aces and csail are printed, not asserted:
-/// scan-to-map ICP without loop closure does not meet the bound there (see README).
+/// of the map from the original poses; csail too since the odometry prior's weight
+/// is 0.1. intel and aces are printed, not asserted: scan-to-map ICP without loop
+/// closure does not meet the bound there (see README and the loop-closure test below).
 #[test]
 fn icp_on_drifted_logs() {
     eprintln!(
@@ -88,7 +94,7 @@ fn icp_on_drifted_logs() {
         ("fr101-gfs/freiburg-101-corrected.log.gz", true),
         ("intel-gfs/intel-corrected.log.gz", false),
         ("aces-gfs/aces-corrected.log.gz", false),
-        ("csail-gfs/csail-corrected.log.gz", false),
+        ("csail-gfs/csail-corrected.log.gz", true),
     ] {
         if let Some(p) = shared_file_or_skip("icp_on_drifted_logs", rel) {
             logs.push((rel.split('/').next().unwrap().to_string(), p, bound));
@@ -111,6 +117,57 @@ fn icp_on_drifted_logs() {
             "{name}: map error {e1} m vs {e0} m from the original poses"
         );
     }
+}
+
+/// ICP with loop closure (`register.loop_closure`) on drifted intel, whose loops ICP
+/// alone cannot close: the pose graph must bring the ATE within issue 14's bound
+/// (0.3 m and 10 % of the odometry's) and well below ICP alone, and the map within 1.5x
+/// the error of the map from the original poses.
+#[test]
+fn loop_closure_closes_intel() {
+    let Some(path) = shared_file_or_skip(
+        "loop_closure_closes_intel",
+        "intel-gfs/intel-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let reference = poses(&scans);
+    let drifted = drift(&scans, 1, 0.03, 0.02);
+    let odo = ate_rmse(&poses(&drifted), &reference);
+    let alone = build_with(drifted.clone(), true, false, 2);
+    let closed = build_with(drifted, true, true, 2);
+    let icp = ate_rmse(&poses(alone.registered.as_ref().unwrap()), &reference);
+    let lc = ate_rmse(&poses(closed.registered.as_ref().unwrap()), &reference);
+    let closures = closed.report.register.as_ref().unwrap().loop_closures;
+    eprintln!(
+        "intel: odometry {odo:.3} m, ICP {icp:.3} m, with loop closure {lc:.3} m ({closures:?} closures)"
+    );
+    assert!(
+        lc <= 0.3 && lc <= 0.1 * odo,
+        "loop closure ATE {lc} m, odometry {odo} m"
+    );
+    assert!(lc < 0.5 * icp, "loop closure {lc} m vs ICP alone {icp} m");
+    assert!(closures.unwrap() > 10, "{closures:?}");
+    let base = build(scans, false, 2);
+    let (e0, e1) = (base.report.error.mean_m, closed.report.error.mean_m);
+    assert!(
+        e1 <= 1.5 * e0,
+        "map error {e1} m vs {e0} m from the original poses"
+    );
+}
+
+/// Loop closure on 1 and 2 threads gives the same trajectory bit for bit.
+#[test]
+fn loop_closure_does_not_depend_on_the_thread_count() {
+    let scans = drift(&scans_of(&repo("data/office.log.gz")), 1, 0.03, 0.02);
+    let a = build_with(scans.clone(), true, true, 1);
+    let b = build_with(scans, true, true, 2);
+    assert_eq!(
+        poses(a.registered.as_ref().unwrap()),
+        poses(b.registered.as_ref().unwrap())
+    );
+    assert!(a.report.register.as_ref().unwrap().loop_closures.is_some());
 }
 
 /// Same seed, same trajectory, on 1 and 2 threads: the registered poses are equal bit
@@ -300,9 +357,9 @@ fn fastslam_models_on_the_drifted_office() {
 #[ignore]
 fn registration_table() {
     eprintln!(
-        "| log | odometry | ICP | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+        "| log | odometry | ICP | ICP + loop closure | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
     );
-    eprintln!("|---|---:|---:|---:|---:|---:|---:|");
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
     for rel in [
         "fr079-gfs/freiburg-079-corrected.log.gz",
@@ -324,7 +381,15 @@ fn registration_table() {
         let reg = build(drifted.clone(), true, 2);
         let icp = ate_rmse(&poses(reg.registered.as_ref().unwrap()), &reference);
         let icp_s = t.elapsed().as_secs_f64();
-        let mut cells = vec![format!("{odo:.3}"), format!("{icp:.3} ({icp_s:.1} s)")];
+        let t = std::time::Instant::now();
+        let closed = build_with(drifted.clone(), true, true, 2);
+        let lc = ate_rmse(&poses(closed.registered.as_ref().unwrap()), &reference);
+        let lc_s = t.elapsed().as_secs_f64();
+        let mut cells = vec![
+            format!("{odo:.3}"),
+            format!("{icp:.3} ({icp_s:.1} s)"),
+            format!("{lc:.3} ({lc_s:.1} s)"),
+        ];
         for (lm, assoc, _) in MODELS {
             let runs: Vec<(f64, f64)> = (1..=3)
                 .map(|seed| fastslam_seed(&drifted, &reference, lm, assoc, 2, seed))

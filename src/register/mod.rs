@@ -9,7 +9,7 @@
 //! with a reliable normal. Each iteration pairs every scan point with the nearest map
 //! point within `max_distance_m` (grid cells of that size), weights the pair by a
 //! Huber kernel (`huber_m`) and solves the 3x3 Gauss-Newton system of the point-to-line
-//! residuals `n . (R q + t - p)` with a weak odometry prior (`prior_weight` per point
+//! residuals `n . (R q + t - p)` with an odometry prior (`prior_weight` per point
 //! pair, so a scan of a featureless corridor keeps its predicted motion along it), up to
 //! `iterations` times or until the step is below 0.1 mm and 0.001 degrees. A result
 //! farther from the prediction than odometry can be wrong (`max_correction_*`) is a
@@ -17,8 +17,14 @@
 //! correspondence search runs in parallel; the sums are taken in point order, so the
 //! trajectory does not depend on the number of threads.
 //!
-//! There is no loop closure: on logs with long loops (intel, aces) the error that
-//! accumulates before the robot returns is not taken out (README, registration).
+//! **Loop closure** (`register.loop_closure`, off by default): after the ICP pass, a
+//! pose graph (the `graph` module) of each scan's match against the scans just before it and
+//! against the scans of an earlier visit nearby (robust edges), solved by Gauss-Newton;
+//! matches whose map normals do not spread over both directions (corridors) are left
+//! out. It takes the drift of long loops out where the earlier visit is within
+//! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.15 m ATE); where ICP
+//! alone is already within centimetres, the chain of scan-to-scans matches is the
+//! weaker constraint and costs a few centimetres (README, registration).
 //!
 //! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
 //! each increment (in the previous pose's frame) has its translation and rotation scaled
@@ -30,6 +36,7 @@
 //! computes.
 
 pub mod fastslam;
+mod graph;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -65,7 +72,12 @@ pub struct RegisterConfig {
     /// Gauss-Newton iterations per scan at most. Default 30.
     pub iterations: usize,
     /// Weight of the odometry prior per point pair (dimensionless; 0 = none). Default
-    /// 0.01.
+    /// 0.1. Measured on the drifted logs (drift seeds 1 and 2, ATE in metres): 0.01 gave
+    /// intel 2.0 / 2.7, aces 5.4 / 4.2, csail 0.26 / 0.23; 0.1 gives 1.55 / 0.82,
+    /// 1.47 / 0.78, 0.11 / 0.13, and office, fr079, fr101 stay at 1-6 cm; 0.3 and more
+    /// help aces but break csail (0.5: 0.60 m). The point-to-line pairs of a scan are
+    /// not independent (neighbouring beams, one wall), so ICP is more sure of itself
+    /// than it should be and a weak prior lets it slide into wrong minima.
     pub prior_weight: f64,
     /// Map cell: one map point per cell, metres. Default 0.05.
     pub map_cell_m: f64,
@@ -82,6 +94,15 @@ pub struct RegisterConfig {
     /// See `max_correction_m`: share of the increment. Default 0.3 (the drift's 3 %
     /// scale noise and 2 % bias are far below; real wheel slip can reach it).
     pub max_correction_share: f64,
+    /// After the ICP pass, build a pose graph of local scan-to-scans matches and loop
+    /// closures (a scan against the scans of an earlier visit nearby) and solve it
+    /// (`graph`, see `close_loops`). Default false: it helps on logs with long loops
+    /// (drifted intel 1.55 m -> 0.15 m) and costs a few centimetres on logs ICP
+    /// registers well alone (README, registration).
+    pub loop_closure: bool,
+    /// A loop closure is looked for between scans at most this far apart in the
+    /// current estimate, metres. Default 2.0.
+    pub loop_search_m: f64,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
 }
@@ -94,11 +115,13 @@ impl Default for RegisterConfig {
             max_distance_m: 0.3,
             huber_m: 0.05,
             iterations: 30,
-            prior_weight: 0.01,
+            prior_weight: 0.1,
             map_cell_m: 0.05,
             max_correction_m: 0.2,
             max_correction_deg: 3.0,
             max_correction_share: 0.3,
+            loop_closure: false,
+            loop_search_m: 2.0,
             fastslam: fastslam::FastSlamConfig::default(),
         }
     }
@@ -114,6 +137,7 @@ impl RegisterConfig {
             ("max_correction_m", self.max_correction_m),
             ("max_correction_deg", self.max_correction_deg),
             ("max_correction_share", self.max_correction_share),
+            ("loop_search_m", self.loop_search_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Config(format!(
@@ -182,6 +206,9 @@ pub struct RegisterStats {
     pub fine_only: u64,
     /// Scans left at their odometry prediction (no match, or every result too far).
     pub kept_prediction: u64,
+    /// ICP with loop closure: loop-closure edges kept in the pose graph.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loop_closures: Option<usize>,
     /// FastSLAM: landmarks of the best particle.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landmarks: Option<usize>,
@@ -438,9 +465,15 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
             }
         }
     }
+    let loops = if cfg.loop_closure {
+        close_loops(scans, cfg, &mut iters)
+    } else {
+        LoopStats::default()
+    };
     RegisterStats {
         method: "icp".into(),
         scans: scans.len(),
+        loop_closures: cfg.loop_closure.then_some(loops.closures),
         matched_share: matched as f64 / used.max(1) as f64,
         mean_residual_m: resid_sum / matched.max(1) as f64,
         iterations: iters,
@@ -449,6 +482,216 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         landmarks: None,
         resamplings: None,
         time_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// What loop closure did.
+#[derive(Debug, Default)]
+struct LoopStats {
+    closures: usize,
+}
+
+/// Scans on each side of an earlier visit's scan that make the map a loop closure
+/// matches against (and scans before a scan for its local edge).
+const SUBMAP_REACH: usize = 2;
+/// Scans (in log order) between a loop closure's two ends at least.
+const LOOP_MIN_SCANS: usize = 30;
+/// Path length between a loop closure's two ends at least, metres.
+const LOOP_MIN_PATH_M: f64 = 5.0;
+/// Standard deviations of a scan-to-scans match: translation (m), rotation (rad).
+const MATCH_SIGMA: (f64, f64) = (0.03, 0.005);
+/// A match is kept only when the normals of its map points spread over both
+/// directions: the smaller eigenvalue of their scatter at least this share of the
+/// larger (a corridor, whose scatter has one direction, fixes the pose across it only).
+const MIN_NORMAL_SPREAD: f64 = 0.1;
+
+/// The map grids (coarse and fine search) of the scans `range` at the poses `x`.
+fn submap(
+    locals: &[Vec<(Point2, Vector2)>],
+    x: &[Pose2],
+    range: std::ops::Range<usize>,
+    cfg: &RegisterConfig,
+) -> [MapGrid; 2] {
+    let coarse = cfg.coarse_distance_m.max(cfg.max_distance_m);
+    let mut maps = [
+        MapGrid::new(cfg.map_cell_m, coarse),
+        MapGrid::new(cfg.map_cell_m, cfg.max_distance_m),
+    ];
+    for j in range {
+        let pose = &x[j];
+        let (s, c) = pose.theta_rad.sin_cos();
+        for (q, n) in &locals[j] {
+            let nw = Vector2::new(c * n.x - s * n.y, s * n.x + c * n.y);
+            for map in &mut maps {
+                map.insert(apply(pose, q), nw);
+            }
+        }
+    }
+    maps
+}
+
+/// Scan `k` matched (fine stage, no prior) against the scans `range` from its pose in
+/// `x`: the relative pose `X_anchor^-1 X_k`, or `None` when fewer than `min_share` of
+/// its points match, the mean residual exceeds 3 cm, the normals do not spread
+/// ([`MIN_NORMAL_SPREAD`]) or the match moves the scan more than `max_move`
+/// (metres, radians).
+fn match_to(
+    locals: &[Vec<(Point2, Vector2)>],
+    x: &[Pose2],
+    (k, anchor): (usize, usize),
+    range: std::ops::Range<usize>,
+    cfg: &RegisterConfig,
+    max_move: (f64, f64),
+    min_share: f64,
+) -> Option<Pose2> {
+    let local = &locals[k];
+    if local.len() < 10 {
+        return None;
+    }
+    let maps = submap(locals, x, range, cfg);
+    let no_prior = RegisterConfig {
+        prior_weight: 0.0,
+        ..cfg.clone()
+    };
+    let mut iters = 0;
+    let (p, cnt, rs) = refine(
+        &maps,
+        &[1],
+        local,
+        x[k],
+        cfg.max_distance_m,
+        &no_prior,
+        &mut iters,
+    )?;
+    let d = compose(&inverse(&x[k]), &p);
+    let mut scatter = nalgebra::Matrix2::<f64>::zeros();
+    for (q, _) in local {
+        if let Some((m, _)) = maps[1].nearest(&apply(&p, q), cfg.max_distance_m) {
+            let nm = maps[1].points[m].1;
+            scatter += nm * nm.transpose();
+        }
+    }
+    let eig = scatter.symmetric_eigenvalues();
+    let good = cnt as f64 >= min_share * local.len() as f64
+        && rs / cnt as f64 <= 0.03
+        && eig.min() >= MIN_NORMAL_SPREAD * eig.max()
+        && d.x_m.hypot(d.y_m) <= max_move.0
+        && wrap_angle(d.theta_rad).abs() <= max_move.1;
+    good.then(|| graph::between(&x[anchor], &p))
+}
+
+/// Loop closure after the ICP pass (see [`RegisterConfig::loop_closure`]). The pose
+/// graph holds, per scan, its match against the scans just before it (where that match
+/// is poor or degenerate, the ICP pass's own increment, less certain), and per scan one
+/// loop closure: its match against the scans around the nearest scan of an earlier
+/// visit within `loop_search_m` (at least [`LOOP_MIN_SCANS`] scans and
+/// [`LOOP_MIN_PATH_M`] of path before), robust. It is solved twice, the second search
+/// starting from the first solution; the scans get its poses.
+fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> LoopStats {
+    let n = scans.len();
+    if n < LOOP_MIN_SCANS {
+        return LoopStats::default();
+    }
+    let locals: Vec<Vec<(Point2, Vector2)>> = scans
+        .par_iter()
+        .map(|s| points_with_normals(s, 2))
+        .collect();
+    let mut x: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
+    let info = |sigma_t: f64, sigma_r: f64| {
+        nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            1.0 / (sigma_t * sigma_t),
+            1.0 / (sigma_t * sigma_t),
+            1.0 / (sigma_r * sigma_r),
+        ))
+    };
+    let match_info = info(MATCH_SIGMA.0, MATCH_SIGMA.1);
+    let local_edges: Vec<graph::Edge> = (1..n)
+        .into_par_iter()
+        .map(|k| {
+            let from = k - 1;
+            let range = k.saturating_sub(SUBMAP_REACH + 1)..k;
+            let max_move = (0.3, 5f64.to_radians());
+            match match_to(&locals, &x, (k, from), range, cfg, max_move, 0.5) {
+                Some(z) => graph::Edge {
+                    from,
+                    to: k,
+                    z,
+                    info: match_info,
+                    robust: false,
+                },
+                None => {
+                    let z = graph::between(&x[from], &x[k]);
+                    let step = z.x_m.hypot(z.y_m);
+                    let turn = z.theta_rad.abs();
+                    graph::Edge {
+                        from,
+                        to: k,
+                        z,
+                        info: info(0.02 + 0.05 * step, 0.5f64.to_radians() + 0.05 * turn),
+                        robust: false,
+                    }
+                }
+            }
+        })
+        .collect();
+    let mut path = vec![0.0; n];
+    for k in 1..n {
+        path[k] = path[k - 1] + (x[k].x_m - x[k - 1].x_m).hypot(x[k].y_m - x[k - 1].y_m);
+    }
+    let mut closures = Vec::new();
+    for _round in 0..2 {
+        let cell = cfg.loop_search_m;
+        let key = |p: &Pose2| ((p.x_m / cell).floor() as i64, (p.y_m / cell).floor() as i64);
+        let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
+        for (j, p) in x.iter().enumerate() {
+            buckets.entry(key(p)).or_default().push(j);
+        }
+        // Per scan, the nearest scan of an earlier visit (ties to the earlier scan).
+        let candidates: Vec<(usize, usize)> = (0..n)
+            .filter_map(|k| {
+                let (kx, ky) = key(&x[k]);
+                let mut best: Option<(usize, f64)> = None;
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for &j in buckets.get(&(kx + dx, ky + dy)).into_iter().flatten() {
+                            if j + LOOP_MIN_SCANS > k || path[k] - path[j] < LOOP_MIN_PATH_M {
+                                continue;
+                            }
+                            let d = (x[k].x_m - x[j].x_m).hypot(x[k].y_m - x[j].y_m);
+                            if d <= cfg.loop_search_m
+                                && best.is_none_or(|(bj, bd)| d < bd || (d == bd && j < bj))
+                            {
+                                best = Some((j, d));
+                            }
+                        }
+                    }
+                }
+                best.map(|(j, _)| (j, k))
+            })
+            .collect();
+        closures = candidates
+            .par_iter()
+            .filter_map(|&(j, k)| {
+                let range = j.saturating_sub(SUBMAP_REACH)..(j + SUBMAP_REACH + 1).min(n);
+                let max_move = (1.5, 15f64.to_radians());
+                let z = match_to(&locals, &x, (k, j), range, cfg, max_move, 0.6)?;
+                Some(graph::Edge {
+                    from: j,
+                    to: k,
+                    z,
+                    info: match_info,
+                    robust: true,
+                })
+            })
+            .collect();
+        let edges: Vec<graph::Edge> = local_edges.iter().chain(&closures).cloned().collect();
+        *iters += graph::optimise(&mut x, &edges, 30).iterations as u64;
+    }
+    for (s, p) in scans.iter_mut().zip(&x) {
+        s.world_from_sensor = *p;
+    }
+    LoopStats {
+        closures: closures.len(),
     }
 }
 
