@@ -891,8 +891,7 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     );
     if args.png {
         let t = std::time::Instant::now();
-        let img = crate::render::render(&out.map, &out.segments, &cfg.render)
-            .map_err(|e| e.in_file(input))?;
+        let img = out.render(&cfg.render).map_err(|e| e.in_file(input))?;
         set.stage(&format!("{stem}.png"), &encode_png(&img)?)?;
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
@@ -1114,10 +1113,16 @@ fn render_map(args: RenderArgs) -> Result<()> {
     }
     args.view.apply(&mut cfg.render);
     cfg.validate()?;
-    let (_, segments) = crate::eval::read_line_map(&args.map)?;
+    let (json, segments) = crate::eval::read_line_map(&args.map)?;
     let (input, _) = crate::io::load(&args.log, &cfg.io)?;
     let (map, _) = crate::eval::static_map(input, &cfg.grid)?;
-    let img = crate::render::render(&map, &segments, &cfg.render)?;
+    let legend = crate::render::Legend::measured(
+        json.method.as_deref(),
+        &segments,
+        &map.points,
+        &cfg.report,
+    );
+    let img = crate::render::render_with_legend(&map, &segments, &cfg.render, &legend)?;
     crate::pipeline::write_atomic(&args.output, &encode_png(&img)?)?;
     println!("wrote {}", args.output.display());
     Ok(())

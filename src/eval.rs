@@ -683,33 +683,18 @@ pub fn read_line_map(path: &Path) -> Result<(LineMapJson, Vec<Segment>)> {
     Ok((map, segs))
 }
 
-/// The static points of a loaded input: the dynamic-beam filter when `grid.enabled`
-/// and the input has scans (as [`crate::pipeline::run_input`] does), else all points.
+/// The static points of a loaded input and the filter's figures: a thin wrapper over
+/// [`crate::pipeline::static_points`], kept with its old signature for `compare` and
+/// `cli`; remove once they call `static_points` directly (after the merge with the
+/// compare rewrite).
 pub fn static_map(input: Input, grid: &GridConfig) -> Result<(PointMap, Option<FilterStats>)> {
-    Ok(match input {
-        Input::Scans(scans) if grid.enabled => {
-            let f = crate::grid::filter_dynamic(&scans, grid)?;
-            (f.map, Some(f.stats))
-        }
-        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None),
-        Input::Points(map) => (map, None),
-    })
+    let (map, filtered) = crate::pipeline::static_points(input, grid)?;
+    Ok((map, filtered.map(|f| f.stats)))
 }
 
-/// A segment between two points (for truth walls and tests).
-pub fn segment_between(a: Point2, b: Point2) -> Segment {
-    crate::segment::SegmentJson {
-        start: [a.x, a.y],
-        end: [b.x, b.y],
-        r: None,
-        alpha: None,
-        support: None,
-        cov: None,
-        length_m: None,
-        seen_from: None,
-    }
-    .to_segment([[0.0; 2]; 2])
-}
+/// A segment between two points: moved to [`crate::segment::segment_between`]; this
+/// re-export keeps `compare` and the tests' old path working.
+pub use crate::segment::segment_between;
 
 #[cfg(test)]
 mod tests {

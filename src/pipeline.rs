@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::extract::{Method, MethodStats};
-use crate::grid::FilterStats;
+use crate::grid::{FilterStats, GridConfig};
 use crate::io::{Input, LoadStats};
 use crate::merge::MergeStats;
 use crate::point_map::PointMap;
@@ -72,6 +72,18 @@ impl Output {
             method: Some(self.report.method.name().into()),
             segments: self.segments.iter().map(Segment::to_json).collect(),
         }
+    }
+
+    /// The map as a PNG image over its points, with a legend of the method, the
+    /// segments and the per-point error of this run.
+    pub fn render(&self, cfg: &crate::render::RenderConfig) -> Result<image::RgbImage> {
+        let legend = crate::render::Legend {
+            method: Some(self.report.method.name().to_string()),
+            segments: self.segments.len(),
+            total_length_m: self.report.segments.total_length_m,
+            error: Some(self.report.error.clone()),
+        };
+        crate::render::render_with_legend(&self.map, &self.segments, cfg, &legend)
     }
 }
 
@@ -159,13 +171,10 @@ pub fn run_input_observed(
 
     // Sack & Burgard s2.2: occupancy grid over all scans, drop beams ending in free space.
     let t = Instant::now();
-    let (map, filter, grid, removed) = match input {
-        Input::Scans(scans) if cfg.grid.enabled => {
-            let f = crate::grid::filter_dynamic(&scans, &cfg.grid)?;
-            (f.map, Some(f.stats), Some(f.grid), Some(f.removed))
-        }
-        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None, None, None),
-        Input::Points(map) => (map, None, None, None),
+    let (map, filtered) = static_points(input, &cfg.grid)?;
+    let (filter, grid, removed) = match filtered {
+        Some(f) => (Some(f.stats), Some(f.grid), Some(f.removed)),
+        None => (None, None, None),
     };
     timings.filter = t.elapsed().as_secs_f64();
     on_stage("filter", timings.filter);
@@ -222,6 +231,24 @@ pub fn run_input_observed(
         grid,
         removed,
         registered,
+    })
+}
+
+/// The static points of a loaded input, the pipeline's filter stage: the dynamic-beam
+/// filter ([`crate::grid::filter_dynamic`]) when `grid.enabled` and the input has scans,
+/// with what it found (its map moved out into the first value); else all points and
+/// `None`. The one place the filter is run, for `build`, `render`, `eval` and `compare`.
+pub fn static_points(
+    input: Input,
+    grid: &GridConfig,
+) -> Result<(PointMap, Option<crate::grid::Filtered>)> {
+    Ok(match input {
+        Input::Scans(scans) if grid.enabled => {
+            let mut f = crate::grid::filter_dynamic(&scans, grid)?;
+            (std::mem::take(&mut f.map), Some(f))
+        }
+        Input::Scans(scans) => (PointMap::from_scans(&scans, |_, _| true), None),
+        Input::Points(map) => (map, None),
     })
 }
 

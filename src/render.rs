@@ -1,36 +1,47 @@
-//! PNG rendering of a line map over its points, and the small raster toolkit (bitmap
-//! font, anti-aliased lines) the comparison plots share.
+//! PNG rendering of a line map over its points, with a legend and a scale bar, and the
+//! small raster toolkit (font text, anti-aliased lines, rectangles) the plots share.
 //!
 //! Parameters ([`RenderConfig`]): scale `metres_per_pixel` (default 0.05),
-//! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels` (default 50 M),
-//! `scale_bar` [true].
+//! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels`
+//! (default 50 M), `scale_bar` [true], `legend` [true], `text_px` (default 14, accepted
+//! 6-64), `region` [none].
 //!
 //! Algorithm:
 //!
 //! 1. Extent: `region` when given, else the bounding box of the finite points and all
-//!    segment end points; the image
-//!    is that box at `metres_per_pixel` plus `margin_px` on every side (and a strip for
-//!    the scale bar). Images above `max_pixels` are refused with [`Error::Limit`] before
-//!    anything is allocated.
+//!    segment end points; the image is that box at `metres_per_pixel` plus `margin_px`
+//!    on every side, and a strip below for the scale bar and the legend (sized in image
+//!    pixels from `text_px`). Images above `max_pixels` are refused with
+//!    [`Error::Limit`] before anything is allocated.
 //! 2. Points: every point increments a counter in one flat `u32` buffer (no per-point
 //!    allocation; 1.7 M points take milliseconds); hit pixels are light grey, a little
 //!    darker where many points fall.
-//! 3. Segments: drawn in a fixed 8-colour palette cycling by segment index (the map is
-//!    sorted by start x, so index neighbours are mostly spatial neighbours and differ in
+//! 3. Segments: coloured by orientation ([`orientation_colour`]: parallel walls share a
 //!    colour). Each segment is an anti-aliased capsule: along the major axis, every
 //!    pixel near the segment gets coverage `clamp(w/2 + 0.5 - d, 0, 1)` from the
 //!    distance `d` of its centre to the segment (a box-filtered line, as Xiaolin Wu's
 //!    for width 1, but for any width), blended over what is below.
-//! 4. Scale bar: the length among 1-2-5 steps closest (in log) to a fifth of the image
-//!    width, with end and middle ticks and a label in a hand-coded 5x7 bitmap font.
+//! 4. Scale bar (bottom left): the length among 1-2-5 steps closest (in log) to a fifth
+//!    of the image width, with end and middle ticks and its length as a label.
+//! 5. Legend (bottom right, [`Legend`]): method, segment count and total length, the
+//!    per-point error (mean, share within the cut-off) when known, the scale bar's
+//!    length.
+//!
+//! Text is DejaVu Sans (bundled by the `dejavu` crate, so no system font is needed),
+//! rasterised by `ab_glyph` at `text_px` image pixels whatever the map's scale; each
+//! glyph's antialiased coverage is blended over the image.
 //!
 //! World y points up in the image: [`Frame::pixel_from_world`] flips y.
 
+use std::sync::OnceLock;
+
+use ab_glyph::{Font, FontRef, Glyph, GlyphId, PxScale, ScaleFont, point};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::geom::Point2;
 use crate::point_map::PointMap;
+use crate::report::{ErrorStats, ReportConfig};
 use crate::segment::Segment;
 
 /// Parameters of the PNG rendering.
@@ -50,6 +61,12 @@ pub struct RenderConfig {
     /// Render only this world box `[x0, y0, x1, y1]`, metres (points and segments outside
     /// are cut off). Default none: the whole map.
     pub region: Option<[f64; 4]>,
+    /// Size of the legend's and the scale bar's text, image pixels (ascent minus
+    /// descent; 6 to 64), the same on any map. Default 14.
+    pub text_px: f64,
+    /// Draw the legend box (method, segments, length, error, scale) below the map, at
+    /// the bottom right. Default true.
+    pub legend: bool,
 }
 
 impl Default for RenderConfig {
@@ -61,13 +78,15 @@ impl Default for RenderConfig {
             max_pixels: 50_000_000,
             scale_bar: true,
             region: None,
+            text_px: 14.0,
+            legend: true,
         }
     }
 }
 
 impl RenderConfig {
-    /// Checks every field: a positive scale, a line width from 0.5 to 8 px, a pixel
-    /// budget of at least one, a region with `x0 < x1` and `y0 < y1`.
+    /// Checks every field: a positive scale, a line width from 0.5 to 8 px, a text size
+    /// from 6 to 64 px, a pixel budget of at least one, a region with `x0 < x1` and `y0 < y1`.
     pub(crate) fn validate(&self) -> Result<()> {
         let bad = |key: &str, want: &str, v: &dyn std::fmt::Display| {
             Err(Error::Config(format!(
@@ -81,6 +100,10 @@ impl RenderConfig {
         let w = self.line_width_px;
         if !(0.5..=8.0).contains(&w) {
             return bad("line_width_px", "from 0.5 to 8 (pixels)", &w);
+        }
+        let t = self.text_px;
+        if !(6.0..=64.0).contains(&t) {
+            return bad("text_px", "from 6 to 64 (pixels)", &t);
         }
         if self.max_pixels == 0 {
             return bad("max_pixels", "at least 1 (pixels)", &self.max_pixels);
@@ -216,27 +239,34 @@ pub fn extent(map: &PointMap, segments: &[Segment]) -> Option<(Point2, Point2)> 
     (lo.x <= hi.x).then_some((lo, hi))
 }
 
-/// Renders points in light grey and segments in colour, with a scale bar.
+/// Renders points in light grey and segments in colour, with a scale bar and a legend
+/// of the segments' count and length ([`Legend::of`]).
 pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Result<image::RgbImage> {
-    if !(cfg.line_width_px >= 0.5 && cfg.line_width_px <= 8.0) {
-        return Err(Error::Config(format!(
-            "render.line_width_px must be within 0.5..=8, got {}",
-            cfg.line_width_px
-        )));
-    }
+    render_with_legend(map, segments, cfg, &Legend::of(segments))
+}
+
+/// [`render`] with the given legend (drawn when `cfg.legend`).
+pub fn render_with_legend(
+    map: &PointMap,
+    segments: &[Segment],
+    cfg: &RenderConfig,
+    legend: &Legend,
+) -> Result<image::RgbImage> {
+    cfg.validate()?;
     let (lo, hi) = match cfg.region {
-        Some([x0, y0, x1, y1]) => {
-            if !([x0, y0, x1, y1].iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
-                return Err(Error::Config(format!(
-                    "render.region must be finite [x0, y0, x1, y1] with x1 > x0 and y1 > y0, \
-                     got [{x0}, {y0}, {x1}, {y1}]"
-                )));
-            }
-            (Point2::new(x0, y0), Point2::new(x1, y1))
-        }
+        Some([x0, y0, x1, y1]) => (Point2::new(x0, y0), Point2::new(x1, y1)),
         None => extent(map, segments).unwrap_or((Point2::origin(), Point2::origin())),
     };
-    let strip = if cfg.scale_bar { SCALE_STRIP_PX } else { 0 };
+    // The strip below the map holds the scale bar (bottom left) and the legend (bottom
+    // right); both are sized in image pixels, whatever the map's scale.
+    let text_px = cfg.text_px;
+    let bar_strip = SCALE_STRIP_PX.max(text_px.ceil() as u32 + 10);
+    let legend_lines = legend.lines(cfg.scale_bar.then_some(1.0)).len();
+    let strip = match (cfg.legend, cfg.scale_bar) {
+        (true, _) => bar_strip.max(legend_height(legend_lines, text_px).ceil() as u32 + 8),
+        (false, true) => bar_strip,
+        (false, false) => 0,
+    };
     let frame = Frame::fit(lo, hi, strip, cfg)?;
     let (w, h) = (frame.width as usize, frame.height as usize);
 
@@ -276,8 +306,14 @@ pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Resul
         );
     }
 
+    let bar_m = scale_bar_length(f64::from(frame.width) * frame.metres_per_pixel / 5.0);
     if cfg.scale_bar {
-        draw_scale_bar(&mut img, &frame);
+        draw_scale_bar(&mut img, &frame, bar_m, text_px);
+    }
+    if cfg.legend {
+        let lines = legend.lines(cfg.scale_bar.then_some(bar_m));
+        let rect = legend_box(frame.width, frame.height, &lines, text_px);
+        draw_legend(&mut img, rect, &lines, text_px);
     }
     Ok(img)
 }
@@ -310,9 +346,8 @@ fn length_label(m: f64) -> String {
     }
 }
 
-fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame) {
-    let width_m = f64::from(frame.width) * frame.metres_per_pixel;
-    let len_m = scale_bar_length(width_m / 5.0);
+/// Draws a scale bar of `len_m` metres at the bottom left, labelled at `px` pixels.
+fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame, len_m: f64, px: f64) {
     let len_px = (len_m / frame.metres_per_pixel).round();
     let x0 = frame.margin_px.max(4.0);
     let y = f64::from(frame.height) - 8.0;
@@ -323,14 +358,9 @@ fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame) {
         let th = if k == 1 { 4.0 } else { 7.0 };
         fill_rect(img, tx, y - th, 1.0, th, black);
     }
-    draw_text(
-        img,
-        (x0 + len_px + 6.0) as i64,
-        (y - 7.0) as i64,
-        &length_label(len_m),
-        1,
-        black,
-    );
+    // The label's baseline (about 0.8 of the line below its top) at the bar's bottom.
+    let top = (y + 1.0 - 0.8 * px).round();
+    draw_text_px(img, x0 + len_px + 6.0, top, &length_label(len_m), px, black);
 }
 
 /// Fills the axis-aligned pixel rectangle at `(x, y)` of size `w` x `h` (clipped).
@@ -411,100 +441,204 @@ pub fn draw_line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), width:
     }
 }
 
-/// Glyph width plus spacing of the bitmap font at scale 1, pixels.
-pub const GLYPH_ADVANCE: i64 = 6;
-/// Glyph height of the bitmap font at scale 1, pixels.
-pub const GLYPH_HEIGHT: i64 = 7;
+/// The bundled font: DejaVu Sans (from the `dejavu` crate, DejaVu font licence), parsed
+/// once. `None` only if the bundled bytes failed to parse (then text draws nothing).
+fn font() -> Option<&'static FontRef<'static>> {
+    static FONT: OnceLock<Option<FontRef<'static>>> = OnceLock::new();
+    FONT.get_or_init(|| FontRef::try_from_slice(dejavu::sans::regular()).ok())
+        .as_ref()
+}
 
-/// The 5x7 bitmap glyph of `ch`: seven rows, bit 4 the leftmost pixel. Digits, upper
-/// case, lower-case `m`, `s`, `c` (for units), and `. - : / % ( ) _ , + = ' '`; other
-/// lower-case letters use their upper-case glyph, anything else is `?`.
-pub fn glyph(ch: char) -> [u8; 7] {
-    match ch {
-        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
-        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
-        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
-        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
-        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
-        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
-        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
-        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
-        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
-        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
-        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
-        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
-        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
-        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
-        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
-        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
-        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
-        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
-        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
-        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
-        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
-        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
-        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
-        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
-        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
-        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
-        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
-        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
-        'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
-        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
-        'm' => [0x00, 0x00, 0x1A, 0x15, 0x15, 0x11, 0x11],
-        's' => [0x00, 0x00, 0x0E, 0x10, 0x0E, 0x01, 0x1E],
-        'c' => [0x00, 0x00, 0x0E, 0x10, 0x10, 0x11, 0x0E],
-        '.' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C],
-        '-' => [0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00],
-        ':' => [0x00, 0x0C, 0x0C, 0x00, 0x0C, 0x0C, 0x00],
-        '/' => [0x00, 0x01, 0x02, 0x04, 0x08, 0x10, 0x00],
-        '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
-        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
-        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
-        '_' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x1F],
-        ',' => [0x00, 0x00, 0x00, 0x00, 0x0C, 0x04, 0x08],
-        '+' => [0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00],
-        '=' => [0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00],
-        ' ' => [0; 7],
-        c if c.is_ascii_lowercase() => glyph(c.to_ascii_uppercase()),
-        _ => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x00, 0x04],
+/// Lays out `text` on one line at `px` pixels (ascent minus descent), its top-left
+/// corner at `(x, y)`: the positioned glyphs and the pen's end x.
+fn layout(f: &FontRef<'static>, x: f64, y: f64, text: &str, px: f64) -> (Vec<Glyph>, f64) {
+    let scale = PxScale::from(px as f32);
+    let sf = f.as_scaled(scale);
+    let (mut pen, base) = (x as f32, y as f32 + sf.ascent());
+    let mut prev: Option<GlyphId> = None;
+    let mut glyphs = Vec::with_capacity(text.len());
+    for ch in text.chars() {
+        let id = sf.glyph_id(ch);
+        if let Some(p) = prev {
+            pen += sf.kern(p, id);
+        }
+        glyphs.push(id.with_scale_and_position(scale, point(pen, base)));
+        pen += sf.h_advance(id);
+        prev = Some(id);
+    }
+    (glyphs, f64::from(pen))
+}
+
+/// Width and height of `text` drawn at `px` pixels: the advance width and the line
+/// height (ascent minus descent, which is `px`), pixels.
+pub fn text_size(text: &str, px: f64) -> (f64, f64) {
+    match font() {
+        Some(f) => (layout(f, 0.0, 0.0, text, px).1, px),
+        None => (0.0, px),
     }
 }
 
-/// Width of `text` in the bitmap font at `scale`, pixels.
-pub fn text_width(text: &str, scale: u32) -> i64 {
-    let n = text.chars().count() as i64;
-    (n * GLYPH_ADVANCE - 1).max(0) * i64::from(scale)
-}
-
-/// Draws `text` with its top-left corner at `(x, y)` in the 5x7 bitmap font, each font
-/// pixel a `scale` x `scale` block (clipped at the image border).
-pub fn draw_text(img: &mut image::RgbImage, x: i64, y: i64, text: &str, scale: u32, c: [u8; 3]) {
-    let s = i64::from(scale.max(1));
-    for (k, ch) in text.chars().enumerate() {
-        let gx = x + k as i64 * GLYPH_ADVANCE * s;
-        for (row, bits) in glyph(ch).iter().enumerate() {
-            for col in 0..5 {
-                if bits & (0x10 >> col) != 0 {
-                    let px = gx + col * s;
-                    let py = y + row as i64 * s;
-                    fill_rect(img, px as f64, py as f64, s as f64, s as f64, c);
-                }
-            }
+/// Draws `text` in DejaVu Sans at `px` pixels (ascent minus descent, fixed in image
+/// pixels whatever the map's scale) with its line's top-left corner at `(x, y)`; each
+/// glyph's antialiased coverage is blended over the image (clipped at the border).
+pub fn draw_text_px(img: &mut image::RgbImage, x: f64, y: f64, text: &str, px: f64, c: [u8; 3]) {
+    let Some(f) = font() else { return };
+    if !(x.is_finite() && y.is_finite() && px.is_finite() && px > 0.0) {
+        return;
+    }
+    for g in layout(f, x, y, text, px).0 {
+        if let Some(o) = f.outline_glyph(g) {
+            let b = o.px_bounds();
+            let (bx, by) = (b.min.x as i64, b.min.y as i64);
+            o.draw(|gx, gy, cov| {
+                let a = f64::from(cov).min(1.0);
+                blend(img, bx + i64::from(gx), by + i64::from(gy), c, a);
+            });
         }
     }
 }
 
+/// Text height at scale 1 of the old bitmap-font API, pixels (its capital height).
+/// Kept for `compare`'s plots until they move to their own drawing; remove after the
+/// merge with the compare rewrite.
+pub const GLYPH_HEIGHT: i64 = 7;
+
+/// Font pixels per unit of the old `scale` argument: DejaVu's capitals are about 0.63
+/// of the line height, so 11 px per scale gives capitals [`GLYPH_HEIGHT`] tall.
+const PX_PER_SCALE: f64 = 11.0;
+
+/// Width of `text` at the old API's `scale` ([`draw_text`]), pixels. A thin wrapper
+/// over [`text_size`], kept for `compare` until the merge; remove with [`draw_text`].
+pub fn text_width(text: &str, scale: u32) -> i64 {
+    text_size(text, PX_PER_SCALE * f64::from(scale.max(1)))
+        .0
+        .ceil() as i64
+}
+
+/// Draws `text` with its capitals' top-left corner near `(x, y)`, capitals about
+/// `GLYPH_HEIGHT * scale` pixels tall. A thin wrapper over [`draw_text_px`], kept for
+/// `compare` until the merge; remove with [`text_width`] and [`GLYPH_HEIGHT`].
+pub fn draw_text(img: &mut image::RgbImage, x: i64, y: i64, text: &str, scale: u32, c: [u8; 3]) {
+    let px = PX_PER_SCALE * f64::from(scale.max(1));
+    // The line's top lies above the capitals by the font's ascent minus cap height.
+    draw_text_px(img, x as f64, y as f64 - 0.17 * px, text, px, c);
+}
+
+/// What the legend box of a map PNG says (its scale-bar line is added by the renderer).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Legend {
+    /// The extraction method that made the map, when known.
+    pub method: Option<String>,
+    /// Number of segments.
+    pub segments: usize,
+    /// Total segment length, metres.
+    pub total_length_m: f64,
+    /// Sack & Burgard's per-point error of the map against the drawn points, when
+    /// known.
+    pub error: Option<ErrorStats>,
+}
+
+impl Legend {
+    /// The legend of `segments` alone: count and length, no method or error.
+    pub fn of(segments: &[Segment]) -> Legend {
+        Legend {
+            method: None,
+            segments: segments.len(),
+            // `abs`: the sum of no lengths is -0.0, shown as "-0.0 m".
+            total_length_m: crate::segment::total_length(segments).abs(),
+            error: None,
+        }
+    }
+
+    /// The legend of `segments` made by `method`, with the per-point error measured
+    /// against `points` under `report` (as `linemap build` measures it).
+    pub fn measured(
+        method: Option<&str>,
+        segments: &[Segment],
+        points: &[Point2],
+        report: &ReportConfig,
+    ) -> Legend {
+        Legend {
+            method: method.map(str::to_string),
+            error: Some(crate::report::evaluate(points, segments, report)),
+            ..Legend::of(segments)
+        }
+    }
+
+    /// The legend's lines, the scale bar's length last when there is one.
+    pub fn lines(&self, scale_bar_m: Option<f64>) -> Vec<String> {
+        let mut lines = Vec::new();
+        if let Some(m) = &self.method {
+            lines.push(format!("method: {m}"));
+        }
+        lines.push(format!(
+            "segments: {} ({:.1} m)",
+            self.segments, self.total_length_m
+        ));
+        if let Some(e) = self.error.as_ref().filter(|e| e.points > 0) {
+            lines.push(format!(
+                "error: mean {:.3} m, {:.1} % within {}",
+                e.mean_m,
+                100.0 * e.fraction_within,
+                length_label(e.max_distance_m)
+            ));
+        }
+        if let Some(m) = scale_bar_m {
+            lines.push(format!("scale bar: {}", length_label(m)));
+        }
+        lines
+    }
+}
+
+/// Padding inside the legend box, in units of the text size.
+const LEGEND_PAD: f64 = 0.5;
+/// Line spacing of the legend, in units of the text size.
+const LEGEND_LEADING: f64 = 1.2;
+
+/// Height of the legend box of `n` lines at `px` pixels, pixels.
+fn legend_height(n: usize, px: f64) -> f64 {
+    (2.0 * LEGEND_PAD + LEGEND_LEADING * n as f64) * px
+}
+
+/// The legend box `(x, y, width, height)` of `lines` in the bottom-right corner of a
+/// `width` x `height` image, pixels (in the strip below the map, see [`render`]).
+pub(crate) fn legend_box(width: u32, height: u32, lines: &[String], px: f64) -> [f64; 4] {
+    let text_w = lines.iter().map(|l| text_size(l, px).0).fold(0.0, f64::max);
+    let (w, h) = (
+        (text_w + 2.0 * LEGEND_PAD * px).ceil(),
+        legend_height(lines.len(), px).ceil(),
+    );
+    let gap = 4.0;
+    [
+        (f64::from(width) - w - gap).max(0.0),
+        (f64::from(height) - h - gap).max(0.0),
+        w,
+        h,
+    ]
+}
+
+/// Draws the legend box: a white box with a grey border and the lines in black.
+fn draw_legend(img: &mut image::RgbImage, rect: [f64; 4], lines: &[String], px: f64) {
+    let [x, y, w, h] = rect;
+    let grey = [120, 120, 120];
+    fill_rect(img, x, y, w, h, grey);
+    fill_rect(img, x + 1.0, y + 1.0, w - 2.0, h - 2.0, [255, 255, 255]);
+    for (k, l) in lines.iter().enumerate() {
+        let ty = y + LEGEND_PAD * px + LEGEND_LEADING * px * k as f64 + 0.1 * px;
+        draw_text_px(
+            img,
+            (x + LEGEND_PAD * px).round(),
+            ty.round(),
+            l,
+            px,
+            [0, 0, 0],
+        );
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::segment_between;
+    use crate::segment::segment_between;
 
     fn is_white(p: &image::Rgb<u8>) -> bool {
         p.0 == [255, 255, 255]
@@ -520,6 +654,7 @@ mod tests {
             metres_per_pixel: 0.1,
             margin_px: 10,
             scale_bar: false,
+            legend: false,
             ..RenderConfig::default()
         };
         let img = render(&map, &[], &cfg).unwrap();
@@ -541,6 +676,7 @@ mod tests {
         let cfg = RenderConfig {
             line_width_px: 2.0,
             scale_bar: false,
+            legend: false,
             ..RenderConfig::default()
         };
         let img = render(&map, &segs, &cfg).unwrap();
@@ -579,13 +715,155 @@ mod tests {
         assert_eq!(length_label(20.0), "20 m");
     }
 
+    /// Pixels darker than any point shade (60) in all channels: text and the scale bar.
+    fn is_dark(p: &image::Rgb<u8>) -> bool {
+        p.0.iter().all(|&v| v < 50)
+    }
+
+    /// Rows `(first, last)` holding dark pixels inside `rect`, if any.
+    fn dark_rows(img: &image::RgbImage, rect: [f64; 4]) -> Option<(u32, u32)> {
+        let [x, y, w, h] = rect.map(|v| v as u32);
+        let rows: Vec<u32> = (y..y + h)
+            .filter(|&j| (x..x + w).any(|i| is_dark(img.get_pixel(i, j))))
+            .collect();
+        Some((*rows.first()?, *rows.last()?))
+    }
+
+    /// A map of points along the border of a `w` x `h` metre box.
+    fn box_map(w: f64, h: f64) -> PointMap {
+        let n = 400;
+        let points = (0..n)
+            .flat_map(|k| {
+                let t = k as f64 / n as f64;
+                [Point2::new(t * w, 0.0), Point2::new(t * w, h)]
+            })
+            .collect();
+        PointMap {
+            points,
+            scans: vec![],
+        }
+    }
+
+    /// The legend's first line is as tall on a 10 m map as on a 240 m one (5,000 px).
     #[test]
-    fn text_draws_pixels() {
-        let mut img = image::RgbImage::from_pixel(40, 10, image::Rgb([255, 255, 255]));
-        draw_text(&mut img, 1, 1, "10 m", 1, [0, 0, 0]);
-        let dark = img.pixels().filter(|p| p.0 == [0, 0, 0]).count();
-        // '1' has 10 pixels, '0' 19, 'm' 13.
-        assert_eq!(dark, 10 + 19 + 13);
-        assert_eq!(text_width("10 m", 1), 23);
+    fn text_height_is_fixed_in_pixels() {
+        let cfg = RenderConfig::default();
+        let legend = Legend {
+            method: Some("offline".into()),
+            segments: 12,
+            total_length_m: 345.6,
+            error: None,
+        };
+        let mut heights = Vec::new();
+        for w in [10.0, 240.0] {
+            let img = render_with_legend(&box_map(w, 6.0), &[], &cfg, &legend).unwrap();
+            let lines = legend.lines(Some(scale_bar_length(
+                f64::from(img.width()) * cfg.metres_per_pixel / 5.0,
+            )));
+            let rect = legend_box(img.width(), img.height(), &lines, cfg.text_px);
+            // The first line only: the box's top padding plus one line.
+            let first = [
+                rect[0],
+                rect[1],
+                rect[2],
+                (LEGEND_PAD + LEGEND_LEADING) * cfg.text_px,
+            ];
+            let (a, b) = dark_rows(&img, first).expect("the legend's first line is drawn");
+            heights.push(b - a + 1);
+        }
+        assert_eq!(heights[0], heights[1], "{heights:?}");
+        // "method: offline" spans an ascender's height, about 0.65 of the line height.
+        let h = f64::from(heights[0]);
+        assert!(
+            h >= 0.6 * cfg.text_px && h <= cfg.text_px,
+            "{heights:?} for {} px text",
+            cfg.text_px
+        );
+    }
+
+    #[test]
+    fn legend_text_is_drawn_only_when_on() {
+        let map = box_map(10.0, 6.0);
+        let on = RenderConfig {
+            scale_bar: false,
+            ..RenderConfig::default()
+        };
+        let img = render(&map, &[], &on).unwrap();
+        let lines = Legend::of(&[]).lines(None);
+        let rect = legend_box(img.width(), img.height(), &lines, on.text_px);
+        let [x, y, w, h] = rect.map(|v| v as u32);
+        let inside = (y..y + h)
+            .flat_map(|j| (x..x + w).map(move |i| (i, j)))
+            .filter(|&(i, j)| is_dark(img.get_pixel(i, j)))
+            .count();
+        assert!(inside > 50, "dark pixels in the legend box: {inside}");
+        let off = RenderConfig {
+            legend: false,
+            ..on
+        };
+        let img = render(&map, &[], &off).unwrap();
+        assert_eq!(img.pixels().filter(|p| is_dark(p)).count(), 0);
+    }
+
+    #[test]
+    fn lowercase_letters_and_digits_render() {
+        let blank = |ch: char| {
+            let mut img = image::RgbImage::from_pixel(30, 30, image::Rgb([255, 255, 255]));
+            draw_text_px(&mut img, 4.0, 4.0, &ch.to_string(), 20.0, [0, 0, 0]);
+            img
+        };
+        for ch in ('a'..='z').chain('0'..='9') {
+            let img = blank(ch);
+            let dark = img.pixels().filter(|p| p.0[0] < 128).count();
+            assert!(dark >= 4, "{ch:?} draws {dark} dark pixels");
+            // Antialiased: some pixels only partly covered.
+            assert!(img.pixels().any(|p| p.0[0] > 0 && p.0[0] < 255), "{ch:?}");
+            if ch.is_ascii_lowercase() {
+                assert_ne!(img, blank(ch.to_ascii_uppercase()), "{ch:?} is its capital");
+            }
+        }
+        // Wider text is wider; the height is the size asked for.
+        let (w1, h1) = text_size("10 m", 14.0);
+        let (w2, h2) = text_size("100 m", 14.0);
+        assert!(w2 > w1 && w1 > 14.0, "{w1} {w2}");
+        assert_eq!((h1, h2), (14.0, 14.0));
+    }
+
+    #[test]
+    fn legend_lines_say_what_is_known() {
+        let e = ErrorStats {
+            points: 100,
+            points_within: 97,
+            fraction_within: 0.97,
+            mean_m: 0.0123,
+            max_distance_m: 1.0,
+            ..ErrorStats::default()
+        };
+        let l = Legend {
+            method: Some("em".into()),
+            segments: 3,
+            total_length_m: 12.34,
+            error: Some(e),
+        };
+        assert_eq!(
+            l.lines(Some(5.0)),
+            [
+                "method: em",
+                "segments: 3 (12.3 m)",
+                "error: mean 0.012 m, 97.0 % within 1 m",
+                "scale bar: 5 m",
+            ]
+        );
+        assert_eq!(Legend::of(&[]).lines(None), ["segments: 0 (0.0 m)"]);
+    }
+
+    #[test]
+    fn bad_text_size_is_a_config_error() {
+        let cfg = RenderConfig {
+            text_px: 2.0,
+            ..RenderConfig::default()
+        };
+        let err = render(&PointMap::default(), &[], &cfg).unwrap_err();
+        assert!(err.to_string().contains("render.text_px"), "{err}");
     }
 }

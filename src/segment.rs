@@ -258,3 +258,18 @@ pub fn sort_segments(segments: &mut [Segment]) {
 pub fn total_length(segments: &[Segment]) -> f64 {
     segments.iter().map(Segment::length).sum()
 }
+
+/// A segment between two points (for truth walls and tests).
+pub fn segment_between(a: Point2, b: Point2) -> Segment {
+    SegmentJson {
+        start: [a.x, a.y],
+        end: [b.x, b.y],
+        r: None,
+        alpha: None,
+        support: None,
+        cov: None,
+        length_m: None,
+        seen_from: None,
+    }
+    .to_segment([[0.0; 2]; 2])
+}

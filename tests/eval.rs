@@ -257,8 +257,10 @@ fn render_draws_points_and_segments_where_they_are() {
     let t = room();
     let scans = scans_of(&t);
     let map = linemap::PointMap::from_scans(&scans, |_, _| true);
+    // Without the legend, whose taller strip would change the frame below.
     let cfg = linemap::render::RenderConfig {
         metres_per_pixel: 0.05,
+        legend: false,
         ..Default::default()
     };
     let img = linemap::render::render(&map, &t, &cfg).unwrap();
