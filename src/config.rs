@@ -290,7 +290,7 @@ mod tests {
             r#"{"extract": {"method": "offline", "incremental": {"combine_distance_m": 0.2}}}"#,
         );
         let c = Config::from_file(&p).unwrap();
-        assert_eq!(c.extract.method, crate::Method::Offline);
+        assert_eq!(c.extract.method, crate::extract::Method::Offline);
         assert_eq!(c.extract.incremental.combine_distance_m, 0.2);
         assert_eq!(c.merge, crate::merge::MergeConfig::default());
 

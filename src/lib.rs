@@ -15,6 +15,7 @@
 //!
 //! [`pipeline::run`] does all of it.
 
+pub mod cells;
 pub mod cli;
 pub mod compare;
 pub mod config;

@@ -109,7 +109,7 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     }
     let (view_distance_m, band_max_m) = (cfg.view_distance_m, cfg.band.max_m);
     if map.has_scans() && segments.iter().any(|s| s.view.norm() == 0.0) {
-        let grid = crate::report::SegmentGrid::new(segments, view_distance_m);
+        let grid = crate::segment_index::SegmentGrid::new(segments, view_distance_m);
         let nearest: Vec<u32> = map
             .points
             .par_iter()
@@ -170,7 +170,7 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     }
     let subset: Vec<Segment> = partnered.iter().map(|&i| segments[i].clone()).collect();
     let bins = ((band_max_m / BAND_BIN_M).ceil() as usize).max(1);
-    let grid = crate::report::SegmentGrid::new(&subset, band_max_m);
+    let grid = crate::segment_index::SegmentGrid::new(&subset, band_max_m);
     let segs = &subset[..];
     let sides: Vec<f64> = segs.iter().map(|s| s.side_of(&s.line)).collect();
     const CHUNK: usize = 1 << 16;

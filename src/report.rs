@@ -2,7 +2,8 @@
 //!
 //! The error figure of Sack & Burgard (Fig. 3, right): "the average distance of a data
 //! point from a line segment ... we only considered points that were at most 1m away from
-//! a line segment". Each point's nearest segment comes from a [`SegmentGrid`]: a uniform grid whose cells list the segments within the cut-off, so
+//! a line segment". Each point's nearest segment comes from a
+//! [`SegmentGrid`]: a uniform grid whose cells list the segments within the cut-off, so
 //! each query looks at a handful of segments. Queries run in parallel; distances are
 //! collected in point order and reduced sequentially, so the figure does not depend on
 //! the number of threads. (An R*-tree over the segments gave the same figure but took
@@ -13,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geom::Point2;
 use crate::segment::Segment;
+use crate::segment_index::SegmentGrid;
 
 /// Parameters of the evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,149 +50,6 @@ pub struct ErrorStats {
     pub p95_m: f64,
     /// The cut-off, metres.
     pub max_distance_m: f64,
-}
-
-/// A uniform grid over the segments for nearest-segment queries with a cut-off: each
-/// cell lists every segment that comes within `max_distance_m` of any point of the cell,
-/// so a point's nearest segment within the cut-off is among its own cell's list. Cells
-/// are stored in compressed rows (one offsets array, one id array).
-pub struct SegmentGrid<'a> {
-    segments: &'a [Segment],
-    origin: Point2,
-    cell_m: f64,
-    cols: usize,
-    rows: usize,
-    offsets: Vec<u32>,
-    /// Per cell, `(segment, lower bound of its distance from any point of the cell)`,
-    /// sorted by the bound so a query stops early.
-    ids: Vec<(u32, f32)>,
-    max_distance_m: f64,
-}
-
-impl<'a> SegmentGrid<'a> {
-    /// Largest number of cells; the cell size grows to stay below it.
-    const MAX_CELLS: f64 = 4.0e6;
-
-    /// Indexes `segments` for queries up to `max_distance_m`.
-    pub fn new(segments: &'a [Segment], max_distance_m: f64) -> SegmentGrid<'a> {
-        let mut lo = Point2::new(f64::INFINITY, f64::INFINITY);
-        let mut hi = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for s in segments {
-            for p in [s.start, s.end] {
-                lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
-                hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
-            }
-        }
-        if segments.is_empty() {
-            lo = Point2::origin();
-            hi = Point2::origin();
-        }
-        let pad = max_distance_m;
-        let origin = Point2::new(lo.x - pad, lo.y - pad);
-        let (w, h) = (hi.x - lo.x + 2.0 * pad, hi.y - lo.y + 2.0 * pad);
-        let mut cell_m = (max_distance_m * 0.2).max(0.05);
-        while (w / cell_m).ceil() * (h / cell_m).ceil() > Self::MAX_CELLS {
-            cell_m *= 2.0;
-        }
-        let cols = ((w / cell_m).ceil() as usize).max(1);
-        let rows = ((h / cell_m).ceil() as usize).max(1);
-        // A cell is listed when its centre lies within max + half the cell diagonal.
-        let reach = max_distance_m + cell_m * std::f64::consts::FRAC_1_SQRT_2;
-        let half_diag = cell_m * std::f64::consts::FRAC_1_SQRT_2;
-        let cells_of = |s: &Segment, f: &mut dyn FnMut(usize, f32)| {
-            let c0 = (((s.start.x.min(s.end.x) - reach - origin.x) / cell_m)
-                .floor()
-                .max(0.0)) as usize;
-            let c1 = (((s.start.x.max(s.end.x) + reach - origin.x) / cell_m).floor() as usize)
-                .min(cols - 1);
-            let r0 = (((s.start.y.min(s.end.y) - reach - origin.y) / cell_m)
-                .floor()
-                .max(0.0)) as usize;
-            let r1 = (((s.start.y.max(s.end.y) + reach - origin.y) / cell_m).floor() as usize)
-                .min(rows - 1);
-            for r in r0..=r1 {
-                for c in c0..=c1 {
-                    let centre = Point2::new(
-                        origin.x + (c as f64 + 0.5) * cell_m,
-                        origin.y + (r as f64 + 0.5) * cell_m,
-                    );
-                    let d = s.distance(&centre);
-                    if d <= reach {
-                        // Rounded down so the f32 bound never exceeds the true one.
-                        let lb = ((d - half_diag).max(0.0) as f32).next_down().max(0.0);
-                        f(r * cols + c, lb);
-                    }
-                }
-            }
-        };
-        let mut counts = vec![0u32; cols * rows + 1];
-        for s in segments {
-            cells_of(s, &mut |k, _| counts[k + 1] += 1);
-        }
-        for k in 1..counts.len() {
-            counts[k] += counts[k - 1];
-        }
-        let mut fill = counts.clone();
-        let mut ids = vec![(0u32, 0f32); counts[cols * rows] as usize];
-        for (i, s) in segments.iter().enumerate() {
-            cells_of(s, &mut |k, lb| {
-                ids[fill[k] as usize] = (i as u32, lb);
-                fill[k] += 1;
-            });
-        }
-        for k in 0..cols * rows {
-            ids[counts[k] as usize..counts[k + 1] as usize]
-                .sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        }
-        SegmentGrid {
-            segments,
-            origin,
-            cell_m,
-            cols,
-            rows,
-            offsets: counts,
-            ids,
-            max_distance_m,
-        }
-    }
-
-    /// Calls `f` with every segment that may lie within the cut-off of `p` (a superset:
-    /// the caller measures), in the grid's order.
-    pub fn for_each_near(&self, p: &Point2, mut f: impl FnMut(usize)) {
-        let c = ((p.x - self.origin.x) / self.cell_m).floor();
-        let r = ((p.y - self.origin.y) / self.cell_m).floor();
-        if c < 0.0 || r < 0.0 || c >= self.cols as f64 || r >= self.rows as f64 {
-            return;
-        }
-        let k = r as usize * self.cols + c as usize;
-        for &(i, _) in &self.ids[self.offsets[k] as usize..self.offsets[k + 1] as usize] {
-            f(i as usize);
-        }
-    }
-
-    /// The nearest segment within the cut-off and its distance, if any.
-    pub fn nearest(&self, p: &Point2) -> Option<(usize, f64)> {
-        let c = ((p.x - self.origin.x) / self.cell_m).floor();
-        let r = ((p.y - self.origin.y) / self.cell_m).floor();
-        if c < 0.0 || r < 0.0 || c >= self.cols as f64 || r >= self.rows as f64 {
-            return None;
-        }
-        let k = r as usize * self.cols + c as usize;
-        let mut best: Option<(usize, f64)> = None;
-        let mut best_d = self.max_distance_m;
-        for &(i, lb) in &self.ids[self.offsets[k] as usize..self.offsets[k + 1] as usize] {
-            if f64::from(lb) > best_d {
-                break;
-            }
-            let s = &self.segments[i as usize];
-            let d = crate::geom::point_segment_distance(p, &s.start, &s.end);
-            if d <= best_d && best.is_none_or(|(bi, bd)| d < bd || (d == bd && (i as usize) < bi)) {
-                best = Some((i as usize, d));
-                best_d = d;
-            }
-        }
-        best
-    }
 }
 
 /// Distance from each point to its nearest segment when that is within
@@ -316,7 +175,7 @@ mod tests {
             .map(|_| {
                 let a = Point2::new(rnd() * 30.0, rnd() * 20.0);
                 let b = a + crate::geom::Vector2::new(rnd() * 4.0 - 2.0, rnd() * 4.0 - 2.0);
-                crate::eval::segment_between(a, b)
+                crate::segment::segment_between(a, b)
             })
             .collect();
         let pts: Vec<Point2> = (0..5000)

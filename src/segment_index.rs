@@ -1,7 +1,9 @@
 //! The one home of the segment index and the union refit that the incremental method,
 //! the merge step and EM share: an R*-tree over segment boxes (`SegmentIndex`), the
-//! exact union refit from moments (`combine`), and the rule that decides whether two
-//! segments are one wall ([`BandConfig::fuse`]).
+//! exact union refit from moments (`combine`), the rule that decides whether two
+//! segments are one wall ([`BandConfig::fuse`]), and the uniform [`SegmentGrid`] for
+//! nearest-segment queries with a cut-off (the per-point error of [`crate::report`] and
+//! merging's side and band look-ups).
 //!
 //! # One wall or two
 //!
@@ -35,6 +37,7 @@
 use rstar::{AABB, Envelope, RTree, primitives::GeomWithData, primitives::Rectangle};
 use serde::{Deserialize, Serialize};
 
+use crate::cells::CellIndex;
 use crate::geom::Point2;
 use crate::segment::Segment;
 
@@ -219,6 +222,131 @@ impl SegmentIndex {
 
     pub fn into_segments(self) -> Vec<Segment> {
         self.slots.into_iter().flatten().collect()
+    }
+}
+
+/// A uniform grid over the segments for nearest-segment queries with a cut-off: each
+/// cell lists every segment that comes within `max_distance_m` of any point of the cell,
+/// so a point's nearest segment within the cut-off is among its own cell's list. Cells
+/// are stored in compressed rows (one offsets array, one id array).
+pub struct SegmentGrid<'a> {
+    segments: &'a [Segment],
+    cells: CellIndex,
+    offsets: Vec<u32>,
+    /// Per cell, `(segment, lower bound of its distance from any point of the cell)`,
+    /// sorted by the bound so a query stops early.
+    ids: Vec<(u32, f32)>,
+    max_distance_m: f64,
+}
+
+impl<'a> SegmentGrid<'a> {
+    /// Largest number of cells; the cell size grows to stay below it.
+    const MAX_CELLS: f64 = 4.0e6;
+
+    /// Indexes `segments` for queries up to `max_distance_m`.
+    pub fn new(segments: &'a [Segment], max_distance_m: f64) -> SegmentGrid<'a> {
+        let mut lo = Point2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for s in segments {
+            for p in [s.start, s.end] {
+                lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
+                hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
+            }
+        }
+        if segments.is_empty() {
+            lo = Point2::origin();
+            hi = Point2::origin();
+        }
+        let pad = max_distance_m;
+        let cells = CellIndex::new(
+            Point2::new(lo.x - pad, lo.y - pad),
+            Point2::new(hi.x + pad, hi.y + pad),
+            (max_distance_m * 0.2).max(0.05),
+            Self::MAX_CELLS,
+        );
+        let cell_m = cells.cell_m;
+        // A cell is listed when its centre lies within max + half the cell diagonal.
+        let reach = max_distance_m + cell_m * std::f64::consts::FRAC_1_SQRT_2;
+        let half_diag = cell_m * std::f64::consts::FRAC_1_SQRT_2;
+        let cells_of = |s: &Segment, f: &mut dyn FnMut(usize, f32)| {
+            let (c0, r0) = cells.clamped_cell_of(&Point2::new(
+                s.start.x.min(s.end.x) - reach,
+                s.start.y.min(s.end.y) - reach,
+            ));
+            let (c1, r1) = cells.clamped_cell_of(&Point2::new(
+                s.start.x.max(s.end.x) + reach,
+                s.start.y.max(s.end.y) + reach,
+            ));
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    let d = s.distance(&cells.centre(c, r));
+                    if d <= reach {
+                        // Rounded down so the f32 bound never exceeds the true one.
+                        let lb = ((d - half_diag).max(0.0) as f32).next_down().max(0.0);
+                        f(cells.index(c, r), lb);
+                    }
+                }
+            }
+        };
+        let n = cells.len();
+        let mut counts = vec![0u32; n + 1];
+        for s in segments {
+            cells_of(s, &mut |k, _| counts[k + 1] += 1);
+        }
+        for k in 1..counts.len() {
+            counts[k] += counts[k - 1];
+        }
+        let mut fill = counts.clone();
+        let mut ids = vec![(0u32, 0f32); counts[n] as usize];
+        for (i, s) in segments.iter().enumerate() {
+            cells_of(s, &mut |k, lb| {
+                ids[fill[k] as usize] = (i as u32, lb);
+                fill[k] += 1;
+            });
+        }
+        for k in 0..n {
+            ids[counts[k] as usize..counts[k + 1] as usize]
+                .sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        }
+        SegmentGrid {
+            segments,
+            cells,
+            offsets: counts,
+            ids,
+            max_distance_m,
+        }
+    }
+
+    /// Calls `f` with every segment that may lie within the cut-off of `p` (a superset:
+    /// the caller measures), in the grid's order.
+    pub fn for_each_near(&self, p: &Point2, mut f: impl FnMut(usize)) {
+        let Some((c, r)) = self.cells.cell_of(p) else {
+            return;
+        };
+        let k = self.cells.index(c, r);
+        for &(i, _) in &self.ids[self.offsets[k] as usize..self.offsets[k + 1] as usize] {
+            f(i as usize);
+        }
+    }
+
+    /// The nearest segment within the cut-off and its distance, if any.
+    pub fn nearest(&self, p: &Point2) -> Option<(usize, f64)> {
+        let (c, r) = self.cells.cell_of(p)?;
+        let k = self.cells.index(c, r);
+        let mut best: Option<(usize, f64)> = None;
+        let mut best_d = self.max_distance_m;
+        for &(i, lb) in &self.ids[self.offsets[k] as usize..self.offsets[k + 1] as usize] {
+            if f64::from(lb) > best_d {
+                break;
+            }
+            let s = &self.segments[i as usize];
+            let d = crate::geom::point_segment_distance(p, &s.start, &s.end);
+            if d <= best_d && best.is_none_or(|(bi, bd)| d < bd || (d == bd && (i as usize) < bi)) {
+                best = Some((i as usize, d));
+                best_d = d;
+            }
+        }
+        best
     }
 }
 

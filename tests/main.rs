@@ -12,6 +12,7 @@ mod golden;
 mod grid;
 mod hough;
 mod io;
+mod layout;
 mod pipeline;
 mod properties;
 mod register;

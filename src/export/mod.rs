@@ -146,8 +146,8 @@ pub fn to_dxf(segments: &[Segment]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::segment_between;
     use crate::geom::Point2;
+    use crate::segment::segment_between;
 
     #[test]
     fn empty_map_exports_valid_documents() {

@@ -122,6 +122,7 @@ use serde::{Deserialize, Serialize};
 
 use super::incremental::IncrementalConfig;
 use super::{LineExtractor, MethodStats};
+use crate::cells::CellIndex;
 use crate::error::{Error, Result};
 use crate::geom::{Line, Moments, Point2, line_angle_between};
 use crate::merge::{MergeConfig, merge_and_extend};
@@ -303,11 +304,7 @@ impl Prep {
 
 /// Uniform grid from cells to the components whose influence region meets them.
 struct Grid {
-    x0: f64,
-    y0: f64,
-    cell: f64,
-    nx: usize,
-    ny: usize,
+    cells: CellIndex,
     offsets: Vec<u32>,
     items: Vec<u32>,
 }
@@ -317,19 +314,10 @@ impl Grid {
     const MAX_CELLS: f64 = 4.0e6;
 
     fn build(preps: &[Prep], lo: Point2, hi: Point2, cell: f64, along: f64, perp: f64) -> Grid {
-        let (w, h) = (hi.x - lo.x, hi.y - lo.y);
-        // At least `cell`, and large enough for at most MAX_CELLS cells (a far-flung
-        // point or an infinite extent gives one cell rather than an overflow).
-        let cell = cell.max((w * h / Self::MAX_CELLS).sqrt());
-        let count = |span: f64| {
-            let n = (span / cell).floor();
-            if (0.0..4.0e6).contains(&n) {
-                n as usize + 1
-            } else {
-                1
-            }
-        };
-        let (nx, ny) = (count(w), count(h));
+        // At least `cell`, doubled until at most MAX_CELLS cells (an infinite extent
+        // gives one cell rather than an overflow).
+        let cells = CellIndex::new(lo, hi, cell, Self::MAX_CELLS);
+        let (cell, nx, ny) = (cells.cell_m, cells.nx, cells.ny);
         let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         for (j, pr) in preps.iter().enumerate() {
@@ -349,20 +337,18 @@ impl Grid {
                 bx1 = bx1.max(x);
                 by1 = by1.max(y);
             }
-            let cx0 = (((bx0 - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
-            let cy0 = (((by0 - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
-            let cx1 = (((bx1 - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
-            let cy1 = (((by1 - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
+            let (cx0, cy0) = cells.clamped_cell_of(&Point2::new(bx0, by0));
+            let (cx1, cy1) = cells.clamped_cell_of(&Point2::new(bx1, by1));
             for cy in cy0..=cy1 {
                 for cx in cx0..=cx1 {
-                    let x = lo.x + (cx as f64 + 0.5) * cell;
-                    let y = lo.y + (cy as f64 + 0.5) * cell;
+                    let c = cells.centre(cx, cy);
+                    let (x, y) = (c.x, c.y);
                     let t = pr.dx * x + pr.dy * y;
                     let s = (pr.nx * x + pr.ny * y - pr.r).abs();
                     let dt = (a0 - t).max(t - a1).max(0.0);
                     let ds = (s - perp).max(0.0);
                     if dt * dt + ds * ds <= half_diag * half_diag {
-                        pairs.push(((cy * nx + cx) as u32, j as u32));
+                        pairs.push((cells.index(cx, cy) as u32, j as u32));
                     }
                 }
             }
@@ -376,11 +362,7 @@ impl Grid {
             offsets[i + 1] += offsets[i];
         }
         Grid {
-            x0: lo.x,
-            y0: lo.y,
-            cell,
-            nx,
-            ny,
+            cells,
             offsets,
             items: pairs.into_iter().map(|(_, j)| j).collect(),
         }
@@ -388,9 +370,8 @@ impl Grid {
 
     #[inline]
     fn at(&self, p: &Point2) -> &[u32] {
-        let cx = (((p.x - self.x0) / self.cell).floor().max(0.0) as usize).min(self.nx - 1);
-        let cy = (((p.y - self.y0) / self.cell).floor().max(0.0) as usize).min(self.ny - 1);
-        let c = cy * self.nx + cx;
+        let (cx, cy) = self.cells.clamped_cell_of(p);
+        let c = self.cells.index(cx, cy);
         &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize]
     }
 }

@@ -138,6 +138,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::cells::CellIndex;
 use crate::error::{Error, Result};
 use crate::geom::Point2;
 use crate::point_map::PointMap;
@@ -381,17 +382,22 @@ pub struct OccupancyGrid {
 impl OccupancyGrid {
     /// The cell holding world point `p`, as `(column, row)`, `None` outside the grid.
     pub fn cell_of(&self, p: &Point2) -> Option<(usize, usize)> {
-        let g = self.to_grid(p.x, p.y);
-        if !(g[0] >= 0.0 && g[1] >= 0.0) {
-            return None;
-        }
-        let (i, j) = (g[0] as usize, g[1] as usize);
-        (i < self.width && j < self.height).then_some((i, j))
+        self.cells().cell_of(p)
     }
 
     /// Flat index of cell `(i, j)`.
     pub fn index(&self, i: usize, j: usize) -> usize {
-        j * self.width + i
+        self.cells().index(i, j)
+    }
+
+    /// The grid's bounds and indexing (origin, cell side, columns, rows).
+    pub fn cells(&self) -> CellIndex {
+        CellIndex::from_parts(
+            Point2::new(self.origin_m[0], self.origin_m[1]),
+            self.resolution_m,
+            self.width,
+            self.height,
+        )
     }
 
     /// The hit ratio `hits / (hits + misses)` of cell `idx`; `None` when unknown.
@@ -479,13 +485,6 @@ impl OccupancyGrid {
     pub fn ends_in_free_space(&self, p: &Point2, radius: u32) -> bool {
         self.cell_of(p)
             .is_some_and(|(i, j)| self.dynamic_at(i, j, radius, |c| self.cell_state(c)))
-    }
-
-    fn to_grid(&self, x: f64, y: f64) -> [f64; 2] {
-        [
-            (x - self.origin_m[0]) / self.resolution_m,
-            (y - self.origin_m[1]) / self.resolution_m,
-        ]
     }
 }
 
@@ -639,7 +638,8 @@ fn build_grid_with(
         });
     }
     let (width, height) = (w as usize, h as usize);
-    let cells = width * height;
+    let index = CellIndex::from_parts(Point2::new(origin_m[0], origin_m[1]), res, width, height);
+    let cells = index.len();
     let beams: u64 = scans.iter().map(|s| s.ranges_m.len() as u64).sum();
     if beams >= u64::from(u32::MAX) {
         return Err(Error::Limit {
@@ -663,10 +663,10 @@ fn build_grid_with(
     let chunk_epochs: Vec<std::ops::Range<usize>> = (0..n_chunks)
         .map(|c| c * epochs / n_chunks..(c + 1) * epochs / n_chunks)
         .collect();
-    let to_grid = |p: [f64; 2]| [(p[0] - origin_m[0]) / res, (p[1] - origin_m[1]) / res];
+    let to_grid = |p: [f64; 2]| index.grid_coords(p[0], p[1]);
     let hit_cell = |p: [f64; 2]| {
         let g = to_grid(p);
-        g[1] as usize * width + g[0] as usize
+        index.index(g[0] as usize, g[1] as usize)
     };
 
     // Step 3a: hits, one grid per chunk, summed exactly.
