@@ -693,7 +693,7 @@ pub fn static_map(input: Input, grid: &GridConfig) -> Result<(PointMap, Option<F
 }
 
 /// A segment between two points: moved to [`crate::segment::segment_between`]; this
-/// re-export keeps `compare` and the tests' old path working.
+/// re-export keeps `compare`'s old path working (remove once compare uses the new one).
 pub use crate::segment::segment_between;
 
 #[cfg(test)]

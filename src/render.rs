@@ -3,8 +3,8 @@
 //!
 //! Parameters ([`RenderConfig`]): scale `metres_per_pixel` (default 0.05),
 //! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels`
-//! (default 50 M), `scale_bar` [true], `legend` [true], `text_px` (default 14, accepted
-//! 6-64), `region` [none].
+//! (default 50 M), `scale_bar` (default true), `legend` (default true), `text_px`
+//! (default 14, accepted 6-64), `region` (default none).
 //!
 //! Algorithm:
 //!
@@ -306,6 +306,16 @@ pub fn render_with_legend(
         );
     }
 
+    // The strip is cleared of what a region left outside itself (segments running on).
+    let strip_top = f64::from(frame.height - strip);
+    fill_rect(
+        &mut img,
+        0.0,
+        strip_top,
+        f64::from(frame.width),
+        f64::from(strip),
+        [255; 3],
+    );
     let bar_m = scale_bar_length(f64::from(frame.width) * frame.metres_per_pixel / 5.0);
     if cfg.scale_bar {
         draw_scale_bar(&mut img, &frame, bar_m, text_px);
@@ -827,6 +837,27 @@ mod tests {
         let (w2, h2) = text_size("100 m", 14.0);
         assert!(w2 > w1 && w1 > 14.0, "{w1} {w2}");
         assert_eq!((h1, h2), (14.0, 14.0));
+    }
+
+    /// The old bitmap-font API `compare` still calls draws font text of about the old
+    /// size.
+    #[test]
+    fn old_text_api_wraps_the_font() {
+        let mut img = image::RgbImage::from_pixel(80, 30, image::Rgb([255, 255, 255]));
+        draw_text(&mut img, 2, 8, "AB 10", 1, [0, 0, 0]);
+        let rect = [0.0, 0.0, 80.0, 30.0];
+        let (a, b) = dark_rows(&img, rect).expect("text drawn");
+        let h = i64::from(b - a + 1);
+        assert!(
+            (GLYPH_HEIGHT - 1..=GLYPH_HEIGHT + 1).contains(&h),
+            "capitals {h} px tall"
+        );
+        assert!(
+            (6..=9).contains(&a),
+            "capitals start at row {a}, asked for 8"
+        );
+        assert!(text_width("AB 10", 2) > text_width("AB 10", 1));
+        assert!(text_width("AB 10", 1) > 5 * 4);
     }
 
     #[test]

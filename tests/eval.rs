@@ -2,11 +2,12 @@
 //! parsed back) and render, on hand-made maps and a hand-simulated room.
 
 use linemap::Point2;
-use linemap::eval::{EvalConfig, evaluate_truth, match_lines, segment_between};
+use linemap::eval::{EvalConfig, evaluate_truth, match_lines};
 use linemap::io::{Input, LoadStats};
 use linemap::scan::Pose2;
 use linemap::scan::{NO_RETURN, Scan};
 use linemap::segment::Segment;
+use linemap::segment::segment_between;
 
 fn seg(a: (f64, f64), b: (f64, f64)) -> Segment {
     segment_between(Point2::new(a.0, a.1), Point2::new(b.0, b.1))

@@ -1,12 +1,13 @@
 //! Integration tests: the offline Hough method on hand-built worlds with known truth.
 
 use linemap::config::Config;
-use linemap::eval::{EvalConfig, TruthEval, evaluate_truth, segment_between};
+use linemap::eval::{EvalConfig, TruthEval, evaluate_truth};
 use linemap::extract::{LineExtractor, Method, MethodStats};
 use linemap::geom::{Line, Point2};
 use linemap::io::{Input, LoadStats};
 use linemap::pipeline::run_input;
 use linemap::scan::{NO_RETURN, Pose2, Scan};
+use linemap::segment::segment_between;
 use linemap::{PointMap, Segment};
 
 /// SplitMix64 for seeded noise.

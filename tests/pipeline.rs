@@ -1,7 +1,8 @@
 //! Integration tests: the whole pipeline on simulated worlds, against their truth.
 
-use linemap::eval::{EvalConfig, evaluate_truth, segment_between};
+use linemap::eval::{EvalConfig, evaluate_truth};
 use linemap::io::{Input, LoadStats};
+use linemap::segment::segment_between;
 use linemap::synth::{World, simulate};
 use linemap::{Config, Method, Segment};
 

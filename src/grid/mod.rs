@@ -33,7 +33,8 @@
 //!    readings, or non-finite poses, are skipped.
 //! 2. **Extent.** The grid covers the bounding box of all ray ends and origins plus
 //!    `neighbourhood_cells + 1` cells of margin (and half a cell on the low side). More than `max_cells` cells is an
-//!    [`Error::Limit`] naming `grid.max_cells`.
+//!    [`Error::Limit`] naming `grid.max_cells`. The grid's bounds and indexing are a
+//!    [`CellIndex`] ([`OccupancyGrid::cells`]), as EM's and the segment grid's are.
 //! 3. **Counts.** Every free segment is walked with the exact Amanatides-Woo traversal
 //!    ([`raycast::traverse`], in its branch-free flat-index form [`raycast::count_cells`]); each cell it visits (start and end cell included) gets one
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.

@@ -11,8 +11,9 @@
 #![allow(missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use linemap::eval::{EvalConfig, evaluate_truth, segment_between};
+use linemap::eval::{EvalConfig, evaluate_truth};
 use linemap::render::{RenderConfig, render};
+use linemap::segment::segment_between;
 use linemap::{Point2, PointMap, Segment};
 
 /// SplitMix64: a deterministic stream of `u64`.
