@@ -2,11 +2,12 @@
 //! parsed back) and render, on hand-made maps and a hand-simulated room.
 
 use linemap::Point2;
-use linemap::eval::{EvalConfig, evaluate_truth, match_lines, segment_between};
+use linemap::eval::{EvalConfig, evaluate_truth, match_lines};
 use linemap::io::{Input, LoadStats};
 use linemap::scan::Pose2;
 use linemap::scan::{NO_RETURN, Scan};
 use linemap::segment::Segment;
+use linemap::segment::segment_between;
 
 fn seg(a: (f64, f64), b: (f64, f64)) -> Segment {
     segment_between(Point2::new(a.0, a.1), Point2::new(b.0, b.1))
@@ -257,8 +258,10 @@ fn render_draws_points_and_segments_where_they_are() {
     let t = room();
     let scans = scans_of(&t);
     let map = linemap::PointMap::from_scans(&scans, |_, _| true);
+    // Without the legend, whose taller strip would change the frame below.
     let cfg = linemap::render::RenderConfig {
         metres_per_pixel: 0.05,
+        legend: false,
         ..Default::default()
     };
     let img = linemap::render::render(&map, &t, &cfg).unwrap();
