@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::extract::Method;
+use crate::output::{encode_png, json_bytes, write_json};
 
 /// The bundled default input, relative to the repository root.
 pub const DEFAULT_INPUT: &str = "data/office.log.gz";
@@ -405,7 +406,8 @@ pub struct CompareArgs {
         default_value = "incremental,offline,em"
     )]
     pub methods: Vec<Method>,
-    /// Folder for the report (`README.md`, `compare.json`, PNGs). The committed report
+    /// Folder for the report (`README.md`, `compare.json`, `index.html`, SVG and PNG
+    /// figures, SVG maps). The committed report
     /// in `maps/` is regenerated only by naming it.
     #[arg(long, default_value = "out/compare")]
     pub out_dir: PathBuf,
@@ -1183,30 +1185,6 @@ fn synth(args: SynthArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// Serialises `value` as pretty JSON and writes it atomically.
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    crate::pipeline::write_atomic(path, &json_bytes(value)?)
-}
-
-/// Pretty JSON with a final newline.
-pub fn json_bytes(value: &impl serde::Serialize) -> Result<Vec<u8>> {
-    let mut bytes =
-        serde_json::to_vec_pretty(value).map_err(|e| Error::Config(format!("json: {e}")))?;
-    bytes.push(b'\n');
-    Ok(bytes)
-}
-
-/// Encodes an image as PNG bytes.
-pub fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| Error::Image(e.to_string()))?;
-    Ok(bytes)
 }
 
 /// A spinner on stderr, hidden when quiet or when stderr is not a terminal.

@@ -17,6 +17,9 @@
 //! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each new set
 //! removes those older than [`STALE_AFTER`] from its folder (younger ones may belong to a
 //! run still staging) and counts them.
+//!
+//! Also the encoders every writer shares: [`json_bytes`] (pretty JSON), [`write_json`]
+//! (that, written atomically), [`encode_png`].
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -164,6 +167,30 @@ pub fn remove_stale(dir: &Path, age: Duration) -> usize {
         })
         .filter(|e| std::fs::remove_file(e.path()).is_ok())
         .count()
+}
+
+/// Serialises `value` as pretty JSON and writes it atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    crate::pipeline::write_atomic(path, &json_bytes(value)?)
+}
+
+/// Pretty JSON with a final newline.
+pub fn json_bytes(value: &impl serde::Serialize) -> Result<Vec<u8>> {
+    let mut bytes =
+        serde_json::to_vec_pretty(value).map_err(|e| Error::Config(format!("json: {e}")))?;
+    bytes.push(b'\n');
+    Ok(bytes)
+}
+
+/// Encodes an image as PNG bytes.
+pub fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::Image(e.to_string()))?;
+    Ok(bytes)
 }
 
 #[cfg(test)]

@@ -664,3 +664,144 @@ fn convert_and_the_robotics_outputs() {
         "{err}"
     );
 }
+
+/// Checks that `text` is one well-formed XML element tree (tags balanced and properly
+/// nested, one root) whose root is `<svg`; returns the tag names seen.
+fn check_xml(text: &str, what: &str) -> Vec<String> {
+    let body = text.trim();
+    assert!(body.starts_with("<svg"), "{what}: starts {:?}", &body[..40]);
+    let mut stack: Vec<String> = Vec::new();
+    let mut names = Vec::new();
+    let mut roots = 0;
+    let mut rest = body;
+    while let Some(i) = rest.find('<') {
+        let j = rest[i..].find('>').map(|j| i + j).expect("unclosed tag");
+        let tag = &rest[i + 1..j];
+        rest = &rest[j + 1..];
+        if tag.starts_with('?') || tag.starts_with('!') {
+            continue;
+        }
+        if let Some(name) = tag.strip_prefix('/') {
+            let open = stack.pop().unwrap_or_default();
+            assert_eq!(open, name.trim(), "{what}: </{name}> closes <{open}>");
+            continue;
+        }
+        let name: String = tag.chars().take_while(|c| !c.is_whitespace() && *c != '/').collect();
+        if stack.is_empty() {
+            roots += 1;
+        }
+        names.push(name.clone());
+        if !tag.ends_with('/') {
+            stack.push(name);
+        }
+    }
+    assert!(stack.is_empty(), "{what}: unclosed {stack:?}");
+    assert_eq!(roots, 1, "{what}: one root element");
+    names
+}
+
+/// Issue 15: `compare` writes every figure as SVG and PNG, an SVG map per dataset and
+/// method, and an `index.html` that shows them with the tables' numbers.
+#[test]
+fn compare_writes_vector_figures_maps_and_a_web_page() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("report");
+    let out = linemap()
+        .arg("compare")
+        .arg(repo.join("data/office.log.gz"))
+        .args(["--methods", "incremental,offline", "--no-scan-extractors"])
+        .args([
+            "--sweep",
+            "incremental:extract.incremental.split_merge.split_threshold_m=0.035,0.11",
+            "--sweep",
+            "offline:extract.offline.accu_min=12",
+            "-q",
+            "--out-dir",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |name: &str| {
+        std::fs::read_to_string(out_dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+
+    // Figures: well-formed SVG with labelled axes and units; PNGs that decode, readable.
+    let figures = read("figures.svg");
+    check_xml(&figures, "figures.svg");
+    for label in [
+        "segments (count)",
+        "extraction + merge (s, log axis)",
+        "mean distance to the map (cm)",
+        "office",
+        "incremental",
+        "offline",
+    ] {
+        assert!(figures.contains(label), "figures.svg lacks {label:?}");
+    }
+    let sweep = read("sweep.svg");
+    check_xml(&sweep, "sweep.svg");
+    for label in [
+        "segments (count, log axis)",
+        "error per point (cm)",
+        "extract.offline.accu_min",
+        // Each point labelled with its setting.
+        "0.035",
+        "0.11",
+    ] {
+        assert!(sweep.contains(label), "sweep.svg lacks {label:?}");
+    }
+    for png in ["figures.png", "sweep.png", "office.maps.png"] {
+        let img = image::open(out_dir.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert!(img.width() >= 1200 || png.ends_with("maps.png"), "{png}");
+        // Text and bars: not a blank page.
+        let rgb = img.to_rgb8();
+        let dark = rgb.pixels().filter(|p| p.0.iter().all(|&c| c < 100)).count();
+        assert!(dark > 500, "{png}: {dark} dark pixels");
+    }
+
+    // The maps: one SVG per method, a line per segment, the points bounded.
+    let json: serde_json::Value = serde_json::from_str(&read("compare.json")).unwrap();
+    let ds = &json["datasets"][0];
+    for (k, method) in ["incremental", "offline"].iter().enumerate() {
+        let name = format!("office.{method}.svg");
+        let svg = read(&name);
+        let tags = check_xml(&svg, &name);
+        let segments = ds["runs"][k]["figures"]["segments"].as_u64().unwrap();
+        assert!(segments > 10);
+        let lines = tags.iter().filter(|t| *t == "line").count() as u64;
+        assert_eq!(lines, segments, "{name}");
+        assert!(svg.contains("viewBox=\""), "{name}");
+        assert!(svg.len() < 1_000_000, "{name}: {} bytes", svg.len());
+        assert_eq!(ds["map_svgs"][k]["file"].as_str(), Some(name.as_str()));
+    }
+
+    // The page: self-contained, showing the figures, the maps and the tables' numbers.
+    let html = read("index.html");
+    let md = read("README.md");
+    assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
+    assert!(!html.contains("http://") && !html.contains("https://"), "no external links");
+    for file in [
+        "figures.svg",
+        "sweep.svg",
+        "office.incremental.svg",
+        "office.offline.svg",
+    ] {
+        assert!(html.contains(&format!("src=\"{file}\"")), "index.html lacks {file}");
+    }
+    for (k, run) in ds["runs"].as_array().unwrap().iter().enumerate() {
+        let f = &run["figures"];
+        let err = format!("{:.2}", f["error"]["mean_m"].as_f64().unwrap() * 100.0);
+        let segs = f["segments"].as_u64().unwrap().to_string();
+        for cell in [&err, &segs] {
+            assert!(md.contains(&format!("| {cell} |")), "run {k}: README lacks {cell}");
+            assert!(html.contains(&format!(">{cell}</td>")), "run {k}: html lacks {cell}");
+        }
+    }
+    assert!(md.contains("[index.html](index.html)"));
+}

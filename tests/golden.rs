@@ -22,7 +22,7 @@ fn golden_office_maps() {
         let got = out.line_map();
         let path = repo(&format!("maps/office.{method}.lines.json"));
         if update {
-            linemap::cli::write_json(&path, &got).unwrap();
+            linemap::output::write_json(&path, &got).unwrap();
             continue;
         }
         let want: LineMapJson = serde_json::from_slice(&std::fs::read(&path).unwrap_or_else(|e| {

@@ -1,5 +1,5 @@
-//! `linemap compare`: every method on every dataset, as a Markdown report with PNG plots
-//! in the manner of Sack & Burgard's Fig. 3.
+//! `linemap compare`: every method on every dataset, as a Markdown report and a web page
+//! with SVG and PNG figures in the manner of Sack & Burgard's Fig. 3.
 //!
 //! Parameters ([`CompareOptions`]): the inputs (files, or folders searched recursively
 //! for logs), the methods (default incremental, offline, em), the output folder (default maps), the
@@ -24,15 +24,21 @@
 //!    per-point error against the number of segments: methods compared at equal map
 //!    size.
 //!
-//! Outputs in the folder: `README.md` (tables, links), `compare.json` (every figure),
-//! `figures.png` (segments, runtime on a log axis, error per point: bars per dataset and
-//! method), `<dataset>.maps.png`, and `sweep.png`.
+//! Outputs in the folder, each file written atomically:
+//!
+//! - [`tables`]: `README.md` (the Markdown report: tables, links) and `compare.json`
+//!   (every figure);
+//! - [`figures`]: `figures.svg` and `.png` (segments, runtime on a log axis, error per
+//!   point: bars per dataset and method), `sweep.svg` and `.png` (error against
+//!   segments, each point labelled with its setting), `<dataset>.maps.png` (the methods'
+//!   maps side by side) and `<dataset>.<method>.svg` (one zoomable vector map each);
+//! - [`html`]: `index.html`, one self-contained page with the tables, the figures and
+//!   the SVG maps.
 
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use image::RgbImage;
 use serde::Serialize;
 
 use crate::config::Config;
@@ -40,9 +46,12 @@ use crate::error::{Error, Result};
 use crate::extract::Method;
 use crate::io::Input;
 use crate::point_map::PointMap;
-use crate::render::{GLYPH_HEIGHT, PALETTE, RenderConfig, draw_text, fill_rect, text_width};
 use crate::report::ErrorStats;
 use crate::segment::Segment;
+
+pub mod figures;
+pub mod html;
+pub mod tables;
 
 /// A sweep of one numeric config key for one method.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -272,6 +281,8 @@ pub struct DatasetResult {
     pub scan_extractors: Vec<ScanExtractorRun>,
     /// The side-by-side maps PNG, relative to the output folder.
     pub maps_png: Option<String>,
+    /// Each method's SVG map, relative to the output folder.
+    pub map_svgs: Vec<figures::MapSvg>,
 }
 
 impl DatasetResult {
@@ -289,6 +300,7 @@ impl DatasetResult {
             sweeps: Vec::new(),
             scan_extractors: Vec::new(),
             maps_png: None,
+            map_svgs: Vec::new(),
         }
     }
 }
@@ -600,10 +612,12 @@ pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
         names.push(name.clone());
         let (mut ds, maps, map) = compare_one(input, &name, opts);
         if ds.points > 0 {
-            let img = side_by_side(&map, &maps, opts)?;
+            let img = figures::side_by_side(&map, &maps, opts)?;
             let file = format!("{name}.maps.png");
-            write_png(&opts.out_dir.join(&file), &img)?;
+            let png = crate::output::encode_png(&img)?;
+            crate::pipeline::write_atomic(&opts.out_dir.join(&file), &png)?;
             ds.maps_png = Some(file);
+            ds.map_svgs = figures::write_map_svgs(&name, &map, &maps, &opts.out_dir)?;
         }
         datasets.push(ds);
     }
@@ -616,660 +630,26 @@ pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
     write_report(&cmp, &opts.out_dir)
 }
 
-/// Writes `compare.json`, `figures.png`, `sweep.png` (when there are sweeps) and
-/// `README.md` into `out_dir`; returns the Markdown file's path.
+/// Writes the report into `out_dir`: `compare.json`, `README.md`, `figures.svg` and
+/// `.png`, `sweep.svg` and `.png` (when there are sweeps) and `index.html`; returns the
+/// Markdown file's path. The maps (`<dataset>.maps.png`, `<dataset>.<method>.svg`) are
+/// written by [`run_compare`] as each dataset finishes.
 pub fn write_report(cmp: &Comparison, out_dir: &Path) -> Result<PathBuf> {
-    let opts_out = out_dir;
-    crate::cli::write_json(&opts_out.join("compare.json"), cmp)?;
-    write_png(&opts_out.join("figures.png"), &figures_plot(cmp))?;
     let has_sweep = cmp.datasets.iter().any(|d| !d.sweeps.is_empty());
+    figures::figures_plot(cmp)?.write(out_dir, "figures")?;
     if has_sweep {
-        write_png(&opts_out.join("sweep.png"), &sweep_plot(cmp))?;
+        figures::sweep_plot(cmp)?.write(out_dir, "sweep")?;
     }
-    let md = markdown(cmp, has_sweep);
-    let path = opts_out.join("README.md");
-    crate::pipeline::write_atomic(&path, md.as_bytes())?;
-    Ok(path)
-}
-
-fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
-    crate::pipeline::write_atomic(path, &crate::cli::encode_png(img)?)
-}
-
-const WHITE: [u8; 3] = [255, 255, 255];
-const BLACK: [u8; 3] = [0, 0, 0];
-const GREY: [u8; 3] = [200, 200, 200];
-
-/// The colour of method `i` in the plots.
-fn method_colour(i: usize) -> [u8; 3] {
-    PALETTE[i % PALETTE.len()]
-}
-
-/// Pastes `src` into `dst` with its top-left corner at `(x, y)` (clipped).
-fn paste(dst: &mut RgbImage, src: &RgbImage, x: u32, y: u32) {
-    for (i, j, p) in src.enumerate_pixels() {
-        let (u, v) = (x + i, y + j);
-        if u < dst.width() && v < dst.height() {
-            dst.put_pixel(u, v, *p);
-        }
-    }
-}
-
-/// The methods' maps of one dataset side by side at one scale, each under a title.
-pub fn side_by_side(
-    map: &PointMap,
-    maps: &[(Method, Option<Vec<Segment>>)],
-    opts: &CompareOptions,
-) -> Result<RgbImage> {
-    let base = &opts.config.render;
-    let all: Vec<Segment> = maps
-        .iter()
-        .filter_map(|(_, s)| s.as_ref())
-        .flatten()
-        .cloned()
-        .collect();
-    let (lo, hi) = crate::render::extent(map, &all)
-        .unwrap_or((crate::geom::Point2::origin(), crate::geom::Point2::origin()));
-    let avail = f64::from(opts.map_width_px.saturating_sub(2 * base.margin_px).max(50));
-    let mpp = base
-        .metres_per_pixel
-        .max((hi.x - lo.x) / avail)
-        .max((hi.y - lo.y) / (1.5 * avail));
-    let rcfg = RenderConfig {
-        metres_per_pixel: mpp,
-        line_width_px: base.line_width_px.min(2.0),
-        ..base.clone()
-    };
-    let title_h = 34u32;
-    let gap = 12u32;
-    let mut panels = Vec::new();
-    for (method, segs) in maps {
-        // Every panel gets the same extent: the points plus two corner markers.
-        let mut m = PointMap {
-            points: map.points.clone(),
-            scans: Vec::new(),
-        };
-        m.points.push(lo);
-        m.points.push(hi);
-        let (img, sub) = match segs {
-            Some(s) => (
-                crate::render::render(&m, s, &rcfg)?,
-                format!("{} SEGMENTS", s.len()),
-            ),
-            None => (crate::render::render(&m, &[], &rcfg)?, "FAILED".to_string()),
-        };
-        panels.push((img, method.name().to_uppercase(), sub));
-    }
-    let w: u32 = panels.iter().map(|(p, _, _)| p.width() + gap).sum::<u32>() + gap;
-    let h: u32 = panels.iter().map(|(p, _, _)| p.height()).max().unwrap_or(1) + title_h;
-    let mut out = RgbImage::from_pixel(w.max(1), h, image::Rgb(WHITE));
-    let mut x = gap;
-    for (p, title, sub) in &panels {
-        draw_text(&mut out, i64::from(x), 4, title, 2, BLACK);
-        draw_text(&mut out, i64::from(x), 22, sub, 1, BLACK);
-        paste(&mut out, p, x, title_h);
-        x += p.width() + gap;
-    }
-    Ok(out)
-}
-
-/// A 1-2-5 step of about `range / 5`.
-fn nice_step(range: f64) -> f64 {
-    if !(range.is_finite() && range > 0.0) {
-        return 1.0;
-    }
-    let raw = range / 5.0;
-    let e = raw.log10().floor();
-    let base = 10f64.powf(e);
-    let f = raw / base;
-    let m = if f <= 1.0 {
-        1.0
-    } else if f <= 2.0 {
-        2.0
-    } else if f <= 5.0 {
-        5.0
-    } else {
-        10.0
-    };
-    m * base
-}
-
-/// A tick label: few digits, no trailing zeros.
-fn tick_label(v: f64) -> String {
-    if v == 0.0 {
-        return "0".into();
-    }
-    let a = v.abs();
-    let s = if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        format!("{v:.1}")
-    } else if a >= 0.01 {
-        format!("{v:.3}")
-    } else {
-        format!("{v:.0e}")
-    };
-    if s.contains('.') && !s.contains('e') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    }
-}
-
-/// A metric of the bar plot.
-struct Metric {
-    title: &'static str,
-    log: bool,
-    /// `values[dataset][method]`.
-    values: Vec<Vec<Option<f64>>>,
-}
-
-/// Sack & Burgard Fig. 3: a bar panel per metric, a row per dataset, a bar per method.
-fn figures_plot(cmp: &Comparison) -> RgbImage {
-    let get = |f: &dyn Fn(&RunFigures) -> f64| -> Vec<Vec<Option<f64>>> {
-        cmp.datasets
-            .iter()
-            .map(|d| {
-                cmp.methods
-                    .iter()
-                    .map(|m| {
-                        d.runs
-                            .iter()
-                            .find(|r| r.method == *m)
-                            .and_then(|r| r.figures.as_ref())
-                            .map(f)
-                    })
-                    .collect()
-            })
-            .collect()
-    };
-    let metrics = [
-        Metric {
-            title: "SEGMENTS",
-            log: false,
-            values: get(&|f| f.segments as f64),
-        },
-        Metric {
-            title: "RUNTIME, s (LOG AXIS)",
-            log: true,
-            values: get(&|f| f.runtime_s),
-        },
-        Metric {
-            title: "ERROR PER POINT, cm",
-            log: false,
-            values: get(&|f| f.error.mean_m * 100.0),
-        },
-    ];
-    let labels: Vec<String> = cmp.datasets.iter().map(|d| d.name.clone()).collect();
-    bar_chart(&labels, &cmp.methods, &metrics)
-}
-
-fn bar_chart(labels: &[String], methods: &[Method], metrics: &[Metric]) -> RgbImage {
-    let nm = methods.len().max(1) as u32;
-    let bar_h = 7u32;
-    let row_h = nm * bar_h + 8;
-    let label_w = labels
-        .iter()
-        .map(|l| text_width(l, 1))
-        .max()
-        .unwrap_or(0)
-        .max(40) as u32
-        + 12;
-    let panel_w = 300u32;
-    let panel_gap = 30u32;
-    let top = 56u32;
-    let bottom = 30u32;
-    let rows = labels.len().max(1) as u32;
-    let plot_h = rows * row_h;
-    let w = label_w + metrics.len() as u32 * (panel_w + panel_gap) + 10;
-    let h = top + plot_h + bottom;
-    let mut img = RgbImage::from_pixel(w, h, image::Rgb(WHITE));
-    // Legend.
-    let mut lx = 10i64;
-    for (i, m) in methods.iter().enumerate() {
-        fill_rect(&mut img, lx as f64, 8.0, 10.0, 8.0, method_colour(i));
-        draw_text(&mut img, lx + 14, 9, &m.name().to_uppercase(), 1, BLACK);
-        lx += 14 + text_width(m.name(), 1) + 20;
-    }
-    // Dataset labels.
-    for (k, l) in labels.iter().enumerate() {
-        let y = top + k as u32 * row_h + (row_h - GLYPH_HEIGHT as u32) / 2;
-        draw_text(&mut img, 6, i64::from(y), &l.to_uppercase(), 1, BLACK);
-    }
-    for (pi, metric) in metrics.iter().enumerate() {
-        let x0 = f64::from(label_w + pi as u32 * (panel_w + panel_gap));
-        let pw = f64::from(panel_w);
-        let vals: Vec<f64> = metric
-            .values
-            .iter()
-            .flatten()
-            .flatten()
-            .copied()
-            .filter(|v| v.is_finite() && (!metric.log || *v > 0.0))
-            .collect();
-        let vmax = vals.iter().copied().fold(0.0, f64::max);
-        // The axis: linear [0, max], or log decades around the values.
-        let (lo, hi) = if metric.log {
-            let vmin = vals.iter().copied().fold(f64::INFINITY, f64::min);
-            if vals.is_empty() {
-                (-3.0, 1.0)
-            } else {
-                let lo = vmin.log10().floor();
-                (lo, vmax.log10().ceil().max(lo + 1.0))
-            }
-        } else {
-            let step = nice_step(vmax.max(1e-9));
-            (0.0, (vmax / step).ceil().max(1.0) * step)
-        };
-        let pos = |v: f64| -> f64 {
-            let t = if metric.log {
-                (v.max(1e-300).log10() - lo) / (hi - lo)
-            } else {
-                (v - lo) / (hi - lo)
-            };
-            x0 + t.clamp(0.0, 1.0) * pw
-        };
-        draw_text(
-            &mut img,
-            x0 as i64,
-            i64::from(top) - 28,
-            metric.title,
-            1,
-            BLACK,
-        );
-        // Grid and ticks.
-        let ticks: Vec<f64> = if metric.log {
-            (lo as i64..=hi as i64)
-                .map(|e| 10f64.powi(e as i32))
-                .collect()
-        } else {
-            let step = nice_step(hi);
-            (0..=((hi / step).round() as i64))
-                .map(|k| k as f64 * step)
-                .collect()
-        };
-        for t in ticks {
-            let x = pos(t);
-            fill_rect(&mut img, x, f64::from(top), 1.0, f64::from(plot_h), GREY);
-            let s = tick_label(t);
-            let tw = text_width(&s, 1) as f64;
-            draw_text(
-                &mut img,
-                (x - tw / 2.0) as i64,
-                i64::from(top + plot_h + 6),
-                &s,
-                1,
-                BLACK,
-            );
-        }
-        fill_rect(&mut img, x0, f64::from(top), 1.0, f64::from(plot_h), BLACK);
-        fill_rect(&mut img, x0, f64::from(top + plot_h), pw, 1.0, BLACK);
-        for (k, row) in metric.values.iter().enumerate() {
-            for (mi, v) in row.iter().enumerate() {
-                let y = f64::from(top + k as u32 * row_h + 4 + mi as u32 * bar_h);
-                match v {
-                    Some(v) if v.is_finite() => {
-                        let x1 = pos(*v);
-                        let start = if metric.log { x0 } else { pos(0.0) };
-                        fill_rect(
-                            &mut img,
-                            start + 1.0,
-                            y,
-                            (x1 - start).max(1.0),
-                            6.0,
-                            method_colour(mi),
-                        );
-                    }
-                    _ => draw_text(&mut img, x0 as i64 + 4, y as i64, "x", 1, method_colour(mi)),
-                }
-            }
-        }
-    }
-    img
-}
-
-/// Error versus number of segments: a panel per dataset, a polyline per method.
-fn sweep_plot(cmp: &Comparison) -> RgbImage {
-    let panels: Vec<&DatasetResult> = cmp
-        .datasets
-        .iter()
-        .filter(|d| !d.sweeps.is_empty())
-        .collect();
-    let (pw, ph) = (320u32, 230u32);
-    let cols = 3u32.min(panels.len().max(1) as u32);
-    let rows = (panels.len() as u32).div_ceil(cols).max(1);
-    let legend_h = 40u32;
-    let mut img = RgbImage::from_pixel(cols * pw, rows * ph + legend_h, image::Rgb(WHITE));
-    let mut lx = 10i64;
-    for (i, m) in cmp.methods.iter().enumerate() {
-        fill_rect(&mut img, lx as f64, 8.0, 10.0, 8.0, method_colour(i));
-        draw_text(&mut img, lx + 14, 9, &m.name().to_uppercase(), 1, BLACK);
-        lx += 14 + text_width(m.name(), 1) + 20;
-    }
-    let label = "X: SEGMENTS (LOG AXIS)  Y: ERROR PER POINT, cm";
-    draw_text(&mut img, 10, 24, label, 1, BLACK);
-    for (k, d) in panels.iter().enumerate() {
-        let ox = f64::from((k as u32 % cols) * pw);
-        let oy = f64::from(legend_h + (k as u32 / cols) * ph);
-        let (l, r, t, b) = (
-            ox + 44.0,
-            ox + f64::from(pw) - 14.0,
-            oy + 22.0,
-            oy + f64::from(ph) - 26.0,
-        );
-        draw_text(
-            &mut img,
-            (ox + 44.0) as i64,
-            (oy + 6.0) as i64,
-            &d.name.to_uppercase(),
-            1,
-            BLACK,
-        );
-        let pts: Vec<(f64, f64)> = d
-            .sweeps
-            .iter()
-            .flat_map(|s| s.points.iter())
-            .filter_map(|p| Some((p.segments? as f64, p.error_mean_m? * 100.0)))
-            .filter(|(s, e)| *s > 0.0 && e.is_finite())
-            .collect();
-        fill_rect(&mut img, l, t, 1.0, b - t, BLACK);
-        fill_rect(&mut img, l, b, r - l, 1.0, BLACK);
-        if pts.is_empty() {
-            draw_text(
-                &mut img,
-                (l + 10.0) as i64,
-                ((t + b) / 2.0) as i64,
-                "NO RUNS",
-                1,
-                BLACK,
-            );
-            continue;
-        }
-        let smin = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-        let smax = pts.iter().map(|p| p.0).fold(0.0, f64::max);
-        let emax = pts.iter().map(|p| p.1).fold(0.0, f64::max);
-        let (xlo, mut xhi) = (smin.log10().floor(), smax.log10().ceil());
-        if xhi <= xlo {
-            xhi = xlo + 1.0;
-        }
-        let ystep = nice_step(emax.max(1e-6));
-        let yhi = (emax / ystep).ceil().max(1.0) * ystep;
-        let px = |s: f64| l + (s.log10() - xlo) / (xhi - xlo) * (r - l);
-        let py = |e: f64| b - (e / yhi).clamp(0.0, 1.0) * (b - t);
-        for e in xlo as i64..=xhi as i64 {
-            let v = 10f64.powi(e as i32);
-            let x = px(v);
-            fill_rect(&mut img, x, t, 1.0, b - t, GREY);
-            let s = tick_label(v);
-            draw_text(
-                &mut img,
-                (x - text_width(&s, 1) as f64 / 2.0) as i64,
-                (b + 6.0) as i64,
-                &s,
-                1,
-                BLACK,
-            );
-        }
-        for k in 0..=((yhi / ystep).round() as i64) {
-            let v = k as f64 * ystep;
-            let y = py(v);
-            fill_rect(&mut img, l, y, r - l, 1.0, GREY);
-            let s = tick_label(v);
-            draw_text(
-                &mut img,
-                (l - 4.0) as i64 - text_width(&s, 1),
-                (y - 3.0) as i64,
-                &s,
-                1,
-                BLACK,
-            );
-        }
-        for s in &d.sweeps {
-            let mi = cmp.methods.iter().position(|m| *m == s.method).unwrap_or(0);
-            let c = method_colour(mi);
-            let mut line: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .filter_map(|p| Some((p.segments? as f64, p.error_mean_m? * 100.0)))
-                .filter(|(s, _)| *s > 0.0)
-                .map(|(s, e)| (px(s), py(e)))
-                .collect();
-            line.sort_by(|a, b| a.0.total_cmp(&b.0));
-            for w in line.windows(2) {
-                crate::render::draw_line(&mut img, w[0], w[1], 1.5, c);
-            }
-            for p in &line {
-                fill_rect(&mut img, p.0 - 2.0, p.1 - 2.0, 4.0, 4.0, c);
-            }
-        }
-    }
-    img
-}
-
-fn fmt_opt(v: Option<f64>, scale: f64, digits: usize) -> String {
-    match v {
-        Some(v) if v.is_finite() => format!("{:.*}", digits, v * scale),
-        _ => "-".into(),
-    }
-}
-
-/// The Markdown report.
-fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let _ = writeln!(s, "# Line-extraction methods compared\n");
-    let _ = writeln!(
-        s,
-        "Generated by `{}` (linemap {}), run from the repository root: every method on the same static \
-         points of each dataset (after the dynamic-beam filter), followed by the shared \
-         merge-and-extend stage. Runtime = extraction + merge, seconds. Error = Sack & Burgard's mean \
-         distance of the points within 1 m of a segment. Truth columns only for simulated \
-         logs with a `<stem>.truth.json`: coverage, precision and phantom length as in \
-         `linemap eval`; TruePos/FalsePos and σΔr, σΔα are Nguyen et al.'s chi-square line-matching \
-         figures. Duplicated = the share of the map's length that lies within 15 cm of a longer \
-         segment of nearly the same direction seen from the same side (`linemap eval`; the \
-         two faces of a thick wall are not duplicates); `a → b` gives a baseline map's share \
-         (an earlier version's, `--baseline`) and this run's.\n",
-        cmp.command, cmp.tool_version
-    );
-    let _ = writeln!(
-        s,
-        "![segments, runtime, error per dataset and method](figures.png)\n"
-    );
-    let _ = writeln!(
-        s,
-        "| dataset | points | method | segments | length (m) | error (cm) | duplicated | runtime (s) | coverage | precision | phantom (m) | seg/wall | TruePos (observed) | FalsePos | σΔr (cm) | σΔα (deg) |"
-    );
-    let _ = writeln!(
-        s,
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    );
-    for d in &cmp.datasets {
-        if let Some(f) = &d.failed
-            && d.runs.is_empty()
-        {
-            let _ = writeln!(
-                s,
-                "| {} | - | all | failed: {} | | | | | | | | | | | | |",
-                d.name,
-                md_escape(f)
-            );
-            continue;
-        }
-        for r in &d.runs {
-            match (&r.figures, &r.failed) {
-                (Some(f), _) => {
-                    let t = f.truth.as_ref();
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | {} | {:.1} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                        d.name,
-                        d.points,
-                        r.method,
-                        f.segments,
-                        f.length_m,
-                        f.error.mean_m * 100.0,
-                        fmt_dup(f),
-                        fmt_secs(f.runtime_s),
-                        fmt_opt(t.map(|t| t.coverage), 1.0, 3),
-                        fmt_opt(t.map(|t| t.precision), 1.0, 3),
-                        fmt_opt(t.map(|t| t.phantom_length_m), 1.0, 2),
-                        fmt_opt(t.map(|t| t.segments_per_observed_wall), 1.0, 2),
-                        t.map(|t| format!(
-                            "{:.3} ({})",
-                            t.true_pos,
-                            fmt_opt(t.true_pos_observed, 1.0, 3)
-                        ))
-                        .unwrap_or_else(|| "-".into()),
-                        fmt_opt(t.map(|t| t.false_pos), 1.0, 3),
-                        fmt_opt(t.and_then(|t| t.sigma_dr_m), 100.0, 2),
-                        fmt_opt(
-                            t.and_then(|t| t.sigma_dalpha_rad),
-                            180.0 / std::f64::consts::PI,
-                            2
-                        ),
-                    );
-                }
-                (None, f) => {
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | failed: {} | | | | | | | | | | | | |",
-                        d.name,
-                        d.points,
-                        r.method,
-                        md_escape(f.as_deref().unwrap_or("unknown"))
-                    );
-                }
-            }
-        }
-    }
-    for d in cmp.datasets.iter().filter(|d| !d.runs.is_empty()) {
-        if let Some(f) = &d.failed {
-            let _ = writeln!(s, "\n{}: {}", d.name, md_escape(f));
-        }
-    }
-    let _ = writeln!(s, "\n## Maps\n");
-    for d in &cmp.datasets {
-        if let Some(p) = &d.maps_png {
-            let _ = writeln!(
-                s,
-                "### {}\n\n`{}`\n\n![{} maps]({})\n",
-                d.name,
-                d.input.display(),
-                d.name,
-                p
-            );
-        }
-    }
-    let extractors: Vec<&str> = cmp
-        .datasets
-        .iter()
-        .flat_map(|d| d.scan_extractors.iter().map(|r| r.extractor.as_str()))
-        .fold(Vec::new(), |mut v, n| {
-            if !v.contains(&n) {
-                v.push(n);
-            }
-            v
-        });
-    if !extractors.is_empty() {
-        let _ = writeln!(
-            s,
-            "## The incremental method with each per-scan extractor\n"
-        );
-        let _ = writeln!(
-            s,
-            "Nguyen et al.'s per-scan extractors (`--scan-extractor`, `src/scan_lines/`) in place of \
-             the incremental method's built-in split-and-merge (its row above); each cell is \
-             segments / error (cm) / extraction + merge (s).\n"
-        );
-        let _ = writeln!(s, "| dataset | {} |", extractors.join(" | "));
-        let _ = writeln!(s, "|---|{}", "---:|".repeat(extractors.len()));
-        for d in cmp
-            .datasets
-            .iter()
-            .filter(|d| !d.scan_extractors.is_empty())
-        {
-            let cells: Vec<String> = extractors
-                .iter()
-                .map(
-                    |n| match d.scan_extractors.iter().find(|r| r.extractor == *n) {
-                        Some(ScanExtractorRun {
-                            segments: Some(k),
-                            error_mean_m: Some(e),
-                            runtime_s: Some(t),
-                            ..
-                        }) => format!("{k} / {:.2} / {}", e * 100.0, fmt_secs(*t)),
-                        Some(r) => format!(
-                            "failed: {}",
-                            md_escape(r.failed.as_deref().unwrap_or("unknown"))
-                        ),
-                        None => "-".into(),
-                    },
-                )
-                .collect();
-            let _ = writeln!(s, "| {} | {} |", d.name, cells.join(" | "));
-        }
-        let _ = writeln!(s);
-    }
-    if has_sweep {
-        let _ = writeln!(s, "## Error versus number of segments\n");
-        let _ = writeln!(
-            s,
-            "Each method's main threshold swept; methods compare at equal map size.\n\n![error versus segments](sweep.png)\n"
-        );
-        let _ = writeln!(
-            s,
-            "| dataset | method | setting | value | segments | error (cm) |"
-        );
-        let _ = writeln!(s, "|---|---|---|---:|---:|---:|");
-        for d in &cmp.datasets {
-            for sw in &d.sweeps {
-                for p in &sw.points {
-                    let (seg, err) = match (&p.failed, p.segments, p.error_mean_m) {
-                        (None, Some(n), Some(e)) => (n.to_string(), format!("{:.2}", e * 100.0)),
-                        (f, _, _) => (
-                            format!("failed: {}", md_escape(f.as_deref().unwrap_or("unknown"))),
-                            String::new(),
-                        ),
-                    };
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | `{}` | {} | {} | {} |",
-                        d.name, sw.method, sw.path, p.value, seg, err
-                    );
-                }
-            }
-        }
-    }
-    s
-}
-
-/// Seconds with three significant digits.
-/// The duplicated share as a percentage, with the baseline's before it when known.
-fn fmt_dup(f: &RunFigures) -> String {
-    match f.baseline_duplicated_share {
-        Some(b) => format!("{:.1} % → {:.1} %", b * 100.0, f.duplicated_share * 100.0),
-        None => format!("{:.1} %", f.duplicated_share * 100.0),
-    }
-}
-
-fn fmt_secs(v: f64) -> String {
-    if v >= 10.0 {
-        format!("{v:.1}")
-    } else if v >= 0.01 {
-        format!("{v:.3}")
-    } else {
-        format!("{v:.2e}")
-    }
-}
-
-/// Keeps a message on one table cell.
-fn md_escape(s: &str) -> String {
-    s.replace('|', "\\|").replace('\n', " ")
+    crate::pipeline::write_atomic(
+        &out_dir.join("index.html"),
+        html::index_html(cmp, has_sweep).as_bytes(),
+    )?;
+    tables::write_tables(cmp, out_dir, has_sweep)
 }
 
 #[cfg(test)]
 mod tests {
+    use super::figures::{nice_step, range_label, side_by_side, tick_label};
     use super::*;
 
     #[test]
@@ -1301,6 +681,11 @@ mod tests {
         assert_eq!(tick_label(0.5), "0.5");
         assert_eq!(tick_label(20.0), "20");
         assert_eq!(tick_label(0.001), "1e-3");
+        // Enough decimals that neighbouring ticks differ.
+        assert_eq!(range_label(2.05, 0.3), "2.05");
+        assert_eq!(range_label(2.1, 0.3), "2.1");
+        assert_eq!(range_label(20.0, 60.0), "20");
+        assert_eq!(range_label(-0.0, 1.0), "0");
     }
 
     #[test]
@@ -1401,8 +786,11 @@ mod tests {
         assert_eq!(ds.sweeps[0].points.len(), 3);
         let img = side_by_side(&map, &maps, &opts).unwrap();
         assert!(img.width() > 3 * 100 && img.width() <= 3 * 400 + 4 * 12);
-        write_png(&out.join("room.maps.png"), &img).unwrap();
+        let png = crate::output::encode_png(&img).unwrap();
+        crate::pipeline::write_atomic(&out.join("room.maps.png"), &png).unwrap();
         ds.maps_png = Some("room.maps.png".into());
+        ds.map_svgs = figures::write_map_svgs("room", &map, &maps, &out).unwrap();
+        assert_eq!(ds.map_svgs.len(), 3);
         let cmp = Comparison {
             tool_version: "test",
             command: "linemap compare room.log".into(),
@@ -1418,8 +806,22 @@ mod tests {
         assert!(md.contains("## The incremental method with each per-scan extractor"));
         let r = &cmp.datasets[0].scan_extractors[0];
         assert!(r.extractor == "ransac" && r.segments.unwrap() >= 4, "{r:?}");
-        for f in ["figures.png", "sweep.png", "compare.json"] {
+        for f in [
+            "figures.png",
+            "figures.svg",
+            "sweep.png",
+            "sweep.svg",
+            "compare.json",
+            "index.html",
+            "room.em.svg",
+        ] {
             assert!(out.join(f).is_file(), "{f}");
         }
+        let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+        assert!(html.contains("src=\"room.incremental.svg\""), "{html}");
+        // The same numbers as the Markdown: the incremental row's error.
+        let inc = cmp.datasets[0].runs[0].figures.as_ref().unwrap();
+        let err = format!("{:.2}", inc.error.mean_m * 100.0);
+        assert!(md.contains(&err) && html.contains(&format!(">{err}<")), "{err}");
     }
 }
