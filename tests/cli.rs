@@ -686,7 +686,10 @@ fn check_xml(text: &str, what: &str) -> Vec<String> {
             assert_eq!(open, name.trim(), "{what}: </{name}> closes <{open}>");
             continue;
         }
-        let name: String = tag.chars().take_while(|c| !c.is_whitespace() && *c != '/').collect();
+        let name: String = tag
+            .chars()
+            .take_while(|c| !c.is_whitespace() && *c != '/')
+            .collect();
         if stack.is_empty() {
             roots += 1;
         }
@@ -761,7 +764,10 @@ fn compare_writes_vector_figures_maps_and_a_web_page() {
         assert!(img.width() >= 1200 || png.ends_with("maps.png"), "{png}");
         // Text and bars: not a blank page.
         let rgb = img.to_rgb8();
-        let dark = rgb.pixels().filter(|p| p.0.iter().all(|&c| c < 100)).count();
+        let dark = rgb
+            .pixels()
+            .filter(|p| p.0.iter().all(|&c| c < 100))
+            .count();
         assert!(dark > 500, "{png}: {dark} dark pixels");
     }
 
@@ -785,22 +791,34 @@ fn compare_writes_vector_figures_maps_and_a_web_page() {
     let html = read("index.html");
     let md = read("README.md");
     assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
-    assert!(!html.contains("http://") && !html.contains("https://"), "no external links");
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "no external links"
+    );
     for file in [
         "figures.svg",
         "sweep.svg",
         "office.incremental.svg",
         "office.offline.svg",
     ] {
-        assert!(html.contains(&format!("src=\"{file}\"")), "index.html lacks {file}");
+        assert!(
+            html.contains(&format!("src=\"{file}\"")),
+            "index.html lacks {file}"
+        );
     }
     for (k, run) in ds["runs"].as_array().unwrap().iter().enumerate() {
         let f = &run["figures"];
         let err = format!("{:.2}", f["error"]["mean_m"].as_f64().unwrap() * 100.0);
         let segs = f["segments"].as_u64().unwrap().to_string();
         for cell in [&err, &segs] {
-            assert!(md.contains(&format!("| {cell} |")), "run {k}: README lacks {cell}");
-            assert!(html.contains(&format!(">{cell}</td>")), "run {k}: html lacks {cell}");
+            assert!(
+                md.contains(&format!("| {cell} |")),
+                "run {k}: README lacks {cell}"
+            );
+            assert!(
+                html.contains(&format!(">{cell}</td>")),
+                "run {k}: html lacks {cell}"
+            );
         }
     }
     assert!(md.contains("[index.html](index.html)"));

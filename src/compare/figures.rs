@@ -66,7 +66,9 @@ fn ensure_font() -> Result<()> {
     if ok {
         Ok(())
     } else {
-        Err(Error::Image("the bundled DejaVu Sans font did not load".into()))
+        Err(Error::Image(
+            "the bundled DejaVu Sans font did not load".into(),
+        ))
     }
 }
 
@@ -76,7 +78,8 @@ fn font(px: f64) -> TextStyle<'static> {
     TextStyle::from((FAMILY, px * 1.24).into_font())
 }
 
-type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+type DrawResult<DB> =
+    std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
     Error::Image(format!("plot: {e}"))
@@ -330,6 +333,8 @@ impl Plot for BarChart {
                 .margin_right(30)
                 .x_label_area_size(AXIS_PX)
                 .build_cartesian_2d(lo..hi, 0.0..n)?;
+            let linear_label = |v: &f64| range_label(*v, hi - lo);
+            let log_label = |v: &f64| log_tick_label(*v);
             let mut mesh = chart.configure_mesh();
             mesh.disable_y_mesh()
                 .y_labels(0)
@@ -338,9 +343,9 @@ impl Plot for BarChart {
                 .axis_desc_style(font(18.0));
             if metric.log {
                 mesh.x_labels((hi - lo) as usize + 1)
-                    .x_label_formatter(&|v| log_tick_label(*v));
+                    .x_label_formatter(&log_label);
             } else {
-                mesh.x_labels(6).x_label_formatter(&|v| range_label(*v, hi - lo));
+                mesh.x_labels(6).x_label_formatter(&linear_label);
             }
             mesh.draw()?;
             // Row k from the top spans y in [n - k - 1, n - k]; bar j of it a strip.
@@ -504,7 +509,7 @@ impl Plot for SweepChart {
             }
             for line in lines {
                 let c = method_colour(line.colour);
-                let mut pts: Vec<(f64, f64, f64)> = line
+                let pts: Vec<(f64, f64, f64)> = line
                     .points
                     .iter()
                     .map(|&(s, e, v)| (s.log10(), e, v))
@@ -667,7 +672,8 @@ pub fn map_svg(
 ) -> String {
     let margin = 0.02 * (hi.x - lo.x).max(hi.y - lo.y).max(1.0);
     let (x0, y0) = (lo.x - margin, -(hi.y + margin));
-    let (w, h) = (hi.x - lo.x + 2.0 * margin, hi.y - lo.y + 3.0 * margin);
+    // A strip below the map holds the scale bar.
+    let (w, h) = (hi.x - lo.x + 2.0 * margin, hi.y - lo.y + 5.0 * margin);
     // Displayed 1000 px across the longer side; the viewer zooms from there.
     let scale = 1000.0 / w.max(h);
     let mut s = String::new();
@@ -708,14 +714,14 @@ pub fn map_svg(
     s.push_str("</g>\n");
     // Scale bar: a 1-2-5 length near a fifth of the width, bottom left.
     let len = nice_step(w);
-    let (bx, by) = (lo.x, -(lo.y - 1.5 * margin));
+    let (bx, by) = (lo.x, -(lo.y - 2.5 * margin));
     let _ = writeln!(
         s,
         "<path stroke=\"black\" stroke-width=\"2\" d=\"M{bx:.2} {by:.2}h{len}\"/>\
          <text x=\"{:.2}\" y=\"{:.2}\" font-family=\"sans-serif\" font-size=\"{:.2}\">{} m</text>",
-        bx + len + margin * 0.3,
-        by + margin * 0.3,
-        margin,
+        bx + len + margin * 0.5,
+        by + margin * 0.8,
+        2.4 * margin,
         tick_label(len)
     );
     s.push_str("</svg>\n");

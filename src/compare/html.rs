@@ -107,7 +107,7 @@ pub fn index_html(cmp: &Comparison, has_sweep: bool) -> String {
         xml_escape(cmp.tool_version),
         with_code(INTRO)
     );
-    let _ = writeln!(s, "<h2>Results</h2>");
+    let _ = writeln!(s, "<h2 id=\"results\">Results</h2>");
     s.push_str(&table_html(&results_table(cmp)));
     for d in cmp.datasets.iter().filter(|d| !d.runs.is_empty()) {
         if let Some(f) = &d.failed {
@@ -116,29 +116,12 @@ pub fn index_html(cmp: &Comparison, has_sweep: bool) -> String {
     }
     let _ = writeln!(
         s,
-        "<h2>Figures</h2>\n<p><a href=\"figures.svg\"><img class=\"figure\" src=\"figures.svg\" \
+        "<h2 id=\"figures\">Figures</h2>\n<p><a href=\"figures.svg\"><img class=\"figure\" src=\"figures.svg\" \
          alt=\"segments, runtime, error per dataset and method\"></a></p>"
     );
-    if let Some(t) = scan_extractor_table(cmp) {
-        let _ = writeln!(
-            s,
-            "<h2>The incremental method with each per-scan extractor</h2>\n<p>{}</p>",
-            with_code(EXTRACTOR_INTRO)
-        );
-        s.push_str(&table_html(&t));
-    }
-    if has_sweep {
-        let _ = writeln!(
-            s,
-            "<h2>Error versus number of segments</h2>\n<p>{}</p>\n<p><a href=\"sweep.svg\">\
-             <img class=\"figure\" src=\"sweep.svg\" alt=\"error versus segments\"></a></p>",
-            with_code(SWEEP_INTRO)
-        );
-        s.push_str(&table_html(&sweep_table(cmp)));
-    }
     let _ = writeln!(
         s,
-        "<h2>Maps</h2>\n<p>Grey: a subsample of the static points; colours: the segments' \
+        "<h2 id=\"maps\">Maps</h2>\n<p>Grey: a subsample of the static points; colours: the segments' \
          orientation. Wheel: zoom, drag: pan, double click: reset; each title opens the \
          map's SVG file.</p>"
     );
@@ -169,6 +152,23 @@ pub fn index_html(cmp: &Comparison, has_sweep: bool) -> String {
             );
         }
         let _ = writeln!(s, "</div>");
+    }
+    if let Some(t) = scan_extractor_table(cmp) {
+        let _ = writeln!(
+            s,
+            "<h2 id=\"scan-extractors\">The incremental method with each per-scan extractor</h2>\n<p>{}</p>",
+            with_code(EXTRACTOR_INTRO)
+        );
+        s.push_str(&table_html(&t));
+    }
+    if has_sweep {
+        let _ = writeln!(
+            s,
+            "<h2 id=\"sweep\">Error versus number of segments</h2>\n<p>{}</p>\n<p><a href=\"sweep.svg\">\
+             <img class=\"figure\" src=\"sweep.svg\" alt=\"error versus segments\"></a></p>",
+            with_code(SWEEP_INTRO)
+        );
+        s.push_str(&table_html(&sweep_table(cmp)));
     }
     let _ = writeln!(s, "<script>\n{SCRIPT}\n</script>\n</body>\n</html>");
     s

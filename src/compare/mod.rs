@@ -822,6 +822,9 @@ mod tests {
         // The same numbers as the Markdown: the incremental row's error.
         let inc = cmp.datasets[0].runs[0].figures.as_ref().unwrap();
         let err = format!("{:.2}", inc.error.mean_m * 100.0);
-        assert!(md.contains(&err) && html.contains(&format!(">{err}<")), "{err}");
+        assert!(
+            md.contains(&err) && html.contains(&format!(">{err}<")),
+            "{err}"
+        );
     }
 }

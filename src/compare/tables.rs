@@ -75,12 +75,7 @@ pub fn results_table(cmp: &Comparison) -> Table {
     right[0] = false;
     right[2] = false;
     let failed_row = |name: &str, points: String, method: String, why: &str| {
-        let mut row = vec![
-            name.to_string(),
-            points,
-            method,
-            format!("failed: {why}"),
-        ];
+        let mut row = vec![name.to_string(), points, method, format!("failed: {why}")];
         row.resize(header.len(), String::new());
         row
     };
@@ -307,10 +302,7 @@ pub fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
     }
     if has_sweep {
         let _ = writeln!(s, "## Error versus number of segments\n");
-        let _ = writeln!(
-            s,
-            "{SWEEP_INTRO}\n\n![error versus segments](sweep.png)\n"
-        );
+        let _ = writeln!(s, "{SWEEP_INTRO}\n\n![error versus segments](sweep.png)\n");
         s.push_str(&sweep_table(cmp).markdown());
     }
     s
