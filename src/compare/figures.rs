@@ -518,17 +518,25 @@ impl Plot for SweepChart {
                     pts.iter().map(|p| (p.0, p.1)),
                     c.stroke_width(2),
                 ))?;
-                // One label per place: runs that gave the same map share it.
-                let mut labelled: Vec<(f64, f64, String)> = Vec::new();
+                chart.draw_series(
+                    pts.iter()
+                        .map(|&(x, y, _)| Circle::new((x, y), 4, c.filled())),
+                )?;
+                // One label per place: runs within a few pixels of each other (often
+                // the same map) share one, so labels do not print over each other.
+                let mut labelled: Vec<((i32, i32), (f64, f64), String)> = Vec::new();
                 for &(x, y, v) in &pts {
-                    match labelled.iter_mut().find(|l| l.0 == x && l.1 == y) {
+                    let (px, py) = chart.backend_coord(&(x, y));
+                    let near = |l: &&mut ((i32, i32), (f64, f64), String)| {
+                        (l.0.0 - px).abs() <= 12 && (l.0.1 - py).abs() <= 12
+                    };
+                    match labelled.iter_mut().find(near) {
                         Some(l) => l.2 = format!("{}, {v}", l.2),
-                        None => labelled.push((x, y, format!("{v}"))),
+                        None => labelled.push(((px, py), (x, y), format!("{v}"))),
                     }
                 }
-                chart.draw_series(labelled.into_iter().map(|(x, y, text)| {
-                    EmptyElement::at((x, y))
-                        + Circle::new((0, 0), 4, c.filled())
+                chart.draw_series(labelled.into_iter().map(|(_, at, text)| {
+                    EmptyElement::at(at)
                         + Text::new(
                             text,
                             (6, -4),
