@@ -441,6 +441,16 @@ struct SweepLine {
     points: Vec<(f64, f64, f64)>,
 }
 
+/// The label of one or more nearby sweep points.
+struct PointLabel {
+    /// Where the first point is drawn, pixels.
+    px: (i32, i32),
+    /// Its data coordinates.
+    at: (f64, f64),
+    /// The swept values, comma-separated.
+    text: String,
+}
+
 /// Error versus number of segments: a panel per dataset, a line per method.
 struct SweepChart {
     /// Legend entries: the method's colour and what was swept.
@@ -524,21 +534,25 @@ impl Plot for SweepChart {
                 )?;
                 // One label per place: runs within a few pixels of each other (often
                 // the same map) share one, so labels do not print over each other.
-                let mut labelled: Vec<((i32, i32), (f64, f64), String)> = Vec::new();
+                let mut labels: Vec<PointLabel> = Vec::new();
                 for &(x, y, v) in &pts {
-                    let (px, py) = chart.backend_coord(&(x, y));
-                    let near = |l: &&mut ((i32, i32), (f64, f64), String)| {
-                        (l.0.0 - px).abs() <= 12 && (l.0.1 - py).abs() <= 12
+                    let px = chart.backend_coord(&(x, y));
+                    let near = |l: &&mut PointLabel| {
+                        (l.px.0 - px.0).abs() <= 12 && (l.px.1 - px.1).abs() <= 12
                     };
-                    match labelled.iter_mut().find(near) {
-                        Some(l) => l.2 = format!("{}, {v}", l.2),
-                        None => labelled.push(((px, py), (x, y), format!("{v}"))),
+                    match labels.iter_mut().find(near) {
+                        Some(l) => l.text = format!("{}, {v}", l.text),
+                        None => labels.push(PointLabel {
+                            px,
+                            at: (x, y),
+                            text: format!("{v}"),
+                        }),
                     }
                 }
-                chart.draw_series(labelled.into_iter().map(|(_, at, text)| {
-                    EmptyElement::at(at)
+                chart.draw_series(labels.into_iter().map(|l| {
+                    EmptyElement::at(l.at)
                         + Text::new(
-                            text,
+                            l.text,
                             (6, -4),
                             font(14.0).color(&c).pos(Pos::new(HPos::Left, VPos::Bottom)),
                         )
