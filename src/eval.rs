@@ -41,9 +41,6 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::geom::{Point2, line_angle_between, wrap_angle};
-use crate::grid::{FilterStats, GridConfig};
-use crate::io::Input;
-use crate::point_map::PointMap;
 use crate::segment::{LineMapJson, Segment};
 
 /// Parameters of the truth-based evaluation.
@@ -683,22 +680,10 @@ pub fn read_line_map(path: &Path) -> Result<(LineMapJson, Vec<Segment>)> {
     Ok((map, segs))
 }
 
-/// The static points of a loaded input and the filter's figures: a thin wrapper over
-/// [`crate::pipeline::static_points`], kept with its old signature for `compare` and
-/// `cli`; remove once they call `static_points` directly (after the merge with the
-/// compare rewrite).
-pub fn static_map(input: Input, grid: &GridConfig) -> Result<(PointMap, Option<FilterStats>)> {
-    let (map, filtered) = crate::pipeline::static_points(input, grid)?;
-    Ok((map, filtered.map(|f| f.stats)))
-}
-
-/// A segment between two points: moved to [`crate::segment::segment_between`]; this
-/// re-export keeps `compare`'s old path working (remove once compare uses the new one).
-pub use crate::segment::segment_between;
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::segment::segment_between;
 
     fn seg(a: (f64, f64), b: (f64, f64)) -> Segment {
         segment_between(Point2::new(a.0, a.1), Point2::new(b.0, b.1))

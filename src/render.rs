@@ -1,5 +1,5 @@
 //! PNG rendering of a line map over its points, with a legend and a scale bar, and the
-//! small raster toolkit (font text, anti-aliased lines, rectangles) the plots share.
+//! small raster toolkit it draws with (font text, anti-aliased lines, rectangles).
 //!
 //! Parameters ([`RenderConfig`]): scale `metres_per_pixel` (default 0.05),
 //! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels`
@@ -141,18 +141,6 @@ pub fn orientation_colour(alpha_rad: f64) -> [u8; 3] {
     let m = val - c;
     [r, g, b].map(|v| ((v + m) * 255.0).round() as u8)
 }
-
-/// The segment palette (Tableau-like, dark enough on white), cycled by segment index.
-pub const PALETTE: [[u8; 3]; 8] = [
-    [31, 119, 180],
-    [214, 39, 40],
-    [44, 160, 44],
-    [148, 103, 189],
-    [255, 127, 14],
-    [23, 170, 190],
-    [227, 119, 194],
-    [140, 86, 75],
-];
 
 /// Height of the strip below the map that holds the scale bar, pixels.
 const SCALE_STRIP_PX: u32 = 24;
@@ -508,32 +496,6 @@ pub fn draw_text_px(img: &mut image::RgbImage, x: f64, y: f64, text: &str, px: f
     }
 }
 
-/// Text height at scale 1 of the old bitmap-font API, pixels (its capital height).
-/// Kept for `compare`'s plots until they move to their own drawing; remove after the
-/// merge with the compare rewrite.
-pub const GLYPH_HEIGHT: i64 = 7;
-
-/// Font pixels per unit of the old `scale` argument: DejaVu's capitals are about 0.63
-/// of the line height, so 11 px per scale gives capitals [`GLYPH_HEIGHT`] tall.
-const PX_PER_SCALE: f64 = 11.0;
-
-/// Width of `text` at the old API's `scale` ([`draw_text`]), pixels. A thin wrapper
-/// over [`text_size`], kept for `compare` until the merge; remove with [`draw_text`].
-pub fn text_width(text: &str, scale: u32) -> i64 {
-    text_size(text, PX_PER_SCALE * f64::from(scale.max(1)))
-        .0
-        .ceil() as i64
-}
-
-/// Draws `text` with its capitals' top-left corner near `(x, y)`, capitals about
-/// `GLYPH_HEIGHT * scale` pixels tall. A thin wrapper over [`draw_text_px`], kept for
-/// `compare` until the merge; remove with [`text_width`] and [`GLYPH_HEIGHT`].
-pub fn draw_text(img: &mut image::RgbImage, x: i64, y: i64, text: &str, scale: u32, c: [u8; 3]) {
-    let px = PX_PER_SCALE * f64::from(scale.max(1));
-    // The line's top lies above the capitals by the font's ascent minus cap height.
-    draw_text_px(img, x as f64, y as f64 - 0.17 * px, text, px, c);
-}
-
 /// What the legend box of a map PNG says (its scale-bar line is added by the renderer).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Legend {
@@ -837,27 +799,6 @@ mod tests {
         let (w2, h2) = text_size("100 m", 14.0);
         assert!(w2 > w1 && w1 > 14.0, "{w1} {w2}");
         assert_eq!((h1, h2), (14.0, 14.0));
-    }
-
-    /// The old bitmap-font API `compare` still calls draws font text of about the old
-    /// size.
-    #[test]
-    fn old_text_api_wraps_the_font() {
-        let mut img = image::RgbImage::from_pixel(80, 30, image::Rgb([255, 255, 255]));
-        draw_text(&mut img, 2, 8, "AB 10", 1, [0, 0, 0]);
-        let rect = [0.0, 0.0, 80.0, 30.0];
-        let (a, b) = dark_rows(&img, rect).expect("text drawn");
-        let h = i64::from(b - a + 1);
-        assert!(
-            (GLYPH_HEIGHT - 1..=GLYPH_HEIGHT + 1).contains(&h),
-            "capitals {h} px tall"
-        );
-        assert!(
-            (6..=9).contains(&a),
-            "capitals start at row {a}, asked for 8"
-        );
-        assert!(text_width("AB 10", 2) > text_width("AB 10", 1));
-        assert!(text_width("AB 10", 1) > 5 * 4);
     }
 
     #[test]

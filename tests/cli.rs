@@ -7,6 +7,15 @@ fn linemap() -> Command {
     Command::new(env!("CARGO_BIN_EXE_linemap"))
 }
 
+/// Fails with the command's stderr unless it succeeded.
+fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn write(path: &Path, text: &str) {
     std::fs::write(path, text).expect("writing a test file");
 }
@@ -30,11 +39,7 @@ fn eval_of_truth_against_itself_prints_perfect_json() {
         .arg(&truth)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let near = |k: &str, want: f64| (v[k].as_f64().unwrap() - want).abs() < 1e-9;
     assert!(near("coverage", 1.0), "{v}");
@@ -65,11 +70,7 @@ fn eval_of_shifted_map_and_brief_output() {
         .arg("--brief")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["coverage"].as_f64(), Some(0.0), "{v}");
     assert!((v["phantom_length_m"].as_f64().unwrap() - 2.0).abs() < 1e-6);
@@ -144,11 +145,7 @@ fn compare_reports_failures_without_crashing() {
         .arg("--quiet")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let md = std::fs::read_to_string(out_dir.join("README.md")).unwrap();
     assert!(
         md.contains("| broken |") && md.contains("failed: load"),
@@ -241,11 +238,7 @@ fn build_exports_and_eval_of_the_office_log() {
         .arg(dir.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let file = |ext: &str| dir.path().join(format!("office.incremental.{ext}"));
     let map_path = file("lines.json");
     let map: serde_json::Value =
@@ -275,11 +268,7 @@ fn build_exports_and_eval_of_the_office_log() {
         .arg("--brief")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["coverage"].as_f64().unwrap() > 0.8, "{v}");
     assert!(v["precision"].as_f64().unwrap() > 0.8, "{v}");
@@ -663,4 +652,219 @@ fn convert_and_the_robotics_outputs() {
         !st.status.success() && err.contains("--ros-map") && err.contains("office.mcap"),
         "{err}"
     );
+}
+
+/// Checks that `text` is one well-formed XML element tree (tags balanced and properly
+/// nested, one root) whose root is `<svg`; returns the tag names seen.
+fn check_xml(text: &str, what: &str) -> Vec<String> {
+    let body = text.trim();
+    assert!(body.starts_with("<svg"), "{what}: starts {:?}", &body[..40]);
+    let mut stack: Vec<String> = Vec::new();
+    let mut names = Vec::new();
+    let mut roots = 0;
+    let mut rest = body;
+    while let Some(i) = rest.find('<') {
+        let j = rest[i..].find('>').map(|j| i + j).expect("unclosed tag");
+        let tag = &rest[i + 1..j];
+        rest = &rest[j + 1..];
+        if tag.starts_with('?') || tag.starts_with('!') {
+            continue;
+        }
+        if let Some(name) = tag.strip_prefix('/') {
+            let open = stack.pop().unwrap_or_default();
+            assert_eq!(open, name.trim(), "{what}: </{name}> closes <{open}>");
+            continue;
+        }
+        let name: String = tag
+            .chars()
+            .take_while(|c| !c.is_whitespace() && *c != '/')
+            .collect();
+        if stack.is_empty() {
+            roots += 1;
+        }
+        names.push(name.clone());
+        if !tag.ends_with('/') {
+            stack.push(name);
+        }
+    }
+    assert!(stack.is_empty(), "{what}: unclosed {stack:?}");
+    assert_eq!(roots, 1, "{what}: one root element");
+    names
+}
+
+/// Issue 15: `compare` writes every figure as SVG and PNG, an SVG map per dataset and
+/// method, and an `index.html` that shows them with the tables' numbers.
+#[test]
+fn compare_writes_vector_figures_maps_and_a_web_page() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("report");
+    let out = linemap()
+        .arg("compare")
+        .arg(repo.join("data/office.log.gz"))
+        .args(["--methods", "incremental,offline", "--no-scan-extractors"])
+        .args([
+            "--sweep",
+            "incremental:extract.incremental.split_merge.split_threshold_m=0.035,0.11",
+            "--sweep",
+            "offline:extract.offline.accu_min=12",
+            "-q",
+            "--out-dir",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let read = |name: &str| {
+        std::fs::read_to_string(out_dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+
+    // Figures: well-formed SVG with labelled axes and units; PNGs that decode, readable.
+    let figures = read("figures.svg");
+    check_xml(&figures, "figures.svg");
+    for label in [
+        "segments (count)",
+        "extraction + merge (s, log axis)",
+        "mean distance to the map (cm)",
+        "office",
+        "incremental",
+        "offline",
+    ] {
+        assert!(figures.contains(label), "figures.svg lacks {label:?}");
+    }
+    let sweep = read("sweep.svg");
+    check_xml(&sweep, "sweep.svg");
+    for label in [
+        "segments (count, log axis)",
+        "error per point (cm)",
+        "extract.offline.accu_min",
+        // Each point labelled with its setting.
+        "0.035",
+        "0.11",
+    ] {
+        assert!(sweep.contains(label), "sweep.svg lacks {label:?}");
+    }
+    for png in ["figures.png", "sweep.png", "office.maps.png"] {
+        let img = image::open(out_dir.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert!(img.width() >= 1200 || png.ends_with("maps.png"), "{png}");
+        // Text and bars: not a blank page.
+        let rgb = img.to_rgb8();
+        let dark = rgb
+            .pixels()
+            .filter(|p| p.0.iter().all(|&c| c < 100))
+            .count();
+        assert!(dark > 500, "{png}: {dark} dark pixels");
+    }
+
+    // The maps: one SVG per method, a line per segment, the points bounded.
+    let json: serde_json::Value = serde_json::from_str(&read("compare.json")).unwrap();
+    let ds = &json["datasets"][0];
+    for (k, method) in ["incremental", "offline"].iter().enumerate() {
+        let name = format!("office.{method}.svg");
+        let svg = read(&name);
+        let tags = check_xml(&svg, &name);
+        let segments = ds["runs"][k]["figures"]["segments"].as_u64().unwrap();
+        assert!(segments > 10);
+        let lines = tags.iter().filter(|t| *t == "line").count() as u64;
+        assert_eq!(lines, segments, "{name}");
+        assert!(svg.contains("viewBox=\""), "{name}");
+        assert!(svg.len() < 200_000, "{name}: {} bytes", svg.len());
+        assert_eq!(ds["map_svgs"][k]["file"].as_str(), Some(name.as_str()));
+    }
+
+    // The page: self-contained, showing the figures, the maps and the tables' numbers.
+    let html = read("index.html");
+    let md = read("README.md");
+    assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "no external links"
+    );
+    for file in [
+        "figures.svg",
+        "sweep.svg",
+        "office.incremental.svg",
+        "office.offline.svg",
+    ] {
+        assert!(
+            html.contains(&format!("src=\"{file}\"")),
+            "index.html lacks {file}"
+        );
+    }
+    for (k, run) in ds["runs"].as_array().unwrap().iter().enumerate() {
+        let f = &run["figures"];
+        let err = format!("{:.2}", f["error"]["mean_m"].as_f64().unwrap() * 100.0);
+        let segs = f["segments"].as_u64().unwrap().to_string();
+        for cell in [&err, &segs] {
+            assert!(
+                md.contains(&format!("| {cell} |")),
+                "run {k}: README lacks {cell}"
+            );
+            assert!(
+                html.contains(&format!(">{cell}</td>")),
+                "run {k}: html lacks {cell}"
+            );
+        }
+    }
+    assert!(md.contains("[index.html](index.html)"));
+}
+
+/// Issue 15: help texts name the papers (Sack & Burgard, Nguyen et al., the IST
+/// landmark-matching paper), never by a bare file number such as "001".
+#[test]
+fn help_texts_cite_papers_by_name() {
+    let top = linemap().arg("--help").output().unwrap();
+    assert_success(&top);
+    let top = String::from_utf8_lossy(&top.stdout).into_owned();
+    let commands: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|c| c != "help")
+        .collect();
+    assert!(commands.len() >= 8, "{commands:?}");
+    let mut all = top;
+    for c in &commands {
+        let out = linemap().args([c.as_str(), "--help"]).output().unwrap();
+        assert_success(&out);
+        all.push_str(&String::from_utf8_lossy(&out.stdout));
+    }
+    for word in all.split(|ch: char| !ch.is_ascii_alphanumeric()) {
+        assert!(
+            !matches!(word, "000" | "001" | "002"),
+            "bare paper number {word:?} in the help texts"
+        );
+    }
+    assert!(all.contains("Sack & Burgard"), "no paper named");
+    assert!(all.contains("Nguyen et al."), "no paper named");
+}
+
+/// Issue 15: with stderr not a terminal (a file, a pipe), a build names each stage
+/// with its time as it ends, in order, then one summary line.
+#[test]
+fn build_names_each_stage_on_a_plain_stderr() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = linemap()
+        .arg("build")
+        .arg(repo.join("data/office.log.gz"))
+        .arg("--out-dir")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let mut at = 0;
+    for stage in ["load", "filter", "incremental", "merge", "evaluate"] {
+        let needle = format!(": {stage} ");
+        let found = err[at..]
+            .find(&needle)
+            .unwrap_or_else(|| panic!("stage {stage} missing or out of order in:\n{err}"));
+        at += found + needle.len();
+    }
+    let summary = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(summary.lines().count(), 1, "{summary}");
+    assert!(summary.contains("segments"), "{summary}");
 }

@@ -51,13 +51,9 @@ const FLOORS: &[(&str, u32)] = &[
     ("lib", 6),
 ];
 
-/// Known upward references, `(module, module it uses)`, each in code being rewritten on
-/// another branch. The lead empties this list after merging that branch.
-const ALLOWED: &[(&str, &str)] = &[
-    // compare.rs imports `crate::cli::{write_json, encode_png}`; the rewrite of
-    // compare (src/compare/, plotters) drops that import.
-    ("compare", "cli"),
-];
+/// Known upward references, `(module, module it uses)`: none. An entry names a
+/// reference being removed on another branch; the test fails once it is unused.
+const ALLOWED: &[(&str, &str)] = &[];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {

@@ -234,14 +234,7 @@ pub(crate) fn between(xi: &Pose2, xj: &Pose2) -> Pose2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn pose(x: f64, y: f64, t: f64) -> Pose2 {
-        Pose2 {
-            x_m: x,
-            y_m: y,
-            theta_rad: t,
-        }
-    }
+    use crate::register::tests::pose;
 
     /// A square loop driven with a biased heading: the loop closure pulls the end back
     /// onto the start and spreads the correction over the loop.

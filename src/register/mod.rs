@@ -784,7 +784,7 @@ fn refine(
 mod tests {
     use super::*;
 
-    fn pose(x: f64, y: f64, t: f64) -> Pose2 {
+    pub(super) fn pose(x: f64, y: f64, t: f64) -> Pose2 {
         Pose2 {
             x_m: x,
             y_m: y,
