@@ -862,15 +862,25 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 
 /// Builds one input and writes its output set; returns its report.
 fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipeline::Report> {
-    // Progress: a spinner naming the last finished stage on a terminal, a line per stage
-    // on stderr otherwise (batch jobs, CI logs), nothing with --quiet.
+    // Progress: on a terminal a bar for the stage running (what it counts, how far),
+    // otherwise (batch jobs, CI logs) a line per stage as it ends with its time and
+    // count; nothing with --quiet.
     use std::io::IsTerminal;
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
     let lines = !args.quiet && !std::io::stderr().is_terminal();
     let shown = input.display().to_string();
+    let bar = std::sync::Arc::new(StageBar {
+        bar: spinner.clone(),
+        counted: std::sync::Mutex::new(None),
+    });
+    let _guard = (!args.quiet).then(|| crate::progress::install(bar.clone()));
     let on_stage = |stage: &str, secs: f64| {
+        let counted = bar.take();
         if lines {
-            eprintln!("linemap: {shown}: {stage} {secs:.3} s");
+            let counted = counted
+                .map(|(what, n)| format!(" ({n} {what})"))
+                .unwrap_or_default();
+            eprintln!("linemap: {shown}: {stage} {secs:.3} s{counted}");
         } else {
             spinner.set_message(format!("building {shown}: {stage} done ({secs:.2} s)"));
         }
@@ -1190,6 +1200,61 @@ fn synth(args: SynthArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The build's progress sink: draws the running stage's count on the terminal bar and
+/// keeps it for the stage's line.
+struct StageBar {
+    bar: indicatif::ProgressBar,
+    /// What the running stage counts and how many so far.
+    counted: std::sync::Mutex<Option<(&'static str, u64)>>,
+}
+
+impl StageBar {
+    /// The count of the stage that just ended, cleared for the next.
+    fn take(&self) -> Option<(&'static str, u64)> {
+        self.counted.lock().ok().and_then(|mut c| c.take())
+    }
+}
+
+impl crate::progress::Sink for StageBar {
+    fn start(&self, what: &'static str, total: Option<u64>) {
+        if let Ok(mut c) = self.counted.lock() {
+            *c = Some((what, 0));
+        }
+        self.bar.set_position(0);
+        match total {
+            Some(n) => {
+                self.bar.set_length(n);
+                self.bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{spinner} {msg} [{bar:30}] {human_pos}/{human_len} {elapsed}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+                );
+            }
+            None => {
+                self.bar.unset_length();
+                self.bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{spinner} {msg} {human_pos} {elapsed}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+                );
+            }
+        }
+        self.bar.set_message(what);
+    }
+
+    fn advance(&self, n: u64) {
+        if let Ok(mut c) = self.counted.lock()
+            && let Some((_, k)) = c.as_mut()
+        {
+            *k += n;
+        }
+        self.bar.inc(n);
+    }
 }
 
 /// A spinner on stderr, hidden when quiet or when stderr is not a terminal.

@@ -30,6 +30,7 @@ pub mod merge;
 pub mod output;
 pub mod pipeline;
 pub mod point_map;
+pub mod progress;
 pub mod register;
 pub mod render;
 pub mod report;

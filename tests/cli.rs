@@ -867,4 +867,42 @@ fn build_names_each_stage_on_a_plain_stderr() {
     let summary = String::from_utf8_lossy(&out.stdout);
     assert_eq!(summary.lines().count(), 1, "{summary}");
     assert!(summary.contains("segments"), "{summary}");
+    // The long stages say what they counted: both passes of the filter over every
+    // beam, every scan integrated.
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("office.incremental.report.json")).unwrap(),
+    )
+    .unwrap();
+    let beams = report["input"]["beams"].as_u64().unwrap();
+    let scans = report["input"]["scans"].as_u64().unwrap();
+    assert!(
+        err.contains(&format!("({} beams traversed)", 2 * beams)),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("({scans} scans integrated)")),
+        "{err}"
+    );
+    // EM and the offline method count their rounds and peaks.
+    for (method, what) in [("em", "EM rounds"), ("offline", "Hough peaks examined")] {
+        let out = linemap()
+            .arg("build")
+            .arg(repo.join("data/office.log.gz"))
+            .args(["--method", method, "--out-dir"])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert_success(&out);
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err
+            .lines()
+            .find(|l| l.contains(&format!(": {method} ")))
+            .unwrap_or_else(|| panic!("no {method} line in:\n{err}"));
+        let n: u64 = line
+            .rsplit_once(" (")
+            .and_then(|(_, r)| r.strip_suffix(&format!(" {what})")))
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no count of {what} in {line:?}"));
+        assert!(n >= 1, "{line}");
+    }
 }

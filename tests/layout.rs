@@ -27,6 +27,7 @@ const FLOORS: &[(&str, u32)] = &[
     ("error", 0),
     ("rng", 0),
     ("cells", 0),
+    ("progress", 0),
     ("scan", 0),
     ("point_map", 0),
     ("segment", 0),

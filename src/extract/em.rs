@@ -1184,6 +1184,7 @@ impl EmConfig {
         let mut rounds: Vec<RoundStats> = Vec::new();
         let mut best: Option<(f64, Model)> = None;
         let mut since_best = 0;
+        crate::progress::start("EM rounds", Some(self.max_rounds.max(1) as u64));
         for round in 0..self.max_rounds.max(1) {
             let t = Instant::now();
             let lines_in = model.comps.len();
@@ -1232,6 +1233,7 @@ impl EmConfig {
                 lines_out: model.comps.len(),
                 secs: t.elapsed().as_secs_f64(),
             });
+            crate::progress::advance(1);
             // Step 6.
             if merged + removed + split + added == 0 || since_best >= self.patience_rounds {
                 break;

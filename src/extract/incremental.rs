@@ -167,12 +167,20 @@ impl LineExtractor for IncrementalConfig {
         let mut index = SegmentIndex::new();
         let mut counts = Counts::default();
         let mut queue: Vec<Piece> = Vec::new();
-        for piece in per_scan.into_iter().flatten() {
-            queue.push(piece);
-            while let Some(p) = queue.pop() {
-                self.integrate(&mut index, p, map, &mut queue, &mut counts);
+        let n_scans = per_scan.len() as u64;
+        crate::progress::start("scans integrated", Some(n_scans));
+        for (k, pieces) in per_scan.into_iter().enumerate() {
+            for piece in pieces {
+                queue.push(piece);
+                while let Some(p) = queue.pop() {
+                    self.integrate(&mut index, p, map, &mut queue, &mut counts);
+                }
+            }
+            if k % 256 == 255 {
+                crate::progress::advance(256);
             }
         }
+        crate::progress::advance(n_scans % 256);
         stats.insert("scan_segments".into(), scan_segments.into());
         stats.insert("combined".into(), counts.combined.into());
         stats.insert("inserted".into(), counts.inserted.into());

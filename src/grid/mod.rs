@@ -670,18 +670,26 @@ fn build_grid_with(
         index.index(g[0] as usize, g[1] as usize)
     };
 
+    crate::progress::start("beams traversed", Some(2 * beams));
+    let epoch_beams = |range: std::ops::Range<usize>| -> u64 {
+        scans[range].iter().map(|s| s.ranges_m.len() as u64).sum()
+    };
+
     // Step 3a: hits, one grid per chunk, summed exactly.
     let parts: Vec<Vec<u32>> = chunk_epochs
         .par_iter()
         .map(|es| {
             let mut hits = vec![0u32; cells];
-            let range = epoch_start(es.start)..epoch_start(es.end);
-            for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
-                for (i, &d) in dirs.iter().enumerate() {
-                    if let Some(p) = ray(scan, i, d, cfg).and_then(|r| r.hit) {
-                        hits[hit_cell(p)] += 1;
+            for e in es.clone() {
+                let range = epoch_start(e)..epoch_start(e + 1);
+                for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range.clone()]) {
+                    for (i, &d) in dirs.iter().enumerate() {
+                        if let Some(p) = ray(scan, i, d, cfg).and_then(|r| r.hit) {
+                            hits[hit_cell(p)] += 1;
+                        }
                     }
                 }
+                crate::progress::advance(epoch_beams(range));
             }
             hits
         })
@@ -726,6 +734,7 @@ fn build_grid_with(
                     row[s][1] = misses[c] - seen[s];
                     seen[s] = misses[c];
                 }
+                crate::progress::advance(epoch_beams(epoch_start(e)..epoch_start(e + 1)));
             }
             (misses, per_epoch)
         })

@@ -516,7 +516,11 @@ impl LineExtractor for HoughConfig {
         let mut live = points.len();
         let mut segments = Vec::new();
         let mut counters = Counters::default();
+        crate::progress::start("Hough peaks examined", None);
         while let Some((count, cell)) = acc.max(self.accu_min) {
+            if (counters.peaks_taken + counters.peaks_rejected) % 64 == 63 {
+                crate::progress::advance(64);
+            }
             let line = acc.line_of(cell);
             match self.segment_at(points, &grid, (lo, hi), line, &mut counters) {
                 Some((seg, run)) => {
@@ -548,6 +552,7 @@ impl LineExtractor for HoughConfig {
             }
         }
         let t_search = t.elapsed().as_secs_f64();
+        crate::progress::advance((counters.peaks_taken + counters.peaks_rejected) % 64);
 
         let used_points = used.iter().filter(|u| **u).count();
         let entries = [
