@@ -564,7 +564,7 @@ fn drift(args: DriftArgs) -> Result<()> {
             text
         }
     };
-    crate::pipeline::write_atomic(&args.output, &bytes)?;
+    crate::output::write_atomic(&args.output, &bytes)?;
     let before: Vec<_> = scans.iter().map(|s| s.world_from_sensor).collect();
     let after: Vec<_> = drifted.iter().map(|s| s.world_from_sensor).collect();
     println!(
@@ -704,7 +704,7 @@ fn convert(args: ConvertArgs) -> Result<()> {
         BagCompression::None => None,
     };
     let bytes = crate::io::ros2::write_bag(&scans, &crate::io::ros2::BagOptions { compression })?;
-    crate::pipeline::write_atomic(&args.output, &bytes)?;
+    crate::output::write_atomic(&args.output, &bytes)?;
     println!(
         "{}: {} scans written as a ROS 2 bag ({} bytes): {}",
         args.input.display(),
@@ -1135,7 +1135,7 @@ fn render_map(args: RenderArgs) -> Result<()> {
         &cfg.report,
     );
     let img = crate::render::render_with_legend(&map, &segments, &cfg.render, &legend)?;
-    crate::pipeline::write_atomic(&args.output, &encode_png(&img)?)?;
+    crate::output::write_atomic(&args.output, &encode_png(&img)?)?;
     println!("wrote {}", args.output.display());
     Ok(())
 }

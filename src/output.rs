@@ -171,7 +171,7 @@ pub fn remove_stale(dir: &Path, age: Duration) -> usize {
 
 /// Serialises `value` as pretty JSON and writes it atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    crate::pipeline::write_atomic(path, &json_bytes(value)?)
+    write_atomic(path, &json_bytes(value)?)
 }
 
 /// Pretty JSON with a final newline.
@@ -191,6 +191,25 @@ pub fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>> {
     )
     .map_err(|e| Error::Image(e.to_string()))?;
     Ok(bytes)
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, renamed
+/// into place, so a failed run never leaves a half-written output.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let io_err = |source| Error::Io {
+        action: "writing",
+        source,
+        path: path.to_path_buf(),
+    };
+    let mut tmp = temp_in(dir).map_err(io_err)?;
+    tmp.write_all(bytes).map_err(io_err)?;
+    tmp.as_file().sync_all().map_err(io_err)?;
+    tmp.persist(path).map_err(|e| io_err(e.error))?;
+    Ok(())
 }
 
 #[cfg(test)]

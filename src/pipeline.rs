@@ -252,26 +252,6 @@ pub fn static_points(
     })
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, renamed
-/// into place, so a failed run never leaves a half-written output.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let io_err = |source| Error::Io {
-        action: "writing",
-        source,
-        path: path.to_path_buf(),
-    };
-    let mut tmp = crate::output::temp_in(dir).map_err(io_err)?;
-    tmp.write_all(bytes).map_err(io_err)?;
-    tmp.as_file().sync_all().map_err(io_err)?;
-    tmp.persist(path).map_err(|e| io_err(e.error))?;
-    Ok(())
-}
-
 /// The output file stem of an input path: its file name without `.gz`, `.log`,
 /// `.txt` and `.carmen` suffixes.
 pub fn output_stem(path: &Path) -> String {

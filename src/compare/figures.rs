@@ -110,8 +110,8 @@ pub struct Figure {
 impl Figure {
     /// Writes `<stem>.svg` and `<stem>.png` into `dir`, each atomically.
     pub fn write(&self, dir: &Path, stem: &str) -> Result<()> {
-        crate::pipeline::write_atomic(&dir.join(format!("{stem}.svg")), self.svg.as_bytes())?;
-        crate::pipeline::write_atomic(&dir.join(format!("{stem}.png")), &self.png)
+        crate::output::write_atomic(&dir.join(format!("{stem}.svg")), self.svg.as_bytes())?;
+        crate::output::write_atomic(&dir.join(format!("{stem}.png")), &self.png)
     }
 }
 
@@ -792,7 +792,7 @@ pub fn write_map_svgs(
         let file = format!("{name}.{method}.svg");
         let title = format!("{name}: {method}, {} segments", segs.len());
         let svg = map_svg(&title, map, segs, extent);
-        crate::pipeline::write_atomic(&out_dir.join(&file), svg.as_bytes())?;
+        crate::output::write_atomic(&out_dir.join(&file), svg.as_bytes())?;
         out.push(MapSvg {
             method: *method,
             file,

@@ -615,7 +615,7 @@ pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
             let img = figures::side_by_side(&map, &maps, opts)?;
             let file = format!("{name}.maps.png");
             let png = crate::output::encode_png(&img)?;
-            crate::pipeline::write_atomic(&opts.out_dir.join(&file), &png)?;
+            crate::output::write_atomic(&opts.out_dir.join(&file), &png)?;
             ds.maps_png = Some(file);
             ds.map_svgs = figures::write_map_svgs(&name, &map, &maps, &opts.out_dir)?;
         }
@@ -640,7 +640,7 @@ pub fn write_report(cmp: &Comparison, out_dir: &Path) -> Result<PathBuf> {
     if has_sweep {
         figures::sweep_plot(cmp)?.write(out_dir, "sweep")?;
     }
-    crate::pipeline::write_atomic(
+    crate::output::write_atomic(
         &out_dir.join("index.html"),
         html::index_html(cmp, has_sweep).as_bytes(),
     )?;
@@ -787,7 +787,7 @@ mod tests {
         let img = side_by_side(&map, &maps, &opts).unwrap();
         assert!(img.width() > 3 * 100 && img.width() <= 3 * 400 + 4 * 12);
         let png = crate::output::encode_png(&img).unwrap();
-        crate::pipeline::write_atomic(&out.join("room.maps.png"), &png).unwrap();
+        crate::output::write_atomic(&out.join("room.maps.png"), &png).unwrap();
         ds.maps_png = Some("room.maps.png".into());
         ds.map_svgs = figures::write_map_svgs("room", &map, &maps, &out).unwrap();
         assert_eq!(ds.map_svgs.len(), 3);

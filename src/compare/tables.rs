@@ -313,7 +313,7 @@ pub fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
 pub fn write_tables(cmp: &Comparison, out_dir: &Path, has_sweep: bool) -> Result<PathBuf> {
     crate::output::write_json(&out_dir.join("compare.json"), cmp)?;
     let path = out_dir.join("README.md");
-    crate::pipeline::write_atomic(&path, markdown(cmp, has_sweep).as_bytes())?;
+    crate::output::write_atomic(&path, markdown(cmp, has_sweep).as_bytes())?;
     Ok(path)
 }
 
