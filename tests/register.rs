@@ -229,6 +229,34 @@ fn register_cli_writes_a_tum_trajectory() {
     .unwrap();
     assert_eq!(report["register"]["method"], "icp");
     assert!(report["register"]["matched_share"].as_f64().unwrap() > 0.9);
+    assert!(report["register"].get("loop_closures").is_none());
+    // --loop-closure adds the pose graph; the report counts its closures.
+    let lc = dir.path().join("lc");
+    let st = std::process::Command::new(bin)
+        .args([
+            "build",
+            drifted.to_str().unwrap(),
+            "--register",
+            "icp",
+            "--loop-closure",
+        ])
+        .args(["-q", "--out-dir"])
+        .arg(&lc)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(lc.join("office-drift.incremental.report.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        report["register"]["loop_closures"].as_u64().is_some(),
+        "{report}"
+    );
     let out = dir.path().join("fs");
     let st = std::process::Command::new(bin)
         .args([
