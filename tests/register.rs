@@ -29,14 +29,20 @@ fn build(scans: Vec<Scan>, register: bool, threads: usize) -> Output {
 }
 
 fn build_with(scans: Vec<Scan>, register: bool, loops: bool, threads: usize) -> Output {
+    build_cfg(scans, threads, |cfg| {
+        if register {
+            cfg.register.method = Some(Register::Icp);
+            cfg.register.loop_closure = loops;
+        }
+    })
+}
+
+fn build_cfg(scans: Vec<Scan>, threads: usize, set: impl Fn(&mut Config)) -> Output {
     let mut cfg = Config {
         threads,
         ..Config::default()
     };
-    if register {
-        cfg.register.method = Some(Register::Icp);
-        cfg.register.loop_closure = loops;
-    }
+    set(&mut cfg);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -155,6 +161,39 @@ fn loop_closure_closes_intel() {
         e1 <= 1.5 * e0,
         "map error {e1} m vs {e0} m from the original poses"
     );
+}
+
+/// The wide loop search (`register.loop_wide_m`) closes drifted aces, whose loop comes
+/// back metres off the ICP estimate: within issue 14's bound, where the 2 m search
+/// alone does not close it.
+#[test]
+fn wide_loop_closure_closes_aces() {
+    let Some(path) = shared_file_or_skip(
+        "wide_loop_closure_closes_aces",
+        "aces-gfs/aces-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let reference = poses(&scans);
+    let drifted = drift(&scans, 1, 0.03, 0.02);
+    let odo = ate_rmse(&poses(&drifted), &reference);
+    let run = |wide: f64| {
+        let out = build_cfg(drifted.clone(), 2, |cfg| {
+            cfg.register.method = Some(Register::Icp);
+            cfg.register.loop_closure = true;
+            cfg.register.loop_search_m = 8.0;
+            cfg.register.loop_wide_m = wide;
+        });
+        ate_rmse(&poses(out.registered.as_ref().unwrap()), &reference)
+    };
+    let (near, wide) = (run(0.0), run(5.0));
+    eprintln!("aces: odometry {odo:.3} m, loop closure {near:.3} m, wide {wide:.3} m");
+    assert!(
+        wide <= 0.3 && wide <= 0.1 * odo,
+        "wide ATE {wide} m, odometry {odo} m"
+    );
+    assert!(wide < 0.5 * near, "wide {wide} m vs near {near} m");
 }
 
 /// Loop closure on 1 and 2 threads gives the same trajectory bit for bit.
@@ -385,9 +424,9 @@ fn fastslam_models_on_the_drifted_office() {
 #[ignore]
 fn registration_table() {
     eprintln!(
-        "| log | odometry | ICP | ICP + loop closure | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+        "| log | odometry | ICP | ICP + loop closure | ICP + wide loop closure | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
     );
-    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
     for rel in [
         "fr079-gfs/freiburg-079-corrected.log.gz",
@@ -413,10 +452,20 @@ fn registration_table() {
         let closed = build_with(drifted.clone(), true, true, 2);
         let lc = ate_rmse(&poses(closed.registered.as_ref().unwrap()), &reference);
         let lc_s = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let wide = build_cfg(drifted.clone(), 2, |cfg| {
+            cfg.register.method = Some(Register::Icp);
+            cfg.register.loop_closure = true;
+            cfg.register.loop_search_m = 8.0;
+            cfg.register.loop_wide_m = 5.0;
+        });
+        let wl = ate_rmse(&poses(wide.registered.as_ref().unwrap()), &reference);
+        let wl_s = t.elapsed().as_secs_f64();
         let mut cells = vec![
             format!("{odo:.3}"),
             format!("{icp:.3} ({icp_s:.1} s)"),
             format!("{lc:.3} ({lc_s:.1} s)"),
+            format!("{wl:.3} ({wl_s:.1} s)"),
         ];
         for (lm, assoc, _) in MODELS {
             let runs: Vec<(f64, f64)> = (1..=3)

@@ -103,6 +103,13 @@ pub struct RegisterConfig {
     /// A loop closure is looked for between scans at most this far apart in the
     /// current estimate, metres. Default 2.0.
     pub loop_search_m: f64,
+    /// Where a loop closure's match from the ICP estimate fails, search this far
+    /// (metres, and ±10 degrees) for it by correlative matching over a likelihood grid
+    /// of the earlier visit's scans (Olson 2009), accepted only when unique and when
+    /// ICP from there pairs 75 % of the points; 0 = off. Default 0. Measured with
+    /// `loop_search_m` 8 and this at 5 on the drifted logs: aces 1.95 -> 0.16 m, but
+    /// fr079 0.12 -> 0.56 m (false closures in its corridors), so it is off by default.
+    pub loop_wide_m: f64,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
 }
@@ -122,6 +129,7 @@ impl Default for RegisterConfig {
             max_correction_share: 0.3,
             loop_closure: false,
             loop_search_m: 2.0,
+            loop_wide_m: 0.0,
             fastslam: fastslam::FastSlamConfig::default(),
         }
     }
@@ -145,10 +153,20 @@ impl RegisterConfig {
                 )));
             }
         }
-        if !(self.prior_weight.is_finite() && self.prior_weight >= 0.0) {
+        for (key, v) in [
+            ("prior_weight", self.prior_weight),
+            ("loop_wide_m", self.loop_wide_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!(
+                    "register.{key} must be >= 0, got {v}"
+                )));
+            }
+        }
+        if self.loop_wide_m > 50.0 {
             return Err(Error::Config(format!(
-                "register.prior_weight must be >= 0, got {}",
-                self.prior_weight
+                "register.loop_wide_m must be at most 50 m, got {}",
+                self.loop_wide_m
             )));
         }
         let f = &self.fastslam;
@@ -500,6 +518,13 @@ const LOOP_MIN_SCANS: usize = 30;
 const LOOP_MIN_PATH_M: f64 = 5.0;
 /// Standard deviations of a scan-to-scans match: translation (m), rotation (rad).
 const MATCH_SIGMA: (f64, f64) = (0.03, 0.005);
+/// Wide loop search (`loop_wide_m`): the rotation window, degrees.
+const WIDE_TURN_DEG: f64 = 10.0;
+/// Wide loop search: the best pose must beat every pose 0.5 m or more from it by this
+/// factor (its score times this is above theirs).
+const WIDE_UNIQUE: f32 = 0.8;
+/// Wide loop search: the share of the scan's points the ICP after it must pair.
+const WIDE_MIN_SHARE: f64 = 0.75;
 /// A match is kept only when the normals of its map points spread over both
 /// directions: the smaller eigenvalue of their scatter at least this share of the
 /// larger (a corridor, whose scatter has one direction, fixes the pose across it only).
@@ -530,6 +555,17 @@ fn submap(
     maps
 }
 
+/// When a scan-to-scans match counts (see [`match_to`]).
+#[derive(Debug, Clone, Copy)]
+struct MatchRule {
+    /// The most the match may move the scan: metres, radians.
+    max_move: (f64, f64),
+    /// The least share of the scan's points that must pair.
+    min_share: f64,
+    /// A correlative search first over this window (metres, degrees).
+    wide: Option<(f64, f64)>,
+}
+
 /// Scan `k` matched (fine stage, no prior) against the scans `range` from its pose in
 /// `x`: the relative pose `X_anchor^-1 X_k`, or `None` when fewer than `min_share` of
 /// its points match, the mean residual exceeds 3 cm, the normals do not spread
@@ -541,9 +577,13 @@ fn match_to(
     (k, anchor): (usize, usize),
     range: std::ops::Range<usize>,
     cfg: &RegisterConfig,
-    max_move: (f64, f64),
-    min_share: f64,
+    rule: MatchRule,
 ) -> Option<Pose2> {
+    let MatchRule {
+        max_move,
+        min_share,
+        wide,
+    } = rule;
     let local = &locals[k];
     if local.len() < 10 {
         return None;
@@ -554,11 +594,15 @@ fn match_to(
         ..cfg.clone()
     };
     let mut iters = 0;
+    let start = match wide {
+        Some((win_m, win_deg)) => correlative_start(&maps[1], local, &x[k], win_m, win_deg)?,
+        None => x[k],
+    };
     let (p, cnt, rs) = refine(
         &maps,
         &[1],
         local,
-        x[k],
+        start,
         cfg.max_distance_m,
         &no_prior,
         &mut iters,
@@ -578,6 +622,122 @@ fn match_to(
         && d.x_m.hypot(d.y_m) <= max_move.0
         && wrap_angle(d.theta_rad).abs() <= max_move.1;
     good.then(|| graph::between(&x[anchor], &p))
+}
+
+/// The best pose within `±win_m`, `±win_deg` of `pred` for the scan points `local`
+/// against the map points of `map`, by exhaustive correlative search over a likelihood
+/// grid (10 cm cells, σ = 10 cm, 1 degree steps; Olson 2009); `None` when the best pose
+/// scores below half of the points.
+fn correlative_start(
+    map: &MapGrid,
+    local: &[(Point2, Vector2)],
+    pred: &Pose2,
+    win_m: f64,
+    win_deg: f64,
+) -> Option<Pose2> {
+    const CELL: f64 = 0.1;
+    const SIGMA: f64 = 0.1;
+    let (mut lo, mut hi) = (
+        Point2::new(f64::INFINITY, f64::INFINITY),
+        Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+    );
+    for (p, _) in &map.points {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    if !lo.x.is_finite() {
+        return None;
+    }
+    let pad = 3.0 * SIGMA;
+    let origin = Point2::new(lo.x - pad, lo.y - pad);
+    let nx = ((hi.x - lo.x + 2.0 * pad) / CELL) as usize + 1;
+    let ny = ((hi.y - lo.y + 2.0 * pad) / CELL) as usize + 1;
+    if nx.saturating_mul(ny) > 16_000_000 {
+        return None;
+    }
+    let mut field = vec![0f32; nx * ny];
+    let reach = (3.0 * SIGMA / CELL).ceil() as i64;
+    for (p, _) in &map.points {
+        let (cx, cy) = (
+            ((p.x - origin.x) / CELL) as i64,
+            ((p.y - origin.y) / CELL) as i64,
+        );
+        for iy in (cy - reach).max(0)..(cy + reach + 1).min(ny as i64) {
+            for ix in (cx - reach).max(0)..(cx + reach + 1).min(nx as i64) {
+                let c = Point2::new(
+                    origin.x + (ix as f64 + 0.5) * CELL,
+                    origin.y + (iy as f64 + 0.5) * CELL,
+                );
+                let v = (-(c - p).norm_squared() / (2.0 * SIGMA * SIGMA)).exp() as f32;
+                let f = &mut field[iy as usize * nx + ix as usize];
+                *f = f.max(v);
+            }
+        }
+    }
+    let steps = (win_m / CELL).round() as i64;
+    let turns = win_deg.round() as i64;
+    let mut best = (f32::NEG_INFINITY, *pred);
+    // The best score at least `apart` cells away from the best pose found so far, for
+    // the ratio test below (kept per offset so a second pass is not needed).
+    let side = (2 * steps + 1) as usize;
+    let mut per_offset = vec![f32::NEG_INFINITY; side * side];
+    let mut cells = Vec::with_capacity(local.len());
+    for r in -turns..=turns {
+        let th = pred.theta_rad + (r as f64).to_radians();
+        let pose = Pose2 {
+            theta_rad: th,
+            ..*pred
+        };
+        cells.clear();
+        for (q, _) in local {
+            let w = apply(&pose, q);
+            cells.push((
+                ((w.x - origin.x) / CELL).floor() as i64,
+                ((w.y - origin.y) / CELL).floor() as i64,
+            ));
+        }
+        for dy in -steps..=steps {
+            for dx in -steps..=steps {
+                let mut s = 0f32;
+                for &(cx, cy) in &cells {
+                    let (ix, iy) = (cx + dx, cy + dy);
+                    if ix >= 0 && iy >= 0 && (ix as usize) < nx && (iy as usize) < ny {
+                        s += field[iy as usize * nx + ix as usize];
+                    }
+                }
+                let o = &mut per_offset[(dy + steps) as usize * side + (dx + steps) as usize];
+                *o = o.max(s);
+                if s > best.0 {
+                    best = (
+                        s,
+                        Pose2 {
+                            x_m: pred.x_m + dx as f64 * CELL,
+                            y_m: pred.y_m + dy as f64 * CELL,
+                            theta_rad: wrap_angle(th),
+                        },
+                    );
+                }
+            }
+        }
+    }
+    // Unique: no pose 0.5 m or more away scores nearly as well (a repeated room, a
+    // corridor).
+    let apart = (0.5 / CELL).round() as i64;
+    let (bx, by) = (
+        ((best.1.x_m - pred.x_m) / CELL).round() as i64,
+        ((best.1.y_m - pred.y_m) / CELL).round() as i64,
+    );
+    let mut second = f32::NEG_INFINITY;
+    for dy in -steps..=steps {
+        for dx in -steps..=steps {
+            if (dx - bx).abs().max((dy - by).abs()) >= apart {
+                second =
+                    second.max(per_offset[(dy + steps) as usize * side + (dx + steps) as usize]);
+            }
+        }
+    }
+    (f64::from(best.0) >= 0.5 * local.len() as f64 && second < WIDE_UNIQUE * best.0)
+        .then_some(best.1)
 }
 
 /// Loop closure after the ICP pass (see [`RegisterConfig::loop_closure`]). The pose
@@ -610,8 +770,12 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         .map(|k| {
             let from = k - 1;
             let range = k.saturating_sub(SUBMAP_REACH + 1)..k;
-            let max_move = (0.3, 5f64.to_radians());
-            match match_to(&locals, &x, (k, from), range, cfg, max_move, 0.5) {
+            let rule = MatchRule {
+                max_move: (0.3, 5f64.to_radians()),
+                min_share: 0.5,
+                wide: None,
+            };
+            match match_to(&locals, &x, (k, from), range, cfg, rule) {
                 Some(z) => graph::Edge {
                     from,
                     to: k,
@@ -673,8 +837,21 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
             .par_iter()
             .filter_map(|&(j, k)| {
                 let range = j.saturating_sub(SUBMAP_REACH)..(j + SUBMAP_REACH + 1).min(n);
-                let max_move = (1.5, 15f64.to_radians());
-                let z = match_to(&locals, &x, (k, j), range, cfg, max_move, 0.6)?;
+                let wide_m = cfg.loop_wide_m;
+                let wide = (wide_m > 0.0).then_some((wide_m, WIDE_TURN_DEG));
+                let near = MatchRule {
+                    max_move: (1.5, 15f64.to_radians()),
+                    min_share: 0.6,
+                    wide: None,
+                };
+                let far = MatchRule {
+                    max_move: (1.5 + wide_m, 15f64.to_radians()),
+                    min_share: WIDE_MIN_SHARE,
+                    wide,
+                };
+                let z = match_to(&locals, &x, (k, j), range.clone(), cfg, near).or_else(|| {
+                    wide.and_then(|_| match_to(&locals, &x, (k, j), range, cfg, far))
+                })?;
                 Some(graph::Edge {
                     from: j,
                     to: k,
