@@ -24,7 +24,10 @@
 //! out. It takes the drift of long loops out where the earlier visit is within
 //! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.15 m ATE); where ICP
 //! alone is already within centimetres, the chain of scan-to-scans matches is the
-//! weaker constraint and costs a few centimetres (README, registration).
+//! weaker constraint and costs a few centimetres (README, registration). With
+//! `loop_wide_m`, a loop candidate whose match from the estimate fails is searched for
+//! by correlative matching (Olson 2009) over metres, for loops that come back far off
+//! (drifted aces 1.95 -> 0.16 m; fr079's corridors give false closures).
 //!
 //! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
 //! each increment (in the previous pose's frame) has its translation and rotation scaled
