@@ -188,6 +188,20 @@ pub struct SegmentJson {
 }
 
 impl SegmentJson {
+    /// A segment given by its end points alone (truth walls, tests).
+    pub fn from_ends(a: Point2, b: Point2) -> SegmentJson {
+        SegmentJson {
+            start: [a.x, a.y],
+            end: [b.x, b.y],
+            r: None,
+            alpha: None,
+            support: None,
+            cov: None,
+            length_m: None,
+            seen_from: None,
+        }
+    }
+
     /// Turns a JSON segment back into a [`Segment`]. The line comes from the end points;
     /// the covariance is kept when given, else set from `default_cov`.
     pub fn to_segment(&self, default_cov: [[f64; 2]; 2]) -> Segment {
@@ -261,15 +275,5 @@ pub fn total_length(segments: &[Segment]) -> f64 {
 
 /// A segment between two points (for truth walls and tests).
 pub fn segment_between(a: Point2, b: Point2) -> Segment {
-    SegmentJson {
-        start: [a.x, a.y],
-        end: [b.x, b.y],
-        r: None,
-        alpha: None,
-        support: None,
-        cov: None,
-        length_m: None,
-        seen_from: None,
-    }
-    .to_segment([[0.0; 2]; 2])
+    SegmentJson::from_ends(a, b).to_segment([[0.0; 2]; 2])
 }

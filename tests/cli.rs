@@ -3,17 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::support::assert_success;
+
 fn linemap() -> Command {
     Command::new(env!("CARGO_BIN_EXE_linemap"))
-}
-
-/// Fails with the command's stderr unless it succeeded.
-fn assert_success(out: &std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 fn write(path: &Path, text: &str) {
@@ -423,11 +416,7 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
             .unwrap()
     };
     let first = build(&[]);
-    assert!(
-        first.status.success(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
-    );
+    assert_success(&first);
     let read = |name: &str| std::fs::read(out.join(name)).unwrap();
     let (png, svg, report) = (
         read("office.incremental.png"),
@@ -542,11 +531,7 @@ fn convert_and_the_robotics_outputs() {
         ])
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     for (input, out) in [(&bag, d.join("a")), (&log, d.join("b"))] {
         let st = linemap()
             .args([
@@ -561,11 +546,7 @@ fn convert_and_the_robotics_outputs() {
             .arg(&out)
             .output()
             .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
+        assert_success(&st);
     }
     let lines = |p: PathBuf| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()

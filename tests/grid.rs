@@ -6,6 +6,8 @@ use linemap::grid::{Filtered, GridConfig, filter_dynamic};
 use linemap::io::{Input, IoConfig, LoadStats};
 use linemap::synth::{Sim, SimOptions, World, simulate, simulate_with};
 
+use crate::support::assert_success;
+
 /// (dynamic returns, dynamic removed, static returns, static removed).
 fn confusion(sim: &Sim, f: &Filtered) -> (usize, usize, usize, usize) {
     let mut c = (0, 0, 0, 0);
@@ -220,11 +222,7 @@ fn cli_writes_grid_and_filter_pngs() {
             .args(extra)
             .output()
             .unwrap();
-        assert!(
-            res.status.success(),
-            "{}",
-            String::from_utf8_lossy(&res.stderr)
-        );
+        assert_success(&res);
     };
     let on = dir.path().join("on");
     run(&on, &[]);

@@ -11,7 +11,7 @@ use linemap::register::{Register, ate_rmse, drift};
 use linemap::scan::{Pose2, Scan};
 use linemap::{Config, Output};
 
-use crate::support::shared_file_or_skip;
+use crate::support::{assert_success, shared_file_or_skip};
 
 fn scans_of(path: &Path) -> Vec<Scan> {
     match load(path, &IoConfig::default()).unwrap_or_else(|e| panic!("{e}")) {
@@ -22,6 +22,20 @@ fn scans_of(path: &Path) -> Vec<Scan> {
 
 fn poses(scans: &[Scan]) -> Vec<Pose2> {
     scans.iter().map(|s| s.world_from_sensor).collect()
+}
+
+/// The reference trajectory of `scans`, the scans with drifting odometry (seed 1) and
+/// the odometry's ATE.
+fn drifted(scans: &[Scan]) -> (Vec<Pose2>, Vec<Scan>, f64) {
+    let reference = poses(scans);
+    let drifted = drift(scans, 1, 0.03, 0.02);
+    let odo = ate_rmse(&poses(&drifted), &reference);
+    (reference, drifted, odo)
+}
+
+/// The ATE of a build's registered poses against `reference`.
+fn ate(out: &Output, reference: &[Pose2]) -> f64 {
+    ate_rmse(&poses(out.registered.as_ref().unwrap()), reference)
 }
 
 fn build(scans: Vec<Scan>, register: bool, threads: usize) -> Output {
@@ -53,13 +67,11 @@ fn build_cfg(scans: Vec<Scan>, threads: usize, set: impl Fn(&mut Config)) -> Out
 /// One log: (odometry ATE, ICP ATE, map error from the original poses, from ICP's),
 /// with a README table row printed.
 fn one(name: &str, scans: Vec<Scan>) -> (f64, f64, f64, f64) {
-    let reference = poses(&scans);
-    let drifted = drift(&scans, 1, 0.03, 0.02);
-    let odo = ate_rmse(&poses(&drifted), &reference);
+    let (reference, drifted, odo) = drifted(&scans);
     let t = std::time::Instant::now();
     let reg = build(drifted, true, 2);
     let secs = t.elapsed().as_secs_f64();
-    let icp = ate_rmse(&poses(reg.registered.as_ref().unwrap()), &reference);
+    let icp = ate(&reg, &reference);
     let base = build(scans, false, 2);
     let (e0, e1) = (base.report.error.mean_m, reg.report.error.mean_m);
     let st = reg.report.register.as_ref().unwrap();
@@ -138,13 +150,11 @@ fn loop_closure_closes_intel() {
         return;
     };
     let scans = scans_of(&path);
-    let reference = poses(&scans);
-    let drifted = drift(&scans, 1, 0.03, 0.02);
-    let odo = ate_rmse(&poses(&drifted), &reference);
+    let (reference, drifted, odo) = drifted(&scans);
     let alone = build_with(drifted.clone(), true, false, 2);
     let closed = build_with(drifted, true, true, 2);
-    let icp = ate_rmse(&poses(alone.registered.as_ref().unwrap()), &reference);
-    let lc = ate_rmse(&poses(closed.registered.as_ref().unwrap()), &reference);
+    let icp = ate(&alone, &reference);
+    let lc = ate(&closed, &reference);
     let closures = closed.report.register.as_ref().unwrap().loop_closures;
     eprintln!(
         "intel: odometry {odo:.3} m, ICP {icp:.3} m, with loop closure {lc:.3} m ({closures:?} closures)"
@@ -175,9 +185,7 @@ fn wide_loop_closure_closes_aces() {
         return;
     };
     let scans = scans_of(&path);
-    let reference = poses(&scans);
-    let drifted = drift(&scans, 1, 0.03, 0.02);
-    let odo = ate_rmse(&poses(&drifted), &reference);
+    let (reference, drifted, odo) = drifted(&scans);
     let run = |wide: f64| {
         let out = build_cfg(drifted.clone(), 2, |cfg| {
             cfg.register.method = Some(Register::Icp);
@@ -185,7 +193,7 @@ fn wide_loop_closure_closes_aces() {
             cfg.register.loop_search_m = 8.0;
             cfg.register.loop_wide_m = wide;
         });
-        ate_rmse(&poses(out.registered.as_ref().unwrap()), &reference)
+        ate(&out, &reference)
     };
     let (near, wide) = (run(0.0), run(5.0));
     eprintln!("aces: odometry {odo:.3} m, loop closure {near:.3} m, wide {wide:.3} m");
@@ -235,11 +243,7 @@ fn register_cli_writes_a_tum_trajectory() {
         .arg(&drifted)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     let st = std::process::Command::new(bin)
         .args([
             "build",
@@ -252,11 +256,7 @@ fn register_cli_writes_a_tum_trajectory() {
         .arg(dir.path())
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     let tum =
         std::fs::read_to_string(dir.path().join("office-drift.incremental.poses.tum")).unwrap();
     let lines: Vec<&str> = tum.lines().filter(|l| !l.starts_with('#')).collect();
@@ -283,11 +283,7 @@ fn register_cli_writes_a_tum_trajectory() {
         .arg(&lc)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(lc.join("office-drift.incremental.report.json")).unwrap(),
     )
@@ -317,11 +313,7 @@ fn register_cli_writes_a_tum_trajectory() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(out.join("office-drift.incremental.report.json")).unwrap(),
     )
@@ -382,9 +374,7 @@ const MODELS: [(&str, Association, &str); 4] = [
 #[test]
 fn fastslam_models_on_the_drifted_office() {
     let scans = scans_of(&repo("data/office.log.gz"));
-    let reference = poses(&scans);
-    let drifted = drift(&scans, 1, 0.03, 0.02);
-    let odo = ate_rmse(&poses(&drifted), &reference);
+    let (reference, drifted, odo) = drifted(&scans);
     let mut best = f64::INFINITY;
     for (lm, assoc, name) in MODELS {
         let (e, _) = fastslam_ate(&drifted, &reference, lm, assoc, 2);
@@ -441,16 +431,14 @@ fn registration_table() {
     }
     for (name, path) in logs {
         let scans = scans_of(&path);
-        let reference = poses(&scans);
-        let drifted = drift(&scans, 1, 0.03, 0.02);
-        let odo = ate_rmse(&poses(&drifted), &reference);
+        let (reference, drifted, odo) = drifted(&scans);
         let t = std::time::Instant::now();
         let reg = build(drifted.clone(), true, 2);
-        let icp = ate_rmse(&poses(reg.registered.as_ref().unwrap()), &reference);
+        let icp = ate(&reg, &reference);
         let icp_s = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
         let closed = build_with(drifted.clone(), true, true, 2);
-        let lc = ate_rmse(&poses(closed.registered.as_ref().unwrap()), &reference);
+        let lc = ate(&closed, &reference);
         let lc_s = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
         let wide = build_cfg(drifted.clone(), 2, |cfg| {
@@ -459,7 +447,7 @@ fn registration_table() {
             cfg.register.loop_search_m = 8.0;
             cfg.register.loop_wide_m = 5.0;
         });
-        let wl = ate_rmse(&poses(wide.registered.as_ref().unwrap()), &reference);
+        let wl = ate(&wide, &reference);
         let wl_s = t.elapsed().as_secs_f64();
         let mut cells = vec![
             format!("{odo:.3}"),

@@ -5,6 +5,8 @@ use linemap::scan_lines::bench::{markdown, sim_scans, table};
 use linemap::scan_lines::{Common, Rng, all, by_name, extract_scan, scan_points};
 use linemap::synth::{World, simulate};
 
+use crate::support::assert_success;
+
 /// Must show: on the office scans split-and-merge (with clustering) reaches TruePos >=
 /// 0.90 with FalsePos <= 0.03; every extractor with clustering keeps TruePos >= 0.85
 /// and FalsePos <= 0.10, and the table has a row per extractor and mode.
@@ -85,11 +87,7 @@ fn scanlines_writes_every_scans_lines() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_success(&st);
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(v["extractor"], "line-regression");
     assert_eq!(v["frame"], "laser");

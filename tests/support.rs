@@ -90,3 +90,12 @@ pub fn python_ros2_or_skip(test: &str) -> bool {
     }
     ok
 }
+
+/// Fails with the command's stderr unless it succeeded.
+pub fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

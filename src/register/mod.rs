@@ -570,23 +570,16 @@ struct MatchRule {
 }
 
 /// Scan `k` matched (fine stage, no prior) against the scans `range` from its pose in
-/// `x`: the relative pose `X_anchor^-1 X_k`, or `None` when fewer than `min_share` of
-/// its points match, the mean residual exceeds 3 cm, the normals do not spread
-/// ([`MIN_NORMAL_SPREAD`]) or the match moves the scan more than `max_move`
-/// (metres, radians).
+/// `x` by the first of `rules` that accepts it (the map of those scans is built once):
+/// the relative pose `X_anchor^-1 X_k`, or `None` when no rule accepts.
 fn match_to(
     locals: &[Vec<(Point2, Vector2)>],
     x: &[Pose2],
     (k, anchor): (usize, usize),
     range: std::ops::Range<usize>,
     cfg: &RegisterConfig,
-    rule: MatchRule,
+    rules: &[MatchRule],
 ) -> Option<Pose2> {
-    let MatchRule {
-        max_move,
-        min_share,
-        wide,
-    } = rule;
     let local = &locals[k];
     if local.len() < 10 {
         return None;
@@ -596,21 +589,38 @@ fn match_to(
         prior_weight: 0.0,
         ..cfg.clone()
     };
-    let mut iters = 0;
-    let start = match wide {
-        Some((win_m, win_deg)) => correlative_start(&maps[1], local, &x[k], win_m, win_deg)?,
-        None => x[k],
+    let p = rules
+        .iter()
+        .find_map(|rule| match_with(&maps, local, &x[k], &no_prior, rule))?;
+    Some(graph::between(&x[anchor], &p))
+}
+
+/// `local` matched against `maps` from `from` under `rule`: the world pose, or `None`
+/// when fewer than `min_share` of its points match, the mean residual exceeds 3 cm, the
+/// normals do not spread ([`MIN_NORMAL_SPREAD`]) or the match moves the scan more than
+/// `max_move` (metres, radians).
+fn match_with(
+    maps: &[MapGrid; 2],
+    local: &[(Point2, Vector2)],
+    from: &Pose2,
+    cfg: &RegisterConfig,
+    rule: &MatchRule,
+) -> Option<Pose2> {
+    let start = match rule.wide {
+        Some((win_m, win_deg)) => correlative_start(&maps[1], local, from, win_m, win_deg)?,
+        None => *from,
     };
+    let mut iters = 0;
     let (p, cnt, rs) = refine(
-        &maps,
+        maps,
         &[1],
         local,
         start,
         cfg.max_distance_m,
-        &no_prior,
+        cfg,
         &mut iters,
     )?;
-    let d = compose(&inverse(&x[k]), &p);
+    let d = compose(&inverse(from), &p);
     let mut scatter = nalgebra::Matrix2::<f64>::zeros();
     for (q, _) in local {
         if let Some((m, _)) = maps[1].nearest(&apply(&p, q), cfg.max_distance_m) {
@@ -619,12 +629,12 @@ fn match_to(
         }
     }
     let eig = scatter.symmetric_eigenvalues();
-    let good = cnt as f64 >= min_share * local.len() as f64
+    let good = cnt as f64 >= rule.min_share * local.len() as f64
         && rs / cnt as f64 <= 0.03
         && eig.min() >= MIN_NORMAL_SPREAD * eig.max()
-        && d.x_m.hypot(d.y_m) <= max_move.0
-        && wrap_angle(d.theta_rad).abs() <= max_move.1;
-    good.then(|| graph::between(&x[anchor], &p))
+        && d.x_m.hypot(d.y_m) <= rule.max_move.0
+        && wrap_angle(d.theta_rad).abs() <= rule.max_move.1;
+    good.then_some(p)
 }
 
 /// The best pose within `±win_m`, `±win_deg` of `pred` for the scan points `local`
@@ -778,7 +788,7 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
                 min_share: 0.5,
                 wide: None,
             };
-            match match_to(&locals, &x, (k, from), range, cfg, rule) {
+            match match_to(&locals, &x, (k, from), range, cfg, &[rule]) {
                 Some(z) => graph::Edge {
                     from,
                     to: k,
@@ -852,9 +862,12 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
                     min_share: WIDE_MIN_SHARE,
                     wide,
                 };
-                let z = match_to(&locals, &x, (k, j), range.clone(), cfg, near).or_else(|| {
-                    wide.and_then(|_| match_to(&locals, &x, (k, j), range, cfg, far))
-                })?;
+                let rules = if wide.is_some() {
+                    &[near, far][..]
+                } else {
+                    &[near][..]
+                };
+                let z = match_to(&locals, &x, (k, j), range, cfg, rules)?;
                 Some(graph::Edge {
                     from: j,
                     to: k,

@@ -544,16 +544,7 @@ pub fn truth_json(sim: &Sim) -> LineMapJson {
         segments: sim
             .truth
             .iter()
-            .map(|w| SegmentJson {
-                start: [w.start.x, w.start.y],
-                end: [w.end.x, w.end.y],
-                r: None,
-                alpha: None,
-                support: None,
-                cov: None,
-                length_m: None,
-                seen_from: None,
-            })
+            .map(|w| SegmentJson::from_ends(w.start, w.end))
             .collect(),
     }
 }

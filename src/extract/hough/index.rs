@@ -231,6 +231,22 @@ mod tests {
     }
 
     #[test]
+    fn removed_points_are_skipped() {
+        let pts: Vec<Point2> = (0..50).map(|i| Point2::new(i as f64 * 0.1, 1.0)).collect();
+        let (lo, hi) = (Point2::new(0.0, 1.0), Point2::new(4.9, 1.0));
+        let mut grid = PointGrid::new(&pts, lo, hi, 0.25);
+        for i in (0..50).step_by(2) {
+            grid.remove(i);
+        }
+        grid.remove(10_000); // not held: no-op
+        let line = Line::new(1.0, std::f64::consts::FRAC_PI_2);
+        let mut got = Vec::new();
+        grid.for_each_near_line(&line, 0.05, lo, hi, |i, _| got.push(i));
+        got.sort_unstable();
+        assert_eq!(got, (1..50).step_by(2).collect::<Vec<_>>());
+    }
+
+    #[test]
     fn box_restriction_keeps_only_points_inside() {
         let pts: Vec<Point2> = (0..100).map(|i| Point2::new(i as f64 * 0.1, 1.0)).collect();
         let grid = PointGrid::new(&pts, Point2::new(0.0, 1.0), Point2::new(9.9, 1.0), 0.25);
