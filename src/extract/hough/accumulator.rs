@@ -27,6 +27,12 @@ pub(crate) enum Window {
     None,
 }
 
+/// The cells one [`Accumulator::zero_around_saved`] overwrote.
+pub(crate) struct Saved {
+    first: usize,
+    counts: Vec<u32>,
+}
+
 /// The accumulator and its geometry.
 pub(crate) struct Accumulator {
     /// Counts, row-major: `cells[a * n_r + b]`.
@@ -297,6 +303,29 @@ impl Accumulator {
         self.touch(a, lo, hi);
     }
 
+    /// [`Accumulator::zero_around`], returning what it overwrote for [`Accumulator::restore`]
+    /// (a tentative rejection, to look ahead at the peaks that would follow).
+    pub fn zero_around_saved(&mut self, cell: usize, k: usize, count: u32) -> Saved {
+        let (a, b) = (cell / self.n_r, cell % self.n_r);
+        let lo = a * self.n_r + b.saturating_sub(k);
+        let hi = a * self.n_r + (b + k + 1).min(self.n_r);
+        let saved = Saved {
+            first: lo,
+            counts: self.cells[lo..hi].to_vec(),
+        };
+        self.zero_around(cell, k, count);
+        saved
+    }
+
+    /// Puts back the cells a [`Accumulator::zero_around_saved`] overwrote; undoing several,
+    /// the last one first restores the accumulator exactly.
+    pub fn restore(&mut self, saved: Saved) {
+        let (a, lo) = (saved.first / self.n_r, saved.first % self.n_r);
+        let hi = lo + saved.counts.len();
+        self.cells[saved.first..saved.first + saved.counts.len()].copy_from_slice(&saved.counts);
+        self.touch(a, lo, hi);
+    }
+
     /// Sets cell `cell` to zero (a rejected peak).
     pub fn zero(&mut self, cell: usize) {
         self.cells[cell] = 0;
@@ -416,6 +445,33 @@ mod tests {
             acc.unvote(p, *w);
         }
         assert!(acc.cells.iter().all(|&c| c == 0));
+    }
+
+    #[test]
+    fn restoring_tentative_rejections_gives_the_same_maxima() {
+        let pts: Vec<Point2> = (0..200)
+            .map(|i| Point2::new((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.37))
+            .collect();
+        let mut acc = acc_for(&pts, 0);
+        let before = acc.cells.clone();
+        let first = acc.max(1).unwrap();
+        let mut chain = vec![first];
+        let mut undo = vec![acc.zero_around_saved(first.1, 2, first.0)];
+        for _ in 0..5 {
+            let next = acc.max(1).unwrap();
+            assert!(next.0 <= chain.last().unwrap().0);
+            chain.push(next);
+            undo.push(acc.zero_around_saved(next.1, 2, next.0));
+        }
+        for saved in undo.into_iter().rev() {
+            acc.restore(saved);
+        }
+        assert_eq!(acc.cells, before);
+        // The cached maxima follow: the same chain again.
+        for &(count, cell) in &chain {
+            assert_eq!(acc.max(1), Some((count, cell)));
+            acc.zero_around(cell, 2, count);
+        }
     }
 
     #[test]

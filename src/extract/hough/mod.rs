@@ -79,8 +79,20 @@
 //!    exact moments, so no subsampling is needed.
 //!
 //! Every loop terminates: each iteration zeroes a cell or uses up at least `min_points`
-//! points. Everything after voting is sequential, and voting adds integers, so the
-//! output is identical for any number of threads.
+//! points.
+//!
+//! *Looking ahead.* With more than one thread the search examines (steps 4-5) the peak
+//! and the next three peaks that would follow if each were rejected, in parallel. An
+//! examination depends only on the peak's line and the live points, and live points only
+//! go, so an examination whose band queries returned no point used since is exactly what
+//! a fresh one would give; it is used when its peak comes up, else dropped. The
+//! accumulator is only changed in the sequential order, and voting adds integers, so the
+//! output is identical for any number of threads (tested on fr079 and 17 other logs: the
+//! same maps bit for bit). On fr079 10,608 of 10,839 examinations are used; the whole
+//! offline build took 1.75-1.89 s instead of 1.90-1.97 s (five alternating runs, 2
+//! threads, 2026-12-17); four examinations at once paid more than two, three, eight or
+//! sixteen (with eight and sixteen the waste and two threads reading the point grid at
+//! once cancel the gain).
 //!
 //! Choices where Sack & Burgard is vague: the accumulator is box-filtered along r (above); the
 //! "points close to the line" are a fixed band, not a vote-cell membership, so a point
@@ -90,6 +102,7 @@
 mod accumulator;
 mod index;
 
+use std::collections::HashMap;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -182,10 +195,29 @@ struct Counters {
     peaks_rejected: u64,
     band_queries: u64,
     band_points: u64,
-    band_visited: u64,
     grid_rebuilds: u64,
     early_rejects: u64,
     first_band_points: u64,
+}
+
+impl Counters {
+    /// Adds the band and reject counts of one examined peak.
+    fn add(&mut self, o: &Counters) {
+        self.band_queries += o.band_queries;
+        self.band_points += o.band_points;
+        self.early_rejects += o.early_rejects;
+        self.first_band_points += o.first_band_points;
+    }
+}
+
+/// One peak examined (steps 4-5): the kept segment and its points, or `None`; the live
+/// points its band queries returned; its counters. The outcome depends on nothing but
+/// the peak's line and the live points, and the live points only shrink, so it stays
+/// the outcome as long as every point in `seen` is live.
+struct Examined {
+    outcome: Option<(Segment, Vec<usize>)>,
+    seen: Vec<u32>,
+    counters: Counters,
 }
 
 impl HoughConfig {
@@ -301,13 +333,12 @@ impl HoughConfig {
         hi: Point2,
         t: Option<(f64, f64)>,
         counters: &mut Counters,
+        seen: &mut Vec<u32>,
     ) -> Vec<u64> {
         let h = self.inlier_distance_m;
         let (c, s) = (line.alpha_rad.cos(), line.alpha_rad.sin());
         let mut out = Vec::new();
-        let mut visited = 0u64;
         grid.for_each_near_line(line, h, lo, hi, |i, [x, y]| {
-            visited += 1;
             if (x * c + y * s - line.r_m).abs() > h {
                 return;
             }
@@ -320,9 +351,9 @@ impl HoughConfig {
             out.push(sort_key(ti, i));
         });
         out.sort_unstable();
+        seen.extend(out.iter().map(|&k| k as u32));
         counters.band_queries += 1;
         counters.band_points += out.len() as u64;
-        counters.band_visited += visited;
         out
     }
 
@@ -345,6 +376,24 @@ impl HoughConfig {
             .collect()
     }
 
+    /// Steps 4-5 for the peak line `line`.
+    fn examine(
+        &self,
+        points: &[Point2],
+        grid: &PointGrid,
+        bounds: (Point2, Point2),
+        line: Line,
+    ) -> Examined {
+        let mut counters = Counters::default();
+        let mut seen = Vec::new();
+        let outcome = self.segment_at(points, grid, bounds, line, &mut counters, &mut seen);
+        Examined {
+            outcome,
+            seen,
+            counters,
+        }
+    }
+
     /// Steps 4-5 for the peak line `line`: the kept segment and its points, or `None`.
     fn segment_at(
         &self,
@@ -353,8 +402,9 @@ impl HoughConfig {
         bounds: (Point2, Point2),
         line: Line,
         counters: &mut Counters,
+        seen: &mut Vec<u32>,
     ) -> Option<(Segment, Vec<usize>)> {
-        let band = self.band(grid, &line, bounds.0, bounds.1, None, counters);
+        let band = self.band(grid, &line, bounds.0, bounds.1, None, counters, seen);
         counters.first_band_points += band.len() as u64;
         let mut run = self.largest_run(&band);
         let mut query_line = line;
@@ -397,6 +447,7 @@ impl HoughConfig {
                 hi,
                 Some((t0 - self.gap_m, t1 + self.gap_m)),
                 counters,
+                seen,
             );
             let next = self.largest_run(&band);
             query_line = fitted;
@@ -444,6 +495,33 @@ fn sort_key(t: f64, i: usize) -> u64 {
 /// The coordinate along the line of a [`sort_key`], metres.
 fn key_t(k: u64) -> f64 {
     ((k >> 32) as i64 + i32::MIN as i64) as f64 * KEY_T_M
+}
+
+/// Peaks examined at once with more than one thread: the current one and those that
+/// would follow it if each were rejected.
+const LOOKAHEAD: usize = 4;
+
+/// The peak `first` and the peaks [`Accumulator::max`] would return after it if each
+/// were rejected in turn, `n` cells in all; the accumulator is left as it was.
+fn rejection_chain(
+    acc: &mut Accumulator,
+    first: (u32, usize),
+    n: usize,
+    cfg: &HoughConfig,
+) -> Vec<usize> {
+    let mut cells = vec![first.1];
+    let mut undo = vec![acc.zero_around_saved(first.1, cfg.reject_neighbours, first.0)];
+    while cells.len() < n {
+        let Some((count, cell)) = acc.max(cfg.accu_min) else {
+            break;
+        };
+        cells.push(cell);
+        undo.push(acc.zero_around_saved(cell, cfg.reject_neighbours, count));
+    }
+    for saved in undo.into_iter().rev() {
+        acc.restore(saved);
+    }
+    cells
 }
 
 /// A refit that moves the line by less than this over its extent has converged, metres.
@@ -517,12 +595,36 @@ impl LineExtractor for HoughConfig {
         let mut segments = Vec::new();
         let mut counters = Counters::default();
         crate::progress::start("Hough peaks examined", None);
+        // With more than one thread, the peaks that would follow if this one were
+        // rejected are examined in parallel with it; an examination is used when its
+        // peak comes up and it is still valid, so the result is the sequential one.
+        let lookahead = if rayon::current_num_threads() > 1 {
+            LOOKAHEAD
+        } else {
+            1
+        };
+        let mut ahead: HashMap<usize, Examined> = HashMap::new();
         while let Some((count, cell)) = acc.max(self.accu_min) {
             if (counters.peaks_taken + counters.peaks_rejected) % 64 == 63 {
                 crate::progress::advance(64);
             }
-            let line = acc.line_of(cell);
-            match self.segment_at(points, &grid, (lo, hi), line, &mut counters) {
+            let valid = |e: &Examined| e.seen.iter().all(|&i| !used[i as usize]);
+            let examined = match ahead.remove(&cell).filter(valid) {
+                Some(e) => e,
+                None => {
+                    ahead.clear();
+                    let cells = rejection_chain(&mut acc, (count, cell), lookahead, self);
+                    let mut batch: Vec<(usize, Examined)> = cells
+                        .par_iter()
+                        .map(|&c| (c, self.examine(points, &grid, (lo, hi), acc.line_of(c))))
+                        .collect();
+                    let first = batch.remove(0).1;
+                    ahead.extend(batch);
+                    first
+                }
+            };
+            counters.add(&examined.counters);
+            match examined.outcome {
                 Some((seg, run)) => {
                     for &i in &run {
                         used[i] = true;
@@ -565,7 +667,6 @@ impl LineExtractor for HoughConfig {
             ("peaks_rejected", counters.peaks_rejected),
             ("band_queries", counters.band_queries),
             ("band_points", counters.band_points),
-            ("band_visited", counters.band_visited),
             ("grid_rebuilds", counters.grid_rebuilds),
             ("early_rejects", counters.early_rejects),
             ("first_band_points", counters.first_band_points),
