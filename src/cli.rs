@@ -256,10 +256,11 @@ pub struct BuildArgs {
     /// or FastSLAM with line landmarks. Writes `<stem>.<method>.poses.tum` beside the map.
     #[arg(long, value_enum)]
     pub register: Option<crate::register::Register>,
-    /// ICP: after the ICP pass, close loops with a pose graph (for logs with long loops;
-    /// costs a few centimetres where ICP alone is good, see the README).
+    /// ICP: plain scan-to-map ICP, without the pose graph that closes loops after it
+    /// (faster, and a few centimetres better on logs without long loops; leaves long
+    /// loops open, see the README).
     #[arg(long)]
-    pub loop_closure: bool,
+    pub no_loop_closure: bool,
     /// FastSLAM: the per-scan extractor of its line landmarks (ransac or hough).
     #[arg(long, value_name = "NAME")]
     pub landmarks: Option<String>,
@@ -476,8 +477,8 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     if let Some(r) = args.register {
         cfg.register.method = Some(r);
     }
-    if args.loop_closure {
-        cfg.register.loop_closure = true;
+    if args.no_loop_closure {
+        cfg.register.loop_closure = false;
     }
     let f = &mut cfg.register.fastslam;
     if let Some(l) = &args.landmarks {

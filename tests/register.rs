@@ -95,8 +95,9 @@ fn repo(rel: &str) -> PathBuf {
 /// table. Asserted: on the simulated office, fr079 and fr101 the ATE is at most 0.3 m and
 /// 10 % of the drifted odometry's; on every log the map's per-point error is within 1.5x
 /// of the map from the original poses; csail too since the odometry prior's weight
-/// is 0.1. intel and aces are printed, not asserted: scan-to-map ICP without loop
-/// closure does not meet the bound there (see README and the loop-closure test below).
+/// is 0.1. This is plain ICP (`--no-loop-closure`); intel and aces are printed, not
+/// asserted: without loop closure it does not meet the bound there (see README and
+/// `default_icp_meets_the_bound_on_every_log`).
 #[test]
 fn icp_on_drifted_logs() {
     eprintln!(
@@ -137,84 +138,104 @@ fn icp_on_drifted_logs() {
     }
 }
 
-/// ICP with loop closure (`register.loop_closure`) on drifted intel, whose loops ICP
-/// alone cannot close: the pose graph must bring the ATE within issue 14's bound
-/// (0.3 m and 10 % of the odometry's) and well below ICP alone, and the map within 1.5x
-/// the error of the map from the original poses.
+/// `--register icp` as it comes (loop closure with the wide search) on the drifted
+/// office and shared logs, drift seeds 1 and 2: within issue 14's bound (0.3 m and 10 %
+/// of the odometry's ATE) on every one, with the map's per-point error within 1.5x of
+/// the map from the original poses. Where plain ICP leaves loops open (intel, aces) the
+/// pose graph must do much better than it, and on aces, whose loop comes back metres
+/// off, the wide search must be what closes it.
 #[test]
-fn loop_closure_closes_intel() {
-    let Some(path) = shared_file_or_skip(
-        "loop_closure_closes_intel",
+fn default_icp_meets_the_bound_on_every_log() {
+    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
+    for rel in [
+        "fr079-gfs/freiburg-079-corrected.log.gz",
+        "fr101-gfs/freiburg-101-corrected.log.gz",
         "intel-gfs/intel-corrected.log.gz",
-    ) else {
-        return;
-    };
-    let scans = scans_of(&path);
-    let (reference, drifted, odo) = drifted(&scans);
-    let alone = build_with(drifted.clone(), true, false, 2);
-    let closed = build_with(drifted, true, true, 2);
-    let icp = ate(&alone, &reference);
-    let lc = ate(&closed, &reference);
-    let closures = closed.report.register.as_ref().unwrap().loop_closures;
-    eprintln!(
-        "intel: odometry {odo:.3} m, ICP {icp:.3} m, with loop closure {lc:.3} m ({closures:?} closures)"
-    );
-    assert!(
-        lc <= 0.3 && lc <= 0.1 * odo,
-        "loop closure ATE {lc} m, odometry {odo} m"
-    );
-    assert!(lc < 0.5 * icp, "loop closure {lc} m vs ICP alone {icp} m");
-    assert!(closures.unwrap() > 10, "{closures:?}");
-    let base = build(scans, false, 2);
-    let (e0, e1) = (base.report.error.mean_m, closed.report.error.mean_m);
-    assert!(
-        e1 <= 1.5 * e0,
-        "map error {e1} m vs {e0} m from the original poses"
-    );
-}
-
-/// The wide loop search (`register.loop_wide_m`) closes drifted aces, whose loop comes
-/// back metres off the ICP estimate: within issue 14's bound, where the 2 m search
-/// alone does not close it.
-#[test]
-fn wide_loop_closure_closes_aces() {
-    let Some(path) = shared_file_or_skip(
-        "wide_loop_closure_closes_aces",
         "aces-gfs/aces-corrected.log.gz",
-    ) else {
-        return;
-    };
-    let scans = scans_of(&path);
-    let (reference, drifted, odo) = drifted(&scans);
-    let run = |wide: f64| {
-        let out = build_cfg(drifted.clone(), 2, |cfg| {
-            cfg.register.method = Some(Register::Icp);
-            cfg.register.loop_closure = true;
-            cfg.register.loop_search_m = 8.0;
-            cfg.register.loop_wide_m = wide;
-        });
-        ate(&out, &reference)
-    };
-    let (near, wide) = (run(0.0), run(5.0));
-    eprintln!("aces: odometry {odo:.3} m, loop closure {near:.3} m, wide {wide:.3} m");
-    assert!(
-        wide <= 0.3 && wide <= 0.1 * odo,
-        "wide ATE {wide} m, odometry {odo} m"
-    );
-    assert!(wide < 0.5 * near, "wide {wide} m vs near {near} m");
+        "csail-gfs/csail-corrected.log.gz",
+    ] {
+        if let Some(p) = shared_file_or_skip("default_icp_meets_the_bound_on_every_log", rel) {
+            logs.push((rel.split('/').next().unwrap().to_string(), p));
+        }
+    }
+    for (name, path) in logs {
+        let scans = scans_of(&path);
+        let base = build(scans.clone(), false, 2).report.error.mean_m;
+        for seed in [1, 2] {
+            let reference = poses(&scans);
+            let drifted = drift(&scans, seed, 0.03, 0.02);
+            let odo = ate_rmse(&poses(&drifted), &reference);
+            let out = build_cfg(drifted.clone(), 2, |cfg| {
+                cfg.register.method = Some(Register::Icp);
+            });
+            let icp = ate(&out, &reference);
+            let closures = out.report.register.as_ref().unwrap().loop_closures;
+            eprintln!(
+                "{name} seed {seed}: odometry {odo:.3} m, ICP {icp:.3} m ({closures:?} closures)"
+            );
+            assert!(
+                icp <= 0.3 && icp <= 0.1 * odo,
+                "{name} seed {seed}: ICP ATE {icp} m, odometry {odo} m"
+            );
+            let e = out.report.error.mean_m;
+            assert!(
+                e <= 1.5 * base,
+                "{name} seed {seed}: map error {e} m vs {base} m from the original poses"
+            );
+            let solved = out.report.register.as_ref().unwrap().loop_graph_solved;
+            if name.starts_with("office") {
+                // ICP alone closes the office's loop: its trajectory is kept.
+                assert_eq!(solved, Some(false), "{name} seed {seed}");
+            }
+            if name.starts_with("intel") || name.starts_with("aces") {
+                assert_eq!(solved, Some(true), "{name} seed {seed}");
+            }
+            if seed == 1 && (name.starts_with("intel") || name.starts_with("aces")) {
+                let plain = ate(&build(drifted.clone(), true, 2), &reference);
+                assert!(icp < 0.5 * plain, "{name}: {icp} m vs plain ICP {plain} m");
+                assert!(closures.unwrap() > 10, "{name}: {closures:?}");
+            }
+            if seed == 1 && name.starts_with("aces") {
+                let near = build_cfg(drifted.clone(), 2, |cfg| {
+                    cfg.register.method = Some(Register::Icp);
+                    cfg.register.loop_wide_m = 0.0;
+                });
+                let near = ate(&near, &reference);
+                assert!(
+                    icp < 0.5 * near,
+                    "aces: wide {icp} m vs without it {near} m"
+                );
+            }
+        }
+    }
 }
 
-/// Loop closure on 1 and 2 threads gives the same trajectory bit for bit.
+/// Loop closure on 1 and 2 threads gives the same trajectory bit for bit: on the drifted
+/// office (the ICP trajectory is kept) and on drifted intel (the pose graph is solved).
 #[test]
 fn loop_closure_does_not_depend_on_the_thread_count() {
-    let scans = drift(&scans_of(&repo("data/office.log.gz")), 1, 0.03, 0.02);
-    let a = build_with(scans.clone(), true, true, 1);
-    let b = build_with(scans, true, true, 2);
-    assert_eq!(
-        poses(a.registered.as_ref().unwrap()),
-        poses(b.registered.as_ref().unwrap())
-    );
-    assert!(a.report.register.as_ref().unwrap().loop_closures.is_some());
+    let mut logs = vec![repo("data/office.log.gz")];
+    if let Some(p) = shared_file_or_skip(
+        "loop_closure_does_not_depend_on_the_thread_count (intel)",
+        "intel-gfs/intel-corrected.log.gz",
+    ) {
+        logs.push(p);
+    }
+    for path in logs {
+        let scans = drift(&scans_of(&path), 1, 0.03, 0.02);
+        let a = build_with(scans.clone(), true, true, 1);
+        let b = build_with(scans, true, true, 2);
+        assert_eq!(
+            poses(a.registered.as_ref().unwrap()),
+            poses(b.registered.as_ref().unwrap()),
+            "{}",
+            path.display()
+        );
+        let (sa, mut sb) = (a.report.register.unwrap(), b.report.register.unwrap());
+        sb.time_s = sa.time_s;
+        assert_eq!(sa, sb);
+        assert!(sa.loop_closures.is_some());
+    }
 }
 
 /// Same seed, same trajectory, on 1 and 2 threads: the registered poses are equal bit
@@ -250,6 +271,7 @@ fn register_cli_writes_a_tum_trajectory() {
             drifted.to_str().unwrap(),
             "--register",
             "icp",
+            "--no-loop-closure",
             "-q",
             "--out-dir",
         ])
@@ -269,16 +291,10 @@ fn register_cli_writes_a_tum_trajectory() {
     assert_eq!(report["register"]["method"], "icp");
     assert!(report["register"]["matched_share"].as_f64().unwrap() > 0.9);
     assert!(report["register"].get("loop_closures").is_none());
-    // --loop-closure adds the pose graph; the report counts its closures.
+    // By default the pose graph closes loops after ICP; the report counts its closures.
     let lc = dir.path().join("lc");
     let st = std::process::Command::new(bin)
-        .args([
-            "build",
-            drifted.to_str().unwrap(),
-            "--register",
-            "icp",
-            "--loop-closure",
-        ])
+        .args(["build", drifted.to_str().unwrap(), "--register", "icp"])
         .args(["-q", "--out-dir"])
         .arg(&lc)
         .output()
@@ -414,7 +430,7 @@ fn fastslam_models_on_the_drifted_office() {
 #[ignore]
 fn registration_table() {
     eprintln!(
-        "| log | odometry | ICP | ICP + loop closure | ICP + wide loop closure | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+        "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
     );
     eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
@@ -437,15 +453,16 @@ fn registration_table() {
         let icp = ate(&reg, &reference);
         let icp_s = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        let closed = build_with(drifted.clone(), true, true, 2);
+        let closed = build_cfg(drifted.clone(), 2, |cfg| {
+            cfg.register.method = Some(Register::Icp);
+            cfg.register.loop_search_m = 2.0;
+            cfg.register.loop_wide_m = 0.0;
+        });
         let lc = ate(&closed, &reference);
         let lc_s = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
         let wide = build_cfg(drifted.clone(), 2, |cfg| {
             cfg.register.method = Some(Register::Icp);
-            cfg.register.loop_closure = true;
-            cfg.register.loop_search_m = 8.0;
-            cfg.register.loop_wide_m = 5.0;
         });
         let wl = ate(&wide, &reference);
         let wl_s = t.elapsed().as_secs_f64();

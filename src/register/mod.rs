@@ -17,18 +17,23 @@
 //! correspondence search runs in parallel; the sums are taken in point order, so the
 //! trajectory does not depend on the number of threads.
 //!
-//! **Loop closure** (`register.loop_closure`, off by default): after the ICP pass, a
+//! **Loop closure** (`register.loop_closure`, on by default): after the ICP pass, a
 //! pose graph (the `graph` module) of each scan's match against the scans just before it and
 //! against the scans of an earlier visit nearby (robust edges), solved by Gauss-Newton;
 //! matches whose map normals do not spread over both directions (corridors) are left
 //! out. It takes the drift of long loops out where the earlier visit is within
-//! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.15 m ATE); where ICP
+//! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.11 m ATE); where ICP
 //! alone is already within centimetres, the chain of scan-to-scans matches is the
 //! weaker constraint and costs a few centimetres (README, registration). With
 //! `loop_wide_m`, a loop candidate whose match from the estimate fails is searched for
 //! by correlative matching (Olson 2009) over metres, for loops that come back far off
-//! (drifted aces 1.95 -> 0.16 m; fr079's corridors give false closures).
-//!
+//! (drifted aces 1.95 -> 0.16 m), in the first solve only and held to a 2 cm mean
+//! residual instead of 3 cm: in the second solve, and with 3 cm, fr079's corridors gave
+//! false closures metres along themselves (seed 1: 0.56 m, seed 2: 0.53 m). The correlative score adds
+//! eight neighbouring offsets at once (each in its own lane, in the same order as
+//! alone, so the same scores to the bit): a registration of drifted fr079 with the wide
+//! search in both solves took 66 s instead of 109 s.
+
 //! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
 //! each increment (in the previous pose's frame) has its translation and rotation scaled
 //! by `1 + N(0, 3 %)` and its rotation by another 2 % (a biased gyro or wheel base),
@@ -99,19 +104,22 @@ pub struct RegisterConfig {
     pub max_correction_share: f64,
     /// After the ICP pass, build a pose graph of local scan-to-scans matches and loop
     /// closures (a scan against the scans of an earlier visit nearby) and solve it
-    /// (`graph`, see `close_loops`). Default false: it helps on logs with long loops
-    /// (drifted intel 1.55 m -> 0.15 m) and costs a few centimetres on logs ICP
-    /// registers well alone (README, registration).
+    /// (`graph`, see `close_loops`). Default true: with the wide search below it meets
+    /// issue 14's bound on every drifted log (README, registration); off, plain ICP is
+    /// faster (fr079 3.6 s instead of about 40 s) and better by a few centimetres on
+    /// logs without long loops, but leaves intel and aces metres off.
     pub loop_closure: bool,
     /// A loop closure is looked for between scans at most this far apart in the
-    /// current estimate, metres. Default 2.0.
+    /// current estimate, metres. Default 8.
     pub loop_search_m: f64,
     /// Where a loop closure's match from the ICP estimate fails, search this far
     /// (metres, and ±10 degrees) for it by correlative matching over a likelihood grid
     /// of the earlier visit's scans (Olson 2009), accepted only when unique and when
-    /// ICP from there pairs 75 % of the points; 0 = off. Default 0. Measured with
-    /// `loop_search_m` 8 and this at 5 on the drifted logs: aces 1.95 -> 0.16 m, but
-    /// fr079 0.12 -> 0.56 m (false closures in its corridors), so it is off by default.
+    /// ICP from there pairs 75 % of the points with a mean residual of at most 2 cm;
+    /// only in the first of the two solves (the second starts from a trajectory whose
+    /// loops are closed); 0 = off. Default 5. In the second solve too, or with a 3 cm
+    /// residual, it gave fr079 false closures along its corridors (0.12 -> 0.56 m);
+    /// as it is, drifted aces goes from 1.95 to 0.19 m and fr079 stays at 0.14 m.
     pub loop_wide_m: f64,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
@@ -130,9 +138,9 @@ impl Default for RegisterConfig {
             max_correction_m: 0.2,
             max_correction_deg: 3.0,
             max_correction_share: 0.3,
-            loop_closure: false,
-            loop_search_m: 2.0,
-            loop_wide_m: 0.0,
+            loop_closure: true,
+            loop_search_m: 8.0,
+            loop_wide_m: 5.0,
             fastslam: fastslam::FastSlamConfig::default(),
         }
     }
@@ -230,6 +238,10 @@ pub struct RegisterStats {
     /// ICP with loop closure: loop-closure edges kept in the pose graph.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loop_closures: Option<usize>,
+    /// ICP with loop closure: whether the graph's poses replaced ICP's (false when the
+    /// ICP trajectory already agreed with its loop closures and was kept).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loop_graph_solved: Option<bool>,
     /// FastSLAM: landmarks of the best particle.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landmarks: Option<usize>,
@@ -422,17 +434,17 @@ impl MapGrid {
     }
 }
 
-/// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
-/// poses are the odometry.
-pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
-    let t0 = std::time::Instant::now();
+/// One scan-to-map ICP pass over `scans` in log order, their poses taken as odometry:
+/// each scan's prediction is the previous scan's result moved by the odometry
+/// increment.
+fn icp_pass(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Pass {
     let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
     let coarse = cfg.coarse_distance_m.max(cfg.max_distance_m);
     let mut maps = [
         MapGrid::new(cfg.map_cell_m, coarse),
         MapGrid::new(cfg.map_cell_m, cfg.max_distance_m),
     ];
-    let (mut matched, mut used, mut resid_sum, mut iters) = (0u64, 0u64, 0.0, 0u64);
+    let (mut matched, mut used, mut resid_sum) = (0u64, 0u64, 0.0);
     let (mut fine_only, mut kept) = (0u64, 0u64);
     for k in 0..scans.len() {
         let local = points_with_normals(&scans[k], 2);
@@ -456,13 +468,13 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         let mut pose = pred;
         let mut last: Option<(u64, f64)> = None;
         if k > 0 && !maps[1].points.is_empty() && local.len() >= 10 {
-            let both = refine(&maps, &[0, 1], &local, pred, coarse, cfg, &mut iters);
+            let both = refine(&maps, &[0, 1], &local, pred, coarse, cfg, iters);
             match both {
                 Some((p, cnt, rs)) if ok(&p) => {
                     pose = p;
                     last = Some((cnt, rs));
                 }
-                _ => match refine(&maps, &[1], &local, pred, coarse, cfg, &mut iters) {
+                _ => match refine(&maps, &[1], &local, pred, coarse, cfg, iters) {
                     Some((p, cnt, rs)) if ok(&p) => {
                         fine_only += 1;
                         pose = p;
@@ -486,15 +498,47 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
             }
         }
     }
+    Pass {
+        matched,
+        used,
+        resid_sum,
+        fine_only,
+        kept,
+    }
+}
+
+/// What one ICP pass did.
+struct Pass {
+    matched: u64,
+    used: u64,
+    resid_sum: f64,
+    fine_only: u64,
+    kept: u64,
+}
+
+/// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
+/// poses are the odometry.
+pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
+    let t0 = std::time::Instant::now();
+    let mut iters = 0u64;
+    let pass = icp_pass(scans, cfg, &mut iters);
     let loops = if cfg.loop_closure {
         close_loops(scans, cfg, &mut iters)
     } else {
         LoopStats::default()
     };
+    let Pass {
+        matched,
+        used,
+        resid_sum,
+        fine_only,
+        kept,
+    } = pass;
     RegisterStats {
         method: "icp".into(),
         scans: scans.len(),
         loop_closures: cfg.loop_closure.then_some(loops.closures),
+        loop_graph_solved: cfg.loop_closure.then_some(loops.solved),
         matched_share: matched as f64 / used.max(1) as f64,
         mean_residual_m: resid_sum / matched.max(1) as f64,
         iterations: iters,
@@ -510,6 +554,8 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
 #[derive(Debug, Default)]
 struct LoopStats {
     closures: usize,
+    /// The graph's solution replaced the ICP trajectory.
+    solved: bool,
 }
 
 /// Scans on each side of an earlier visit's scan that make the map a loop closure
@@ -519,6 +565,11 @@ const SUBMAP_REACH: usize = 2;
 const LOOP_MIN_SCANS: usize = 30;
 /// Path length between a loop closure's two ends at least, metres.
 const LOOP_MIN_PATH_M: f64 = 5.0;
+/// An ICP trajectory within this of 90 % of its first loop closures is kept, metres.
+/// Measured at the ICP trajectories of the drifted logs (seeds 1 and 2), the 90th
+/// percentile of the closures' disagreement: office 0.02-0.03 m, fr101 0.04-0.05 m,
+/// csail 0.07-0.08 m, fr079 0.04 m; intel 1.2-2.3 m, aces 1.8-4.2 m.
+const LOOP_AGREE_M: f64 = 0.25;
 /// Standard deviations of a scan-to-scans match: translation (m), rotation (rad).
 const MATCH_SIGMA: (f64, f64) = (0.03, 0.005);
 /// Wide loop search (`loop_wide_m`): the rotation window, degrees.
@@ -528,6 +579,15 @@ const WIDE_TURN_DEG: f64 = 10.0;
 const WIDE_UNIQUE: f32 = 0.8;
 /// Wide loop search: the share of the scan's points the ICP after it must pair.
 const WIDE_MIN_SHARE: f64 = 0.75;
+/// A scan-to-scans match counts only when its pairs' mean absolute residual is at most
+/// this, metres.
+const MATCH_MAX_RESIDUAL_M: f64 = 0.03;
+/// The same for a match from the wide search, metres: stricter, as a closure metres off
+/// the estimate must be sure. On drifted fr079 (seed 2) the false closures along its
+/// corridors had 2.2-3.0 cm, the true ones of aces, intel and csail mostly 0.6-2.7 cm;
+/// with this at 2 cm fr079 goes from 0.53 m to 0.12 m and the other logs stay within
+/// issue 14's bound on seeds 1 and 2.
+const WIDE_MAX_RESIDUAL_M: f64 = 0.02;
 /// A match is kept only when the normals of its map points spread over both
 /// directions: the smaller eigenvalue of their scatter at least this share of the
 /// larger (a corridor, whose scatter has one direction, fixes the pose across it only).
@@ -565,6 +625,8 @@ struct MatchRule {
     max_move: (f64, f64),
     /// The least share of the scan's points that must pair.
     min_share: f64,
+    /// The largest mean absolute residual of the pairs, metres.
+    max_residual_m: f64,
     /// A correlative search first over this window (metres, degrees).
     wide: Option<(f64, f64)>,
 }
@@ -596,7 +658,7 @@ fn match_to(
 }
 
 /// `local` matched against `maps` from `from` under `rule`: the world pose, or `None`
-/// when fewer than `min_share` of its points match, the mean residual exceeds 3 cm, the
+/// when fewer than `min_share` of its points match, the mean residual exceeds `max_residual_m`, the
 /// normals do not spread ([`MIN_NORMAL_SPREAD`]) or the match moves the scan more than
 /// `max_move` (metres, radians).
 fn match_with(
@@ -630,12 +692,15 @@ fn match_with(
     }
     let eig = scatter.symmetric_eigenvalues();
     let good = cnt as f64 >= rule.min_share * local.len() as f64
-        && rs / cnt as f64 <= 0.03
+        && rs / cnt as f64 <= rule.max_residual_m
         && eig.min() >= MIN_NORMAL_SPREAD * eig.max()
         && d.x_m.hypot(d.y_m) <= rule.max_move.0
         && wrap_angle(d.theta_rad).abs() <= rule.max_move.1;
     good.then_some(p)
 }
+
+/// Offsets scored at once by [`correlative_start`].
+const LANES: usize = 8;
 
 /// The best pose within `±win_m`, `±win_deg` of `pred` for the scan points `local`
 /// against the map points of `map`, by exhaustive correlative search over a likelihood
@@ -689,12 +754,25 @@ fn correlative_start(
     }
     let steps = (win_m / CELL).round() as i64;
     let turns = win_deg.round() as i64;
+    // The field padded by twice the window on every side: a point whose cell lies within
+    // one window of the field stays inside the padded one at every offset (no bounds
+    // test in the inner loop; the padding is zero, as outside the field), and a point
+    // farther out never meets the field.
+    let pad_cells = 2 * steps;
+    let wide_nx = nx + 2 * pad_cells as usize;
+    let wide_ny = ny + 2 * pad_cells as usize;
+    // LANES more at the end: the last group of offsets below may read past the last row.
+    let mut padded = vec![0f32; wide_nx * wide_ny + LANES];
+    for (iy, row) in field.chunks(nx).enumerate() {
+        let at = (iy + pad_cells as usize) * wide_nx + pad_cells as usize;
+        padded[at..at + nx].copy_from_slice(row);
+    }
     let mut best = (f32::NEG_INFINITY, *pred);
     // The best score at least `apart` cells away from the best pose found so far, for
     // the ratio test below (kept per offset so a second pass is not needed).
     let side = (2 * steps + 1) as usize;
     let mut per_offset = vec![f32::NEG_INFINITY; side * side];
-    let mut cells = Vec::with_capacity(local.len());
+    let mut cells: Vec<usize> = Vec::with_capacity(local.len());
     for r in -turns..=turns {
         let th = pred.theta_rad + (r as f64).to_radians();
         let pose = Pose2 {
@@ -704,31 +782,44 @@ fn correlative_start(
         cells.clear();
         for (q, _) in local {
             let w = apply(&pose, q);
-            cells.push((
-                ((w.x - origin.x) / CELL).floor() as i64,
-                ((w.y - origin.y) / CELL).floor() as i64,
-            ));
+            let cx = ((w.x - origin.x) / CELL).floor() as i64;
+            let cy = ((w.y - origin.y) / CELL).floor() as i64;
+            if (-steps..nx as i64 + steps).contains(&cx)
+                && (-steps..ny as i64 + steps).contains(&cy)
+            {
+                cells.push((cy + pad_cells) as usize * wide_nx + (cx + pad_cells) as usize);
+            }
         }
         for dy in -steps..=steps {
-            for dx in -steps..=steps {
-                let mut s = 0f32;
-                for &(cx, cy) in &cells {
-                    let (ix, iy) = (cx + dx, cy + dy);
-                    if ix >= 0 && iy >= 0 && (ix as usize) < nx && (iy as usize) < ny {
-                        s += field[iy as usize * nx + ix as usize];
+            // LANES neighbouring x offsets at once: each lane sums its points in the same
+            // order as one offset alone would (the same score to the bit), but the lanes'
+            // additions do not wait for each other.
+            for dx0 in (-steps..=steps).step_by(LANES) {
+                let shift = dy * wide_nx as i64 + dx0;
+                let mut sums = [0f32; LANES];
+                for &c in &cells {
+                    let at = (c as i64 + shift) as usize;
+                    for (sum, v) in sums.iter_mut().zip(&padded[at..at + LANES]) {
+                        *sum += v;
                     }
                 }
-                let o = &mut per_offset[(dy + steps) as usize * side + (dx + steps) as usize];
-                *o = o.max(s);
-                if s > best.0 {
-                    best = (
-                        s,
-                        Pose2 {
-                            x_m: pred.x_m + dx as f64 * CELL,
-                            y_m: pred.y_m + dy as f64 * CELL,
-                            theta_rad: wrap_angle(th),
-                        },
-                    );
+                for (lane, &s) in sums.iter().enumerate() {
+                    let dx = dx0 + lane as i64;
+                    if dx > steps {
+                        break;
+                    }
+                    let o = &mut per_offset[(dy + steps) as usize * side + (dx + steps) as usize];
+                    *o = o.max(s);
+                    if s > best.0 {
+                        best = (
+                            s,
+                            Pose2 {
+                                x_m: pred.x_m + dx as f64 * CELL,
+                                y_m: pred.y_m + dy as f64 * CELL,
+                                theta_rad: wrap_angle(th),
+                            },
+                        );
+                    }
                 }
             }
         }
@@ -759,7 +850,8 @@ fn correlative_start(
 /// loop closure: its match against the scans around the nearest scan of an earlier
 /// visit within `loop_search_m` (at least [`LOOP_MIN_SCANS`] scans and
 /// [`LOOP_MIN_PATH_M`] of path before), robust. It is solved twice, the second search
-/// starting from the first solution; the scans get its poses.
+/// starting from the first solution (the wide search only in the first); the scans get
+/// its poses.
 fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> LoopStats {
     let n = scans.len();
     if n < LOOP_MIN_SCANS {
@@ -786,6 +878,7 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
             let rule = MatchRule {
                 max_move: (0.3, 5f64.to_radians()),
                 min_share: 0.5,
+                max_residual_m: MATCH_MAX_RESIDUAL_M,
                 wide: None,
             };
             match match_to(&locals, &x, (k, from), range, cfg, &[rule]) {
@@ -816,7 +909,7 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         path[k] = path[k - 1] + (x[k].x_m - x[k - 1].x_m).hypot(x[k].y_m - x[k - 1].y_m);
     }
     let mut closures = Vec::new();
-    for _round in 0..2 {
+    for round in 0..2 {
         let cell = cfg.loop_search_m;
         let key = |p: &Pose2| ((p.x_m / cell).floor() as i64, (p.y_m / cell).floor() as i64);
         let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
@@ -851,15 +944,17 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
             .filter_map(|&(j, k)| {
                 let range = j.saturating_sub(SUBMAP_REACH)..(j + SUBMAP_REACH + 1).min(n);
                 let wide_m = cfg.loop_wide_m;
-                let wide = (wide_m > 0.0).then_some((wide_m, WIDE_TURN_DEG));
+                let wide = (wide_m > 0.0 && round == 0).then_some((wide_m, WIDE_TURN_DEG));
                 let near = MatchRule {
                     max_move: (1.5, 15f64.to_radians()),
                     min_share: 0.6,
+                    max_residual_m: MATCH_MAX_RESIDUAL_M,
                     wide: None,
                 };
                 let far = MatchRule {
                     max_move: (1.5 + wide_m, 15f64.to_radians()),
                     min_share: WIDE_MIN_SHARE,
+                    max_residual_m: WIDE_MAX_RESIDUAL_M,
                     wide,
                 };
                 let rules = if wide.is_some() {
@@ -877,6 +972,15 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
                 })
             })
             .collect();
+        // An ICP trajectory that already agrees with its loop closures is kept: where
+        // no loop is open, scan-to-map ICP is locally better than the graph's
+        // scan-to-scans chain.
+        if round == 0 && agrees(&closures, &x) {
+            return LoopStats {
+                closures: closures.len(),
+                solved: false,
+            };
+        }
         let edges: Vec<graph::Edge> = local_edges.iter().chain(&closures).cloned().collect();
         *iters += graph::optimise(&mut x, &edges, 30).iterations as u64;
     }
@@ -885,7 +989,25 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
     }
     LoopStats {
         closures: closures.len(),
+        solved: true,
     }
+}
+
+/// Whether the trajectory `x` agrees with the loop closures `closures`: 90 % of them
+/// within [`LOOP_AGREE_M`] of the relative pose `x` gives their ends.
+fn agrees(closures: &[graph::Edge], x: &[Pose2]) -> bool {
+    let mut off: Vec<f64> = closures
+        .iter()
+        .map(|e| {
+            let d = graph::between(&e.z, &graph::between(&x[e.from], &x[e.to]));
+            d.x_m.hypot(d.y_m)
+        })
+        .collect();
+    if off.is_empty() {
+        return true;
+    }
+    off.sort_by(f64::total_cmp);
+    off[off.len() * 9 / 10] <= LOOP_AGREE_M
 }
 
 /// Gauss-Newton point-to-line ICP of `local` (sensor frame, with normals) against the
