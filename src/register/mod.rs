@@ -22,18 +22,20 @@
 //! against the scans of an earlier visit nearby (robust edges), solved by Gauss-Newton;
 //! matches whose map normals do not spread over both directions (corridors) are left
 //! out. It takes the drift of long loops out where the earlier visit is within
-//! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.11 m ATE); where ICP
+//! `loop_search_m` of the ICP estimate (drifted intel: 1.55 m -> 0.10 m ATE); where ICP
 //! alone is already within centimetres, the chain of scan-to-scans matches is the
 //! weaker constraint and costs a few centimetres (README, registration). With
 //! `loop_wide_m`, a loop candidate whose match from the estimate fails is searched for
 //! by correlative matching (Olson 2009) over metres, for loops that come back far off
-//! (drifted aces 1.95 -> 0.16 m), in the first solve only and held to a 2 cm mean
-//! residual instead of 3 cm: in the second solve, and with 3 cm, fr079's corridors gave
-//! false closures metres along themselves (seed 1: 0.56 m, seed 2: 0.53 m). The correlative score adds
-//! eight neighbouring offsets at once (each in its own lane, in the same order as
-//! alone, so the same scores to the bit): a registration of drifted fr079 with the wide
-//! search in both solves took 66 s instead of 109 s.
-
+//! (drifted aces 1.95 -> 0.19 m), in the first solve only and held to a 2 cm mean
+//! residual instead of 3 cm: in the second solve too (seed 1: 0.56 m) or at 3 cm (seed
+//! 2: 0.53 m), fr079's corridors gave false closures metres along themselves. An ICP
+//! trajectory that already agrees with its loop closures (90 % of them within 0.25 m)
+//! is kept. The correlative score adds eight neighbouring offsets at once (each in its
+//! own lane, in the same order as alone, so the same scores to the bit): a
+//! registration of drifted fr079 with the wide search in both solves took 66 s instead
+//! of 109 s.
+//!
 //! **Drift** ([`drift`], `linemap drift`): replaces every pose by drifting odometry:
 //! each increment (in the previous pose's frame) has its translation and rotation scaled
 //! by `1 + N(0, 3 %)` and its rotation by another 2 % (a biased gyro or wheel base),
@@ -104,10 +106,10 @@ pub struct RegisterConfig {
     pub max_correction_share: f64,
     /// After the ICP pass, build a pose graph of local scan-to-scans matches and loop
     /// closures (a scan against the scans of an earlier visit nearby) and solve it
-    /// (`graph`, see `close_loops`). Default true: with the wide search below it meets
-    /// issue 14's bound on every drifted log (README, registration); off, plain ICP is
-    /// faster (fr079 3.6 s instead of about 40 s) and better by a few centimetres on
-    /// logs without long loops, but leaves intel and aces metres off.
+    /// (`graph`, see `close_loops`), unless the ICP trajectory already agrees with its
+    /// loop closures. Default true: with the wide search below it meets issue 14's bound
+    /// on every drifted log (README, registration); off, plain ICP is faster (fr079
+    /// 3.6 s instead of about 20 s) but leaves intel and aces metres off.
     pub loop_closure: bool,
     /// A loop closure is looked for between scans at most this far apart in the
     /// current estimate, metres. Default 8.
@@ -118,8 +120,8 @@ pub struct RegisterConfig {
     /// ICP from there pairs 75 % of the points with a mean residual of at most 2 cm;
     /// only in the first of the two solves (the second starts from a trajectory whose
     /// loops are closed); 0 = off. Default 5. In the second solve too, or with a 3 cm
-    /// residual, it gave fr079 false closures along its corridors (0.12 -> 0.56 m);
-    /// as it is, drifted aces goes from 1.95 to 0.19 m and fr079 stays at 0.14 m.
+    /// residual, it gave fr079 false closures along its corridors (0.53-0.56 m); as it
+    /// is, drifted aces goes from 1.95 to 0.19 m.
     pub loop_wide_m: f64,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
