@@ -108,8 +108,8 @@ pub struct RegisterConfig {
     /// closures (a scan against the scans of an earlier visit nearby) and solve it
     /// (`graph`, see `close_loops`), unless the ICP trajectory already agrees with its
     /// loop closures. Default true: with the wide search below it meets issue 14's bound
-    /// on every drifted log (README, registration); off, plain ICP is faster (fr079
-    /// 3.6 s instead of about 20 s) but leaves intel and aces metres off.
+    /// on every drifted log (README, registration); off, plain ICP is faster (the
+    /// whole fr079 build 4.6 s instead of 18 s) but leaves intel and aces metres off.
     pub loop_closure: bool,
     /// A loop closure is looked for between scans at most this far apart in the
     /// current estimate, metres. Default 8.
@@ -436,17 +436,17 @@ impl MapGrid {
     }
 }
 
-/// One scan-to-map ICP pass over `scans` in log order, their poses taken as odometry:
-/// each scan's prediction is the previous scan's result moved by the odometry
-/// increment.
-fn icp_pass(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Pass {
+/// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
+/// poses are the odometry.
+pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
+    let t0 = std::time::Instant::now();
     let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
     let coarse = cfg.coarse_distance_m.max(cfg.max_distance_m);
     let mut maps = [
         MapGrid::new(cfg.map_cell_m, coarse),
         MapGrid::new(cfg.map_cell_m, cfg.max_distance_m),
     ];
-    let (mut matched, mut used, mut resid_sum) = (0u64, 0u64, 0.0);
+    let (mut matched, mut used, mut resid_sum, mut iters) = (0u64, 0u64, 0.0, 0u64);
     let (mut fine_only, mut kept) = (0u64, 0u64);
     for k in 0..scans.len() {
         let local = points_with_normals(&scans[k], 2);
@@ -470,13 +470,13 @@ fn icp_pass(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Pass {
         let mut pose = pred;
         let mut last: Option<(u64, f64)> = None;
         if k > 0 && !maps[1].points.is_empty() && local.len() >= 10 {
-            let both = refine(&maps, &[0, 1], &local, pred, coarse, cfg, iters);
+            let both = refine(&maps, &[0, 1], &local, pred, coarse, cfg, &mut iters);
             match both {
                 Some((p, cnt, rs)) if ok(&p) => {
                     pose = p;
                     last = Some((cnt, rs));
                 }
-                _ => match refine(&maps, &[1], &local, pred, coarse, cfg, iters) {
+                _ => match refine(&maps, &[1], &local, pred, coarse, cfg, &mut iters) {
                     Some((p, cnt, rs)) if ok(&p) => {
                         fine_only += 1;
                         pose = p;
@@ -500,42 +500,11 @@ fn icp_pass(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Pass {
             }
         }
     }
-    Pass {
-        matched,
-        used,
-        resid_sum,
-        fine_only,
-        kept,
-    }
-}
-
-/// What one ICP pass did.
-struct Pass {
-    matched: u64,
-    used: u64,
-    resid_sum: f64,
-    fine_only: u64,
-    kept: u64,
-}
-
-/// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
-/// poses are the odometry.
-pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
-    let t0 = std::time::Instant::now();
-    let mut iters = 0u64;
-    let pass = icp_pass(scans, cfg, &mut iters);
     let loops = if cfg.loop_closure {
         close_loops(scans, cfg, &mut iters)
     } else {
         LoopStats::default()
     };
-    let Pass {
-        matched,
-        used,
-        resid_sum,
-        fine_only,
-        kept,
-    } = pass;
     RegisterStats {
         method: "icp".into(),
         scans: scans.len(),
@@ -864,48 +833,8 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         .map(|s| points_with_normals(s, 2))
         .collect();
     let mut x: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
-    let info = |sigma_t: f64, sigma_r: f64| {
-        nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
-            1.0 / (sigma_t * sigma_t),
-            1.0 / (sigma_t * sigma_t),
-            1.0 / (sigma_r * sigma_r),
-        ))
-    };
-    let match_info = info(MATCH_SIGMA.0, MATCH_SIGMA.1);
-    let local_edges: Vec<graph::Edge> = (1..n)
-        .into_par_iter()
-        .map(|k| {
-            let from = k - 1;
-            let range = k.saturating_sub(SUBMAP_REACH + 1)..k;
-            let rule = MatchRule {
-                max_move: (0.3, 5f64.to_radians()),
-                min_share: 0.5,
-                max_residual_m: MATCH_MAX_RESIDUAL_M,
-                wide: None,
-            };
-            match match_to(&locals, &x, (k, from), range, cfg, &[rule]) {
-                Some(z) => graph::Edge {
-                    from,
-                    to: k,
-                    z,
-                    info: match_info,
-                    robust: false,
-                },
-                None => {
-                    let z = graph::between(&x[from], &x[k]);
-                    let step = z.x_m.hypot(z.y_m);
-                    let turn = z.theta_rad.abs();
-                    graph::Edge {
-                        from,
-                        to: k,
-                        z,
-                        info: info(0.02 + 0.05 * step, 0.5f64.to_radians() + 0.05 * turn),
-                        robust: false,
-                    }
-                }
-            }
-        })
-        .collect();
+    let match_info = information(MATCH_SIGMA.0, MATCH_SIGMA.1);
+    let mut local_edges = Vec::new();
     let mut path = vec![0.0; n];
     for k in 1..n {
         path[k] = path[k - 1] + (x[k].x_m - x[k - 1].x_m).hypot(x[k].y_m - x[k - 1].y_m);
@@ -977,11 +906,14 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         // An ICP trajectory that already agrees with its loop closures is kept: where
         // no loop is open, scan-to-map ICP is locally better than the graph's
         // scan-to-scans chain.
-        if round == 0 && agrees(&closures, &x) {
-            return LoopStats {
-                closures: closures.len(),
-                solved: false,
-            };
+        if round == 0 {
+            if agrees(&closures, &x) {
+                return LoopStats {
+                    closures: closures.len(),
+                    solved: false,
+                };
+            }
+            local_edges = scan_to_scans_edges(&locals, &x, cfg);
         }
         let edges: Vec<graph::Edge> = local_edges.iter().chain(&closures).cloned().collect();
         *iters += graph::optimise(&mut x, &edges, 30).iterations as u64;
@@ -993,6 +925,60 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         closures: closures.len(),
         solved: true,
     }
+}
+
+/// Information matrix of independent x, y (`sigma_t`, metres) and θ (`sigma_r`, radians).
+fn information(sigma_t: f64, sigma_r: f64) -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        1.0 / (sigma_t * sigma_t),
+        1.0 / (sigma_t * sigma_t),
+        1.0 / (sigma_r * sigma_r),
+    ))
+}
+
+/// The pose graph's local edges at the ICP trajectory `x`: each scan matched against the
+/// scans just before it, or where that match fails, the trajectory's own increment with
+/// a looser information.
+fn scan_to_scans_edges(
+    locals: &[Vec<(Point2, Vector2)>],
+    x: &[Pose2],
+    cfg: &RegisterConfig,
+) -> Vec<graph::Edge> {
+    let match_info = information(MATCH_SIGMA.0, MATCH_SIGMA.1);
+    (1..x.len())
+        .into_par_iter()
+        .map(|k| {
+            let from = k - 1;
+            let range = k.saturating_sub(SUBMAP_REACH + 1)..k;
+            let rule = MatchRule {
+                max_move: (0.3, 5f64.to_radians()),
+                min_share: 0.5,
+                max_residual_m: MATCH_MAX_RESIDUAL_M,
+                wide: None,
+            };
+            match match_to(locals, x, (k, from), range, cfg, &[rule]) {
+                Some(z) => graph::Edge {
+                    from,
+                    to: k,
+                    z,
+                    info: match_info,
+                    robust: false,
+                },
+                None => {
+                    let z = graph::between(&x[from], &x[k]);
+                    let step = z.x_m.hypot(z.y_m);
+                    let turn = z.theta_rad.abs();
+                    graph::Edge {
+                        from,
+                        to: k,
+                        z,
+                        info: information(0.02 + 0.05 * step, 0.5f64.to_radians() + 0.05 * turn),
+                        robust: false,
+                    }
+                }
+            }
+        })
+        .collect()
 }
 
 /// Whether the trajectory `x` agrees with the loop closures `closures`: 90 % of them
