@@ -267,6 +267,11 @@ pub struct BuildArgs {
     /// FastSLAM: landmark association, nearest neighbour or maximum likelihood.
     #[arg(long, value_enum)]
     pub association: Option<crate::register::fastslam::Association>,
+    /// FastSLAM: where each particle's pose is drawn from: the odometry's motion model
+    /// (FastSLAM 1.0) or that model updated by the scan's matched lines (FastSLAM 2.0,
+    /// the default).
+    #[arg(long, value_enum)]
+    pub proposal: Option<crate::register::fastslam::Proposal>,
     /// FastSLAM: particles.
     #[arg(long)]
     pub particles: Option<usize>,
@@ -486,6 +491,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if let Some(a) = args.association {
         f.association = a;
+    }
+    if let Some(p) = args.proposal {
+        f.proposal = p;
     }
     if let Some(n) = args.particles {
         f.particles = n;

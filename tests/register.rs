@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use linemap::io::{Input, IoConfig, LoadStats, load};
 use linemap::pipeline::run_input;
-use linemap::register::fastslam::{Association, FastSlamConfig};
+use linemap::register::fastslam::{Association, FastSlamConfig, Proposal};
 use linemap::register::{Register, ate_rmse, drift};
 use linemap::scan::{Pose2, Scan};
 use linemap::{Config, Output};
@@ -421,6 +421,42 @@ fn fastslam_models_on_the_drifted_office() {
         poses(&s)
     };
     assert_eq!(one, two);
+}
+
+/// FastSLAM 2.0 on drifted intel (model I, seeds 1-3): every seed within issue 14's
+/// bound, and the mean error under three quarters of FastSLAM 1.0's with the same
+/// settings, so a proposal that ignored the lines would fail here.
+#[test]
+fn fastslam_2_beats_1_on_intel() {
+    let Some(path) = shared_file_or_skip(
+        "fastslam_2_beats_1_on_intel",
+        "intel-gfs/intel-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let run = |proposal, seed| {
+        let mut s = drifted.clone();
+        let cfg = FastSlamConfig {
+            landmarks: "ransac".into(),
+            association: Association::Nn,
+            proposal,
+            seed,
+            ..FastSlamConfig::default()
+        };
+        linemap::register::fastslam::fastslam(&mut s, &cfg);
+        ate_rmse(&poses(&s), &reference)
+    };
+    let (mut two, mut one) = (0.0, 0.0);
+    for seed in 1..=3 {
+        let (t, o) = (run(Proposal::Lines, seed), run(Proposal::Odometry, seed));
+        eprintln!("intel, seed {seed}: FastSLAM 2.0 {t:.3} m, 1.0 {o:.3} m, odometry {odo:.3} m");
+        assert!(t <= 0.3 && t <= 0.1 * odo, "seed {seed}, 2.0: {t} m");
+        two += t / 3.0;
+        one += o / 3.0;
+    }
+    assert!(two < 0.75 * one, "mean 2.0: {two} m, 1.0: {one} m");
 }
 
 /// The README's registration table: odometry, ICP and the four FastSLAM models (mean and

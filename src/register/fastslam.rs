@@ -1,23 +1,60 @@
-//! FastSLAM 1.0 with line landmarks, as in the IST Lisbon landmark paper (*Discussion of
-//! the application of several landmark extraction and matching algorithms*).
+//! FastSLAM with line landmarks, as in the IST Lisbon landmark paper (*Discussion of
+//! the application of several landmark extraction and matching algorithms*), with the
+//! FastSLAM 2.0 proposal (Montemerlo et al., "FastSLAM 2.0", 2003) by default.
 //!
 //! Each particle carries a pose and a map of line landmarks `(r, alpha)` in the world
-//! frame, each with its own 2x2 EKF. Per scan:
+//! frame, each with its own 2x2 EKF and the extent seen of it. Per scan:
 //! 1. **Motion**: the logged odometry increment, with Gaussian noise of `motion_share`
-//!    of its length and rotation (plus 1 cm and 0.5 degrees), is applied to every
-//!    particle.
+//!    (5 %) of its length and rotation plus `motion_floor_m` (1 cm) and
+//!    `motion_floor_deg` (0.5 degrees).
 //! 2. **Lines**: the scan's lines from a per-scan extractor ([`crate::scan_lines`]:
-//!    `ransac` or `hough`, clustered), each with its `(r, alpha)` covariance.
+//!    `ransac` or `hough`, clustered), each with its `(r, alpha)` covariance (floored at
+//!    `sigma_r_m`, `sigma_alpha_deg`) and end points.
 //! 3. **Association**, per particle and observed line: the predicted observation of a
 //!    landmark is `alpha_s = alpha - theta`, `r_s = r - (x cos alpha + y sin alpha)`
-//!    (flipped to `r_s >= 0`); with innovation covariance `S = H P H^T + R`.
-//!    *NN*: the landmark of smallest Mahalanobis distance, if below the chi-square gate
-//!    (9.21, 99 %); *ML*: the landmark of largest likelihood, if above `new_likelihood`
-//!    (the paper's p0). Otherwise the line is a new landmark.
-//! 4. **Update**: the matched landmark's EKF, and the particle's weight times the
-//!    likelihood of each match (a new landmark contributes p0).
+//!    (flipped to `r_s >= 0`); with innovation covariance `S = H P H^T + R` (FastSLAM
+//!    2.0 adds the pose's `Hx Sigma Hx^T`). *NN*: the landmark of smallest Mahalanobis
+//!    distance, if below the chi-square gate (9.21, 99 %); *ML*: the landmark of largest
+//!    likelihood, if above `new_likelihood` (the paper's p0). Otherwise the line is a new
+//!    landmark. Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
+//!    the observed segment are candidates.
+//! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
+//!    the particle's weight times the likelihood of each match (a new landmark
+//!    contributes p0).
 //! 5. **Resampling** (low variance, seeded) when the effective sample size falls below
 //!    half the particles.
+//!
+//! With `proposal: odometry` (FastSLAM 1.0, as in the paper) step 1 draws each particle's
+//! pose from the motion model and steps 3-4 follow. With `proposal: lines` (FastSLAM 2.0)
+//! step 1 gives a Gaussian over the pose instead; the matched lines update it in turn (an
+//! EKF on the pose), each line's likelihood taken under the pose's covariance before its
+//! own update (so the weight is the likelihood of all the lines given the motion alone);
+//! the pose is drawn from the result and the landmarks are updated from it.
+//!
+//! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
+//! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models):
+//! - *FastSLAM 2.0.* With 1.0 the lines only weigh particles the odometry put in the
+//!   right place; 2.0 moves them there. With the extents below, model I (RANSAC + NN)
+//!   gave intel 0.23 with 2.0 against 0.54 with 1.0, fr101 0.10 against 0.13 (means);
+//!   against the paper's 1.0 with infinite lines, intel 0.61 -> 0.23, fr079 0.22 -> 0.13,
+//!   fr101 0.20 -> 0.10. It did not help on aces (1.4 with 2.0, 1.3 with the paper's
+//!   1.0) or csail (0.7 with either): their loops come back too far off for the lines
+//!   to be matched, and 300 or 1,000 particles did no better.
+//! - *Extents.* The paper's landmarks are infinite lines, so a wall matches every
+//!   collinear wall of the building. With the 1 m margin, 2.0's csail went from
+//!   0.64-2.84 to 0.39-1.25 (model I) and intel's from 0.18-0.29 to 0.21-0.24. Margins
+//!   of 0.5 m and 2 m (model II) were no better overall: aces 1.33 and 0.96 against
+//!   1.57 at 1 m, csail 0.76 and 1.18 against 0.83.
+//! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
+//!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43 and csail 0.64
+//!   instead of 0.95 (fr101 and intel alike), but fr079 0.26 (0.11-0.54) instead of 0.13
+//!   (0.12-0.15), 0.25 degrees fr079 0.38 (0.12-1.00): fr079's 4,791 small steps need
+//!   the wider floor, and neither meets the bound on aces or csail.
+//! - *Not kept:* floors on the landmarks' covariance (process noise of 1 or 3 cm per
+//!   update, model II: aces and csail worse) and FastSLAM 2.0 on plain ICP's increments
+//!   in place of odometry (the paper's fifth model, model II): with 5 % motion noise it
+//!   closed most of intel's loop (1.55 -> 0.18-0.28) but spoilt csail (0.11 ->
+//!   0.33-0.88); with 2 % csail 0.21-0.40 and intel 0.54-0.87.
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
 //! resampling copies indices). Particles are updated in parallel, each from its own
@@ -26,6 +63,7 @@
 use rayon::prelude::*;
 
 use super::{compose, inverse};
+use crate::geom::Point2;
 use crate::geom::wrap_angle;
 use crate::rng::SplitMix64;
 use crate::scan::{Pose2, Scan};
@@ -42,24 +80,46 @@ pub enum Association {
     Ml,
 }
 
+/// Where each particle's new pose is drawn from.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Proposal {
+    /// FastSLAM 1.0: the odometry's motion model alone.
+    Odometry,
+    /// FastSLAM 2.0: the motion model updated by the scan's matched lines.
+    Lines,
+}
+
 /// FastSLAM settings.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FastSlamConfig {
     /// Per-scan line extractor: `ransac` or `hough` (any of [`crate::scan_lines`]).
     pub landmarks: String,
-    /// Association rule.
+    /// Association rule. Default NN.
     pub association: Association,
+    /// Proposal distribution. Default `lines` (FastSLAM 2.0).
+    pub proposal: Proposal,
     /// Particles. Default 100.
     pub particles: usize,
     /// Seed. Default 1.
     pub seed: u64,
     /// Motion noise, share of the increment. Default 0.05.
     pub motion_share: f64,
+    /// Motion noise added to every increment's translation, metres. Default 0.01.
+    pub motion_floor_m: f64,
+    /// Motion noise added to every increment's rotation, degrees. Default 0.5.
+    pub motion_floor_deg: f64,
     /// Chi-square gate of NN association. Default 9.21.
     pub gate: f64,
     /// p0: the likelihood of a new landmark (ML threshold and weight). Default 0.01.
     pub new_likelihood: f64,
+    /// A line matches a landmark only where its end points overlap the landmark's
+    /// extent widened by this many metres; 0: landmarks are infinite lines, as in the
+    /// paper. Default 1.
+    pub extent_margin_m: f64,
     /// Floor of the observation covariance: sigma r, metres. Default 0.03.
     pub sigma_r_m: f64,
     /// Floor of the observation covariance: sigma alpha, degrees. Default 2.
@@ -70,12 +130,16 @@ impl Default for FastSlamConfig {
     fn default() -> Self {
         FastSlamConfig {
             landmarks: "ransac".into(),
-            association: Association::Ml,
+            association: Association::Nn,
+            proposal: Proposal::Lines,
             particles: 100,
             seed: 1,
             motion_share: 0.05,
+            motion_floor_m: 0.01,
+            motion_floor_deg: 0.5,
             gate: 9.21,
             new_likelihood: 0.01,
+            extent_margin_m: 1.0,
             sigma_r_m: 0.03,
             sigma_alpha_deg: 2.0,
         }
@@ -90,6 +154,57 @@ struct Landmark {
     a: f64,
     /// Covariance of `(r, a)`.
     p: M2,
+    /// The extreme end points seen along the line so far, world frame.
+    ends: [Point2; 2],
+}
+
+/// A line of the current scan, sensor frame.
+#[derive(Debug, Clone, Copy)]
+struct Observed {
+    rs: f64,
+    as_: f64,
+    /// Covariance of `(rs, as_)`.
+    cov: M2,
+    /// End points.
+    ends: [Point2; 2],
+}
+
+/// `ends` seen from `pose`, in the world frame.
+fn ends_in_world(pose: &Pose2, ends: &[Point2; 2]) -> [Point2; 2] {
+    ends.map(|q| super::apply(pose, &q))
+}
+
+/// The part of the direction of `(r, a)` that `ends` span: `(min, max)`.
+fn span(a: f64, ends: &[Point2]) -> (f64, f64) {
+    let d = (-a.sin(), a.cos());
+    ends.iter()
+        .map(|q| q.x * d.0 + q.y * d.1)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t), hi.max(t))
+        })
+}
+
+/// Whether the observed end points `world` (world frame) overlap the landmark's extent
+/// widened by `margin` metres (`margin` 0: landmarks are infinite lines).
+fn overlaps(l: &Landmark, world: &[Point2; 2], margin: f64) -> bool {
+    if margin <= 0.0 {
+        return true;
+    }
+    let (lo, hi) = span(l.a, &l.ends);
+    let (olo, ohi) = span(l.a, world);
+    olo <= hi + margin && ohi >= lo - margin
+}
+
+/// Widens the landmark's extent to cover `world`.
+fn extend(l: &mut Landmark, world: &[Point2; 2]) {
+    let all = [l.ends[0], l.ends[1], world[0], world[1]];
+    let d = (-l.a.sin(), l.a.cos());
+    let t = |q: &Point2| q.x * d.0 + q.y * d.1;
+    let lo = all.iter().min_by(|a, b| t(a).total_cmp(&t(b))).copied();
+    let hi = all.iter().max_by(|a, b| t(a).total_cmp(&t(b))).copied();
+    if let (Some(lo), Some(hi)) = (lo, hi) {
+        l.ends = [lo, hi];
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -133,47 +248,80 @@ fn innovation(pose: &Pose2, l: &Landmark, rs: f64, as_: f64) -> (M2, nalgebra::V
     (jac, nalgebra::Vector2::new(rs - pr, wrap_angle(as_ - pa)))
 }
 
-/// Steps 3 and 4 for one observed line `(rs, as_)` with covariance `rcov`: associate,
-/// then update the landmark's EKF and the particle's weight, or add a landmark.
-fn observe(p: &mut Particle, rs: f64, as_: f64, rcov: &M2, cfg: &FastSlamConfig, ln_p0: f64) {
-    let mut best: Option<(usize, f64, f64)> = None; // (index, d2, log-likelihood)
-    for (i, l) in p.landmarks.iter().enumerate() {
-        let (jac, nu) = innovation(&p.pose, l, rs, as_);
-        if nu[0].abs() > 1.0 || nu[1].abs() > 0.5 {
+type M3 = nalgebra::Matrix3<f64>;
+type V2 = nalgebra::Vector2<f64>;
+
+/// The Jacobian of the observation of `l` from `pose` with respect to the pose.
+fn pose_jacobian(pose: &Pose2, l: &Landmark) -> nalgebra::Matrix2x3<f64> {
+    let (_, _, flip) = predict(pose, l.r, l.a);
+    let sgn = if flip { -1.0 } else { 1.0 };
+    // r_s = r - (x cos a + y sin a), a_s = a - theta (both flipped together).
+    nalgebra::Matrix2x3::new(-sgn * l.a.cos(), -sgn * l.a.sin(), 0.0, 0.0, 0.0, -1.0)
+}
+
+/// A landmark an observed line was matched to.
+struct Match {
+    index: usize,
+    /// Log-likelihood of the observation.
+    ll: f64,
+    /// Innovation and its covariance.
+    nu: V2,
+    s: M2,
+}
+
+/// Step 3 for one observed line `(rs, as_)` with covariance `rcov`, seen from `pose`
+/// whose own covariance is `pose_cov` (zero for FastSLAM 1.0): the matched landmark,
+/// or `None` for a new one.
+fn associate(
+    landmarks: &[Landmark],
+    pose: &Pose2,
+    pose_cov: &M3,
+    o: &Observed,
+    cfg: &FastSlamConfig,
+    ln_p0: f64,
+) -> Option<Match> {
+    let (rs, as_, rcov) = (o.rs, o.as_, &o.cov);
+    let world = ends_in_world(pose, &o.ends);
+    let mut best: Option<(Match, f64)> = None; // (match, d2)
+    for (i, l) in landmarks.iter().enumerate() {
+        let (jac, nu) = innovation(pose, l, rs, as_);
+        if nu[0].abs() > 1.0 || nu[1].abs() > 0.5 || !overlaps(l, &world, cfg.extent_margin_m) {
             continue;
         }
-        let s = jac * l.p * jac.transpose() + rcov;
+        let hx = pose_jacobian(pose, l);
+        let s = jac * l.p * jac.transpose() + rcov + hx * pose_cov * hx.transpose();
         let Some(si) = s.try_inverse() else { continue };
         let d2 = (nu.transpose() * si * nu)[0];
         let ll =
             -0.5 * d2 - 0.5 * s.determinant().max(1e-300).ln() - (2.0 * std::f64::consts::PI).ln();
         let better = match cfg.association {
-            Association::Nn => best.is_none_or(|(_, bd, _)| d2 < bd),
-            Association::Ml => best.is_none_or(|(_, _, bl)| ll > bl),
+            Association::Nn => best.as_ref().is_none_or(|(_, bd)| d2 < *bd),
+            Association::Ml => best.as_ref().is_none_or(|(b, _)| ll > b.ll),
         };
         if better {
-            best = Some((i, d2, ll));
+            best = Some((
+                Match {
+                    index: i,
+                    ll,
+                    nu,
+                    s,
+                },
+                d2,
+            ));
         }
     }
-    let matched = best.filter(|&(_, d2, ll)| match cfg.association {
-        Association::Nn => d2 < cfg.gate,
-        Association::Ml => ll > ln_p0,
-    });
-    let Some((i, _, ll)) = matched else {
-        p.log_w += ln_p0;
-        let (r, a) = to_world(&p.pose, rs, as_);
-        // The observation's covariance, widened for the pose's own uncertainty.
-        p.landmarks.push(Landmark {
-            r,
-            a,
-            p: rcov * 4.0,
-        });
-        return;
-    };
-    p.log_w += ll;
-    let pose = p.pose;
-    let l = &mut p.landmarks[i];
-    let (jac, nu) = innovation(&pose, l, rs, as_);
+    best.filter(|(m, d2)| match cfg.association {
+        Association::Nn => *d2 < cfg.gate,
+        Association::Ml => m.ll > ln_p0,
+    })
+    .map(|(m, _)| m)
+}
+
+/// Step 4's landmark part: the EKF update of `l` by the line `o` seen from `pose`.
+fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
+    let (rs, as_, rcov) = (o.rs, o.as_, &o.cov);
+    extend(l, &ends_in_world(pose, &o.ends));
+    let (jac, nu) = innovation(pose, l, rs, as_);
     let s = jac * l.p * jac.transpose() + rcov;
     let Some(si) = s.try_inverse() else { return };
     let gain = l.p * jac.transpose() * si;
@@ -184,6 +332,94 @@ fn observe(p: &mut Particle, rs: f64, as_: f64, rcov: &M2, cfg: &FastSlamConfig,
     if l.r < 0.0 {
         l.r = -l.r;
         l.a = wrap_angle(l.a + std::f64::consts::PI);
+    }
+}
+
+/// A new landmark from the line `o` seen from `pose`.
+fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
+    let (r, a) = to_world(pose, o.rs, o.as_);
+    // The observation's covariance, widened for the pose's own uncertainty.
+    Landmark {
+        r,
+        a,
+        p: o.cov * 4.0,
+        ends: ends_in_world(pose, &o.ends),
+    }
+}
+
+/// Steps 3 and 4 of FastSLAM 1.0 for one observed line: associate, then update the
+/// landmark's EKF and the particle's weight, or add a landmark.
+fn observe(p: &mut Particle, o: &Observed, cfg: &FastSlamConfig, ln_p0: f64) {
+    match associate(&p.landmarks, &p.pose, &M3::zeros(), o, cfg, ln_p0) {
+        Some(m) => {
+            p.log_w += m.ll;
+            let pose = p.pose;
+            update_landmark(&mut p.landmarks[m.index], &pose, o);
+        }
+        None => {
+            p.log_w += ln_p0;
+            p.landmarks.push(new_landmark(&p.pose, o));
+        }
+    }
+}
+
+/// One FastSLAM 2.0 step of a particle (Montemerlo et al., "FastSLAM 2.0", 2003): the
+/// predicted pose `mean` with covariance `cov` is updated by each observed line in turn
+/// (an EKF on the pose, the landmark's uncertainty added to the observation's), the
+/// particle's weight gains each line's likelihood under the pose's covariance before
+/// its update, the pose is drawn from the result, and the landmarks are then updated
+/// from the drawn pose.
+fn observe_all(
+    p: &mut Particle,
+    mut mean: Pose2,
+    mut cov: M3,
+    lines: &[Observed],
+    cfg: &FastSlamConfig,
+    ln_p0: f64,
+    rng: &mut SplitMix64,
+) {
+    let mut matched: Vec<Option<usize>> = Vec::with_capacity(lines.len());
+    for o in lines {
+        let m = associate(&p.landmarks, &mean, &cov, o, cfg, ln_p0);
+        let Some(m) = m else {
+            p.log_w += ln_p0;
+            matched.push(None);
+            continue;
+        };
+        p.log_w += m.ll;
+        matched.push(Some(m.index));
+        let hx = pose_jacobian(&mean, &p.landmarks[m.index]);
+        let Some(si) = m.s.try_inverse() else {
+            continue;
+        };
+        let gain = cov * hx.transpose() * si;
+        let dx = gain * m.nu;
+        mean = Pose2 {
+            x_m: mean.x_m + dx[0],
+            y_m: mean.y_m + dx[1],
+            theta_rad: wrap_angle(mean.theta_rad + dx[2]),
+        };
+        cov = (M3::identity() - gain * hx) * cov;
+        cov = (cov + cov.transpose()) * 0.5;
+    }
+    let (z0, z1, z2) = (rng.normal(), rng.normal(), rng.normal());
+    p.pose = match cov.cholesky() {
+        Some(c) => {
+            let d = c.l() * nalgebra::Vector3::new(z0, z1, z2);
+            Pose2 {
+                x_m: mean.x_m + d[0],
+                y_m: mean.y_m + d[1],
+                theta_rad: wrap_angle(mean.theta_rad + d[2]),
+            }
+        }
+        None => mean,
+    };
+    let pose = p.pose;
+    for (o, m) in lines.iter().zip(matched) {
+        match m {
+            Some(i) => update_landmark(&mut p.landmarks[i], &pose, o),
+            None => p.landmarks.push(new_landmark(&pose, o)),
+        }
     }
 }
 
@@ -228,16 +464,17 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         let pts = crate::scan_lines::scan_points(&scans[k]);
         let mut rng =
             crate::scan_lines::Rng::new(cfg.seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let lines: Vec<(f64, f64, [[f64; 2]; 2])> =
+        let lines: Vec<Observed> =
             crate::scan_lines::extract_scan(extractor.as_ref(), &pts, true, &common, &mut rng)
                 .iter()
                 .map(|l| {
                     let c = l.cov;
-                    (
-                        l.line.r_m,
-                        l.line.alpha_rad,
-                        [[c[0][0].max(sr2), c[0][1]], [c[1][0], c[1][1].max(sa2)]],
-                    )
+                    Observed {
+                        rs: l.line.r_m,
+                        as_: l.line.alpha_rad,
+                        cov: M2::new(c[0][0].max(sr2), c[0][1], c[1][0], c[1][1].max(sa2)),
+                        ends: [l.start, l.end],
+                    }
                 })
                 .collect();
         stats.observed_lines += lines.len();
@@ -249,19 +486,36 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
         parts.par_iter_mut().zip(seeds).for_each(|(p, seed)| {
             let mut rng = SplitMix64::new(seed);
-            if k > 0 {
-                let len = inc.x_m.hypot(inc.y_m);
-                let st = cfg.motion_share * len + 0.01;
-                let sa = cfg.motion_share * inc.theta_rad.abs() + 0.5f64.to_radians();
-                let noisy = Pose2 {
-                    x_m: inc.x_m + st * rng.normal(),
-                    y_m: inc.y_m + st * rng.normal(),
-                    theta_rad: inc.theta_rad + sa * rng.normal(),
-                };
-                p.pose = compose(&p.pose, &noisy);
-            }
-            for &(rs, as_, rcov) in &lines {
-                observe(p, rs, as_, &M2::from(rcov).transpose(), cfg, ln_p0);
+            let len = inc.x_m.hypot(inc.y_m);
+            let st = cfg.motion_share * len + cfg.motion_floor_m;
+            let sa = cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians();
+            match cfg.proposal {
+                Proposal::Odometry => {
+                    if k > 0 {
+                        let noisy = Pose2 {
+                            x_m: inc.x_m + st * rng.normal(),
+                            y_m: inc.y_m + st * rng.normal(),
+                            theta_rad: inc.theta_rad + sa * rng.normal(),
+                        };
+                        p.pose = compose(&p.pose, &noisy);
+                    }
+                    for o in &lines {
+                        observe(p, o, cfg, ln_p0);
+                    }
+                }
+                Proposal::Lines => {
+                    // The increment's noise, turned into the world frame.
+                    let (mean, cov) = if k > 0 {
+                        let (s, c) = p.pose.theta_rad.sin_cos();
+                        let g = M3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+                        let q =
+                            M3::from_diagonal(&nalgebra::Vector3::new(st * st, st * st, sa * sa));
+                        (compose(&p.pose, &inc), g * q * g.transpose())
+                    } else {
+                        (p.pose, M3::zeros())
+                    };
+                    observe_all(p, mean, cov, &lines, cfg, ln_p0, &mut rng);
+                }
             }
         });
         // Paths.
@@ -316,4 +570,130 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         s.world_from_sensor = p;
     }
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn landmark(r: f64, a: f64, ends: [(f64, f64); 2]) -> Landmark {
+        Landmark {
+            r,
+            a,
+            p: M2::identity() * 1e-4,
+            ends: ends.map(|(x, y)| Point2::new(x, y)),
+        }
+    }
+
+    /// The pose Jacobian against central differences of the predicted observation, on
+    /// both sides of the line (the flipped case too).
+    #[test]
+    fn pose_jacobian_matches_differences() {
+        let l = landmark(2.0, 0.7, [(0.0, 0.0), (1.0, 1.0)]);
+        for pose in [
+            Pose2 {
+                x_m: 0.3,
+                y_m: -0.2,
+                theta_rad: 0.4,
+            },
+            Pose2 {
+                x_m: 3.0,
+                y_m: 2.5,
+                theta_rad: -1.1,
+            },
+        ] {
+            let jac = pose_jacobian(&pose, &l);
+            let h = 1e-6;
+            for j in 0..3 {
+                let mut plus = pose;
+                let mut minus = pose;
+                match j {
+                    0 => (plus.x_m += h, minus.x_m -= h),
+                    1 => (plus.y_m += h, minus.y_m -= h),
+                    _ => (plus.theta_rad += h, minus.theta_rad -= h),
+                };
+                let (rp, ap, _) = predict(&plus, l.r, l.a);
+                let (rm, am, _) = predict(&minus, l.r, l.a);
+                let dr = (rp - rm) / (2.0 * h);
+                let da = wrap_angle(ap - am) / (2.0 * h);
+                assert!((jac[(0, j)] - dr).abs() < 1e-6, "{pose:?} {j}: {jac} {dr}");
+                assert!((jac[(1, j)] - da).abs() < 1e-6, "{pose:?} {j}: {jac} {da}");
+            }
+        }
+    }
+
+    /// A segment matches a landmark only near its extent, and a match widens the extent.
+    #[test]
+    fn extents_gate_and_grow() {
+        // The line y = 1 (normal angle 90 degrees), seen from x = 0 to 2.
+        let mut l = landmark(1.0, std::f64::consts::FRAC_PI_2, [(0.0, 1.0), (2.0, 1.0)]);
+        let near = [Point2::new(2.5, 1.0), Point2::new(4.0, 1.0)];
+        let far = [Point2::new(5.0, 1.0), Point2::new(7.0, 1.0)];
+        assert!(overlaps(&l, &near, 1.0));
+        assert!(!overlaps(&l, &far, 1.0));
+        assert!(overlaps(&l, &far, 0.0), "margin 0: infinite lines");
+        extend(&mut l, &near);
+        assert!(overlaps(&l, &far, 1.0), "the extent now reaches x = 4");
+        let (lo, hi) = span(l.a, &l.ends);
+        assert!((hi - lo - 4.0).abs() < 1e-12, "{lo} {hi}");
+    }
+
+    /// FastSLAM 2.0's pose update pulls a displaced prediction back onto two known,
+    /// crossing walls.
+    #[test]
+    fn lines_proposal_corrects_the_pose() {
+        let walls = [
+            landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]),
+            landmark(1.5, std::f64::consts::FRAC_PI_2, [(-3.0, 1.5), (3.0, 1.5)]),
+        ];
+        let truth = Pose2 {
+            x_m: 0.2,
+            y_m: -0.1,
+            theta_rad: 0.05,
+        };
+        let lines: Vec<Observed> = walls
+            .iter()
+            .map(|w| {
+                let (rs, as_, _) = predict(&truth, w.r, w.a);
+                let inv = inverse(&truth);
+                Observed {
+                    rs,
+                    as_,
+                    cov: M2::from_diagonal(&V2::new(1e-4, 1e-4)),
+                    ends: w.ends.map(|q| super::super::apply(&inv, &q)),
+                }
+            })
+            .collect();
+        let mut p = Particle {
+            pose: Pose2::default(),
+            node: 0,
+            landmarks: walls.to_vec(),
+            log_w: 0.0,
+        };
+        let guess = Pose2 {
+            x_m: 0.35,
+            y_m: 0.05,
+            theta_rad: 0.2,
+        };
+        let cov = M3::from_diagonal(&nalgebra::Vector3::new(0.04, 0.04, 0.01));
+        let cfg = FastSlamConfig::default();
+        let mut rng = SplitMix64::new(3);
+        observe_all(
+            &mut p,
+            guess,
+            cov,
+            &lines,
+            &cfg,
+            cfg.new_likelihood.ln(),
+            &mut rng,
+        );
+        let err = (p.pose.x_m - truth.x_m).hypot(p.pose.y_m - truth.y_m);
+        assert!(err < 0.05, "{:?}", p.pose);
+        assert!(
+            (p.pose.theta_rad - truth.theta_rad).abs() < 0.04,
+            "{:?}",
+            p.pose
+        );
+        assert_eq!(p.landmarks.len(), 2, "both lines matched");
+    }
 }

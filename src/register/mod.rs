@@ -62,7 +62,8 @@ use crate::scan::{Pose2, Scan};
 pub enum Register {
     /// Scan-to-map point-to-line ICP with the logged poses as odometry.
     Icp,
-    /// FastSLAM 1.0 with line landmarks (the IST Lisbon paper), see [`fastslam`].
+    /// FastSLAM (2.0 by default, 1.0 on request) with line landmarks (the IST Lisbon
+    /// paper), see [`fastslam`].
     Fastslam,
 }
 
@@ -185,6 +186,8 @@ impl RegisterConfig {
         let f = &self.fastslam;
         for (key, v) in [
             ("motion_share", f.motion_share),
+            ("motion_floor_m", f.motion_floor_m),
+            ("motion_floor_deg", f.motion_floor_deg),
             ("gate", f.gate),
             ("new_likelihood", f.new_likelihood),
             ("sigma_r_m", f.sigma_r_m),
@@ -195,6 +198,12 @@ impl RegisterConfig {
                     "register.fastslam.{key} must be > 0, got {v}"
                 )));
             }
+        }
+        if !(f.extent_margin_m.is_finite() && f.extent_margin_m >= 0.0) {
+            return Err(Error::Config(format!(
+                "register.fastslam.extent_margin_m must be >= 0, got {}",
+                f.extent_margin_m
+            )));
         }
         if !(1..=10_000).contains(&f.particles) {
             return Err(Error::Config(format!(
@@ -274,7 +283,7 @@ pub(crate) fn inverse(a: &Pose2) -> Pose2 {
     }
 }
 
-fn apply(p: &Pose2, q: &Point2) -> Point2 {
+pub(crate) fn apply(p: &Pose2, q: &Point2) -> Point2 {
     let (s, c) = p.theta_rad.sin_cos();
     Point2::new(p.x_m + c * q.x - s * q.y, p.y_m + s * q.x + c * q.y)
 }
