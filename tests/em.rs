@@ -1,5 +1,6 @@
 //! Integration tests: em (fuzzy-k-means EM, issue 5).
 
+use crate::support::with_threads;
 use linemap::extract::em::{EmConfig, EmDistance};
 use linemap::extract::{LineExtractor, MethodStats};
 use linemap::geom::{Point2, Vector2};
@@ -130,16 +131,8 @@ fn clutter_does_not_drag_a_wall() {
 fn identical_for_any_thread_count() {
     let map = room(500, 3);
     let cfg = EmConfig::default();
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .expect("pool")
-        .install(|| run(&cfg, &map).0);
-    let three = rayon::ThreadPoolBuilder::new()
-        .num_threads(3)
-        .build()
-        .expect("pool")
-        .install(|| run(&cfg, &map).0);
+    let one = with_threads(1, || run(&cfg, &map).0);
+    let three = with_threads(3, || run(&cfg, &map).0);
     assert_eq!(one, three);
 }
 

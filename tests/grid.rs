@@ -6,7 +6,7 @@ use linemap::grid::{Filtered, GridConfig, filter_dynamic};
 use linemap::io::{Input, IoConfig, LoadStats};
 use linemap::synth::{Sim, SimOptions, World, simulate, simulate_with};
 
-use crate::support::assert_success;
+use crate::support::{assert_success, with_threads};
 
 /// (dynamic returns, dynamic removed, static returns, static removed).
 fn confusion(sim: &Sim, f: &Filtered) -> (usize, usize, usize, usize) {
@@ -85,11 +85,9 @@ fn office_without_people_loses_almost_nothing() {
 fn hall_filter_is_identical_for_any_thread_count() {
     let sim = simulate(World::Hall, 3);
     let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| filter_dynamic(&sim.scans, &GridConfig::default()).unwrap())
+        with_threads(threads, || {
+            filter_dynamic(&sim.scans, &GridConfig::default()).unwrap()
+        })
     };
     let one = run(1);
     let two = run(2);

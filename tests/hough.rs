@@ -1,5 +1,6 @@
 //! Integration tests: the offline Hough method on hand-built worlds with known truth.
 
+use crate::support::with_threads;
 use linemap::config::Config;
 use linemap::eval::{EvalConfig, TruthEval, evaluate_truth};
 use linemap::extract::{LineExtractor, Method, MethodStats};
@@ -191,13 +192,7 @@ fn offline_output_does_not_depend_on_thread_count() {
     let walls = office_walls();
     let scans = simulate(&walls, 13);
     let cfg = config(Method::Offline);
-    let in_pool = |n: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .expect("pool");
-        pool.install(|| run(scans.clone(), &cfg).segments)
-    };
+    let in_pool = |n: usize| with_threads(n, || run(scans.clone(), &cfg).segments);
     let one = in_pool(1);
     let two = in_pool(2);
     let three = in_pool(3);
@@ -439,11 +434,9 @@ fn offline_office_world_against_truth_and_incremental() {
 fn offline_office_world_is_thread_count_independent() {
     let cfg = config(Method::Offline);
     let segments = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool")
-            .install(|| run_world(linemap::synth::World::Office, 3, &cfg).0.segments)
+        with_threads(threads, || {
+            run_world(linemap::synth::World::Office, 3, &cfg).0.segments
+        })
     };
     let one = segments(1);
     assert!(!one.is_empty());

@@ -1,5 +1,6 @@
 //! Integration tests: the whole pipeline on simulated worlds, against their truth.
 
+use crate::support::with_threads;
 use linemap::eval::{EvalConfig, evaluate_truth};
 use linemap::io::{Input, LoadStats};
 use linemap::segment::segment_between;
@@ -72,13 +73,7 @@ fn incremental_office_matches_truth() {
 #[test]
 fn incremental_is_thread_count_independent() {
     let cfg = config(Method::Incremental);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| run_sim(World::Office, 3, &cfg).0.segments)
-    };
+    let run = |threads| with_threads(threads, || run_sim(World::Office, 3, &cfg).0.segments);
     assert_eq!(run(1), run(2));
 }
 

@@ -11,7 +11,7 @@ use linemap::register::{Register, ate_rmse, drift};
 use linemap::scan::{Pose2, Scan};
 use linemap::{Config, Output};
 
-use crate::support::{assert_success, shared_file_or_skip};
+use crate::support::{assert_success, shared_file_or_skip, with_threads};
 
 fn scans_of(path: &Path) -> Vec<Scan> {
     match load(path, &IoConfig::default()).unwrap_or_else(|e| panic!("{e}")) {
@@ -57,11 +57,9 @@ fn build_cfg(scans: Vec<Scan>, threads: usize, set: impl Fn(&mut Config)) -> Out
         ..Config::default()
     };
     set(&mut cfg);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    pool.install(|| run_input(Input::Scans(scans), LoadStats::default(), &cfg).unwrap())
+    with_threads(threads, || {
+        run_input(Input::Scans(scans), LoadStats::default(), &cfg).unwrap()
+    })
 }
 
 /// One log: (odometry ATE, ICP ATE, map error from the original poses, from ICP's),
@@ -368,12 +366,10 @@ fn fastslam_seed(
         seed,
         ..FastSlamConfig::default()
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
     let t = std::time::Instant::now();
-    pool.install(|| linemap::register::fastslam::fastslam(&mut s, &cfg));
+    with_threads(threads, || {
+        linemap::register::fastslam::fastslam(&mut s, &cfg)
+    });
     (ate_rmse(&poses(&s), reference), t.elapsed().as_secs_f64())
 }
 
@@ -404,20 +400,16 @@ fn fastslam_models_on_the_drifted_office() {
     );
     let one = {
         let mut s = drifted.clone();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        pool.install(|| linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default()));
+        with_threads(1, || {
+            linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default())
+        });
         poses(&s)
     };
     let two = {
         let mut s = drifted.clone();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        pool.install(|| linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default()));
+        with_threads(2, || {
+            linemap::register::fastslam::fastslam(&mut s, &FastSlamConfig::default())
+        });
         poses(&s)
     };
     assert_eq!(one, two);
