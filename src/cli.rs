@@ -541,6 +541,20 @@ fn log_scans(path: &Path, bag: &BagArgs) -> Result<Vec<crate::scan::Scan>> {
     }
 }
 
+/// The suffixes of the files `build` writes only on request (`<stem>.<suffix>`).
+const OPTIONAL_OUTPUTS: [&str; 10] = [
+    "png",
+    "svg",
+    "dxf",
+    "geojson",
+    "mcap",
+    "map.pgm",
+    "map.yaml",
+    "grid.png",
+    "filter.png",
+    "poses.tum",
+];
+
 fn drift(args: DriftArgs) -> Result<()> {
     for (name, v) in [
         ("--scale-sigma", args.scale_sigma),
@@ -986,6 +1000,11 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     }
     set.stage(&format!("{stem}.report.json"), &json_bytes(&out.report)?)?;
     set.stage(&format!("{stem}.lines.json"), &json_bytes(&out.line_map())?)?;
+    // The optional files an earlier build of this stem may have left: they go, so no
+    // old picture or export stays beside the new map.
+    for suffix in OPTIONAL_OUTPUTS {
+        set.supersede(&format!("{stem}.{suffix}"));
+    }
     let stale = set.stale_removed();
     let written = set.commit()?;
     if !args.quiet {

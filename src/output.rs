@@ -14,6 +14,12 @@
 //!    are removed and the moved-aside ones put back, so the folder again holds the old
 //!    set. Renames within one folder do not copy data and do not fail for lack of space.
 //!
+//! Files of the set's family that a run does not write this time (a PNG of the last
+//! build, now built without `--png`) are declared with [`OutputSet::supersede`]: the
+//! commit moves them aside before the first rename, deletes them with the other old
+//! files when it succeeds and puts them back when it fails, so no old picture or export
+//! stays beside a new map.
+//!
 //! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each new set
 //! removes those older than [`STALE_AFTER`] from its folder (younger ones may belong to a
 //! run still staging) and counts them.
@@ -38,6 +44,8 @@ pub const STALE_AFTER: Duration = Duration::from_secs(15 * 60);
 pub struct OutputSet {
     dir: PathBuf,
     staged: Vec<(tempfile::TempPath, PathBuf)>,
+    /// Files of the set's family this run does not write: removed at commit.
+    superseded: Vec<PathBuf>,
     stale_removed: usize,
 }
 
@@ -52,6 +60,7 @@ impl OutputSet {
         Ok(OutputSet {
             dir: dir.to_path_buf(),
             staged: Vec::new(),
+            superseded: Vec::new(),
             stale_removed: remove_stale(dir, STALE_AFTER),
         })
     }
@@ -81,10 +90,40 @@ impl OutputSet {
         Ok(())
     }
 
-    /// Renames every staged file into place, in staging order; on a failure the folder is
-    /// put back as it was. Returns the paths written.
+    /// Declares `name` part of the set although this run does not write it (a PNG the
+    /// last build wrote and this one does not): the commit removes an existing `name`
+    /// before the staged files land, and puts it back if the commit fails. A name that
+    /// is staged is left alone.
+    pub fn supersede(&mut self, name: &str) {
+        let path = self.path(name);
+        self.superseded.push(path);
+    }
+
+    /// Moves the superseded files aside, then renames every staged file into place, in
+    /// staging order; on a failure the folder is put back as it was. Returns the paths
+    /// written.
     pub fn commit(self) -> Result<Vec<PathBuf>> {
         let mut done: Vec<(PathBuf, Option<tempfile::TempPath>)> = Vec::new();
+        for dest in &self.superseded {
+            if !dest.is_file() || self.staged.iter().any(|(_, staged)| staged == dest) {
+                continue;
+            }
+            let moved = temp_in(&self.dir)
+                .map(|t| t.into_temp_path())
+                .and_then(|aside| std::fs::rename(dest, &aside).map(|_| aside));
+            match moved {
+                Ok(aside) => done.push((dest.clone(), Some(aside))),
+                Err(source) => {
+                    roll_back(done);
+                    return Err(Error::Io {
+                        action: "removing the old set's",
+                        source,
+                        path: dest.clone(),
+                    });
+                }
+            }
+        }
+        let removed = done.len();
         for (tmp, dest) in self.staged {
             match replace(tmp, &dest, &self.dir) {
                 Ok(aside) => done.push((dest, aside)),
@@ -95,7 +134,11 @@ impl OutputSet {
             }
         }
         // Committed: the moved-aside old files are dropped (deleted) here.
-        Ok(done.into_iter().map(|(dest, _)| dest).collect())
+        Ok(done
+            .into_iter()
+            .skip(removed)
+            .map(|(dest, _)| dest)
+            .collect())
     }
 }
 
@@ -194,12 +237,18 @@ pub fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>> {
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, renamed
-/// into place, so a failed run never leaves a half-written output.
+/// into place, so a failed run never leaves a half-written output. Missing parent
+/// folders are created (`drift -o out/log.mcap` on a fresh checkout).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+        action: "creating folder",
+        source,
+        path: dir.to_path_buf(),
+    })?;
     let io_err = |source| Error::Io {
         action: "writing",
         source,
@@ -226,6 +275,15 @@ mod tests {
     }
 
     #[test]
+    fn write_atomic_creates_missing_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a/b/c.txt");
+        write_atomic(&path, b"x").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"x");
+        assert_eq!(names(&dir.path().join("a/b")), ["c.txt"]);
+    }
+
+    #[test]
     fn nothing_is_visible_before_commit_and_all_after() {
         let dir = tempfile::tempdir().unwrap();
         let mut set = OutputSet::new(dir.path()).unwrap();
@@ -240,6 +298,35 @@ mod tests {
             std::fs::read(dir.path().join("a.lines.json")).unwrap(),
             b"map"
         );
+    }
+
+    #[test]
+    fn superseded_files_go_on_commit_and_come_back_on_failure() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.png"), b"old png").unwrap();
+        std::fs::write(dir.path().join("a.svg"), b"old svg").unwrap();
+        let mut set = OutputSet::new(dir.path()).unwrap();
+        set.supersede("a.svg"); // staged (after): kept
+        set.stage("a.svg", b"new svg").unwrap();
+        set.stage("a.lines.json", b"map").unwrap();
+        set.supersede("a.png");
+        set.supersede("a.geojson"); // absent: nothing to do
+        let written = set.commit().unwrap();
+        assert_eq!(written.len(), 2);
+        assert_eq!(names(dir.path()), ["a.lines.json", "a.svg"]);
+        assert_eq!(std::fs::read(dir.path().join("a.svg")).unwrap(), b"new svg");
+
+        // A failing commit brings a superseded file back.
+        std::fs::write(dir.path().join("a.png"), b"old png").unwrap();
+        std::fs::remove_file(dir.path().join("a.lines.json")).unwrap();
+        std::fs::create_dir(dir.path().join("a.lines.json")).unwrap();
+        std::fs::write(dir.path().join("a.lines.json").join("x"), b"").unwrap();
+        let mut set = OutputSet::new(dir.path()).unwrap();
+        set.stage("a.lines.json", b"map").unwrap();
+        set.supersede("a.png");
+        assert!(set.commit().is_err());
+        assert_eq!(names(dir.path()), ["a.lines.json", "a.png", "a.svg"]);
+        assert_eq!(std::fs::read(dir.path().join("a.png")).unwrap(), b"old png");
     }
 
     #[test]

@@ -396,6 +396,46 @@ fn a_far_stray_point_gives_a_map_or_a_clear_error() {
     }
 }
 
+/// A build without `--png --svg` after one with them leaves no old picture or export
+/// beside the new map.
+#[test]
+fn a_rebuild_removes_the_old_sets_optional_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    let out = dir.path().join("out");
+    let build = |extra: &[&str]| {
+        let o = linemap()
+            .arg("build")
+            .arg(&log)
+            .arg("--out-dir")
+            .arg(&out)
+            .arg("-q")
+            .args(extra)
+            .output()
+            .unwrap();
+        assert_success(&o);
+    };
+    build(&["--png", "--svg"]);
+    assert!(out.join("office.incremental.png").is_file());
+    assert!(out.join("office.incremental.svg").is_file());
+    std::fs::write(out.join("notes.txt"), b"mine").unwrap();
+    build(&["--svg"]);
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "notes.txt",
+            "office.incremental.lines.json",
+            "office.incremental.report.json",
+            "office.incremental.svg"
+        ]
+    );
+}
+
 /// Issue 11: a build whose map cannot be put in place leaves the folder as it was: no new
 /// PNG or report beside the old map, no temporary files; stale temporary files of a
 /// killed run are removed by the next build.
