@@ -147,6 +147,7 @@ pub fn run_input_observed(
                             cfg.register.fastslam.particles
                         ),
                         scans: scans.len(),
+                        matched_share: f.matched_share,
                         landmarks: Some(f.landmarks),
                         resamplings: Some(f.resamplings),
                         time_s: t.elapsed().as_secs_f64(),

@@ -79,8 +79,8 @@ fn one(name: &str, scans: Vec<Scan>) -> (f64, f64, f64, f64) {
         e0 * 100.0,
         e1 * 100.0,
         st.matched_share * 100.0,
-        st.fine_only,
-        st.kept_prediction
+        st.fine_only.unwrap(),
+        st.kept_prediction.unwrap()
     );
     (odo, icp, e0, e1)
 }
@@ -338,6 +338,12 @@ fn register_cli_writes_a_tum_trajectory() {
         "{method}"
     );
     assert!(report["register"]["landmarks"].as_u64().unwrap() > 10);
+    let share = report["register"]["matched_share"].as_f64().unwrap();
+    assert!(share > 0.5 && share <= 1.0, "{share}");
+    assert!(
+        report["register"].get("mean_residual_m").is_none(),
+        "ICP only"
+    );
     assert!(out.join("office-drift.incremental.poses.tum").is_file());
 }
 

@@ -349,16 +349,19 @@ fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
 
 /// Steps 3 and 4 of FastSLAM 1.0 for one observed line: associate, then update the
 /// landmark's EKF and the particle's weight, or add a landmark.
-fn observe(p: &mut Particle, o: &Observed, cfg: &FastSlamConfig, ln_p0: f64) {
+/// Returns whether the line matched a landmark.
+fn observe(p: &mut Particle, o: &Observed, cfg: &FastSlamConfig, ln_p0: f64) -> bool {
     match associate(&p.landmarks, &p.pose, &M3::zeros(), o, cfg, ln_p0) {
         Some(m) => {
             p.log_w += m.ll;
             let pose = p.pose;
             update_landmark(&mut p.landmarks[m.index], &pose, o);
+            true
         }
         None => {
             p.log_w += ln_p0;
             p.landmarks.push(new_landmark(&p.pose, o));
+            false
         }
     }
 }
@@ -368,7 +371,7 @@ fn observe(p: &mut Particle, o: &Observed, cfg: &FastSlamConfig, ln_p0: f64) {
 /// (an EKF on the pose, the landmark's uncertainty added to the observation's), the
 /// particle's weight gains each line's likelihood under the pose's covariance before
 /// its update, the pose is drawn from the result, and the landmarks are then updated
-/// from the drawn pose.
+/// from the drawn pose. Returns how many lines matched a landmark.
 fn observe_all(
     p: &mut Particle,
     mut mean: Pose2,
@@ -377,7 +380,7 @@ fn observe_all(
     cfg: &FastSlamConfig,
     ln_p0: f64,
     rng: &mut SplitMix64,
-) {
+) -> usize {
     let mut matched: Vec<Option<usize>> = Vec::with_capacity(lines.len());
     for o in lines {
         let m = associate(&p.landmarks, &mean, &cov, o, cfg, ln_p0);
@@ -415,12 +418,14 @@ fn observe_all(
         None => mean,
     };
     let pose = p.pose;
+    let hits = matched.iter().filter(|m| m.is_some()).count();
     for (o, m) in lines.iter().zip(matched) {
         match m {
             Some(i) => update_landmark(&mut p.landmarks[i], &pose, o),
             None => p.landmarks.push(new_landmark(&pose, o)),
         }
     }
+    hits
 }
 
 /// What FastSLAM did.
@@ -432,6 +437,8 @@ pub struct FastSlamStats {
     pub resamplings: usize,
     /// Lines observed over all scans.
     pub observed_lines: usize,
+    /// Share of the observed lines matched to a landmark, over all particles.
+    pub matched_share: f64,
 }
 
 /// Registers `scans` in place by FastSLAM with line landmarks; their logged poses are the
@@ -454,6 +461,7 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         .collect();
     let mut master = SplitMix64::new(cfg.seed);
     let mut stats = FastSlamStats::default();
+    let mut matched = 0usize;
     let (sr2, sa2) = (
         cfg.sigma_r_m.powi(2),
         cfg.sigma_alpha_deg.to_radians().powi(2),
@@ -484,40 +492,45 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
             compose(&inverse(&odom[k - 1]), &odom[k])
         };
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
-        parts.par_iter_mut().zip(seeds).for_each(|(p, seed)| {
-            let mut rng = SplitMix64::new(seed);
-            let len = inc.x_m.hypot(inc.y_m);
-            let st = cfg.motion_share * len + cfg.motion_floor_m;
-            let sa = cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians();
-            match cfg.proposal {
-                Proposal::Odometry => {
-                    if k > 0 {
-                        let noisy = Pose2 {
-                            x_m: inc.x_m + st * rng.normal(),
-                            y_m: inc.y_m + st * rng.normal(),
-                            theta_rad: inc.theta_rad + sa * rng.normal(),
+        matched += parts
+            .par_iter_mut()
+            .zip(seeds)
+            .map(|(p, seed)| {
+                let mut rng = SplitMix64::new(seed);
+                let len = inc.x_m.hypot(inc.y_m);
+                let st = cfg.motion_share * len + cfg.motion_floor_m;
+                let sa = cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians();
+                match cfg.proposal {
+                    Proposal::Odometry => {
+                        if k > 0 {
+                            let noisy = Pose2 {
+                                x_m: inc.x_m + st * rng.normal(),
+                                y_m: inc.y_m + st * rng.normal(),
+                                theta_rad: inc.theta_rad + sa * rng.normal(),
+                            };
+                            p.pose = compose(&p.pose, &noisy);
+                        }
+                        lines.iter().filter(|o| observe(p, o, cfg, ln_p0)).count()
+                    }
+                    Proposal::Lines => {
+                        // The increment's noise, turned into the world frame.
+                        let (mean, cov) = if k > 0 {
+                            let (s, c) = p.pose.theta_rad.sin_cos();
+                            let g = M3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+                            let q = M3::from_diagonal(&nalgebra::Vector3::new(
+                                st * st,
+                                st * st,
+                                sa * sa,
+                            ));
+                            (compose(&p.pose, &inc), g * q * g.transpose())
+                        } else {
+                            (p.pose, M3::zeros())
                         };
-                        p.pose = compose(&p.pose, &noisy);
-                    }
-                    for o in &lines {
-                        observe(p, o, cfg, ln_p0);
+                        observe_all(p, mean, cov, &lines, cfg, ln_p0, &mut rng)
                     }
                 }
-                Proposal::Lines => {
-                    // The increment's noise, turned into the world frame.
-                    let (mean, cov) = if k > 0 {
-                        let (s, c) = p.pose.theta_rad.sin_cos();
-                        let g = M3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-                        let q =
-                            M3::from_diagonal(&nalgebra::Vector3::new(st * st, st * st, sa * sa));
-                        (compose(&p.pose, &inc), g * q * g.transpose())
-                    } else {
-                        (p.pose, M3::zeros())
-                    };
-                    observe_all(p, mean, cov, &lines, cfg, ln_p0, &mut rng);
-                }
-            }
-        });
+            })
+            .sum::<usize>();
         // Paths.
         for p in &mut parts {
             arena.push((p.node, p.pose));
@@ -558,6 +571,7 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         .map(|(i, _)| i)
         .unwrap_or(0);
     stats.landmarks = parts[best].landmarks.len();
+    stats.matched_share = matched as f64 / (stats.observed_lines * n).max(1) as f64;
     let mut node = parts[best].node;
     let mut path = Vec::with_capacity(scans.len());
     while node != u32::MAX && path.len() < scans.len() {

@@ -235,17 +235,23 @@ pub struct RegisterStats {
     pub method: String,
     /// Scans registered.
     pub scans: usize,
-    /// Share of the used scan points that found a map point.
+    /// ICP: share of the used scan points that found a map point; FastSLAM: share of
+    /// the observed lines matched to a landmark, over all particles.
     pub matched_share: f64,
-    /// Mean absolute point-to-line residual of the matched points at the end, metres.
-    pub mean_residual_m: f64,
-    /// Gauss-Newton iterations in all.
-    pub iterations: u64,
-    /// Scans whose coarse-and-fine result moved too far from the prediction and were
-    /// matched by the fine stage alone.
-    pub fine_only: u64,
-    /// Scans left at their odometry prediction (no match, or every result too far).
-    pub kept_prediction: u64,
+    /// ICP: mean absolute point-to-line residual of the matched points at the end,
+    /// metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_residual_m: Option<f64>,
+    /// ICP: Gauss-Newton iterations in all.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<u64>,
+    /// ICP: scans whose coarse-and-fine result moved too far from the prediction and
+    /// were matched by the fine stage alone.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fine_only: Option<u64>,
+    /// ICP: scans left at their odometry prediction (no match, or every result too far).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kept_prediction: Option<u64>,
     /// ICP with loop closure: loop-closure edges kept in the pose graph.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loop_closures: Option<usize>,
@@ -520,10 +526,10 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         loop_closures: cfg.loop_closure.then_some(loops.closures),
         loop_graph_solved: cfg.loop_closure.then_some(loops.solved),
         matched_share: matched as f64 / used.max(1) as f64,
-        mean_residual_m: resid_sum / matched.max(1) as f64,
-        iterations: iters,
-        fine_only,
-        kept_prediction: kept,
+        mean_residual_m: Some(resid_sum / matched.max(1) as f64),
+        iterations: Some(iters),
+        fine_only: Some(fine_only),
+        kept_prediction: Some(kept),
         landmarks: None,
         resamplings: None,
         time_s: t0.elapsed().as_secs_f64(),
