@@ -114,7 +114,8 @@ impl Line {
 /// Wraps an angle to `(-π, π]`.
 pub fn wrap_angle(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let mut w = a % TAU;
+    // `%` is exact, and the identity below one turn: skip its slow library call there.
+    let mut w = if a.abs() < TAU { a } else { a % TAU };
     if w <= -PI {
         w += TAU;
     } else if w > PI {

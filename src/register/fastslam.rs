@@ -152,10 +152,32 @@ type M2 = nalgebra::Matrix2<f64>;
 struct Landmark {
     r: f64,
     a: f64,
+    /// `cos a` and `sin a`, kept with `a` (association reads them for every landmark).
+    cos_a: f64,
+    sin_a: f64,
     /// Covariance of `(r, a)`.
     p: M2,
     /// The extreme end points seen along the line so far, world frame.
     ends: [Point2; 2],
+}
+
+impl Landmark {
+    fn new(r: f64, a: f64, p: M2, ends: [Point2; 2]) -> Landmark {
+        let (sin_a, cos_a) = a.sin_cos();
+        Landmark {
+            r,
+            a,
+            cos_a,
+            sin_a,
+            p,
+            ends,
+        }
+    }
+
+    fn set_angle(&mut self, a: f64) {
+        self.a = a;
+        (self.sin_a, self.cos_a) = a.sin_cos();
+    }
 }
 
 /// A line of the current scan, sensor frame.
@@ -174,9 +196,9 @@ fn ends_in_world(pose: &Pose2, ends: &[Point2; 2]) -> [Point2; 2] {
     ends.map(|q| super::apply(pose, &q))
 }
 
-/// The part of the direction of `(r, a)` that `ends` span: `(min, max)`.
-fn span(a: f64, ends: &[Point2]) -> (f64, f64) {
-    let d = (-a.sin(), a.cos());
+/// The part of the direction of landmark `l` that `ends` span: `(min, max)`.
+fn span(l: &Landmark, ends: &[Point2]) -> (f64, f64) {
+    let d = (-l.sin_a, l.cos_a);
     ends.iter()
         .map(|q| q.x * d.0 + q.y * d.1)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
@@ -190,15 +212,15 @@ fn overlaps(l: &Landmark, world: &[Point2; 2], margin: f64) -> bool {
     if margin <= 0.0 {
         return true;
     }
-    let (lo, hi) = span(l.a, &l.ends);
-    let (olo, ohi) = span(l.a, world);
+    let (lo, hi) = span(l, &l.ends);
+    let (olo, ohi) = span(l, world);
     olo <= hi + margin && ohi >= lo - margin
 }
 
 /// Widens the landmark's extent to cover `world`.
 fn extend(l: &mut Landmark, world: &[Point2; 2]) {
     let all = [l.ends[0], l.ends[1], world[0], world[1]];
-    let d = (-l.a.sin(), l.a.cos());
+    let d = (-l.sin_a, l.cos_a);
     let t = |q: &Point2| q.x * d.0 + q.y * d.1;
     let lo = all.iter().min_by(|a, b| t(a).total_cmp(&t(b))).copied();
     let hi = all.iter().max_by(|a, b| t(a).total_cmp(&t(b))).copied();
@@ -215,10 +237,10 @@ struct Particle {
     log_w: f64,
 }
 
-/// The landmark `(r, a)` seen from `pose`: `(r_s, a_s, flipped)`.
-fn predict(pose: &Pose2, r: f64, a: f64) -> (f64, f64, bool) {
-    let rs = r - (pose.x_m * a.cos() + pose.y_m * a.sin());
-    let as_ = wrap_angle(a - pose.theta_rad);
+/// The landmark `l` seen from `pose`: `(r_s, a_s, flipped)`.
+fn predict(pose: &Pose2, l: &Landmark) -> (f64, f64, bool) {
+    let rs = l.r - (pose.x_m * l.cos_a + pose.y_m * l.sin_a);
+    let as_ = wrap_angle(l.a - pose.theta_rad);
     if rs < 0.0 {
         (-rs, wrap_angle(as_ + std::f64::consts::PI), true)
     } else {
@@ -240,10 +262,10 @@ fn to_world(pose: &Pose2, rs: f64, as_: f64) -> (f64, f64) {
 /// The predicted observation of landmark `l` from `pose`, its Jacobian `H` with respect
 /// to `(r, a)`, and the innovation of the observed `(rs, as_)`.
 fn innovation(pose: &Pose2, l: &Landmark, rs: f64, as_: f64) -> (M2, nalgebra::Vector2<f64>) {
-    let (pr, pa, flip) = predict(pose, l.r, l.a);
+    let (pr, pa, flip) = predict(pose, l);
     let sgn = if flip { -1.0 } else { 1.0 };
     // d r_s / d a = x sin a - y cos a; d a_s / d a = 1.
-    let h = pose.x_m * l.a.sin() - pose.y_m * l.a.cos();
+    let h = pose.x_m * l.sin_a - pose.y_m * l.cos_a;
     let jac = M2::new(sgn, sgn * h, 0.0, 1.0);
     (jac, nalgebra::Vector2::new(rs - pr, wrap_angle(as_ - pa)))
 }
@@ -253,10 +275,10 @@ type V2 = nalgebra::Vector2<f64>;
 
 /// The Jacobian of the observation of `l` from `pose` with respect to the pose.
 fn pose_jacobian(pose: &Pose2, l: &Landmark) -> nalgebra::Matrix2x3<f64> {
-    let (_, _, flip) = predict(pose, l.r, l.a);
+    let (_, _, flip) = predict(pose, l);
     let sgn = if flip { -1.0 } else { 1.0 };
     // r_s = r - (x cos a + y sin a), a_s = a - theta (both flipped together).
-    nalgebra::Matrix2x3::new(-sgn * l.a.cos(), -sgn * l.a.sin(), 0.0, 0.0, 0.0, -1.0)
+    nalgebra::Matrix2x3::new(-sgn * l.cos_a, -sgn * l.sin_a, 0.0, 0.0, 0.0, -1.0)
 }
 
 /// A landmark an observed line was matched to.
@@ -327,24 +349,20 @@ fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
     let gain = l.p * jac.transpose() * si;
     let dx = gain * nu;
     l.r += dx[0];
-    l.a = wrap_angle(l.a + dx[1]);
+    let mut a = wrap_angle(l.a + dx[1]);
     l.p = (M2::identity() - gain * jac) * l.p;
     if l.r < 0.0 {
         l.r = -l.r;
-        l.a = wrap_angle(l.a + std::f64::consts::PI);
+        a = wrap_angle(a + std::f64::consts::PI);
     }
+    l.set_angle(a);
 }
 
 /// A new landmark from the line `o` seen from `pose`.
 fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
     let (r, a) = to_world(pose, o.rs, o.as_);
     // The observation's covariance, widened for the pose's own uncertainty.
-    Landmark {
-        r,
-        a,
-        p: o.cov * 4.0,
-        ends: ends_in_world(pose, &o.ends),
-    }
+    Landmark::new(r, a, o.cov * 4.0, ends_in_world(pose, &o.ends))
 }
 
 /// Steps 3 and 4 of FastSLAM 1.0 for one observed line: associate, then update the
@@ -591,12 +609,12 @@ mod tests {
     use super::*;
 
     fn landmark(r: f64, a: f64, ends: [(f64, f64); 2]) -> Landmark {
-        Landmark {
+        Landmark::new(
             r,
             a,
-            p: M2::identity() * 1e-4,
-            ends: ends.map(|(x, y)| Point2::new(x, y)),
-        }
+            M2::identity() * 1e-4,
+            ends.map(|(x, y)| Point2::new(x, y)),
+        )
     }
 
     /// The pose Jacobian against central differences of the predicted observation, on
@@ -626,8 +644,8 @@ mod tests {
                     1 => (plus.y_m += h, minus.y_m -= h),
                     _ => (plus.theta_rad += h, minus.theta_rad -= h),
                 };
-                let (rp, ap, _) = predict(&plus, l.r, l.a);
-                let (rm, am, _) = predict(&minus, l.r, l.a);
+                let (rp, ap, _) = predict(&plus, &l);
+                let (rm, am, _) = predict(&minus, &l);
                 let dr = (rp - rm) / (2.0 * h);
                 let da = wrap_angle(ap - am) / (2.0 * h);
                 assert!((jac[(0, j)] - dr).abs() < 1e-6, "{pose:?} {j}: {jac} {dr}");
@@ -648,7 +666,7 @@ mod tests {
         assert!(overlaps(&l, &far, 0.0), "margin 0: infinite lines");
         extend(&mut l, &near);
         assert!(overlaps(&l, &far, 1.0), "the extent now reaches x = 4");
-        let (lo, hi) = span(l.a, &l.ends);
+        let (lo, hi) = span(&l, &l.ends);
         assert!((hi - lo - 4.0).abs() < 1e-12, "{lo} {hi}");
     }
 
@@ -668,7 +686,7 @@ mod tests {
         let lines: Vec<Observed> = walls
             .iter()
             .map(|w| {
-                let (rs, as_, _) = predict(&truth, w.r, w.a);
+                let (rs, as_, _) = predict(&truth, w);
                 let inv = inverse(&truth);
                 Observed {
                     rs,
