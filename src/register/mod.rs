@@ -110,7 +110,8 @@ pub struct RegisterConfig {
     /// (`graph`, see `close_loops`), unless the ICP trajectory already agrees with its
     /// loop closures. Default true: with the wide search below it meets issue 14's bound
     /// on every drifted log (README, registration); off, plain ICP is faster (the
-    /// whole fr079 build 4.6 s instead of 18 s) but leaves intel and aces metres off.
+    /// whole drifted fr079 build 4.1 s instead of 15.8 s in the README table's run of
+    /// 2026-12-17) but leaves intel and aces metres off.
     pub loop_closure: bool,
     /// A loop closure is looked for between scans at most this far apart in the
     /// current estimate, metres. Default 8.
