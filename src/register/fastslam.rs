@@ -55,6 +55,11 @@
 //!   in place of odometry (the paper's fifth model, model II): with 5 % motion noise it
 //!   closed most of intel's loop (1.55 -> 0.18-0.28) but spoilt csail (0.11 ->
 //!   0.33-0.88); with 2 % csail 0.21-0.40 and intel 0.54-0.87.
+//! - *Per-scan lines.* RANSAC gives 3-5 lines a scan on these logs (intel 3.6, aces
+//!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
+//!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
+//!   csail 0.39 -> 0.17 or 0.37, aces 0.98 -> 3.6 or 1.8); shorter lines (6 points,
+//!   0.3 m) add 1-2 a scan and made intel, csail and aces worse (0.44, 1.09, 2.09).
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
 //! resampling copies indices). Particles are updated in parallel, each from its own
