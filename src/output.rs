@@ -116,7 +116,7 @@ impl OutputSet {
                 Err(source) => {
                     roll_back(done);
                     return Err(Error::Io {
-                        action: "removing the old set's",
+                        action: "moving aside an old output",
                         source,
                         path: dest.clone(),
                     });
