@@ -420,13 +420,8 @@ fn a_rebuild_removes_the_old_sets_optional_files() {
     assert!(out.join("office.incremental.svg").is_file());
     std::fs::write(out.join("notes.txt"), b"mine").unwrap();
     build(&["--svg"]);
-    let mut names: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
     assert_eq!(
-        names,
+        file_names(&out),
         [
             "notes.txt",
             "office.incremental.lines.json",
@@ -483,13 +478,8 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
     assert_eq!(read("office.incremental.png"), png, "the old PNG is back");
     assert_eq!(read("office.incremental.svg"), svg);
     assert_eq!(read("office.incremental.report.json"), report);
-    let mut names: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
     assert_eq!(
-        names,
+        file_names(&out),
         [
             "office.incremental.lines.json",
             "office.incremental.png",
@@ -926,4 +916,14 @@ fn build_names_each_stage_on_a_plain_stderr() {
             .unwrap_or_else(|| panic!("no count of {what} in {line:?}"));
         assert!(n >= 1, "{line}");
     }
+}
+
+/// The names of the files in `dir`, sorted.
+fn file_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
 }
