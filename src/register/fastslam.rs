@@ -46,10 +46,11 @@
 //!   of 0.5 m and 2 m (model II) were no better overall: aces 1.33 and 0.96 against
 //!   1.57 at 1 m, csail 0.76 and 1.18 against 0.83.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
-//!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43 and csail 0.64
-//!   instead of 0.95 (fr101 and intel alike), but fr079 0.26 (0.11-0.54) instead of 0.13
-//!   (0.12-0.15), 0.25 degrees fr079 0.38 (0.12-1.00): fr079's 4,791 small steps need
-//!   the wider floor, and neither meets the bound on aces or csail.
+//!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
+//!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
+//!   (0.11-0.54) instead of 0.13 (0.12-0.15); 0.25 degrees gave fr079 0.38 (0.12-1.00):
+//!   fr079's 4,791 small steps need the wider floor, and neither meets the bound on aces
+//!   or csail.
 //! - *Not kept:* floors on the landmarks' covariance (process noise of 1 or 3 cm per
 //!   update, model II: aces and csail worse) and FastSLAM 2.0 on plain ICP's increments
 //!   in place of odometry (the paper's fifth model, model II): with 5 % motion noise it
@@ -59,7 +60,8 @@
 //!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
 //!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
 //!   csail 0.39 -> 0.17 or 0.37, aces 0.98 -> 3.6 or 1.8); shorter lines (6 points,
-//!   0.3 m) add 1-2 a scan and made intel, csail and aces worse (0.44, 1.09, 2.09).
+//!   0.3 m) add 1-2 a scan and made intel, csail and aces worse (0.44, 1.09, 2.09;
+//!   fr101 0.11 -> 0.09).
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
 //! resampling copies indices). Particles are updated in parallel, each from its own
@@ -697,7 +699,7 @@ mod tests {
                     rs,
                     as_,
                     cov: M2::from_diagonal(&V2::new(1e-4, 1e-4)),
-                    ends: w.ends.map(|q| super::super::apply(&inv, &q)),
+                    ends: ends_in_world(&inv, &w.ends),
                 }
             })
             .collect();
