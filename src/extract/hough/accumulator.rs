@@ -166,8 +166,9 @@ impl Accumulator {
     }
 
     /// Casts every point's votes. `points` in the world frame; `windows[i]` is point
-    /// `i`'s window. Returns the number of increments.
-    pub fn vote_all(&mut self, points: &[Point2], windows: &[Window]) -> u64 {
+    /// `i`'s window and `weights[i]` what each of its votes adds (the points it stands
+    /// for). Returns the sum of what was added.
+    pub fn vote_all(&mut self, points: &[Point2], weights: &[u32], windows: &[Window]) -> u64 {
         // Bucket the windowed points by centre row (stable counting sort); `All` points
         // go to every block.
         let mut start = vec![0u32; self.n_a + 1];
@@ -208,13 +209,13 @@ impl Accumulator {
                 let a0 = blk * BLOCK;
                 let a1 = (a0 + BLOCK).min(this.n_a);
                 let mut votes = 0u64;
-                let mut vote_row = |a: usize, q: &Point2| {
+                let mut vote_row = |a: usize, q: &Point2, weight: u32| {
                     let (lo, hi) = this.bins(a, q);
                     let row = &mut chunk[(a - a0) * n_r..(a - a0 + 1) * n_r];
                     for c in &mut row[lo..hi] {
-                        *c += 1;
+                        *c += weight;
                     }
-                    votes += (hi - lo) as u64;
+                    votes += (hi - lo) as u64 * u64::from(weight);
                 };
                 // Windowed points whose centre row lies within w of the block.
                 let n = this.n_a as isize;
@@ -239,18 +240,18 @@ impl Accumulator {
                         }
                     }
                     for &i in &bucketed[start[c] as usize..start[c + 1] as usize] {
-                        let q = &centred[i as usize];
+                        let (q, weight) = (&centred[i as usize], weights[i as usize]);
                         for &(lo, hi) in &ranges {
                             for a in lo..hi {
-                                vote_row(a, q);
+                                vote_row(a, q, weight);
                             }
                         }
                     }
                 }
                 for &i in &all {
-                    let q = &centred[i as usize];
+                    let (q, weight) = (&centred[i as usize], weights[i as usize]);
                     for a in a0..a1 {
-                        vote_row(a, q);
+                        vote_row(a, q, weight);
                     }
                 }
                 votes
@@ -260,9 +261,9 @@ impl Accumulator {
         votes
     }
 
-    /// Removes the votes of world point `p` with window `win`. Cells already zeroed
-    /// (rejected peaks) stay at zero.
-    pub fn unvote(&mut self, p: &Point2, win: Window) {
+    /// Removes the votes of world point `p` with window `win` and weight `weight`. Cells
+    /// already zeroed (rejected peaks) stay at zero.
+    pub fn unvote(&mut self, p: &Point2, win: Window, weight: u32) {
         let q = Point2::from(p - self.centre);
         let n_r = self.n_r;
         let (n, w) = (self.n_a as isize, self.w as isize);
@@ -282,7 +283,7 @@ impl Accumulator {
             let a = a as usize;
             let (lo, hi) = self.bins(a, &q);
             for c in &mut self.cells[a * n_r + lo..a * n_r + hi] {
-                *c = c.saturating_sub(1);
+                *c = c.saturating_sub(weight);
             }
             self.touch(a, lo, hi);
         }
@@ -404,7 +405,7 @@ mod tests {
 
     impl Accumulator {
         fn tap_vote(mut self, points: &[Point2], windows: &[Window]) -> Self {
-            self.vote_all(points, windows);
+            self.vote_all(points, &vec![1; points.len()], windows);
             self
         }
     }
@@ -439,10 +440,11 @@ mod tests {
                 _ => Window::Around(358),
             })
             .collect();
-        let votes = acc.vote_all(&pts, &windows);
+        let weights: Vec<u32> = (0..pts.len() as u32).map(|i| 1 + i % 4).collect();
+        let votes = acc.vote_all(&pts, &weights, &windows);
         assert_eq!(votes, acc.cells.iter().map(|&c| c as u64).sum::<u64>());
-        for (p, w) in pts.iter().zip(&windows) {
-            acc.unvote(p, *w);
+        for ((p, w), &weight) in pts.iter().zip(&windows).zip(&weights) {
+            acc.unvote(p, *w, weight);
         }
         assert!(acc.cells.iter().all(|&c| c == 0));
     }

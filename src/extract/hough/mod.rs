@@ -32,6 +32,7 @@
 //!   many r-bins of it in its row that hold no more votes (see step 5).
 //! - `index_cell_m` (0.10): cell of the point grid used for band queries (twice the band
 //!   width: a query visits ~2 cells a row).
+//! - `group_cell_m` (0.03), `group_sector_deg` (20): point groups (step 1b).
 //! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (Nguyen et al.'s σ_sensor).
 //! - `max_accumulator_cells` (200 M): memory limit (4 bytes a cell).
 //!
@@ -52,6 +53,31 @@
 //!    instead of 2.47 cm (fewer, longer segments: clutter without a consistent normal no
 //!    longer raises peaks). On the simulated office world coverage (0.995), precision
 //!    (1.0) and segments per wall (1.09) are identical and extraction is 9x faster.
+//! 1b. *Point groups* (the `groups` submodule). A global map holds each wall many times
+//!    over, and the search's costs (band queries, sorting a band, removing votes) grow
+//!    with the points. Points in one `group_cell_m` square whose normals lie in one
+//!    `group_sector_deg` sector (or that have none) become one point at their centroid,
+//!    weighted by their count, voting in the rows of their mean normal. Weights make
+//!    the accumulator, the largest run and `min_points` count points as before; the
+//!    refit, the covariance and the end points use the members themselves, so a
+//!    segment's moments and support are exactly its points'. What changes: a group
+//!    joins a band or not as a whole (by its centroid, at most 2.1 cm from a member), and
+//!    its members vote at the centroid's r and in the rows of their mean normal (a
+//!    member's own normal is at most 20° off, against the ±3° window). Sack & Burgard
+//!    avoid subsampling to keep every point's evidence; the groups keep every point's
+//!    weight and exact moments, and lose only positions within 3 cm.
+//!
+//!    Measured (one session, 2026-12-17, `linemap build <log> --method offline`):
+//!    fr079's 1,645,299 static points form 232,920 groups; extraction took 1.2 s instead
+//!    of 3.3 s, with 586 segments instead of 587 and a mean error of 3.58 cm instead of
+//!    3.60 cm. Segments and mean error on the other logs, without and with groups:
+//!    edmonton 106 / 13.9 cm and 114 / 13.1 cm; acapulco 323 / 13.4 and 324 / 13.3;
+//!    intel 330 / 3.55 and 340 / 3.42; aces 165 / 6.29 and 172 / 5.93; the blurred office
+//!    and hall unchanged (60 / 1.40 and 31 / 1.94). Other settings on fr079 (groups,
+//!    extraction time, segments): 2 cm and 10°: 437,312, 1.7 s, 574; 2 cm and 20°:
+//!    369,116, 1.7 s, 594; 3 cm and 45°: 196,576, 1.0 s, 636; 5 cm and 20°: 125,555,
+//!    1.1 s, 616. Wider sectors put the members of corners in one group and give more,
+//!    shorter segments; larger cells gain little more time.
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
 //!    centre of the map's bounding box (the `accumulator` submodule).
 //! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
@@ -100,6 +126,7 @@
 //! refitted around its own TLS line before it is kept (step 4c).
 
 mod accumulator;
+mod groups;
 mod index;
 
 use std::collections::HashMap;
@@ -114,6 +141,7 @@ use crate::geom::{Line, Moments, Point2};
 use crate::point_map::PointMap;
 use crate::segment::Segment;
 use accumulator::{Accumulator, Window};
+use groups::Groups;
 use index::PointGrid;
 
 /// Parameters of the offline Hough method.
@@ -157,6 +185,13 @@ pub struct HoughConfig {
     pub reject_neighbours: usize,
     /// Cell of the point grid for band queries, metres. Default 0.10.
     pub index_cell_m: f64,
+    /// Points in one square of this size whose normals lie in the same
+    /// `group_sector_deg` sector are voted, banded and ordered as one weighted point at
+    /// their centroid, metres; 0: every point alone. Default 0.03.
+    pub group_cell_m: f64,
+    /// Sector of normal angles within which points of one square group, degrees.
+    /// Default 20.
+    pub group_sector_deg: f64,
     /// Noise floor of the (r, α) covariance, metres (Nguyen et al.'s σ_sensor). Default 0.01.
     pub sigma_floor_m: f64,
     /// Largest accumulator, cells (4 bytes each). Default 200,000,000.
@@ -182,6 +217,8 @@ impl Default for HoughConfig {
             normal_window_deg: 3.0,
             reject_neighbours: 2,
             index_cell_m: 0.10,
+            group_cell_m: 0.03,
+            group_sector_deg: 20.0,
             sigma_floor_m: 0.01,
             max_accumulator_cells: 200_000_000,
         }
@@ -231,6 +268,7 @@ impl HoughConfig {
             ("extract.offline.inlier_distance_m", self.inlier_distance_m),
             ("extract.offline.gap_m", self.gap_m),
             ("extract.offline.index_cell_m", self.index_cell_m),
+            ("extract.offline.group_sector_deg", self.group_sector_deg),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -247,6 +285,7 @@ impl HoughConfig {
             ("extract.offline.normal_max_rms_m", self.normal_max_rms_m),
             ("extract.offline.normal_window_deg", self.normal_window_deg),
             ("extract.offline.sigma_floor_m", self.sigma_floor_m),
+            ("extract.offline.group_cell_m", self.group_cell_m),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -357,36 +396,40 @@ impl HoughConfig {
         out
     }
 
-    /// Step 4b: the run (between gaps larger than `gap_m`) with the most points; ties go
-    /// to the first along the line.
-    fn largest_run(&self, sorted: &[u64]) -> Vec<usize> {
-        let mut best = (0usize, 0usize);
-        let mut start = 0;
-        for i in 1..=sorted.len() {
-            if i == sorted.len() || key_t(sorted[i]) - key_t(sorted[i - 1]) > self.gap_m {
-                if i - start > best.1 - best.0 {
-                    best = (start, i);
+    /// Step 4b: the run (between gaps larger than `gap_m`) with the most points (the
+    /// largest weight of groups); ties go to the first along the line. Returns the run's
+    /// groups and their weight.
+    fn largest_run(&self, sorted: &[u64], weights: &[u32]) -> (Vec<usize>, u64) {
+        let mut best = (0usize, 0usize, 0u64);
+        let (mut start, mut weight) = (0, 0u64);
+        for i in 0..sorted.len() {
+            weight += u64::from(weights[(sorted[i] & 0xFFFF_FFFF) as usize]);
+            if i + 1 == sorted.len() || key_t(sorted[i + 1]) - key_t(sorted[i]) > self.gap_m {
+                if weight > best.2 {
+                    best = (start, i + 1, weight);
                 }
-                start = i;
+                (start, weight) = (i + 1, 0);
             }
         }
-        sorted[best.0..best.1]
+        let run = sorted[best.0..best.1]
             .iter()
             .map(|&k| (k & 0xFFFF_FFFF) as usize)
-            .collect()
+            .collect();
+        (run, best.2)
     }
 
     /// Steps 4-5 for the peak line `line`.
     fn examine(
         &self,
         points: &[Point2],
+        groups: &Groups,
         grid: &PointGrid,
         bounds: (Point2, Point2),
         line: Line,
     ) -> Examined {
         let mut counters = Counters::default();
         let mut seen = Vec::new();
-        let outcome = self.segment_at(points, grid, bounds, line, &mut counters, &mut seen);
+        let outcome = self.segment_at(points, groups, grid, bounds, line, &mut counters, &mut seen);
         Examined {
             outcome,
             seen,
@@ -394,10 +437,13 @@ impl HoughConfig {
         }
     }
 
-    /// Steps 4-5 for the peak line `line`: the kept segment and its points, or `None`.
+    /// Steps 4-5 for the peak line `line`: the kept segment and its groups, or `None`.
+    /// `points` are the map's points, `grid` holds the live groups.
+    #[allow(clippy::too_many_arguments)]
     fn segment_at(
         &self,
         points: &[Point2],
+        groups: &Groups,
         grid: &PointGrid,
         bounds: (Point2, Point2),
         line: Line,
@@ -406,23 +452,24 @@ impl HoughConfig {
     ) -> Option<(Segment, Vec<usize>)> {
         let band = self.band(grid, &line, bounds.0, bounds.1, None, counters, seen);
         counters.first_band_points += band.len() as u64;
-        let mut run = self.largest_run(&band);
+        let (mut run, mut weight) = self.largest_run(&band, &groups.weights);
+        let centroids = &groups.points;
         let mut query_line = line;
         for _ in 0..self.refine_iterations {
             // A run this short or sparse cannot make a segment: refitting tilts the line
             // by about an angle bin, which does not double a run's extent.
-            if run.len() < self.min_points
-                || self.extent(points, &run, &query_line) < self.min_length_m
+            if weight < self.min_points as u64
+                || self.extent(centroids, &run, &query_line) < self.min_length_m
             {
                 counters.early_rejects += 1;
                 return None;
             }
-            let m = Moments::of_points(run.iter().map(|&i| &points[i]));
+            let m = member_moments(points, groups, &run);
             let fitted = m.fit_line()?;
             let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
-            let (mut lo, mut hi) = (points[run[0]], points[run[0]]);
+            let (mut lo, mut hi) = (centroids[run[0]], centroids[run[0]]);
             for &i in &run {
-                let p = &points[i];
+                let p = &centroids[i];
                 let t = fitted.along(p);
                 t0 = t0.min(t);
                 t1 = t1.max(t);
@@ -449,18 +496,19 @@ impl HoughConfig {
                 counters,
                 seen,
             );
-            let next = self.largest_run(&band);
+            let (next, next_weight) = self.largest_run(&band, &groups.weights);
             query_line = fitted;
             if next == run {
                 break;
             }
-            run = next;
+            (run, weight) = (next, next_weight);
         }
-        if run.len() < self.min_points {
+        if weight < self.min_points as u64 {
             return None;
         }
-        let m = Moments::of_points(run.iter().map(|&i| &points[i]));
-        let seg = Segment::fit(m, run.iter().map(|&i| &points[i]), self.sigma_floor_m)?;
+        let m = member_moments(points, groups, &run);
+        let members = run.iter().flat_map(|&g| groups.members(g));
+        let seg = Segment::fit(m, members.map(|&i| &points[i as usize]), self.sigma_floor_m)?;
         if seg.length() < self.min_length_m {
             return None;
         }
@@ -477,6 +525,15 @@ impl HoughConfig {
         }
         t1 - t0
     }
+}
+
+/// The exact moments of the points of groups `run`.
+fn member_moments(points: &[Point2], groups: &Groups, run: &[usize]) -> Moments {
+    Moments::of_points(
+        run.iter()
+            .flat_map(|&g| groups.members(g))
+            .map(|&i| &points[i as usize]),
+    )
 }
 
 /// Resolution of the along-line coordinate in band sort keys, metres.
@@ -571,27 +628,43 @@ impl LineExtractor for HoughConfig {
         }
         let mut acc = Accumulator::new(centre, radius, self.r_resolution_m, n_a, k, w);
         let normals_used = self.use_normals && map.has_scans();
-        let windows: Vec<Window> = if normals_used {
+        let normals = if normals_used {
             self.normals(map)
-                .into_iter()
-                .map(|a| a.map_or(Window::None, |a| Window::Around(acc.row_of(a))))
-                .collect()
         } else {
-            vec![Window::All; points.len()]
+            vec![None; points.len()]
+        };
+        let voting = if normals_used {
+            normals.iter().filter(|a| a.is_some()).count()
+        } else {
+            points.len()
         };
         let t_normals = t_start.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let sector = self.group_sector_deg.to_radians();
+        let groups = Groups::new(points, &normals, (lo, hi), self.group_cell_m, sector)?;
+        drop(normals);
+        let windows: Vec<Window> = groups
+            .normals
+            .iter()
+            .map(|a| match a {
+                _ if !normals_used => Window::All,
+                Some(a) => Window::Around(acc.row_of(*a)),
+                None => Window::None,
+            })
+            .collect();
+        let t_groups = t.elapsed().as_secs_f64();
 
         // Step 2: vote.
         let t = Instant::now();
-        let votes = acc.vote_all(points, &windows);
-        let voting = windows.iter().filter(|w| **w != Window::None).count();
-        let mut grid = PointGrid::with_filter(points, lo, hi, self.index_cell_m, |_| true);
+        let centroids = &groups.points;
+        let votes = acc.vote_all(centroids, &groups.weights, &windows);
+        let mut grid = PointGrid::with_filter(centroids, lo, hi, self.index_cell_m, |_| true);
         let t_vote = t.elapsed().as_secs_f64();
 
-        // Steps 3-5: the iterative search.
+        // Steps 3-5: the iterative search, over the groups.
         let t = Instant::now();
-        let mut used = vec![false; points.len()];
-        let mut live = points.len();
+        let mut used = vec![false; groups.len()];
+        let mut live = groups.len();
         let mut segments = Vec::new();
         let mut counters = Counters::default();
         crate::progress::start("Hough peaks examined", None);
@@ -616,7 +689,10 @@ impl LineExtractor for HoughConfig {
                     let cells = rejection_chain(&mut acc, (count, cell), lookahead, self);
                     let mut batch: Vec<(usize, Examined)> = cells
                         .par_iter()
-                        .map(|&c| (c, self.examine(points, &grid, (lo, hi), acc.line_of(c))))
+                        .map(|&c| {
+                            let line = acc.line_of(c);
+                            (c, self.examine(points, &groups, &grid, (lo, hi), line))
+                        })
                         .collect();
                     let first = batch.remove(0).1;
                     ahead.extend(batch);
@@ -626,10 +702,10 @@ impl LineExtractor for HoughConfig {
             counters.add(&examined.counters);
             match examined.outcome {
                 Some((seg, run)) => {
-                    for &i in &run {
-                        used[i] = true;
-                        grid.remove(i);
-                        acc.unvote(&points[i], windows[i]);
+                    for &g in &run {
+                        used[g] = true;
+                        grid.remove(g);
+                        acc.unvote(&centroids[g], windows[g], groups.weights[g]);
                     }
                     live -= run.len();
                     // The run's points may not have voted in this cell; never examine
@@ -642,8 +718,9 @@ impl LineExtractor for HoughConfig {
                     // Drop used points from the grid once they are half of it, so band
                     // queries do not wade through them (O(N) each time, O(N log N) in all).
                     if 2 * live < grid.len() {
-                        grid =
-                            PointGrid::with_filter(points, lo, hi, self.index_cell_m, |i| !used[i]);
+                        grid = PointGrid::with_filter(centroids, lo, hi, self.index_cell_m, |g| {
+                            !used[g]
+                        });
                         counters.grid_rebuilds += 1;
                     }
                 }
@@ -656,9 +733,13 @@ impl LineExtractor for HoughConfig {
         let t_search = t.elapsed().as_secs_f64();
         crate::progress::advance((counters.peaks_taken + counters.peaks_rejected) % 64);
 
-        let used_points = used.iter().filter(|u| **u).count();
+        let used_points: u64 = (0..groups.len())
+            .filter(|&g| used[g])
+            .map(|g| u64::from(groups.weights[g]))
+            .sum();
         let entries = [
             ("points", points.len() as u64),
+            ("point_groups", groups.len() as u64),
             ("voting_points", voting as u64),
             ("votes", votes),
             ("accumulator_angle_bins", acc.n_a as u64),
@@ -670,7 +751,7 @@ impl LineExtractor for HoughConfig {
             ("grid_rebuilds", counters.grid_rebuilds),
             ("early_rejects", counters.early_rejects),
             ("first_band_points", counters.first_band_points),
-            ("points_in_segments", used_points as u64),
+            ("points_in_segments", used_points),
         ];
         for (key, v) in entries {
             stats.insert(key.into(), v.into());
@@ -678,6 +759,7 @@ impl LineExtractor for HoughConfig {
         stats.insert("normals_used".into(), normals_used.into());
         let mut timings = serde_json::Map::new();
         timings.insert("normals".into(), t_normals.into());
+        timings.insert("groups".into(), t_groups.into());
         timings.insert("vote".into(), t_vote.into());
         timings.insert("search".into(), t_search.into());
         stats.insert("timings_secs".into(), timings.into());
