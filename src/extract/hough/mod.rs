@@ -822,6 +822,31 @@ mod tests {
     }
 
     #[test]
+    fn grouped_points_keep_their_count_and_moments() {
+        // Five passes over one wall: most 3 cm squares hold several points.
+        let mut pts = Vec::new();
+        for pass in 0..5 {
+            let shift = pass as f64 * 0.0037;
+            pts.extend(wall((shift, 0.0), (3.0 + shift, 0.3), 150, 0.008));
+        }
+        let grouped = run(pts.clone(), &HoughConfig::default());
+        let alone = HoughConfig {
+            group_cell_m: 0.0,
+            ..HoughConfig::default()
+        };
+        let single = run(pts.clone(), &alone);
+        assert_eq!(grouped.len(), 1, "{grouped:?}");
+        assert_eq!(single.len(), 1, "{single:?}");
+        let (g, s) = (&grouped[0], &single[0]);
+        assert_eq!(g.support, 750);
+        let exact = Moments::of_points(&pts);
+        assert!((g.moments.mean_x - exact.mean_x).abs() < 1e-12);
+        assert!((g.moments.mean_y - exact.mean_y).abs() < 1e-12);
+        assert!((g.line.r_m - s.line.r_m).abs() < 1e-9);
+        assert!((g.length() - s.length()).abs() < 1e-9, "{g:?} {s:?}");
+    }
+
+    #[test]
     fn too_few_points_give_nothing() {
         let pts = wall((0.0, 0.0), (1.0, 0.0), 8, 0.0);
         assert!(run(pts, &HoughConfig::default()).is_empty());
