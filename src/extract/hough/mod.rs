@@ -53,7 +53,8 @@
 //!    instead of 2.47 cm (fewer, longer segments: clutter without a consistent normal no
 //!    longer raises peaks). On the simulated office world coverage (0.995), precision
 //!    (1.0) and segments per wall (1.09) are identical and extraction is 9x faster.
-//! 1b. *Point groups* (the `groups` submodule). A global map holds each wall many times
+//!
+//!    *1b. Point groups* (the `groups` submodule). A global map holds each wall many times
 //!    over, and the search's costs (band queries, sorting a band, removing votes) grow
 //!    with the points. Points in one `group_cell_m` square whose normals lie in one
 //!    `group_sector_deg` sector (or that have none) become one point at their centroid,
@@ -63,9 +64,10 @@
 //!    segment's moments and support are exactly its points'. What changes: a group
 //!    joins a band or not as a whole (by its centroid, at most 2.1 cm from a member), and
 //!    its members vote at the centroid's r and in the rows of their mean normal (a
-//!    member's own normal is at most 20° off, against the ±3° window). Sack & Burgard
-//!    avoid subsampling to keep every point's evidence; the groups keep every point's
-//!    weight and exact moments, and lose only positions within 3 cm.
+//!    member's own normal is at most 20° off, against the ±3° window). This is not the
+//!    subsampling Sack & Burgard's offline method does without: every point keeps its
+//!    weight in the votes and its exact moments in the fit; only its position within a
+//!    3 cm square is lost to the band and run tests.
 //!
 //!    Measured (one session, 2026-12-17, `linemap build <log> --method offline`):
 //!    fr079's 1,645,299 static points form 232,920 groups; extraction took 1.2 s instead
