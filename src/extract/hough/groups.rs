@@ -220,6 +220,20 @@ mod tests {
     }
 
     #[test]
+    fn a_key_too_wide_is_an_error_not_a_wrap() {
+        let pts = [Point2::new(0.0, 0.0), Point2::new(1.0e6, 1.0e6)];
+        let bounds = (pts[0], pts[1]);
+        // 2^40 cells a side: 80 bits of cell key.
+        let err = Groups::new(&pts, &[None, None], bounds, 1e-6, 0.3).err();
+        assert!(
+            matches!(err, Some(Error::Limit { setting, .. }) if setting.contains("group_cell_m")),
+            "{err:?}"
+        );
+        // At 1 cm it fits.
+        assert_eq!(Groups::new(&pts, &[None, None], bounds, 0.01, 0.3).unwrap().len(), 2);
+    }
+
+    #[test]
     fn mod_pi_matches_the_remainder() {
         for i in -2000..2000 {
             let a = i as f64 * 0.0071;
