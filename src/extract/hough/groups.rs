@@ -230,7 +230,12 @@ mod tests {
             "{err:?}"
         );
         // At 1 cm it fits.
-        assert_eq!(Groups::new(&pts, &[None, None], bounds, 0.01, 0.3).unwrap().len(), 2);
+        assert_eq!(
+            Groups::new(&pts, &[None, None], bounds, 0.01, 0.3)
+                .unwrap()
+                .len(),
+            2
+        );
     }
 
     #[test]

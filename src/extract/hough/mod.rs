@@ -189,7 +189,8 @@ pub struct HoughConfig {
     pub index_cell_m: f64,
     /// Points in one square of this size whose normals lie in the same
     /// `group_sector_deg` sector are voted, banded and ordered as one weighted point at
-    /// their centroid, metres; 0: every point alone. Default 0.03.
+    /// their centroid, metres; 0: every point alone; at most `inlier_distance_m`.
+    /// Default 0.03.
     pub group_cell_m: f64,
     /// Sector of normal angles within which points of one square group, degrees.
     /// Default 20.
@@ -293,6 +294,13 @@ impl HoughConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
             }
+        }
+        if self.group_cell_m > self.inlier_distance_m {
+            return Err(Error::Config(format!(
+                "extract.offline.group_cell_m ({} m) must be at most \
+                 extract.offline.inlier_distance_m ({} m): a group joins a band as a whole",
+                self.group_cell_m, self.inlier_distance_m
+            )));
         }
         if self.max_accumulator_cells == 0 {
             return Err(Error::Config(
@@ -846,6 +854,19 @@ mod tests {
         assert!((g.moments.mean_y - exact.mean_y).abs() < 1e-12);
         assert!((g.line.r_m - s.line.r_m).abs() < 1e-9);
         assert!((g.length() - s.length()).abs() < 1e-9, "{g:?} {s:?}");
+    }
+
+    #[test]
+    fn groups_wider_than_the_band_are_a_config_error() {
+        let cfg = HoughConfig {
+            group_cell_m: 0.06,
+            ..HoughConfig::default()
+        };
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("group_cell_m") && err.contains("inlier_distance_m"),
+            "{err}"
+        );
     }
 
     #[test]
