@@ -13,6 +13,13 @@
 //! `extract/hough/fr079_points` (unfiltered map) 1.15 s. One build split as load
 //! 0.057 s, filter 0.225 s, extract 1.409 s (normals 0.12, voting and point grid 0.18,
 //! iterative search 1.10), merge 0.005 s, evaluate 0.056 s.
+//!
+//! Measured 2026-12-17 with the point groups (load average about 1):
+//! `pipeline/offline/fr079` 1.41 s [1.35, 1.48]; `extract/hough/fr079_points` 0.82 s
+//! [0.80, 0.84]; then `cargo bench --bench extract -- pipeline/incremental`: 0.65 s
+//! [0.61, 0.69], so offline / incremental = 2.2x. One build split as load 0.12 s, filter
+//! 0.47 s, extract 1.01 s (normals 0.18, groups 0.12, voting 0.04, search 0.66), merge
+//! 0.13 s, evaluate 0.07 s.
 
 // criterion_group! and criterion_main! generate undocumented functions.
 #![allow(missing_docs)]
