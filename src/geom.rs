@@ -232,6 +232,17 @@ impl Moments {
         }
     }
 
+    /// The same points with every weight multiplied by `f` (`f >= 0`).
+    pub fn scaled(&self, f: f64) -> Moments {
+        Moments {
+            weight: self.weight * f,
+            sxx: self.sxx * f,
+            sxy: self.sxy * f,
+            syy: self.syy * f,
+            ..*self
+        }
+    }
+
     /// The centroid.
     pub fn mean(&self) -> Point2 {
         Point2::new(self.mean_x, self.mean_y)

@@ -29,7 +29,24 @@
 //! - `sigma_floor_m` (0.01): the noise floor of the final segments' (r, α) covariance, the
 //!   same 1 cm as every other method (with `sigma_m`'s 3 cm the chi-square match of
 //!   Nguyen et al.'s TruePos accepted EM's lines more readily than the others').
+//! - `group_cell_sigmas` (0.5): point groups, below.
 //! - `init` (`auto`), `seed` (0).
+//!
+//! # Point groups
+//!
+//! Steps 2-6 see the map's points in groups (the `groups` module of `extract`): the points in
+//! one square of side `group_cell_sigmas · sigma_m` (1.5 cm) are one point at their
+//! centroid, weighted by their count, carrying their exact moments. The E-step takes
+//! every point of a group at its centroid (at most 1.1 cm off at the default, against
+//! `sigma_m` = 3 cm), so each component's moments are the responsibility-weighted sums
+//! of whole groups' moments; the log-likelihood, the outlier weight, the utilities, the
+//! proposals' RANSAC scores and gains count every point. Step 7 assigns the map's own
+//! points, so segments' supports, moments and end points are those of their points.
+//! Measured on fr079 (2026-12-17, `linemap build <fr079> --method em`, one run each,
+//! another job on the machine): without groups 812 segments, 2.92 cm mean error, 39 EM
+//! iterations, extraction 8.3 s; with them (258,485 groups of the 1,645,299
+//! points; the report's `point_groups`) 827 segments, 2.94 cm, 38 iterations, 2.0 s. Squares of 0.67 σ
+//! (2 cm): 815 segments, 2.95 cm, 1.7 s; of 1 σ (3 cm): 825, 2.96 cm, 1.1 s.
 //!
 //! # The model
 //!
@@ -120,6 +137,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::groups::Groups;
 use super::incremental::IncrementalConfig;
 use super::{LineExtractor, MethodStats};
 use crate::cells::CellIndex;
@@ -189,6 +207,10 @@ pub struct EmConfig {
     pub split_gap_m: f64,
     /// Cell of the proposal bins, metres. Default 1.0.
     pub seed_cell_m: f64,
+    /// Points in one square of this side, in units of `sigma_m`, are one weighted point
+    /// in the EM steps (at their centroid, with their exact moments); 0: every point
+    /// alone; at most 1. Default 0.5 (1.5 cm at the default `sigma_m`).
+    pub group_cell_sigmas: f64,
     /// RANSAC pairs per proposal. Default 64.
     pub ransac_trials: usize,
     /// Cell of the component look-up grid, metres. Default 0.5 (grown when the grid
@@ -219,6 +241,7 @@ impl Default for EmConfig {
             min_length_m: 0.3,
             split_gap_m: 0.3,
             seed_cell_m: 1.0,
+            group_cell_sigmas: 0.5,
             ransac_trials: 64,
             grid_cell_m: 0.5,
             sigma_floor_m: 0.01,
@@ -433,7 +456,12 @@ struct RoundStats {
 /// The working state of one extraction.
 struct Run<'a> {
     cfg: &'a EmConfig,
+    /// The points the EM steps see: each a group of map points at its centroid.
     pts: &'a [Point2],
+    /// Each group's exact moments (weight: its point count).
+    moms: &'a [Moments],
+    /// The number of map points (the groups' total weight).
+    n_points: f64,
     lo: Point2,
     hi: Point2,
     /// ln u, the outlier density's log.
@@ -446,7 +474,7 @@ struct Run<'a> {
 
 impl Run<'_> {
     fn n(&self) -> f64 {
-        self.pts.len() as f64
+        self.n_points
     }
 
     fn ctx(&self, model: &Model) -> Ctx {
@@ -521,15 +549,13 @@ impl Run<'_> {
         let parts: Vec<(Vec<Acc>, f64, f64)> = self
             .pts
             .par_chunks(CHUNK)
+            .zip(self.moms.par_chunks(CHUNK))
             .zip(self.dens.par_chunks_mut(CHUNK))
-            .map(|(chunk, dens)| {
+            .map(|((chunk, moms), dens)| {
                 let mut acc = vec![Acc::EMPTY; k];
                 let mut cand: Vec<(u32, f64, f64)> = Vec::with_capacity(16);
                 let (mut ll, mut w0) = (0.0, 0.0);
-                // One ln per 8 points: densities lie between π₀u (>= 1e-4 / area) and ~1e4, so a
-                // product of 8 stays far inside the f64 range.
-                let (mut prod, mut in_prod) = (1.0f64, 0u32);
-                for (p, d_out) in chunk.iter().zip(dens.iter_mut()) {
+                for ((p, mg), d_out) in chunk.iter().zip(moms).zip(dens.iter_mut()) {
                     cand.clear();
                     let mut total = ctx.p0;
                     for &j in grid.at(p) {
@@ -541,31 +567,27 @@ impl Run<'_> {
                         }
                     }
                     *d_out = total;
-                    prod *= total;
-                    in_prod += 1;
-                    if in_prod == 8 {
-                        ll += prod.ln();
-                        prod = 1.0;
-                        in_prod = 0;
-                    }
-                    w0 += ctx.p0 / total;
+                    // Every point of the group is taken at its centroid.
+                    let count = mg.weight;
+                    let ln_total = total.ln();
+                    ll += count * ln_total;
+                    w0 += count * ctx.p0 / total;
                     for &(j, c, t) in &cand {
                         let w = c / total;
                         let a = &mut acc[j as usize];
                         let pr = &preps[j as usize];
                         let h = usize::from(2.0 * t >= pr.lo + pr.hi);
-                        a.half[h].push(p, w);
+                        a.half[h] = a.half[h].combine(&mg.scaled(w));
                         if w >= 0.5 {
                             a.lo = a.lo.min(t);
                             a.hi = a.hi.max(t);
                         }
                         if utility {
                             let rest = (total - c).max(ctx.p0);
-                            a.utility += total.ln() - rest.ln();
+                            a.utility += count * (ln_total - rest.ln());
                         }
                     }
                 }
-                ll += prod.ln();
                 (acc, ll, w0)
             })
             .collect();
@@ -806,7 +828,11 @@ impl Run<'_> {
             while e < binned.len() && binned[e].0 == c {
                 e += 1;
             }
-            if e - s >= self.cfg.min_points {
+            let weight: f64 = binned[s..e]
+                .iter()
+                .map(|&(_, i)| self.moms[i as usize].weight)
+                .sum();
+            if weight >= self.cfg.min_points as f64 {
                 groups.push((c, &binned[s..e]));
             }
             s = e;
@@ -836,11 +862,15 @@ impl Run<'_> {
     /// One seeded RANSAC proposal from the unsupported points of a cell, with its gain.
     fn propose(&self, g: &[(u128, u32)], rng: &mut SplitMix64, p0: f64) -> Option<(Comp, f64)> {
         let pts: Vec<Point2> = g.iter().map(|&(_, i)| self.pts[i as usize]).collect();
+        let counts: Vec<f64> = g
+            .iter()
+            .map(|&(_, i)| self.moms[i as usize].weight)
+            .collect();
         let n = pts.len();
         let tol = 2.0 * self.cfg.sigma_m;
         // Score on at most 256 points, evenly strided.
         let stride = n.div_ceil(256).max(1);
-        let mut best: Option<(usize, Line)> = None;
+        let mut best: Option<(f64, Line)> = None;
         for _ in 0..self.cfg.ransac_trials {
             let a = rng.below(n);
             let b = rng.below(n);
@@ -849,29 +879,39 @@ impl Run<'_> {
                 continue;
             }
             let line = Line::through(pts[a], d.y.atan2(d.x));
-            let score = pts
+            let score: f64 = pts
                 .iter()
+                .zip(&counts)
                 .step_by(stride)
-                .filter(|p| line.distance(p) <= tol)
-                .count();
+                .filter(|(p, _)| line.distance(p) <= tol)
+                .map(|(_, w)| w)
+                .sum();
             if best.is_none_or(|(s, _)| score > s) {
                 best = Some((score, line));
             }
         }
         let (_, mut line) = best?;
+        let inliers = |line: &Line| {
+            let mut m = Moments::default();
+            for (k, p) in pts.iter().enumerate() {
+                if line.distance(p) <= tol {
+                    m = m.combine(&self.moms[g[k].1 as usize]);
+                }
+            }
+            m
+        };
         for _ in 0..2 {
-            let m = Moments::of_points(pts.iter().filter(|p| line.distance(p) <= tol));
-            line = m.fit_line()?;
+            line = inliers(&line).fit_line()?;
         }
         let inl: Vec<(usize, &Point2)> = pts
             .iter()
             .enumerate()
             .filter(|(_, p)| line.distance(p) <= tol)
             .collect();
-        if inl.len() < self.cfg.min_points {
+        let m = inliers(&line);
+        if m.weight < self.cfg.min_points as f64 {
             return None;
         }
-        let m = Moments::of_points(inl.iter().map(|(_, p)| *p));
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (_, p) in &inl {
             let t = line.along(p);
@@ -881,7 +921,7 @@ impl Run<'_> {
         if hi - lo < 2.0 * tol {
             return None;
         }
-        let weight = inl.len() as f64 / self.n();
+        let weight = m.weight / self.n();
         let log_q = weight.ln() - self.norm_len(lo, hi).ln() - self.log_gauss_norm();
         let inv = 1.0 / (2.0 * self.cfg.sigma_m * self.cfg.sigma_m);
         let gain: f64 = inl
@@ -890,7 +930,7 @@ impl Run<'_> {
                 let d = line.distance(p);
                 let q = (log_q - d * d * inv).exp();
                 let dens = self.dens[g[k].1 as usize].max(p0);
-                (q / dens).ln_1p()
+                counts[k] * (q / dens).ln_1p()
             })
             .sum();
         Some((
@@ -905,15 +945,14 @@ impl Run<'_> {
         ))
     }
 
-    /// Step 7: segments of the model.
-    fn segments(&mut self, model: &Model) -> Vec<Segment> {
+    /// Step 7: segments of the model, from the map's own `points` (not the groups).
+    fn segments(&self, model: &Model, points: &[Point2]) -> Vec<Segment> {
         let preps = self.prep(model);
         let grid = self.grid(&preps);
         let ctx = self.ctx(model);
         // Most responsible component per point when it explains the point better than the
         // outlier component does, or u32::MAX.
-        let assign: Vec<(u32, f64)> = self
-            .pts
+        let assign: Vec<(u32, f64)> = points
             .par_iter()
             .with_min_len(4096)
             .map(|p| {
@@ -962,7 +1001,7 @@ impl Run<'_> {
                 let mut list: Vec<(f64, u32)> = members[offsets[j]..offsets[j + 1]]
                     .iter()
                     .map(|&i| {
-                        let p = &self.pts[i as usize];
+                        let p = &points[i as usize];
                         (pr.dx * p.x + pr.dy * p.y, i)
                     })
                     .collect();
@@ -980,9 +1019,9 @@ impl Run<'_> {
                     {
                         let mut m = Moments::default();
                         for &(_, i) in piece {
-                            m.push(&self.pts[i as usize], assign[i as usize].1);
+                            m.push(&points[i as usize], assign[i as usize].1);
                         }
-                        let ext = piece.iter().map(|&(_, i)| &self.pts[i as usize]);
+                        let ext = piece.iter().map(|&(_, i)| &points[i as usize]);
                         if let Some(seg) = Segment::fit(m, ext, self.cfg.sigma_floor_m)
                             && seg.length() >= self.cfg.min_length_m
                         {
@@ -1026,12 +1065,20 @@ impl EmConfig {
                 )));
             }
         }
+        if self.group_cell_sigmas > 1.0 {
+            return Err(Error::Config(format!(
+                "extract.em.group_cell_sigmas must be at most 1 (a group's points are taken \
+                 at its centroid), got {}",
+                self.group_cell_sigmas
+            )));
+        }
         for (name, v) in [
             ("line_margin_m", self.line_margin_m),
             ("penalty_scale", self.penalty_scale),
             ("tolerance", self.tolerance),
             ("min_length_m", self.min_length_m),
             ("sigma_floor_m", self.sigma_floor_m),
+            ("group_cell_sigmas", self.group_cell_sigmas),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Config(format!(
@@ -1170,14 +1217,28 @@ impl EmConfig {
         let mut model = self.initial(map, incremental, merge, stats)?;
         let n = map.points.len() as f64;
         let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(1.0);
+        let groups = Groups::new(
+            &map.points,
+            &vec![None; map.points.len()],
+            (lo, hi),
+            self.group_cell_sigmas * self.sigma_m,
+            std::f64::consts::PI,
+            "extract.em.group_cell_sigmas",
+        )?;
+        let moms: Vec<Moments> = (0..groups.len())
+            .into_par_iter()
+            .map(|g| Moments::of_points(groups.members(g).iter().map(|&i| &map.points[i as usize])))
+            .collect();
         let mut run = Run {
             cfg: self,
-            pts: &map.points,
+            pts: &groups.points,
+            moms: &moms,
+            n_points: n,
             lo,
             hi,
             log_u: -area.ln(),
             penalty: self.penalty_scale * 2.5 * n.max(2.0).ln(),
-            dens: vec![0.0; map.points.len()],
+            dens: vec![0.0; groups.len()],
         };
         let init_secs = t_all.elapsed().as_secs_f64();
 
@@ -1246,7 +1307,7 @@ impl EmConfig {
             .unwrap_or(0);
         // Step 7.
         let t = Instant::now();
-        let segments = run.segments(&best_model);
+        let segments = run.segments(&best_model, &map.points);
         stats.insert("variant".into(), serde_json::json!(self.distance));
         stats.insert("init_secs".into(), init_secs.into());
         stats.insert("penalty_per_line".into(), run.penalty.into());
@@ -1258,6 +1319,7 @@ impl EmConfig {
             rounds.iter().map(|r| r.iterations).sum::<usize>().into(),
         );
         stats.insert("segments_secs".into(), t.elapsed().as_secs_f64().into());
+        stats.insert("point_groups".into(), run.pts.len().into());
         stats.insert("rounds".into(), serde_json::json!(rounds));
         Ok(segments)
     }
@@ -1302,6 +1364,39 @@ mod tests {
         assert!((segs[0].length() - 5.0f64.hypot(0.5)).abs() < 0.05);
     }
 
+    /// Point groups change the EM steps' points, not the result's: two crossing walls
+    /// sampled densely (most 1.5 cm squares hold several points) give the same segments
+    /// with and without groups, each with the support of its own points.
+    #[test]
+    fn groups_give_the_segments_of_the_points() {
+        let mut rng = SplitMix64::new(5);
+        let mut pts = wall((0.0, 0.0), (4.0, 0.0), 3000, 0.01, &mut rng);
+        pts.extend(wall((2.0, 0.5), (2.0, 3.5), 2500, 0.01, &mut rng));
+        let map = PointMap {
+            points: pts,
+            scans: Vec::new(),
+        };
+        let run = |g: f64| {
+            let cfg = EmConfig {
+                group_cell_sigmas: g,
+                ..EmConfig::default()
+            };
+            let mut st = MethodStats::new();
+            let mut segs = cfg.extract(&map, &mut st).unwrap();
+            segs.sort_by_key(|s| std::cmp::Reverse(s.support));
+            segs
+        };
+        let (grouped, alone) = (run(0.5), run(0.0));
+        assert_eq!(grouped.len(), 2, "{grouped:?}");
+        assert_eq!(alone.len(), 2, "{alone:?}");
+        for (g, a) in grouped.iter().zip(&alone) {
+            assert!(g.support.abs_diff(a.support) <= 30, "{g:?} {a:?}");
+            assert!((g.line.r_m - a.line.r_m).abs() < 2e-3, "{g:?} {a:?}");
+            assert!(line_angle_between(g.line.alpha_rad, a.line.alpha_rad) < 2e-3);
+            assert!((g.length() - a.length()).abs() < 0.05, "{g:?} {a:?}");
+        }
+    }
+
     /// Issue 10: the M-step is what moves a line onto its points. A component started
     /// 4 cm off a wall and 1 degree askew ends within 3 mm and 0.1 degree of it after EM
     /// converges; with the M-step made a no-op it would stay where it started.
@@ -1326,9 +1421,12 @@ mod tests {
             }],
             outlier: 0.1,
         };
+        let moms: Vec<Moments> = pts.iter().map(|p| Moments::of_point(p, 1.0)).collect();
         let mut run = Run {
             cfg: &cfg,
             pts: &pts,
+            moms: &moms,
+            n_points: pts.len() as f64,
             lo,
             hi,
             log_u: -((hi.x - lo.x) * (hi.y - lo.y)).ln(),

@@ -9,6 +9,7 @@
 //! them the same way for all.
 
 pub mod em;
+pub(crate) mod groups;
 pub mod hough;
 pub mod incremental;
 pub mod split_merge;

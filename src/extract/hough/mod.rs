@@ -54,7 +54,7 @@
 //!    longer raises peaks). On the simulated office world coverage (0.995), precision
 //!    (1.0) and segments per wall (1.09) are identical and extraction is 9x faster.
 //!
-//!    *1b. Point groups* (the `groups` submodule). A global map holds each wall many times
+//!    *1b. Point groups* (the `groups` module of `extract`). A global map holds each wall many times
 //!    over, and the search's costs (band queries, sorting a band, removing votes) grow
 //!    with the points. Points in one `group_cell_m` square whose normals lie in one
 //!    `group_sector_deg` sector (or that have none) become one point at their centroid,
@@ -128,7 +128,6 @@
 //! refitted around its own TLS line before it is kept (step 4c).
 
 mod accumulator;
-mod groups;
 mod index;
 
 use std::collections::HashMap;
@@ -137,13 +136,13 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::groups::Groups;
 use super::{LineExtractor, MethodStats};
 use crate::error::{Error, Result};
 use crate::geom::{Line, Moments, Point2};
 use crate::point_map::PointMap;
 use crate::segment::Segment;
 use accumulator::{Accumulator, Window};
-use groups::Groups;
 use index::PointGrid;
 
 /// Parameters of the offline Hough method.
@@ -651,7 +650,14 @@ impl LineExtractor for HoughConfig {
         let t_normals = t_start.elapsed().as_secs_f64();
         let t = Instant::now();
         let sector = self.group_sector_deg.to_radians();
-        let groups = Groups::new(points, &normals, (lo, hi), self.group_cell_m, sector)?;
+        let groups = Groups::new(
+            points,
+            &normals,
+            (lo, hi),
+            self.group_cell_m,
+            sector,
+            "extract.offline.group_cell_m",
+        )?;
         drop(normals);
         let windows: Vec<Window> = groups
             .normals

@@ -1,5 +1,5 @@
-//! Points that lie in one small cell and vote in the same rows, taken as one weighted
-//! point.
+//! Points that lie in one small cell (and, for the offline method, have normals in one
+//! sector), taken as one weighted point by the offline method and EM.
 //!
 //! A global map holds each wall many times over (fr079: 1.6 M points for about 1.5 km of
 //! wall), and the iterative search's costs (band queries, sorting a band, removing votes)
@@ -31,7 +31,8 @@ pub(crate) struct Groups {
 impl Groups {
     /// Groups `points` (inside the box `bounds`) by `cell_m` squares and by the
     /// `sector_rad` sector of their normal angle (`normals[i]`, modulo π; points without
-    /// one form their own groups). `cell_m` 0 makes every point its own group. Groups are
+    /// one form their own groups). `cell_m` 0 makes every point its own group. `setting` names
+    /// the setting of `cell_m` in the error for a key too wide. Groups are
     /// in cell order, members ascending.
     pub fn new(
         points: &[Point2],
@@ -39,6 +40,7 @@ impl Groups {
         bounds: (Point2, Point2),
         cell_m: f64,
         sector_rad: f64,
+        setting: &'static str,
     ) -> Result<Groups> {
         let n = points.len();
         if cell_m <= 0.0 || n == 0 {
@@ -68,7 +70,7 @@ impl Groups {
                 what: "offline point-group key bits",
                 got: u64::from(bx + by + bc),
                 limit: 64,
-                setting: "extract.offline.group_cell_m",
+                setting,
             });
         }
         let key = |p: &Point2, a: &Option<f64>| {
@@ -197,7 +199,7 @@ mod tests {
         let d = std::f64::consts::PI / 180.0;
         let normals = [Some(1.0 * d), None, Some(181.0 * d), Some(45.0 * d), None];
         let bounds = (Point2::new(0.0, 0.0), Point2::new(0.505, 0.501));
-        let g = Groups::new(&pts, &normals, bounds, 0.01, 10.0 * d).unwrap();
+        let g = Groups::new(&pts, &normals, bounds, 0.01, 10.0 * d, "cell").unwrap();
         // In cell order: both of cell (0, 0) first, then cell (50, 50).
         assert_eq!(g.len(), 3);
         assert_eq!(g.members(0), &[0, 2]);
@@ -214,7 +216,7 @@ mod tests {
         assert_eq!(g.normals[2], None);
         assert!((g.points[2] - Point2::new(0.5025, 0.5005)).norm() < 1e-12);
 
-        let alone = Groups::new(&pts, &normals, bounds, 0.0, 10.0 * d).unwrap();
+        let alone = Groups::new(&pts, &normals, bounds, 0.0, 10.0 * d, "cell").unwrap();
         assert_eq!(alone.len(), 5);
         assert_eq!(alone.members(4), &[4]);
     }
@@ -224,14 +226,14 @@ mod tests {
         let pts = [Point2::new(0.0, 0.0), Point2::new(1.0e6, 1.0e6)];
         let bounds = (pts[0], pts[1]);
         // 2^40 cells a side: 80 bits of cell key.
-        let err = Groups::new(&pts, &[None, None], bounds, 1e-6, 0.3).err();
+        let err = Groups::new(&pts, &[None, None], bounds, 1e-6, 0.3, "cell").err();
         assert!(
-            matches!(err, Some(Error::Limit { setting, .. }) if setting.contains("group_cell_m")),
+            matches!(err, Some(Error::Limit { setting, .. }) if setting == "cell"),
             "{err:?}"
         );
         // At 1 cm it fits.
         assert_eq!(
-            Groups::new(&pts, &[None, None], bounds, 0.01, 0.3)
+            Groups::new(&pts, &[None, None], bounds, 0.01, 0.3, "cell")
                 .unwrap()
                 .len(),
             2
