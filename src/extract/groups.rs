@@ -1,12 +1,12 @@
-//! Points that lie in one small cell (and, for the offline method, have normals in one
+//! Points that lie in one small square (and, for the offline method, have normals in one
 //! sector), taken as one weighted point by the offline method and EM.
 //!
 //! A global map holds each wall many times over (fr079: 1.6 M points for about 1.5 km of
-//! wall), and the iterative search's costs (band queries, sorting a band, removing votes)
-//! grow with the points, not with the wall. Points in the same `cell_m` square with the
-//! same vote window vote, are banded and are ordered along a line as one point at their
-//! centroid, weighted by their count; fits and end points use the members themselves, so
-//! a segment's moments are exactly its points'.
+//! wall), and the methods' costs (the offline search's band queries, sorts and vote
+//! removals; EM's E-steps) grow with the points, not with the walls. A group stands at its
+//! members' centroid, weighted by their count; each method keeps its members (the offline
+//! method) or their exact moments (EM) for what must be exact: fits, covariances, end
+//! points and supports.
 
 use rayon::prelude::*;
 
@@ -31,9 +31,9 @@ pub(crate) struct Groups {
 impl Groups {
     /// Groups `points` (inside the box `bounds`) by `cell_m` squares and by the
     /// `sector_rad` sector of their normal angle (`normals[i]`, modulo π; points without
-    /// one form their own groups). `cell_m` 0 makes every point its own group. `setting` names
-    /// the setting of `cell_m` in the error for a key too wide. Groups are
-    /// in cell order, members ascending.
+    /// one form their own groups). `cell_m` 0 makes every point its own group. Groups are
+    /// in cell order, members ascending. `setting` names the setting behind `cell_m` in
+    /// the error for a key wider than 64 bits.
     pub fn new(
         points: &[Point2],
         normals: &[Option<f64>],
