@@ -124,6 +124,22 @@ pub fn wrap_angle(a: f64) -> f64 {
     w
 }
 
+/// `a` modulo π, in `[0, π)`; without the slow library remainder below two turns.
+pub fn mod_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a.abs() >= TAU {
+        return a.rem_euclid(PI);
+    }
+    let mut w = a;
+    while w < 0.0 {
+        w += PI;
+    }
+    while w >= PI {
+        w -= PI;
+    }
+    w
+}
+
 /// Smallest angle between two undirected lines, radians in `[0, π/2]`.
 pub fn line_angle_between(a_rad: f64, b_rad: f64) -> f64 {
     let d = wrap_angle(a_rad - b_rad).abs();
@@ -306,6 +322,19 @@ pub struct LineFit {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mod_pi_matches_the_remainder() {
+        for i in -2000..2000 {
+            let a = i as f64 * 0.0071;
+            let want = a.rem_euclid(std::f64::consts::PI);
+            assert!(
+                (mod_pi(a) - want).abs() < 1e-12,
+                "{a}: {} vs {want}",
+                mod_pi(a)
+            );
+        }
+    }
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol

@@ -11,7 +11,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geom::Point2;
+use crate::geom::{Point2, mod_pi};
 
 /// The points of a map in groups.
 pub(crate) struct Groups {
@@ -140,22 +140,6 @@ impl Groups {
     }
 }
 
-/// `a` modulo π, in `[0, π)`; without the slow library remainder below two turns.
-fn mod_pi(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    if a.abs() >= TAU {
-        return a.rem_euclid(PI);
-    }
-    let mut w = a;
-    while w < 0.0 {
-        w += PI;
-    }
-    while w >= PI {
-        w -= PI;
-    }
-    w
-}
-
 /// The centroid of the points `group` and the mean of their normals, if they have
 /// them.
 fn summarise(points: &[Point2], normals: &[Option<f64>], group: &[u32]) -> (Point2, Option<f64>) {
@@ -238,18 +222,5 @@ mod tests {
                 .len(),
             2
         );
-    }
-
-    #[test]
-    fn mod_pi_matches_the_remainder() {
-        for i in -2000..2000 {
-            let a = i as f64 * 0.0071;
-            let want = a.rem_euclid(std::f64::consts::PI);
-            assert!(
-                (mod_pi(a) - want).abs() < 1e-12,
-                "{a}: {} vs {want}",
-                mod_pi(a)
-            );
-        }
     }
 }

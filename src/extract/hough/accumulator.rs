@@ -148,7 +148,7 @@ impl Accumulator {
 
     /// The row holding normal angle `alpha_rad` (any value; taken modulo π).
     pub fn row_of(&self, alpha_rad: f64) -> u16 {
-        let a = alpha_rad.rem_euclid(std::f64::consts::PI);
+        let a = crate::geom::mod_pi(alpha_rad);
         let da = std::f64::consts::PI / self.n_a as f64;
         ((a / da).floor() as usize).min(self.n_a - 1) as u16
     }

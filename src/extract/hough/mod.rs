@@ -100,8 +100,8 @@
 //!    rejected in turn. On fr079 (grid filter on) this cuts the rejected peaks from
 //!    30,000 to 10,700 and the search from 2.1 s to 1.3 s for the same 683 segments and
 //!    mean error (3.19 cm). Otherwise the segment is the TLS fit of the run with its
-//!    covariance, end points the extreme projections of its points; its points are marked
-//!    used and their votes subtracted (cost: the points × their rows). Go to 3.
+//!    covariance, end points the extreme projections of its points; its groups are marked
+//!    used and their votes subtracted (cost: the groups × their rows). Go to 3.
 //! 6. Merging and extending (Sack & Burgard: "as in the incremental approach but without
 //!    sub-sampling") is the shared [`crate::merge`] stage: segments carry their points'
 //!    exact moments, so no subsampling is needed.
@@ -249,10 +249,10 @@ impl Counters {
     }
 }
 
-/// One peak examined (steps 4-5): the kept segment and its points, or `None`; the live
-/// points its band queries returned; its counters. The outcome depends on nothing but
-/// the peak's line and the live points, and the live points only shrink, so it stays
-/// the outcome as long as every point in `seen` is live.
+/// One peak examined (steps 4-5): the kept segment and its groups, or `None`; the live
+/// groups its band queries returned; its counters. The outcome depends on nothing but
+/// the peak's line and the live groups, and the live groups only shrink, so it stays
+/// the outcome as long as every group in `seen` is live.
 struct Examined {
     outcome: Option<(Segment, Vec<usize>)>,
     seen: Vec<u32>,
@@ -659,15 +659,13 @@ impl LineExtractor for HoughConfig {
             "extract.offline.group_cell_m",
         )?;
         drop(normals);
-        let windows: Vec<Window> = groups
-            .normals
-            .iter()
-            .map(|a| match a {
-                _ if !normals_used => Window::All,
-                Some(a) => Window::Around(acc.row_of(*a)),
-                None => Window::None,
-            })
-            .collect();
+        let windows: Vec<Window> = if normals_used {
+            let window =
+                |a: &Option<f64>| a.map_or(Window::None, |a| Window::Around(acc.row_of(a)));
+            groups.normals.iter().map(window).collect()
+        } else {
+            vec![Window::All; groups.len()]
+        };
         let t_groups = t.elapsed().as_secs_f64();
 
         // Step 2: vote.
