@@ -17,7 +17,8 @@
 //!    distance, if below the chi-square gate (9.21, 99 %); *ML*: the landmark of largest
 //!    likelihood, if above `new_likelihood` (the paper's p0). Otherwise the line is a new
 //!    landmark. Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
-//!    the observed segment are candidates.
+//!    the observed segment, and that were seen from the side the line is seen from
+//!    (`one_sided`), are candidates.
 //! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
 //!    the particle's weight times the likelihood of each match (a new landmark
 //!    contributes p0).
@@ -45,6 +46,15 @@
 //!   0.64-2.84 to 0.39-1.25 (model I) and intel's from 0.18-0.29 to 0.21-0.24. Margins
 //!   of 0.5 m and 2 m (model II) were no better overall: aces 1.33 and 0.96 against
 //!   1.57 at 1 m, csail 0.76 and 1.18 against 0.83.
+//! - *One-sided landmarks.* The paper's `(r, alpha)` line has no side, so the two faces
+//!   of a wall 10-20 cm thick, seen from the rooms on either side, fall within one
+//!   landmark's gate and pull the pose by the wall's thickness. A landmark records the
+//!   side it was seen from (whether its predicted observation is flipped) and matches
+//!   only lines seen from that side. Over FastSLAM seeds 1-6 (2026-12-17, before ->
+//!   after), model I: csail 0.95 -> 0.65, fr101 0.16 -> 0.13, intel 0.25 -> 0.27, aces
+//!   1.43 -> 1.45; model IV: csail 0.47 -> 0.51, fr101 0.27 -> 0.21, intel 0.72 -> 0.57,
+//!   aces 1.85 -> 2.05. The seeds spread widely (csail model I 0.29-1.47 after), and
+//!   neither model meets the bound on aces or csail.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
@@ -127,6 +137,9 @@ pub struct FastSlamConfig {
     /// extent widened by this many metres; 0: landmarks are infinite lines, as in the
     /// paper. Default 1.
     pub extent_margin_m: f64,
+    /// A landmark matches only lines seen from the side it was seen from (a wall's two
+    /// faces are two landmarks); false: from either side, as in the paper. Default true.
+    pub one_sided: bool,
     /// Floor of the observation covariance: sigma r, metres. Default 0.03.
     pub sigma_r_m: f64,
     /// Floor of the observation covariance: sigma alpha, degrees. Default 2.
@@ -147,6 +160,7 @@ impl Default for FastSlamConfig {
             gate: 9.21,
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
+            one_sided: true,
             sigma_r_m: 0.03,
             sigma_alpha_deg: 2.0,
         }
@@ -166,6 +180,11 @@ struct Landmark {
     p: M2,
     /// The extreme end points seen along the line so far, world frame.
     ends: [Point2; 2],
+    /// The side the line was seen from: whether the sensor was on the far side of the
+    /// line from the world origin (the predicted observation is flipped, see
+    /// [`predict`]). A wall's face is seen from one side only; the face behind it is
+    /// another landmark.
+    flipped: bool,
 }
 
 impl Landmark {
@@ -178,6 +197,7 @@ impl Landmark {
             sin_a,
             p,
             ends,
+            flipped: false,
         }
     }
 
@@ -268,13 +288,14 @@ fn to_world(pose: &Pose2, rs: f64, as_: f64) -> (f64, f64) {
 
 /// The predicted observation of landmark `l` from `pose`, its Jacobian `H` with respect
 /// to `(r, a)`, and the innovation of the observed `(rs, as_)`.
-fn innovation(pose: &Pose2, l: &Landmark, rs: f64, as_: f64) -> (M2, nalgebra::Vector2<f64>) {
+/// Also returns whether the prediction is flipped (the side `pose` sees `l` from).
+fn innovation(pose: &Pose2, l: &Landmark, rs: f64, as_: f64) -> (M2, V2, bool) {
     let (pr, pa, flip) = predict(pose, l);
     let sgn = if flip { -1.0 } else { 1.0 };
     // d r_s / d a = x sin a - y cos a; d a_s / d a = 1.
     let h = pose.x_m * l.sin_a - pose.y_m * l.cos_a;
     let jac = M2::new(sgn, sgn * h, 0.0, 1.0);
-    (jac, nalgebra::Vector2::new(rs - pr, wrap_angle(as_ - pa)))
+    (jac, V2::new(rs - pr, wrap_angle(as_ - pa)), flip)
 }
 
 type M3 = nalgebra::Matrix3<f64>;
@@ -313,8 +334,12 @@ fn associate(
     let world = ends_in_world(pose, &o.ends);
     let mut best: Option<(Match, f64)> = None; // (match, d2)
     for (i, l) in landmarks.iter().enumerate() {
-        let (jac, nu) = innovation(pose, l, rs, as_);
-        if nu[0].abs() > 1.0 || nu[1].abs() > 0.5 || !overlaps(l, &world, cfg.extent_margin_m) {
+        let (jac, nu, flip) = innovation(pose, l, rs, as_);
+        if nu[0].abs() > 1.0
+            || nu[1].abs() > 0.5
+            || (cfg.one_sided && flip != l.flipped)
+            || !overlaps(l, &world, cfg.extent_margin_m)
+        {
             continue;
         }
         let hx = pose_jacobian(pose, l);
@@ -350,7 +375,7 @@ fn associate(
 fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
     let (rs, as_, rcov) = (o.rs, o.as_, &o.cov);
     extend(l, &ends_in_world(pose, &o.ends));
-    let (jac, nu) = innovation(pose, l, rs, as_);
+    let (jac, nu, _) = innovation(pose, l, rs, as_);
     let s = jac * l.p * jac.transpose() + rcov;
     let Some(si) = s.try_inverse() else { return };
     let gain = l.p * jac.transpose() * si;
@@ -361,6 +386,7 @@ fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
     if l.r < 0.0 {
         l.r = -l.r;
         a = wrap_angle(a + std::f64::consts::PI);
+        l.flipped = !l.flipped;
     }
     l.set_angle(a);
 }
@@ -369,7 +395,9 @@ fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
 fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
     let (r, a) = to_world(pose, o.rs, o.as_);
     // The observation's covariance, widened for the pose's own uncertainty.
-    Landmark::new(r, a, o.cov * 4.0, ends_in_world(pose, &o.ends))
+    let mut l = Landmark::new(r, a, o.cov * 4.0, ends_in_world(pose, &o.ends));
+    l.flipped = predict(pose, &l).2;
+    l
 }
 
 /// Steps 3 and 4 of FastSLAM 1.0 for one observed line: associate, then update the
@@ -675,6 +703,86 @@ mod tests {
         assert!(overlaps(&l, &far, 1.0), "the extent now reaches x = 4");
         let (lo, hi) = span(&l, &l.ends);
         assert!((hi - lo - 4.0).abs() < 1e-12, "{lo} {hi}");
+    }
+
+    /// The two faces of a 10 cm wall, seen from either side, are two landmarks; with
+    /// `one_sided` off the back face matches the front face's landmark.
+    #[test]
+    fn a_wall_is_seen_from_one_side() {
+        let cov = M2::from_diagonal(&V2::new(0.03f64.powi(2), 2f64.to_radians().powi(2)));
+        // The front face x = 2, seen from the origin.
+        let front = Observed {
+            rs: 2.0,
+            as_: 0.0,
+            cov,
+            ends: [Point2::new(2.0, -1.0), Point2::new(2.0, 1.0)],
+        };
+        let a = Pose2::default();
+        let lm = new_landmark(&a, &front);
+        // The back face x = 2.1, seen from (4, 0) facing +x: behind the sensor.
+        let b = Pose2 {
+            x_m: 4.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
+        let back = Observed {
+            rs: 1.9,
+            as_: std::f64::consts::PI,
+            cov,
+            ends: [Point2::new(-1.9, -1.0), Point2::new(-1.9, 1.0)],
+        };
+        let ln_p0 = 0.01f64.ln();
+        let one = FastSlamConfig::default();
+        assert!(one.one_sided);
+        assert!(associate(&[lm], &b, &M3::zeros(), &back, &one, ln_p0).is_none());
+        // The front face again, from the origin's side, matches.
+        let near = Pose2 {
+            x_m: 0.5,
+            y_m: 0.2,
+            theta_rad: 0.0,
+        };
+        let again = Observed {
+            rs: 1.5,
+            as_: 0.0,
+            cov,
+            ends: [Point2::new(1.5, -1.2), Point2::new(1.5, 0.8)],
+        };
+        assert!(associate(&[lm], &near, &M3::zeros(), &again, &one, ln_p0).is_some());
+        let two = FastSlamConfig {
+            one_sided: false,
+            ..one
+        };
+        assert!(associate(&[lm], &b, &M3::zeros(), &back, &two, ln_p0).is_some());
+    }
+
+    /// A landmark whose line passes the origin during an update turns its
+    /// representation round (r >= 0) and keeps the side it was seen from.
+    #[test]
+    fn the_side_survives_a_flip_of_the_representation() {
+        let cov = M2::from_diagonal(&V2::new(0.03f64.powi(2), 2f64.to_radians().powi(2)));
+        // The line x = 0.01 seen from (1, 0) facing -x: r = 0.01, just beside the origin.
+        let from = Pose2 {
+            x_m: 1.0,
+            y_m: 0.0,
+            theta_rad: std::f64::consts::PI,
+        };
+        let seen = |rs: f64| Observed {
+            rs,
+            as_: 0.0,
+            cov,
+            ends: [Point2::new(rs, -1.0), Point2::new(rs, 1.0)],
+        };
+        let mut lm = new_landmark(&from, &seen(0.99));
+        let side = predict(&from, &lm).2;
+        assert_eq!(lm.flipped, side);
+        // Seen at x = -0.05 instead: the update moves r through zero.
+        for _ in 0..5 {
+            update_landmark(&mut lm, &from, &seen(1.05));
+        }
+        assert!(lm.r >= 0.0);
+        assert_eq!(lm.flipped, predict(&from, &lm).2, "{lm:?}");
+        let cfg = FastSlamConfig::default();
+        assert!(associate(&[lm], &from, &M3::zeros(), &seen(1.05), &cfg, 0.01f64.ln()).is_some());
     }
 
     /// FastSLAM 2.0's pose update pulls a displaced prediction back onto two known,
