@@ -17,8 +17,8 @@
 //!    distance, if below the chi-square gate (9.21, 99 %); *ML*: the landmark of largest
 //!    likelihood, if above `new_likelihood` (the paper's p0). Otherwise the line is a new
 //!    landmark. Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
-//!    the observed segment, and that were seen from the side the line is seen from
-//!    (`one_sided`), are candidates.
+//!    the observed segment are candidates (with `one_sided`, only those seen from the
+//!    side the line is seen from).
 //! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
 //!    the particle's weight times the likelihood of each match (a new landmark
 //!    contributes p0).
@@ -46,15 +46,18 @@
 //!   0.64-2.84 to 0.39-1.25 (model I) and intel's from 0.18-0.29 to 0.21-0.24. Margins
 //!   of 0.5 m and 2 m (model II) were no better overall: aces 1.33 and 0.96 against
 //!   1.57 at 1 m, csail 0.76 and 1.18 against 0.83.
-//! - *One-sided landmarks.* The paper's `(r, alpha)` line has no side, so the two faces
-//!   of a wall 10-20 cm thick, seen from the rooms on either side, fall within one
-//!   landmark's gate and pull the pose by the wall's thickness. A landmark records the
-//!   side it was seen from (whether its predicted observation is flipped) and matches
-//!   only lines seen from that side. Over FastSLAM seeds 1-6 (2026-12-17, before ->
-//!   after), model I: csail 0.95 -> 0.65, fr101 0.16 -> 0.13, intel 0.25 -> 0.27, aces
-//!   1.43 -> 1.45; model IV: csail 0.47 -> 0.51, fr101 0.27 -> 0.21, intel 0.72 -> 0.57,
-//!   aces 1.85 -> 2.05. The seeds spread widely (csail model I 0.29-1.47 after), and
-//!   neither model meets the bound on aces or csail.
+//! - *One-sided landmarks* (`one_sided`, off by default). The paper's `(r, alpha)` line
+//!   has no side, so the two faces of a wall 10-20 cm thick, seen from the rooms on
+//!   either side, fall within one landmark's gate and pull the pose by the wall's
+//!   thickness. With `one_sided` a landmark records the side it was seen from (whether
+//!   its predicted observation is flipped) and matches only lines seen from that side.
+//!   Measured 2026-12-17 (FastSLAM seeds 1-3, off -> on): csail improves with three
+//!   models of four (I 0.71 -> 0.39, II 0.83 -> 0.51, III 0.93 -> 0.43; IV 0.35 ->
+//!   0.48), but the simulated office gets worse with every model (I 0.021 -> 0.031,
+//!   III 0.036 -> 0.062: its walls are seen from both sides with no thickness, so each
+//!   face has half the observations), and so do intel II and IV (0.28 -> 0.56, 0.62 ->
+//!   0.87), fr101 I (0.10 -> 0.12) and aces I (1.39 -> 1.63). The best model per log
+//!   got worse on five of the six logs, so it stays off.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
@@ -138,7 +141,9 @@ pub struct FastSlamConfig {
     /// paper. Default 1.
     pub extent_margin_m: f64,
     /// A landmark matches only lines seen from the side it was seen from (a wall's two
-    /// faces are two landmarks); false: from either side, as in the paper. Default true.
+    /// faces are two landmarks); false: from either side, as in the paper. Default
+    /// false (measured in the module docs: better on csail, worse on the office, intel
+    /// and aces).
     pub one_sided: bool,
     /// Floor of the observation covariance: sigma r, metres. Default 0.03.
     pub sigma_r_m: f64,
@@ -160,7 +165,7 @@ impl Default for FastSlamConfig {
             gate: 9.21,
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
-            one_sided: true,
+            one_sided: false,
             sigma_r_m: 0.03,
             sigma_alpha_deg: 2.0,
         }
@@ -732,8 +737,10 @@ mod tests {
             ends: [Point2::new(-1.9, -1.0), Point2::new(-1.9, 1.0)],
         };
         let ln_p0 = 0.01f64.ln();
-        let one = FastSlamConfig::default();
-        assert!(one.one_sided);
+        let one = FastSlamConfig {
+            one_sided: true,
+            ..FastSlamConfig::default()
+        };
         assert!(associate(&[lm], &b, &M3::zeros(), &back, &one, ln_p0).is_none());
         // The front face again, from the origin's side, matches.
         let near = Pose2 {
@@ -781,7 +788,10 @@ mod tests {
         }
         assert!(lm.r >= 0.0);
         assert_eq!(lm.flipped, predict(&from, &lm).2, "{lm:?}");
-        let cfg = FastSlamConfig::default();
+        let cfg = FastSlamConfig {
+            one_sided: true,
+            ..FastSlamConfig::default()
+        };
         assert!(associate(&[lm], &from, &M3::zeros(), &seen(1.05), &cfg, 0.01f64.ln()).is_some());
     }
 
