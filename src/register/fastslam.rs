@@ -58,6 +58,18 @@
 //!   face has half the observations), and so do intel II and IV (0.28 -> 0.56, 0.62 ->
 //!   0.87), fr101 I (0.10 -> 0.12) and aces I (1.39 -> 1.63). The best model per log
 //!   got worse on five of the six logs, so it stays off.
+//! - *What the logs are like* (measured 2026-12-17 with a per-scan trace, model I, seed
+//!   1, not kept in the code). The shared logs keep a scan about every metre: median
+//!   steps of 1.05 m and 20 degrees on csail, 0.97 m and 11 degrees on aces, 0.67 m and
+//!   22 degrees on intel, 0.99 m and 18 degrees on fr101; 3-5 lines a scan. Consecutive
+//!   scans share few lines, so each scan's weights decide much: on csail the effective
+//!   sample size fell below 2 (one particle's copies replace the rest) on 13 of 406
+//!   scans and below 10 on 49, against 2 of 440 on aces, 5 of 910 on intel and 1 of 292
+//!   on fr101. A line that matches in one particle and is new in another changes their
+//!   log weights by 8-10 (worked out from the covariances: a match scores +3 to +5 with
+//!   sigma 3 cm and 2 degrees, a new landmark ln p0 = -4.6), so particles that disagree
+//!   over an association do not survive together. On aces the collapse is rare; its
+//!   loops come back metres off instead.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
