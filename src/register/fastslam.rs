@@ -69,7 +69,10 @@
 //!   log weights by 8-10 (worked out from the covariances: a match scores +3 to +5 with
 //!   sigma 3 cm and 2 degrees, a new landmark ln p0 = -4.6), so particles that disagree
 //!   over an association do not survive together. On aces the collapse is rare; its
-//!   loops come back metres off instead.
+//!   loops come back metres off instead. A larger p0 narrows that gap but trades one
+//!   log for another (model I, seeds 1-3, p0 0.01 / 0.3 / 3): csail 0.71 / 1.16 / 1.54,
+//!   aces 1.39 / 1.28 / 0.80, fr101 0.10 / 0.18 / 0.13, intel 0.23 / 0.22 / 0.25; kept
+//!   at 0.01.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
