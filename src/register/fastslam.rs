@@ -74,7 +74,9 @@
 //!   aces 1.39 / 1.28 / 0.80, fr101 0.10 / 0.18 / 0.13, intel 0.23 / 0.22 / 0.25; kept
 //!   at 0.01. So does the motion noise (`motion_share` 0.03 / 0.05 / 0.08, the same
 //!   runs): csail 0.89 / 0.71 / 0.68, aces 1.80 / 1.39 / 1.21, fr101 0.11 / 0.10 / 0.17,
-//!   intel 0.20 / 0.23 / 0.76; kept at 0.05.
+//!   intel 0.20 / 0.23 / 0.76; kept at 0.05. Associating every line again from the
+//!   corrected pose and updating from the prediction with those matches (an iterated
+//!   2.0 step, a prototype) gave csail 1.20, aces 1.38, fr101 0.13, intel 0.23: worse.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
