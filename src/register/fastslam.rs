@@ -729,50 +729,40 @@ mod tests {
         assert!((hi - lo - 4.0).abs() < 1e-12, "{lo} {hi}");
     }
 
+    /// The sensor-frame line `x = x_s` at normal angle `as_`, seen from `y0` to `y1`, with
+    /// the floor covariance.
+    fn seen(rs: f64, as_: f64, x_s: f64, (y0, y1): (f64, f64)) -> Observed {
+        Observed {
+            rs,
+            as_,
+            cov: M2::from_diagonal(&V2::new(0.03f64.powi(2), 2f64.to_radians().powi(2))),
+            ends: [Point2::new(x_s, y0), Point2::new(x_s, y1)],
+        }
+    }
+
+    fn one_sided() -> FastSlamConfig {
+        FastSlamConfig {
+            one_sided: true,
+            ..FastSlamConfig::default()
+        }
+    }
+
     /// The two faces of a 10 cm wall, seen from either side, are two landmarks; with
     /// `one_sided` off the back face matches the front face's landmark.
     #[test]
     fn a_wall_is_seen_from_one_side() {
-        let cov = M2::from_diagonal(&V2::new(0.03f64.powi(2), 2f64.to_radians().powi(2)));
-        // The front face x = 2, seen from the origin.
-        let front = Observed {
-            rs: 2.0,
-            as_: 0.0,
-            cov,
-            ends: [Point2::new(2.0, -1.0), Point2::new(2.0, 1.0)],
-        };
-        let a = Pose2::default();
-        let lm = new_landmark(&a, &front);
-        // The back face x = 2.1, seen from (4, 0) facing +x: behind the sensor.
-        let b = Pose2 {
-            x_m: 4.0,
-            y_m: 0.0,
-            theta_rad: 0.0,
-        };
-        let back = Observed {
-            rs: 1.9,
-            as_: std::f64::consts::PI,
-            cov,
-            ends: [Point2::new(-1.9, -1.0), Point2::new(-1.9, 1.0)],
-        };
+        use crate::register::tests::pose;
         let ln_p0 = 0.01f64.ln();
-        let one = FastSlamConfig {
-            one_sided: true,
-            ..FastSlamConfig::default()
-        };
+        // The front face x = 2, seen from the origin.
+        let lm = new_landmark(&Pose2::default(), &seen(2.0, 0.0, 2.0, (-1.0, 1.0)));
+        // The back face x = 2.1, seen from (4, 0) facing +x: behind the sensor.
+        let b = pose(4.0, 0.0, 0.0);
+        let back = seen(1.9, std::f64::consts::PI, -1.9, (-1.0, 1.0));
+        let one = one_sided();
         assert!(associate(&[lm], &b, &M3::zeros(), &back, &one, ln_p0).is_none());
         // The front face again, from the origin's side, matches.
-        let near = Pose2 {
-            x_m: 0.5,
-            y_m: 0.2,
-            theta_rad: 0.0,
-        };
-        let again = Observed {
-            rs: 1.5,
-            as_: 0.0,
-            cov,
-            ends: [Point2::new(1.5, -1.2), Point2::new(1.5, 0.8)],
-        };
+        let again = seen(1.5, 0.0, 1.5, (-1.2, 0.8));
+        let near = pose(0.5, 0.2, 0.0);
         assert!(associate(&[lm], &near, &M3::zeros(), &again, &one, ln_p0).is_some());
         let two = FastSlamConfig {
             one_sided: false,
@@ -785,33 +775,19 @@ mod tests {
     /// representation round (r >= 0) and keeps the side it was seen from.
     #[test]
     fn the_side_survives_a_flip_of_the_representation() {
-        let cov = M2::from_diagonal(&V2::new(0.03f64.powi(2), 2f64.to_radians().powi(2)));
         // The line x = 0.01 seen from (1, 0) facing -x: r = 0.01, just beside the origin.
-        let from = Pose2 {
-            x_m: 1.0,
-            y_m: 0.0,
-            theta_rad: std::f64::consts::PI,
-        };
-        let seen = |rs: f64| Observed {
-            rs,
-            as_: 0.0,
-            cov,
-            ends: [Point2::new(rs, -1.0), Point2::new(rs, 1.0)],
-        };
-        let mut lm = new_landmark(&from, &seen(0.99));
-        let side = predict(&from, &lm).2;
-        assert_eq!(lm.flipped, side);
-        // Seen at x = -0.05 instead: the update moves r through zero.
+        let from = crate::register::tests::pose(1.0, 0.0, std::f64::consts::PI);
+        let ahead = |rs: f64| seen(rs, 0.0, rs, (-1.0, 1.0));
+        let mut lm = new_landmark(&from, &ahead(0.99));
+        assert!(lm.flipped && predict(&from, &lm).2, "{lm:?}");
+        // Seen at x = -0.05 instead: the updates move r through zero.
         for _ in 0..5 {
-            update_landmark(&mut lm, &from, &seen(1.05));
+            update_landmark(&mut lm, &from, &ahead(1.05));
         }
-        assert!(lm.r >= 0.0);
-        assert_eq!(lm.flipped, predict(&from, &lm).2, "{lm:?}");
-        let cfg = FastSlamConfig {
-            one_sided: true,
-            ..FastSlamConfig::default()
-        };
-        assert!(associate(&[lm], &from, &M3::zeros(), &seen(1.05), &cfg, 0.01f64.ln()).is_some());
+        assert!(lm.r >= 0.0 && lm.a.abs() > 3.0, "turned round: {lm:?}");
+        assert!(!lm.flipped && !predict(&from, &lm).2, "{lm:?}");
+        let cfg = one_sided();
+        assert!(associate(&[lm], &from, &M3::zeros(), &ahead(1.05), &cfg, 0.01f64.ln()).is_some());
     }
 
     /// FastSLAM 2.0's pose update pulls a displaced prediction back onto two known,
