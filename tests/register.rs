@@ -457,6 +457,44 @@ fn fastslam_2_beats_1_on_intel() {
     assert!(two < 0.75 * one, "mean 2.0: {two} m, 1.0: {one} m");
 }
 
+/// Tempered weights (`weight_exponent` 0.1) on drifted csail, model I, seeds 1-3: the
+/// mean error under 0.6 of the untempered weights' (measured 0.31 against 0.71 m), so
+/// weights that ignored the exponent would fail here.
+#[test]
+fn tempered_weights_help_on_csail() {
+    let Some(path) = shared_file_or_skip(
+        "tempered_weights_help_on_csail",
+        "csail-gfs/csail-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let run = |weight_exponent, seed| {
+        let mut s = drifted.clone();
+        let cfg = FastSlamConfig {
+            weight_exponent,
+            seed,
+            ..FastSlamConfig::default()
+        };
+        linemap::register::fastslam::fastslam(&mut s, &cfg);
+        ate_rmse(&poses(&s), &reference)
+    };
+    let (mut tempered, mut plain) = (0.0, 0.0);
+    for seed in 1..=3 {
+        let (t, p) = (run(0.1, seed), run(1.0, seed));
+        eprintln!(
+            "csail, seed {seed}: tempered {t:.3} m, untempered {p:.3} m, odometry {odo:.3} m"
+        );
+        tempered += t / 3.0;
+        plain += p / 3.0;
+    }
+    assert!(
+        tempered < 0.6 * plain,
+        "mean tempered {tempered} m, untempered {plain} m"
+    );
+}
+
 /// The README's registration table: odometry, ICP and the four FastSLAM models (mean and
 /// range over seeds 1-3) on the drifted office and shared logs (`--ignored`: about 5
 /// minutes).

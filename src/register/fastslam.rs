@@ -21,7 +21,7 @@
 //!    side the line is seen from).
 //! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
 //!    the particle's weight times the likelihood of each match (a new landmark
-//!    contributes p0).
+//!    contributes p0), raised to `weight_exponent` (0.1).
 //! 5. **Resampling** (low variance, seeded) when the effective sample size falls below
 //!    half the particles.
 //!
@@ -33,7 +33,8 @@
 //! the pose is drawn from the result and the landmarks are updated from it.
 //!
 //! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
-//! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models):
+//! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models; every
+//! figure before the *Tempered weights* bullet with untempered weights, exponent 1):
 //! - *FastSLAM 2.0.* With 1.0 the lines only weigh particles the odometry put in the
 //!   right place; 2.0 moves them there. With the extents below, model I (RANSAC + NN)
 //!   gave intel 0.23 with 2.0 against 0.54 with 1.0, fr101 0.10 against 0.13 (means);
@@ -77,6 +78,16 @@
 //!   intel 0.20 / 0.23 / 0.76; kept at 0.05. Associating every line again from the
 //!   corrected pose and updating from the prediction with those matches (an iterated
 //!   2.0 step, a prototype) gave csail 1.20, aces 1.38, fr101 0.13, intel 0.23: worse.
+//! - *Tempered weights* (`weight_exponent`, 0.1). Each scan's likelihood is raised to
+//!   this power before it multiplies the weight, as gmapping's `ogain` divides the
+//!   log-likelihood (by 3 there): the paper's weights trust each scan as if its lines
+//!   were independent and every association sure, and the particle set collapsed as
+//!   above. Model I, FastSLAM seeds 1-6 (the office 1-3), exponent 1 / 0.25 / 0.1 /
+//!   0.05 / 0.02: csail 0.95 / 0.60 / 0.30 / 0.37 / 0.44 (0.1: every seed 0.23-0.34),
+//!   aces 1.43 / 1.15 / 0.97 / 1.91 / 1.80, fr101 0.16 / 0.12 / 0.14 / 0.20 / 0.24,
+//!   intel 0.25 / 0.17 / 0.16 / 0.20 / 0.21, office 0.021 / 0.032 / 0.033 / 0.048 /
+//!   0.031. The office, whose odometry is the best and whose walls are clean, is the one
+//!   log that loses. Still short of the bound on csail (0.15 m), aces (0.28 m) and fr101.
 //! - *Motion noise floors.* Over FastSLAM seeds 1-6 (model I), 0.1 degrees and 5 mm
 //!   instead of 0.5 degrees and 1 cm gave aces 1.18 instead of 1.43, csail 0.64 instead
 //!   of 0.95, fr101 0.11 instead of 0.16 and intel 0.23 instead of 0.25, but fr079 0.26
@@ -159,6 +170,11 @@ pub struct FastSlamConfig {
     /// extent widened by this many metres; 0: landmarks are infinite lines, as in the
     /// paper. Default 1.
     pub extent_margin_m: f64,
+    /// Each scan's likelihood enters the particle weights raised to this power (0 to 1;
+    /// gmapping's `ogain` divides the log-likelihood the same way). Default 0.1: the
+    /// lines of a scan are not independent and a disputed association alone moves a log
+    /// weight by 8-10 (module docs).
+    pub weight_exponent: f64,
     /// A landmark matches only lines seen from the side it was seen from (a wall's two
     /// faces are two landmarks); false: from either side, as in the paper. Default
     /// false (measured in the module docs: better on csail, worse on the office, intel
@@ -185,6 +201,7 @@ impl Default for FastSlamConfig {
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
             one_sided: false,
+            weight_exponent: 0.1,
             sigma_r_m: 0.03,
             sigma_alpha_deg: 2.0,
         }
@@ -430,13 +447,13 @@ fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
 fn observe(p: &mut Particle, o: &Observed, cfg: &FastSlamConfig, ln_p0: f64) -> bool {
     match associate(&p.landmarks, &p.pose, &M3::zeros(), o, cfg, ln_p0) {
         Some(m) => {
-            p.log_w += m.ll;
+            p.log_w += cfg.weight_exponent * m.ll;
             let pose = p.pose;
             update_landmark(&mut p.landmarks[m.index], &pose, o);
             true
         }
         None => {
-            p.log_w += ln_p0;
+            p.log_w += cfg.weight_exponent * ln_p0;
             p.landmarks.push(new_landmark(&p.pose, o));
             false
         }
@@ -462,11 +479,11 @@ fn observe_all(
     for o in lines {
         let m = associate(&p.landmarks, &mean, &cov, o, cfg, ln_p0);
         let Some(m) = m else {
-            p.log_w += ln_p0;
+            p.log_w += cfg.weight_exponent * ln_p0;
             matched.push(None);
             continue;
         };
-        p.log_w += m.ll;
+        p.log_w += cfg.weight_exponent * m.ll;
         matched.push(Some(m.index));
         let hx = pose_jacobian(&mean, &p.landmarks[m.index]);
         let Some(si) = m.s.try_inverse() else {

@@ -200,6 +200,12 @@ impl RegisterConfig {
                 )));
             }
         }
+        if !(f.weight_exponent.is_finite() && f.weight_exponent > 0.0 && f.weight_exponent <= 1.0) {
+            return Err(Error::Config(format!(
+                "register.fastslam.weight_exponent must be in (0, 1], got {}",
+                f.weight_exponent
+            )));
+        }
         if !(f.extent_margin_m.is_finite() && f.extent_margin_m >= 0.0) {
             return Err(Error::Config(format!(
                 "register.fastslam.extent_margin_m must be >= 0, got {}",
