@@ -357,6 +357,13 @@ fn fastslam_ate(
     fastslam_seed(drifted, reference, landmarks, assoc, threads, 1)
 }
 
+/// The ATE of FastSLAM with `cfg` on `drifted` against `reference`.
+fn fastslam_with(drifted: &[Scan], reference: &[Pose2], cfg: &FastSlamConfig) -> f64 {
+    let mut s = drifted.to_vec();
+    linemap::register::fastslam::fastslam(&mut s, cfg);
+    ate_rmse(&poses(&s), reference)
+}
+
 fn fastslam_seed(
     drifted: &[Scan],
     reference: &[Pose2],
@@ -435,7 +442,6 @@ fn fastslam_2_beats_1_on_intel() {
     let scans = scans_of(&path);
     let (reference, drifted, odo) = drifted(&scans);
     let run = |proposal, seed| {
-        let mut s = drifted.clone();
         let cfg = FastSlamConfig {
             landmarks: "ransac".into(),
             association: Association::Nn,
@@ -443,8 +449,7 @@ fn fastslam_2_beats_1_on_intel() {
             seed,
             ..FastSlamConfig::default()
         };
-        linemap::register::fastslam::fastslam(&mut s, &cfg);
-        ate_rmse(&poses(&s), &reference)
+        fastslam_with(&drifted, &reference, &cfg)
     };
     let (mut two, mut one) = (0.0, 0.0);
     for seed in 1..=3 {
@@ -471,14 +476,12 @@ fn tempered_weights_help_on_csail() {
     let scans = scans_of(&path);
     let (reference, drifted, odo) = drifted(&scans);
     let run = |weight_exponent, seed| {
-        let mut s = drifted.clone();
         let cfg = FastSlamConfig {
             weight_exponent,
             seed,
             ..FastSlamConfig::default()
         };
-        linemap::register::fastslam::fastslam(&mut s, &cfg);
-        ate_rmse(&poses(&s), &reference)
+        fastslam_with(&drifted, &reference, &cfg)
     };
     let (mut tempered, mut plain) = (0.0, 0.0);
     for seed in 1..=3 {

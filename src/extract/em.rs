@@ -908,7 +908,9 @@ impl Run<'_> {
             .enumerate()
             .filter(|(_, p)| line.distance(p) <= tol)
             .collect();
-        let m = inliers(&line);
+        let m = inl.iter().fold(Moments::default(), |m, &(k, _)| {
+            m.combine(&self.moms[g[k].1 as usize])
+        });
         if m.weight < self.cfg.min_points as f64 {
             return None;
         }

@@ -67,7 +67,7 @@ impl Groups {
         );
         if bx + by + bc > 64 {
             return Err(Error::Limit {
-                what: "offline point-group key bits",
+                what: "point-group key bits",
                 got: u64::from(bx + by + bc),
                 limit: 64,
                 setting,
