@@ -98,7 +98,14 @@
 //!   update, model II: aces and csail worse) and FastSLAM 2.0 on plain ICP's increments
 //!   in place of odometry (the paper's fifth model, model II): with 5 % motion noise it
 //!   closed most of intel's loop (1.55 -> 0.18-0.28) but spoilt csail (0.11 ->
-//!   0.33-0.88); with 2 % csail 0.21-0.40 and intel 0.54-0.87.
+//!   0.33-0.88); with 2 % csail 0.21-0.40 and intel 0.54-0.87. Again with tempered
+//!   weights (model I, seeds 1-3, means; ICP alone: csail 0.11, aces 1.47, fr101 0.04,
+//!   intel 1.55, fr079 0.06): with the default noise (5 %, 1 cm, 0.5 degrees) csail
+//!   0.23, aces 2.67, fr101 0.16, intel 0.21; with noise fit for ICP's increments (0.5
+//!   %, 2 mm, 0.05 degrees) csail 0.12, fr101 0.06, fr079 0.07, but aces 1.13 and intel
+//!   1.18: noise small enough to keep ICP's local accuracy leaves the particles too
+//!   close together to close the loops, and noise large enough to close intel's spoils
+//!   csail and aces (1 % with 5 mm and 0.1 degrees: between the two).
 //! - *Per-scan lines.* RANSAC gives 3-5 lines a scan on these logs (intel 3.6, aces
 //!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
 //!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
