@@ -70,7 +70,12 @@
 //!   log weights by 8-10 (worked out from the covariances: a match scores +3 to +5 with
 //!   sigma 3 cm and 2 degrees, a new landmark ln p0 = -4.6), so particles that disagree
 //!   over an association do not survive together. On aces the collapse is rare; its
-//!   loops come back metres off instead. A larger p0 narrows that gap but trades one
+//!   loops come back metres off instead, and part of the error is there before the
+//!   first loop: with tempered weights (model II, seeds 1 / 2: 0.44 / 0.41 m in all)
+//!   the ATE over the first fifth of the scans is 0.36 / 0.19 m, where plain ICP's is
+//!   0.21 and the odometry's 0.23 (its corridors fix little along them); ICP's pose
+//!   graph takes that out at the loop closures, a particle filter only if one
+//!   particle's history had it right. A larger p0 narrows the 8-10 gap but trades one
 //!   log for another (model I, seeds 1-3, p0 0.01 / 0.3 / 3): csail 0.71 / 1.16 / 1.54,
 //!   aces 1.39 / 1.28 / 0.80, fr101 0.10 / 0.18 / 0.13, intel 0.23 / 0.22 / 0.25; kept
 //!   at 0.01. So does the motion noise (`motion_share` 0.03 / 0.05 / 0.08, the same
