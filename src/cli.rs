@@ -10,6 +10,19 @@ use crate::error::{Error, Result};
 use crate::extract::Method;
 use crate::output::{encode_png, json_bytes, write_json};
 
+/// `println!` that returns an error instead of panicking when stdout is closed (`linemap
+/// config | head`); `main` exits quietly on a broken pipe.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*).map_err(|source| Error::Io {
+            action: "writing",
+            source,
+            path: "<stdout>".into(),
+        })?;
+    }};
+}
+
 /// The bundled default input, relative to the repository root.
 pub const DEFAULT_INPUT: &str = "data/office.log.gz";
 
@@ -464,7 +477,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
-            println!("{text}");
+            say!("{text}");
             Ok(())
         }
     }
@@ -597,7 +610,7 @@ fn drift(args: DriftArgs) -> Result<()> {
     crate::output::write_atomic(&args.output, &bytes)?;
     let before: Vec<_> = scans.iter().map(|s| s.world_from_sensor).collect();
     let after: Vec<_> = drifted.iter().map(|s| s.world_from_sensor).collect();
-    println!(
+    say!(
         "{}: {} scans with drifting odometry (seed {}), ATE against the original {:.3} m: {}",
         args.log.display(),
         scans.len(),
@@ -643,7 +656,7 @@ fn scanlines(args: ScanLinesArgs) -> Result<()> {
             "frame": "laser", "units": "m", "scans": lines,
         }),
     )?;
-    println!(
+    say!(
         "{}: {} scans, {n} lines ({}): {}",
         args.log.display(),
         scans.len(),
@@ -698,12 +711,12 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
         .sum();
     let points: usize = scans.iter().map(|s| s.points.len()).sum();
     let rows = table(&extractors, &scans, &common, args.seeds);
-    println!(
+    say!(
         "{what}: {} scans, {points} returns, {truth} truth lines; randomised extractors averaged over seeds 1-{}\n",
         scans.len(),
         args.seeds
     );
-    println!("{}", markdown(&rows));
+    say!("{}", markdown(&rows));
     if let Some(p) = &args.json {
         write_json(
             p,
@@ -735,7 +748,7 @@ fn convert(args: ConvertArgs) -> Result<()> {
     };
     let bytes = crate::io::ros2::write_bag(&scans, &crate::io::ros2::BagOptions { compression })?;
     crate::output::write_atomic(&args.output, &bytes)?;
-    println!(
+    say!(
         "{}: {} scans written as a ROS 2 bag ({} bytes): {}",
         args.input.display(),
         scans.len(),
@@ -824,7 +837,7 @@ fn build(args: BuildArgs) -> Result<()> {
         }),
     )?;
     if !args.quiet {
-        println!(
+        say!(
             "batch: {} of {} inputs built, {failed} failed; wrote {}",
             entries.len() - failed,
             entries.len(),
@@ -1018,7 +1031,7 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
         } else {
             String::new()
         };
-        println!(
+        say!(
             "{}: {} points{dynamic}, {} segments ({:.1} m), error {:.2} cm mean / {:.2} cm p95, {:.3} s; wrote {} files {}{stale}",
             input.display(),
             r.points,
@@ -1099,7 +1112,7 @@ fn eval(args: EvalArgs) -> Result<()> {
         error,
     };
     let text = serde_json::to_string_pretty(&out).map_err(|e| Error::Config(e.to_string()))?;
-    println!("{text}");
+    say!("{text}");
     Ok(())
 }
 
@@ -1145,7 +1158,7 @@ fn compare(args: CompareArgs) -> Result<()> {
     };
     let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
     if !args.quiet {
-        println!("wrote {}", report.display());
+        say!("wrote {}", report.display());
     }
     Ok(())
 }
@@ -1162,16 +1175,18 @@ fn render_map(args: RenderArgs) -> Result<()> {
     cfg.validate()?;
     let (json, segments) = crate::eval::read_line_map(&args.map)?;
     let (input, _) = crate::io::load(&args.log, &cfg.io)?;
-    let (map, _) = crate::pipeline::static_points(input, &cfg.grid)?;
+    let (map, _) =
+        crate::pipeline::static_points(input, &cfg.grid).map_err(|e| e.in_file(&args.log))?;
     let legend = crate::render::Legend::measured(
         json.method.as_deref(),
         &segments,
         &map.points,
         &cfg.report,
     );
-    let img = crate::render::render_with_legend(&map, &segments, &cfg.render, &legend)?;
+    let img = crate::render::render_with_legend(&map, &segments, &cfg.render, &legend)
+        .map_err(|e| e.in_file(&args.map))?;
     crate::output::write_atomic(&args.output, &encode_png(&img)?)?;
-    println!("wrote {}", args.output.display());
+    say!("wrote {}", args.output.display());
     Ok(())
 }
 
@@ -1213,7 +1228,7 @@ fn synth(args: SynthArgs) -> Result<()> {
     crate::synth::write_sim_as(&sim, &name, &args.out_dir)?;
     if !args.quiet {
         let s = sim.stats();
-        println!(
+        say!(
             "{} (seed {}): {} scans, {} returns, {} no-returns, {} dynamic, {} truth walls ({:.1} m), \
              path {:.1} m in {:.1} s",
             args.world,
@@ -1228,7 +1243,7 @@ fn synth(args: SynthArgs) -> Result<()> {
             s.duration_s
         );
         for ext in ["log.gz", "truth.json", "labels.json"] {
-            println!(
+            say!(
                 "wrote {}",
                 args.out_dir.join(format!("{name}.{ext}")).display()
             );

@@ -36,6 +36,10 @@ pub struct Config {
 /// (5,000 threads took over a minute on a 41-scan log).
 pub const MAX_THREADS: usize = 256;
 
+/// Widest band a wall may have, metres (`*.band.max_m`): the merge step's histogram of
+/// band spreads has a bin per 2 mm of it for every segment.
+const MAX_BAND_M: f64 = 1.0;
+
 /// Checks `v` against a range and names the key, its unit and the value in the error.
 fn check(key: &str, unit: &str, v: f64, ok: bool, want: &str) -> Result<()> {
     if v.is_finite() && ok {
@@ -195,8 +199,8 @@ impl Config {
                 &format!("{pre}.max_m"),
                 "m",
                 b.max_m,
-                b.max_m >= b.min_m,
-                ">= min_m",
+                b.max_m >= b.min_m && b.max_m <= MAX_BAND_M,
+                ">= min_m and <= 1 (a band wider than a metre is not one wall)",
             )?;
             check(
                 &format!("{pre}.opposite_max_m"),
@@ -338,6 +342,9 @@ mod tests {
             "c.json",
             r#"{"merge": {"band": {"min_m": 0.2, "max_m": 0.1}}}"#,
         );
+        assert!(e.contains("merge.band.max_m"), "{e}");
+        // A band of kilometres would size the merge step's histogram by it.
+        let e = invalid("c.json", r#"{"merge": {"band": {"max_m": 1e300}}}"#);
         assert!(e.contains("merge.band.max_m"), "{e}");
     }
 

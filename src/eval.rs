@@ -47,7 +47,8 @@ use crate::segment::{LineMapJson, Segment};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
-    /// Sampling step along truth and extracted segments, metres. Default 0.02.
+    /// Sampling step along truth and extracted segments, metres. Default 0.02. Widened
+    /// where a map would need more than 20 million samples (400 km of segments at 2 cm).
     pub sample_step_m: f64,
     /// A truth sample is observed when a data point lies this close, metres. Default 0.03.
     pub observed_within_m: f64,
@@ -247,8 +248,9 @@ pub fn duplicates(segments: &[Segment], cfg: &EvalConfig) -> DuplicateStats {
     let max_angle = cfg.duplicate_angle_deg.to_radians();
     let d2 = cfg.duplicate_distance_m.powi(2);
     let mut out = DuplicateStats::default();
+    let step = sample_step(segments, cfg.sample_step_m);
     for (i, s) in segments.iter().enumerate() {
-        let (pts, w) = samples(s, cfg.sample_step_m);
+        let (pts, w) = samples(s, step);
         out.length_m += w * pts.len() as f64;
         if s.view.norm() == 0.0 {
             out.segments_side_unknown += 1;
@@ -461,11 +463,24 @@ fn segment_tree(segments: &[Segment]) -> RTree<SegEntry> {
     )
 }
 
+/// Most samples a map is cut into: `sample_step_m` is widened for larger maps (at the
+/// default 2 cm, 400 km of segments), so that a tiny file with absurdly long segments
+/// cannot take unbounded time or memory.
+const MAX_SAMPLES: f64 = 2e7;
+
+/// The sampling step for `segments`: `step`, or wider where their total length would
+/// need more than [`MAX_SAMPLES`] samples.
+fn sample_step(segments: &[Segment], step: f64) -> f64 {
+    let total: f64 = segments.iter().map(Segment::length).sum();
+    step.max(total / MAX_SAMPLES)
+}
+
 /// Sample points along `s`, at the centres of steps of about `step` metres, with the
 /// length each stands for.
 fn samples(s: &Segment, step: f64) -> (Vec<Point2>, f64) {
     let len = s.length();
-    let n = ((len / step).ceil() as usize).max(1);
+    // `min` keeps the count finite (a step of infinity gives one sample).
+    let n = ((len / step).ceil().min(MAX_SAMPLES) as usize).max(1);
     let w = len / n as f64;
     let pts = (0..n)
         .map(|k| s.start + (s.end - s.start) * ((k as f64 + 0.5) / n as f64))
@@ -487,6 +502,7 @@ pub fn evaluate_truth(
         points.map(|p| RTree::bulk_load(p.iter().map(|q| [q.x, q.y]).collect()));
     let max_angle = cfg.match_angle_deg.to_radians();
     let md2 = cfg.match_distance_m * cfg.match_distance_m;
+    let truth_step = sample_step(truth, cfg.sample_step_m);
 
     // Coverage of each truth wall.
     let mut walls = Vec::with_capacity(truth.len());
@@ -501,7 +517,7 @@ pub fn evaluate_truth(
             });
             continue;
         }
-        let (pts, w) = samples(t, cfg.sample_step_m);
+        let (pts, w) = samples(t, truth_step);
         let mut observed = 0.0;
         let mut covered = 0.0;
         for p in &pts {
@@ -538,8 +554,9 @@ pub fn evaluate_truth(
     let mut precise = 0.0;
     let mut phantom = 0.0;
     let mut seg_max = Vec::with_capacity(extracted.len());
+    let extracted_step = sample_step(extracted, cfg.sample_step_m);
     for s in extracted {
-        let (pts, w) = samples(s, cfg.sample_step_m);
+        let (pts, w) = samples(s, extracted_step);
         let mut worst: f64 = 0.0;
         let mut votes: Vec<(usize, usize)> = Vec::new();
         for p in &pts {

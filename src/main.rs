@@ -16,6 +16,12 @@ fn main() -> ExitCode {
     };
     match linemap::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // A reader that stopped early (`linemap config | head`) is not an error.
+        Err(linemap::Error::Io { source, .. })
+            if source.kind() == std::io::ErrorKind::BrokenPipe =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("linemap: error: {e}");
             ExitCode::from(1)

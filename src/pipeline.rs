@@ -150,6 +150,7 @@ pub fn run_input_observed(
                         matched_share: f.matched_share,
                         landmarks: Some(f.landmarks),
                         resamplings: Some(f.resamplings),
+                        diverse_scans: Some(f.diverse_scans),
                         time_s: t.elapsed().as_secs_f64(),
                         ..Default::default()
                     }

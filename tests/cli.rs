@@ -396,6 +396,37 @@ fn a_far_stray_point_gives_a_map_or_a_clear_error() {
     }
 }
 
+/// A map with far or absurdly long segments (a 5,000 km one, one at 1e300 m) gives
+/// `eval` figures in bounded time and `render` a clear error naming the map, never a
+/// panic (the samples along segments are capped, see `eval.sample_step_m`).
+#[test]
+fn eval_and_render_of_far_segments_do_not_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    for (name, seg) in [
+        ("long", "[0, 0], \"end\": [5e6, 0]"),
+        ("far", "[1e300, 0], \"end\": [-1e300, 0]"),
+    ] {
+        let map = dir.path().join(format!("{name}.json"));
+        write(&map, &format!("{{\"segments\": [{{\"start\": {seg}}}]}}"));
+        let out = linemap().arg("eval").arg(&map).output().unwrap();
+        assert_success(&out);
+        let out = linemap()
+            .arg("render")
+            .arg(&map)
+            .arg("--log")
+            .arg(&log)
+            .arg("-o")
+            .arg(dir.path().join(format!("{name}.png")))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {err}");
+        assert!(err.contains(&format!("{name}.json")), "{name}: {err}");
+        assert!(!dir.path().join(format!("{name}.png")).exists());
+    }
+}
+
 /// A build without `--png --svg` after one with them leaves no old picture or export
 /// beside the new map.
 #[test]
@@ -926,4 +957,22 @@ fn file_names(dir: &Path) -> Vec<String> {
         .collect();
     names.sort();
     names
+}
+
+/// A reader that has gone (`linemap config | head`) ends the program quietly with
+/// success, not with a panic: the pipe's read end is closed before the program starts,
+/// so its first write fails.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = linemap()
+        .arg("config")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(stderr.is_empty(), "{stderr}");
 }

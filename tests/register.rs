@@ -561,3 +561,92 @@ fn registration_table() {
         eprintln!("| {name} | {} |", cells.join(" | "));
     }
 }
+
+/// `final_paths` runs the same filter as `fastslam`: the path of largest weight among
+/// them is the trajectory `fastslam` gives, and every path has one pose per scan.
+#[test]
+fn final_paths_hold_the_chosen_trajectory() {
+    let scans = scans_of(&repo("data/office.log.gz"));
+    let (_, drifted, _) = drifted(&scans);
+    let cfg = FastSlamConfig {
+        particles: 20,
+        ..FastSlamConfig::default()
+    };
+    let paths = linemap::register::fastslam::final_paths(&drifted, &cfg);
+    assert_eq!(paths.len(), 20);
+    assert!(paths.iter().all(|(_, p)| p.len() == drifted.len()));
+    let mut s = drifted.clone();
+    linemap::register::fastslam::fastslam(&mut s, &cfg);
+    // The largest weight, the first particle among equals (as `fastslam` picks).
+    let best = paths
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.0.total_cmp(&b.1.0).then(b.0.cmp(&a.0)))
+        .map(|(_, (_, p))| p.clone())
+        .unwrap();
+    assert_eq!(best, poses(&s));
+    assert!(
+        paths.iter().any(|(_, p)| *p != best),
+        "20 particles with motion noise should not all end on one path"
+    );
+}
+
+/// For the README: how close FastSLAM's particle set came to the reference, whichever
+/// particle the weights picked. Per model, FastSLAM seeds 1-3 on drift seed 1: the ATE
+/// of the path of largest weight, of the best particle's path in hindsight (chosen with
+/// the reference, which the filter cannot see) and the median particle's, and the
+/// scans on which the final particles' paths still differ.
+/// `cargo test --release --test integration register::particle_set_table -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn particle_set_table() {
+    eprintln!("| log | model | chosen | best in hindsight | median particle | paths differ on |");
+    eprintln!("|---|---|---:|---:|---:|---:|");
+    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
+    for rel in [
+        "fr079-gfs/freiburg-079-corrected.log.gz",
+        "fr101-gfs/freiburg-101-corrected.log.gz",
+        "intel-gfs/intel-corrected.log.gz",
+        "aces-gfs/aces-corrected.log.gz",
+        "csail-gfs/csail-corrected.log.gz",
+    ] {
+        if let Some(p) = shared_file_or_skip("particle_set_table", rel) {
+            logs.push((rel.split('/').next().unwrap().to_string(), p));
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    for (name, path) in logs {
+        let scans = scans_of(&path);
+        let (reference, drifted, _) = drifted(&scans);
+        for (lm, assoc, model) in MODELS {
+            let (mut chosen, mut oracle, mut median, mut diverse) =
+                (vec![], vec![], vec![], vec![]);
+            for seed in 1..=3 {
+                let cfg = FastSlamConfig {
+                    landmarks: lm.into(),
+                    association: assoc,
+                    seed,
+                    ..FastSlamConfig::default()
+                };
+                let paths = linemap::register::fastslam::final_paths(&drifted, &cfg);
+                let mut s = drifted.clone();
+                let stats = linemap::register::fastslam::fastslam(&mut s, &cfg);
+                chosen.push(ate_rmse(&poses(&s), &reference));
+                let mut ates: Vec<f64> =
+                    paths.iter().map(|(_, p)| ate_rmse(p, &reference)).collect();
+                ates.sort_by(f64::total_cmp);
+                oracle.push(ates[0]);
+                median.push(ates[ates.len() / 2]);
+                diverse.push(stats.diverse_scans as f64);
+            }
+            eprintln!(
+                "| {name} | {model} | {:.3} | {:.3} | {:.3} | {:.0} of {} |",
+                mean(&chosen),
+                mean(&oracle),
+                mean(&median),
+                mean(&diverse),
+                drifted.len()
+            );
+        }
+    }
+}

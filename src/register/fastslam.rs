@@ -545,14 +545,24 @@ pub struct FastSlamStats {
     pub observed_lines: usize,
     /// Share of the observed lines matched to a landmark, over all particles.
     pub matched_share: f64,
+    /// The last scans on which the final particles' paths differ: before them, every
+    /// particle descends from one ancestor, so the filter can no longer correct those
+    /// poses (resampling depletes the path history; Bailey et al., "Consistency of the
+    /// FastSLAM algorithm", 2006).
+    pub diverse_scans: usize,
 }
 
-/// Registers `scans` in place by FastSLAM with line landmarks; their logged poses are the
-/// odometry.
-pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
-    let Some(extractor) = crate::scan_lines::by_name(&cfg.landmarks) else {
-        return FastSlamStats::default();
-    };
+/// The particle set at the end of a run, the arena of their paths and the figures.
+struct Filtered {
+    parts: Vec<Particle>,
+    arena: Vec<(u32, Pose2)>,
+    stats: FastSlamStats,
+}
+
+/// Runs the filter over `scans` (their logged poses are the odometry); `None` for an
+/// unknown extractor.
+fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
+    let extractor = crate::scan_lines::by_name(&cfg.landmarks)?;
     let common = crate::scan_lines::Common::default();
     let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
     let n = cfg.particles.max(1);
@@ -669,7 +679,38 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
             parts = next;
         }
     }
-    // The best particle's path.
+    stats.matched_share = matched as f64 / (stats.observed_lines * n).max(1) as f64;
+    stats.diverse_scans = diverse_scans(&arena, parts.iter().map(|p| p.node).collect());
+    Some(Filtered {
+        parts,
+        arena,
+        stats,
+    })
+}
+
+/// The path of the particle whose last node is `node`, one pose per scan.
+fn path_of(arena: &[(u32, Pose2)], mut node: u32, scans: usize) -> Vec<Pose2> {
+    let mut path = Vec::with_capacity(scans);
+    while node != u32::MAX && path.len() < scans {
+        let (parent, pose) = arena[node as usize];
+        path.push(pose);
+        node = parent;
+    }
+    path.reverse();
+    path
+}
+
+/// Registers `scans` in place by FastSLAM with line landmarks; their logged poses are the
+/// odometry. The trajectory is the path of the particle of largest weight at the end.
+pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
+    let Some(Filtered {
+        parts,
+        arena,
+        mut stats,
+    }) = filter(scans, cfg)
+    else {
+        return FastSlamStats::default();
+    };
     let best = parts
         .iter()
         .enumerate()
@@ -677,19 +718,42 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
         .map(|(i, _)| i)
         .unwrap_or(0);
     stats.landmarks = parts[best].landmarks.len();
-    stats.matched_share = matched as f64 / (stats.observed_lines * n).max(1) as f64;
-    let mut node = parts[best].node;
-    let mut path = Vec::with_capacity(scans.len());
-    while node != u32::MAX && path.len() < scans.len() {
-        let (parent, pose) = arena[node as usize];
-        path.push(pose);
-        node = parent;
-    }
-    path.reverse();
+    let path = path_of(&arena, parts[best].node, scans.len());
     for (s, p) in scans.iter_mut().zip(path) {
         s.world_from_sensor = p;
     }
     stats
+}
+
+/// Every final particle's log weight and path, in particle order, for analysis: how
+/// close the particle set came to a reference trajectory, whichever particle the
+/// weights pick. The same filter as [`fastslam`], which returns the path of largest
+/// weight among these.
+pub fn final_paths(scans: &[Scan], cfg: &FastSlamConfig) -> Vec<(f64, Vec<Pose2>)> {
+    let Some(f) = filter(scans, cfg) else {
+        return Vec::new();
+    };
+    f.parts
+        .iter()
+        .map(|p| (p.log_w, path_of(&f.arena, p.node, scans.len())))
+        .collect()
+}
+
+/// How many of the last path nodes the paths ending at `nodes` take before they meet in
+/// one ancestor (all paths in `arena` have one node per scan, so they step back together).
+fn diverse_scans(arena: &[(u32, Pose2)], mut nodes: Vec<u32>) -> usize {
+    let mut back = 0;
+    loop {
+        nodes.sort_unstable();
+        nodes.dedup();
+        if nodes.len() <= 1 || nodes[0] == u32::MAX {
+            return back;
+        }
+        back += 1;
+        for n in &mut nodes {
+            *n = arena[*n as usize].0;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -740,6 +804,21 @@ mod tests {
                 assert!((jac[(1, j)] - da).abs() < 1e-6, "{pose:?} {j}: {jac} {da}");
             }
         }
+    }
+
+    /// Paths that split at the second scan differ on the last two; one path, or all
+    /// particles at one node, on none.
+    #[test]
+    fn diverse_scans_counts_back_to_the_common_ancestor() {
+        let p = Pose2::default();
+        // 0 <- 1 <- {2 <- 4, 3 <- 5}: two paths of three scans that share the first.
+        let arena = vec![(u32::MAX, p), (0, p), (1, p), (1, p), (2, p), (3, p)];
+        assert_eq!(diverse_scans(&arena, vec![4, 5]), 2);
+        assert_eq!(diverse_scans(&arena, vec![4, 4]), 0);
+        assert_eq!(diverse_scans(&arena, vec![5]), 0);
+        // Paths that never meet differ on every scan.
+        let arena = vec![(u32::MAX, p), (u32::MAX, p), (0, p), (1, p)];
+        assert_eq!(diverse_scans(&arena, vec![2, 3]), 2);
     }
 
     /// A segment matches a landmark only near its extent, and a match widens the extent.

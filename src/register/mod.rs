@@ -272,6 +272,10 @@ pub struct RegisterStats {
     /// FastSLAM: resamplings.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resamplings: Option<usize>,
+    /// FastSLAM: the last scans on which the final particles' paths differ; the poses
+    /// before them all particles share, so no weighting could have corrected them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diverse_scans: Option<usize>,
     /// Seconds.
     pub time_s: f64,
 }
@@ -539,6 +543,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         kept_prediction: Some(kept),
         landmarks: None,
         resamplings: None,
+        diverse_scans: None,
         time_s: t0.elapsed().as_secs_f64(),
     }
 }
