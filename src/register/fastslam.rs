@@ -111,6 +111,12 @@
 //!   1.18: noise small enough to keep ICP's local accuracy leaves the particles too
 //!   close together to close the loops, and noise large enough to close intel's spoils
 //!   csail and aces (1 % with 5 mm and 0.1 degrees: between the two).
+//! - *The particle set.* The best final particle in hindsight (picked with the reference,
+//!   [`final_paths`]; FastSLAM seeds 1-3, means) is at 0.53 on aces (model II, chosen
+//!   0.77) and 0.28 on csail (model I, chosen 0.31): no path in the set meets the bound
+//!   there. On fr101 it is 0.095 (model I, chosen 0.134): the weights missed a path
+//!   that would. The paths still differ on the last 136-440 scans of aces and csail
+//!   ([`FastSlamStats::diverse_scans`]), so resampling had not left one history.
 //! - *Per-scan lines.* RANSAC gives 3-5 lines a scan on these logs (intel 3.6, aces
 //!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
 //!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
