@@ -269,8 +269,17 @@ impl Config {
             .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let parsed = if is_toml {
             toml::from_str(&text).map_err(|e| e.to_string())
+        } else if !text.trim_start().starts_with('{') {
+            // serde reads a struct from a JSON array too, field by position.
+            Err("a JSON config must be an object of sections, {...}".to_string())
         } else {
-            serde_json::from_str(&text).map_err(|e| e.to_string())
+            // The path names the key of a value of the wrong type ("grid.epochs: invalid
+            // type: string ..."), which serde_json's own message does not.
+            let de = &mut serde_json::Deserializer::from_str(&text);
+            serde_path_to_error::deserialize(de).map_err(|e| match e.path().to_string() {
+                p if p == "." => e.inner().to_string(),
+                p => format!("{p}: {}", e.inner()),
+            })
         };
         parsed.map_err(|e| Error::Config(format!("{e}: {}", path.display())))
     }
@@ -310,6 +319,21 @@ mod tests {
         let (_d, p) = write("c.json", r#"{"merge": {"extend_metres": 0.5}}"#);
         let e = Config::from_file(&p).unwrap_err().to_string();
         assert!(e.contains("extend_metres") && e.contains("c.json"), "{e}");
+    }
+
+    /// A value of the wrong type names its key and the file, in JSON and TOML; a JSON
+    /// array is not a config.
+    #[test]
+    fn type_errors_name_the_key() {
+        let (_d, p) = write("c.json", r#"{"grid": {"epochs": "x"}}"#);
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(e.contains("grid.epochs") && e.contains("c.json"), "{e}");
+        let (_d, p) = write("c.toml", "[grid]\nepochs = \"x\"\n");
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(e.contains("epochs") && e.contains("c.toml"), "{e}");
+        let (_d, p) = write("c.json", r#"[{"lenient": true}]"#);
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(e.contains("object") && e.contains("c.json"), "{e}");
     }
 
     /// The validation error of a config file `name` holding `text`.
