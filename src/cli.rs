@@ -44,7 +44,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Print the full default configuration as JSON.
     Config,
-    /// Score a map against truth walls; prints JSON.
+    /// Score a map: its duplicated share; with --log the per-point error, with --truth
+    /// coverage, precision and line matches against truth walls. Prints JSON.
     Eval(EvalArgs),
     /// Run the methods on datasets; write a Markdown report, index.html, and SVG and PNG figures and maps.
     Compare(CompareArgs),
@@ -274,7 +275,8 @@ pub struct BuildArgs {
     /// loops open, see the README).
     #[arg(long)]
     pub no_loop_closure: bool,
-    /// FastSLAM: the per-scan extractor of its line landmarks (ransac or hough).
+    /// FastSLAM: the per-scan extractor of its line landmarks: ransac or hough, as in the
+    /// landmark paper, or any other of `linemap scanlines` (split-merge, iepf, ...).
     #[arg(long, value_name = "NAME")]
     pub landmarks: Option<String>,
     /// FastSLAM: landmark association, nearest neighbour or maximum likelihood.
@@ -329,10 +331,12 @@ pub struct BuildArgs {
     /// Do not filter dynamic beams.
     #[arg(long)]
     pub no_filter: bool,
-    /// Also write `<stem>.grid.png`: the filter's occupancy grid (needs the filter on).
+    /// Also write `<stem>.<method>.grid.png`: the filter's occupancy grid (needs the
+    /// filter on).
     #[arg(long)]
     pub grid_png: bool,
-    /// Also write `<stem>.filter.png`: removed points red over kept ones (needs the filter on).
+    /// Also write `<stem>.<method>.filter.png`: removed points red over kept ones (needs
+    /// the filter on).
     #[arg(long)]
     pub filter_png: bool,
     /// Skip broken input lines (counted in the report) instead of failing.
@@ -497,6 +501,32 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if args.no_loop_closure {
         cfg.register.loop_closure = false;
+    }
+    // A registration flag for a registration that will not run is a mistake, not a
+    // no-op (the method may come from the config file too).
+    let fastslam_flags = [
+        (args.landmarks.is_some(), "--landmarks"),
+        (args.association.is_some(), "--association"),
+        (args.proposal.is_some(), "--proposal"),
+        (args.particles.is_some(), "--particles"),
+        (args.seed.is_some(), "--seed"),
+    ];
+    use crate::register::Register;
+    for (given, flag, needs, method) in fastslam_flags
+        .iter()
+        .map(|&(g, f)| (g, f, "--register fastslam", Register::Fastslam))
+        .chain([(
+            args.no_loop_closure,
+            "--no-loop-closure",
+            "--register icp",
+            Register::Icp,
+        )])
+    {
+        if given && cfg.register.method != Some(method) {
+            return Err(Error::Config(format!(
+                "{flag} is a setting of {needs}, which this build does not run"
+            )));
+        }
     }
     let f = &mut cfg.register.fastslam;
     if let Some(l) = &args.landmarks {
@@ -689,7 +719,7 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
                     truth: None,
                 })
                 .collect();
-            (format!("{} (every {every}. scan)", p.display()), scans)
+            (format!("{} ({})", p.display(), every_nth(every)), scans)
         }
         None => {
             let sim = crate::synth::simulate(crate::synth::World::Office, args.sim_seed);
@@ -697,8 +727,9 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
             let scans = sim_scans(&sim, every, &common);
             (
                 format!(
-                    "simulated office, seed {}, every {every}. scan",
-                    args.sim_seed
+                    "simulated office, seed {}, {}",
+                    args.sim_seed,
+                    every_nth(every)
                 ),
                 scans,
             )
@@ -711,10 +742,13 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
         .sum();
     let points: usize = scans.iter().map(|s| s.points.len()).sum();
     let rows = table(&extractors, &scans, &common, args.seeds);
+    let seeds = match args.seeds {
+        1 => "with seed 1".to_string(),
+        n => format!("averaged over seeds 1-{n}"),
+    };
     say!(
-        "{what}: {} scans, {points} returns, {truth} truth lines; randomised extractors averaged over seeds 1-{}\n",
+        "{what}: {} scans, {points} returns, {truth} truth lines; randomised extractors {seeds}\n",
         scans.len(),
-        args.seeds
     );
     say!("{}", markdown(&rows));
     if let Some(p) = &args.json {
@@ -724,6 +758,21 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// "every scan", "every 2nd scan", "every 4th scan", ...
+fn every_nth(n: usize) -> String {
+    let suffix = match (n % 10, n % 100) {
+        (_, 11..=13) => "th",
+        (1, _) => "st",
+        (2, _) => "nd",
+        (3, _) => "rd",
+        _ => "th",
+    };
+    match n {
+        1 => "every scan".into(),
+        n => format!("every {n}{suffix} scan"),
+    }
 }
 
 fn convert(args: ConvertArgs) -> Result<()> {

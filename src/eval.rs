@@ -203,7 +203,9 @@ pub struct TruthEval {
     pub precision: f64,
     /// Extracted length farther than `phantom_distance_m` from the truth, metres.
     pub phantom_length_m: f64,
-    /// Extracted segments assigned to observed walls, over observed walls.
+    /// Extracted segments assigned to observed walls, over observed walls; NaN (`null`
+    /// in JSON) when no wall is observed (the round room's 0.17 m chords are all shorter
+    /// than `min_observed_wall_m`).
     pub segments_per_observed_wall: f64,
     /// Largest distance of any extracted sample from the truth, metres.
     pub max_segment_distance_m: f64,
@@ -634,7 +636,7 @@ pub fn evaluate_truth(
         },
         phantom_length_m: phantom,
         segments_per_observed_wall: if observed.is_empty() {
-            0.0
+            f64::NAN
         } else {
             assigned as f64 / observed.len() as f64
         },

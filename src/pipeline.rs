@@ -137,13 +137,16 @@ pub fn run_input_observed(
                     let f = crate::register::fastslam::fastslam(&mut scans, &cfg.register.fastslam);
                     crate::register::RegisterStats {
                         method: format!(
-                            "fastslam {} ({}, {:?}, {} particles)",
+                            "fastslam {} ({}, {}, {} particles)",
                             match cfg.register.fastslam.proposal {
                                 crate::register::fastslam::Proposal::Odometry => "1.0",
                                 crate::register::fastslam::Proposal::Lines => "2.0",
                             },
                             cfg.register.fastslam.landmarks,
-                            cfg.register.fastslam.association,
+                            match cfg.register.fastslam.association {
+                                crate::register::fastslam::Association::Nn => "nn",
+                                crate::register::fastslam::Association::Ml => "ml",
+                            },
                             cfg.register.fastslam.particles
                         ),
                         scans: scans.len(),

@@ -976,3 +976,33 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(out.status.success(), "{:?}: {stderr}", out.status);
     assert!(stderr.is_empty(), "{stderr}");
 }
+
+/// A registration flag for a registration the build does not run is an error naming
+/// the flag, not silently ignored.
+#[test]
+fn registration_flags_need_their_registration() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, flag) in [
+        (vec!["--particles", "5"], "--particles"),
+        (
+            vec!["--register", "icp", "--landmarks", "hough"],
+            "--landmarks",
+        ),
+        (
+            vec!["--register", "fastslam", "--no-loop-closure"],
+            "--no-loop-closure",
+        ),
+    ] {
+        let out = linemap()
+            .arg("build")
+            .args(&args)
+            .arg("--out-dir")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(flag) && err.contains("--register"), "{err}");
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

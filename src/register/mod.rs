@@ -62,8 +62,9 @@ use crate::scan::{Pose2, Scan};
 pub enum Register {
     /// Scan-to-map point-to-line ICP with the logged poses as odometry.
     Icp,
-    /// FastSLAM (2.0 by default, 1.0 on request) with line landmarks (the IST Lisbon
-    /// paper), see [`fastslam`].
+    /// FastSLAM (2.0 by default, 1.0 on request) with line landmarks, as in "Discussion
+    /// of the application of several landmark extraction and matching algorithms" (IST
+    /// Lisbon).
     Fastslam,
 }
 

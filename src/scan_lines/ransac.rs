@@ -120,7 +120,8 @@ impl ScanExtractor for Ransac {
     }
 }
 
-/// The IST Lisbon paper's RANSAC.
+/// The RANSAC of the IST Lisbon landmark paper (*Discussion of the application of
+/// several landmark extraction and matching algorithms*).
 #[derive(Debug, Clone)]
 pub struct RansacIst {
     /// Iterations N. Default 1,000.
