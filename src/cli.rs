@@ -843,6 +843,19 @@ fn build(args: BuildArgs) -> Result<()> {
     {
         return build_one(&args, &cfg, one).map(|_| ());
     }
+    // Two inputs of one stem would write the same files, the second over the first.
+    let mut stems: std::collections::BTreeMap<String, &PathBuf> = Default::default();
+    for input in &inputs {
+        if let Some(first) = stems.insert(crate::pipeline::output_stem(input), input) {
+            return Err(Error::Config(format!(
+                "{} and {} would both write {}.* into {}: build them into different --out-dir folders",
+                first.display(),
+                input.display(),
+                crate::pipeline::output_stem(input),
+                args.out_dir.display()
+            )));
+        }
+    }
     // A batch: keep going past failures, say which failed, summarise.
     let mut entries = Vec::with_capacity(inputs.len());
     for input in &inputs {

@@ -1006,3 +1006,28 @@ fn registration_flags_need_their_registration() {
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// Two batch inputs of one stem would overwrite each other's map: an error before
+/// anything is built.
+#[test]
+fn batch_inputs_of_one_stem_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz");
+    for sub in ["a", "b"] {
+        std::fs::create_dir(dir.path().join(sub)).unwrap();
+        std::fs::copy(&log, dir.path().join(sub).join("x.log.gz")).unwrap();
+    }
+    let out_dir = dir.path().join("out");
+    let out = linemap()
+        .arg("build")
+        .arg(dir.path().join("a/x.log.gz"))
+        .arg(dir.path().join("b/x.log.gz"))
+        .arg("--out-dir")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("a/x.log.gz") && err.contains("b/x.log.gz"), "{err}");
+    assert!(!out_dir.join("x.incremental.lines.json").exists());
+}
