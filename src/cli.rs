@@ -615,6 +615,29 @@ fn drift(args: DriftArgs) -> Result<()> {
     let bytes = if is_mcap {
         crate::io::ros2::write_bag(&drifted, &crate::io::ros2::BagOptions::default())?
     } else {
+        // FLASER has no beam angles: a reader assumes them from the beam count.
+        for (k, s) in drifted.iter().enumerate() {
+            let (min, inc) = crate::io::carmen::flaser_angles(s.ranges_m.len());
+            if (s.angle_min_rad - min).abs() > 1e-6 || (s.angle_increment_rad - inc).abs() > 1e-6 {
+                return Err(Error::Io {
+                    action: "writing log",
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::InvalidInput,
+                        format!(
+                            "scan {k}: {} beams from {:.4} rad every {:.6} rad, which FLASER (beam \
+                         angles implied by the count: {:.4} rad every {:.6} rad) cannot hold; \
+                         write a .mcap instead",
+                            s.ranges_m.len(),
+                            s.angle_min_rad,
+                            s.angle_increment_rad,
+                            min,
+                            inc
+                        ),
+                    ),
+                    path: args.output.clone(),
+                });
+            }
+        }
         let mut text = Vec::new();
         crate::io::carmen::write_flaser(&mut text, &drifted, 81.91).map_err(|source| {
             Error::Io {

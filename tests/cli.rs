@@ -1028,6 +1028,41 @@ fn batch_inputs_of_one_stem_are_refused() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("a/x.log.gz") && err.contains("b/x.log.gz"), "{err}");
+    assert!(
+        err.contains("a/x.log.gz") && err.contains("b/x.log.gz"),
+        "{err}"
+    );
     assert!(!out_dir.join("x.incremental.lines.json").exists());
+}
+
+/// `drift -o x.log` refuses scans whose beam angles FLASER (angles implied by the beam
+/// count) cannot hold, instead of writing a log whose beams point elsewhere; `.mcap`
+/// keeps them.
+#[test]
+fn drift_refuses_beam_layouts_flaser_cannot_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("three.log");
+    // ROBOTLASER1: 3 beams from -0.5 rad every 0.5 rad.
+    let line =
+        "ROBOTLASER1 0 -0.5 0.5 0.5 30 0.1 0 3 1.0 1.0 1.0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 1.0 h 1.0";
+    write(&log, &format!("{line}\n{line}\n"));
+    let out = linemap()
+        .arg("drift")
+        .arg(&log)
+        .arg("-o")
+        .arg(dir.path().join("d.log"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("scan 0") && err.contains(".mcap"), "{err}");
+    assert!(!dir.path().join("d.log").exists());
+    let out = linemap()
+        .arg("drift")
+        .arg(&log)
+        .arg("-o")
+        .arg(dir.path().join("d.mcap"))
+        .output()
+        .unwrap();
+    assert_success(&out);
 }
