@@ -204,8 +204,7 @@ pub struct TruthEval {
     /// Extracted length farther than `phantom_distance_m` from the truth, metres.
     pub phantom_length_m: f64,
     /// Extracted segments assigned to observed walls, over observed walls; NaN (`null`
-    /// in JSON) when no wall is observed (the round room's 0.17 m chords are all shorter
-    /// than `min_observed_wall_m`).
+    /// in JSON, `-` in tables) when no wall is observed (0 over 0).
     pub segments_per_observed_wall: f64,
     /// Largest distance of any extracted sample from the truth, metres.
     pub max_segment_distance_m: f64,
