@@ -731,3 +731,88 @@ fn input_over_the_decompressed_limit_is_a_clear_error() {
     let ok = linemap::io::IoConfig::default();
     assert!(linemap::io::load(&plain, &ok).is_ok());
 }
+
+/// A named pipe at `dir/name` that a thread feeds `bytes`: a file whose size the reader
+/// cannot know beforehand, as `<(...)`, `/dev/stdin` or `/dev/zero`. The writer stops
+/// quietly when the reader closes early; it is not joined, so a reader that never opens
+/// the pipe cannot hang the test.
+#[cfg(unix)]
+fn pipe_of(dir: &Path, name: &str, bytes: Vec<u8>) -> PathBuf {
+    let p = dir.join(name);
+    let made = std::process::Command::new("mkfifo").arg(&p).status();
+    assert!(made.is_ok_and(|s| s.success()), "mkfifo {}", p.display());
+    let q = p.clone();
+    std::thread::spawn(move || {
+        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&q) {
+            let _ = f.write_all(&bytes);
+        }
+    });
+    p
+}
+
+/// The input limit holds for files of unknown size too: a pipe over
+/// `io.max_input_bytes` is refused after reading one byte past the limit (it used to be
+/// read whole: `linemap build /dev/zero` was OOM-killed at 24 GB), with the file and the
+/// key named; a pipe under the limit loads as a file does.
+#[cfg(unix)]
+#[test]
+fn input_from_a_pipe_is_bounded_by_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = IoConfig {
+        max_input_bytes: 1 << 20,
+        ..IoConfig::default()
+    };
+    let big = pipe_of(dir.path(), "big.fifo", "0 0\n".repeat(1 << 19).into_bytes());
+    let err = load(&big, &cfg).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        err.contains("input bytes")
+            && !err.contains("decompression")
+            && err.contains("exceeds the limit of 1048576")
+            && err.contains("io.max_input_bytes")
+            && err.contains("big.fifo"),
+        "{err}"
+    );
+    // Exactly at the limit is not over it.
+    let at = pipe_of(dir.path(), "at.fifo", "0 0\n".repeat(1 << 18).into_bytes());
+    let (input, stats) = load(&at, &cfg).unwrap();
+    assert!(matches!(input, Input::Points(_)));
+    assert_eq!(stats.valid_points, 1 << 18);
+}
+
+/// Gzip through a pipe: the decompressed bytes are bounded (the error says it is the
+/// decompressed size), and so are the compressed ones, which a pipe of empty gzip
+/// members would otherwise make endless (it used to be read whole before inflating).
+#[cfg(unix)]
+#[test]
+fn gzip_from_a_pipe_is_bounded_before_and_after_decompression() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = IoConfig {
+        max_input_bytes: 1 << 20,
+        ..IoConfig::default()
+    };
+    let bomb = gzip(&"0 0\n".repeat(1 << 20).into_bytes());
+    assert!(bomb.len() < 50_000);
+    let p = pipe_of(dir.path(), "bomb.fifo", bomb);
+    let err = load(&p, &cfg).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        err.contains("gzip input bytes after decompression")
+            && err.contains("exceeds the limit of 1048576")
+            && err.contains("io.max_input_bytes")
+            && err.contains("bomb.fifo"),
+        "{err}"
+    );
+    let empty_member = gzip(b"");
+    let members = empty_member.repeat((2 << 20) / empty_member.len());
+    let p = pipe_of(dir.path(), "members.fifo", members);
+    let err = load(&p, &cfg).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        err.contains("input bytes (reading stops one byte past the limit)")
+            && err.contains("exceeds the limit of 1048576")
+            && err.contains("members.fifo"),
+        "{err}"
+    );
+    // Under the limit a gzip pipe loads as a gzip file does.
+    let p = pipe_of(dir.path(), "ok.fifo", gzip(b"1 2\n3 4\n"));
+    let (_, stats) = load(&p, &cfg).unwrap();
+    assert!(stats.gzip && stats.valid_points == 2, "{stats:?}");
+}

@@ -1,7 +1,9 @@
 //! Input: CARMEN logs (plain or gzipped) and plain point files.
 //!
 //! [`load`] reads the whole file, gunzips it when it starts with the gzip magic bytes
-//! `1f 8b` (whatever its name), then picks the format from the content:
+//! `1f 8b` (whatever its name), then picks the format from the content. At most
+//! [`IoConfig::max_input_bytes`] are read, of the file and after decompression, also
+//! from files whose size is not known beforehand (pipes, devices). Then:
 //!
 //! 0. a **ROS 2 bag** (MCAP) when it starts with the MCAP magic; read by [`ros2::read`];
 //! 1. a **CARMEN log** when one of the first [`DETECT_LINES`] data lines (not blank, not a
@@ -208,55 +210,92 @@ pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, Loa
 }
 
 /// Reads `path` whole, gunzipping it when it starts with the gzip magic `1f 8b`, and at
-/// most `max_bytes` bytes of it (after decompression; more is an [`Error::Limit`] naming
-/// `io.max_input_bytes`). Returns the bytes and whether they were gzipped.
+/// most `max_bytes` bytes of it, both of the file and (for gzip) after decompression;
+/// more is an [`Error::Limit`] naming `io.max_input_bytes`. The bound holds for files
+/// whose size is not known in advance too (pipes, `/dev/zero`, `<(...)`): reading stops
+/// one byte past the limit. Returns the bytes and whether they were gzipped.
 pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
-    let meta = std::fs::metadata(path).map_err(|source| Error::Io {
-        action: "reading input",
-        source,
-        path: path.to_path_buf(),
-    })?;
+    let io_error = |action: &'static str| {
+        move |source| Error::Io {
+            action,
+            source,
+            path: path.to_path_buf(),
+        }
+    };
+    let mut file = std::fs::File::open(path).map_err(io_error("reading input"))?;
+    let meta = file.metadata().map_err(io_error("reading input"))?;
     if meta.is_dir() {
         return Err(Error::Unsupported {
             reason: "is a directory; expected a CARMEN log or a point file".into(),
             path: path.to_path_buf(),
         });
     }
-    let too_large = |got: u64| {
+    let too_large = |what: &'static str, got: u64| {
         Error::Limit {
-            what: "input bytes after decompression (reading stops one byte past the limit)",
+            what,
             got,
             limit: max_bytes,
             setting: "io.max_input_bytes",
         }
         .in_file(path)
     };
-    if meta.len() > max_bytes {
-        return Err(too_large(meta.len()));
+    const FILE_BYTES: &str = "input bytes (reading stops one byte past the limit)";
+    if meta.is_file() && meta.len() > max_bytes {
+        return Err(too_large("input bytes (the file's size)", meta.len()));
     }
-    let raw = std::fs::read(path).map_err(|source| Error::Io {
-        action: "reading input",
-        source,
-        path: path.to_path_buf(),
-    })?;
-    if !raw.starts_with(&[0x1f, 0x8b]) {
-        return Ok((raw, false));
+    // The first two bytes tell gzip from plain text; a pipe may deliver them apart.
+    let mut magic = Vec::with_capacity(2);
+    (&mut file)
+        .take(2)
+        .read_to_end(&mut magic)
+        .map_err(io_error("reading input"))?;
+    let gzip = magic == [0x1f, 0x8b];
+    // The file's own bytes are bounded in both cases, so a pipe of empty gzip members
+    // cannot run forever either.
+    let raw = magic
+        .as_slice()
+        .chain(file)
+        .take(max_bytes.saturating_add(1));
+    if !gzip {
+        let (out, over) =
+            read_capped(raw, max_bytes, meta.len()).map_err(io_error("reading input"))?;
+        if over {
+            return Err(too_large(FILE_BYTES, max_bytes.saturating_add(1)));
+        }
+        return Ok((out, false));
     }
-    let cap = raw.len().saturating_mul(4).min(max_bytes as usize);
-    let mut out = Vec::with_capacity(cap);
-    // One byte past the limit tells "exactly at the limit" from "more".
-    flate2::read::MultiGzDecoder::new(raw.as_slice())
-        .take(max_bytes.saturating_add(1))
-        .read_to_end(&mut out)
-        .map_err(|source| Error::Io {
-            action: "decompressing gzip input (corrupt or truncated?)",
-            source,
-            path: path.to_path_buf(),
-        })?;
-    if out.len() as u64 > max_bytes {
-        return Err(too_large(out.len() as u64));
+    let mut decoder = flate2::read::MultiGzDecoder::new(std::io::BufReader::new(raw));
+    let hint = meta.len().saturating_mul(4);
+    let read = read_capped(&mut decoder, max_bytes, hint);
+    // The compressed bytes ran past the limit (only a pipe can do this: a regular
+    // file's size was checked above); the decoder's error, if any, is the cut.
+    if decoder.get_ref().get_ref().limit() == 0 {
+        return Err(too_large(FILE_BYTES, max_bytes.saturating_add(1)));
+    }
+    let (out, over) = read.map_err(io_error("decompressing gzip input (corrupt or truncated?)"))?;
+    if over {
+        return Err(too_large(
+            "gzip input bytes after decompression (decompression stops one byte past the limit)",
+            max_bytes.saturating_add(1),
+        ));
     }
     Ok((out, true))
+}
+
+/// Reads `reader` to its end, but at most `max_bytes` bytes; returns them and whether
+/// more followed (one more byte is read to tell). `size_hint` (the file's size, when
+/// known) sizes the buffer up to the limit.
+pub(crate) fn read_capped(
+    mut reader: impl Read,
+    max_bytes: u64,
+    size_hint: u64,
+) -> std::io::Result<(Vec<u8>, bool)> {
+    let reserve = size_hint.min(max_bytes).min(usize::MAX as u64) as usize;
+    let mut out = Vec::with_capacity(reserve);
+    (&mut reader).take(max_bytes).read_to_end(&mut out)?;
+    let mut one = Vec::with_capacity(1);
+    reader.take(1).read_to_end(&mut one)?;
+    Ok((out, !one.is_empty()))
 }
 
 /// The detected format of an input.
