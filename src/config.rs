@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// Largest config file read, bytes (1 MiB): `linemap config` prints the full tree in a
+/// few kilobytes, so this is only a bound on what `--config` may pull into memory.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 /// The whole configuration of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -258,11 +262,32 @@ impl Config {
 
     /// Reads a config file: TOML when the name ends in `.toml`, JSON otherwise. Keys not
     /// given keep their defaults; unknown keys are errors.
+    ///
+    /// At most [`MAX_CONFIG_BYTES`] are read, whatever the file is (a pipe or
+    /// `/dev/zero` too); more is an error.
     pub fn from_file(path: &Path) -> Result<Config> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        let io_error = |source| Error::Io {
             action: "reading config",
             source,
             path: path.to_path_buf(),
+        };
+        let file = std::fs::File::open(path).map_err(io_error)?;
+        let size = file.metadata().map_err(io_error)?.len();
+        let (bytes, over) =
+            crate::io::read_capped(file, MAX_CONFIG_BYTES, size).map_err(io_error)?;
+        if over {
+            return Err(Error::Config(format!(
+                "the config file exceeds the limit of {MAX_CONFIG_BYTES} bytes (reading \
+                 stopped one byte past it; a full config is a few kilobytes): {}",
+                path.display()
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            Error::Config(format!(
+                "not UTF-8 text (byte {} is not): {}",
+                e.utf8_error().valid_up_to(),
+                path.display()
+            ))
         })?;
         let is_toml = path
             .extension()
@@ -312,6 +337,51 @@ mod tests {
         assert_eq!(c.threads, 1);
         assert_eq!(c.merge.extend_m, 0.5);
         assert!(c.merge.merge);
+    }
+
+    /// A config file is read only up to MAX_CONFIG_BYTES, whatever it is: a large file,
+    /// or a pipe whose size is not known (`--config /dev/zero` used to read until it was
+    /// killed, at 23.6 GB).
+    #[test]
+    fn config_files_are_read_only_up_to_the_limit() {
+        let pad = " ".repeat(MAX_CONFIG_BYTES as usize);
+        let (_d, p) = write("big.json", &format!("{pad}{{}}"));
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("exceeds the limit of 1048576 bytes") && e.contains("big.json"),
+            "{e}"
+        );
+        // At the limit it is read.
+        let (_d, p) = write("at.json", &format!("{}{{}}", &pad[2..]));
+        assert_eq!(Config::from_file(&p).unwrap(), Config::default());
+        #[cfg(unix)]
+        {
+            let dir = tempfile::tempdir().unwrap();
+            let fifo = dir.path().join("c.fifo.json");
+            let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+            assert!(made.is_ok_and(|s| s.success()));
+            let q = fifo.clone();
+            std::thread::spawn(move || {
+                use std::io::Write;
+                if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&q) {
+                    let _ = f.write_all(format!("{pad}{pad}{{}}").as_bytes());
+                }
+            });
+            let e = Config::from_file(&fifo).unwrap_err().to_string();
+            assert!(
+                e.contains("exceeds the limit") && e.contains("c.fifo.json"),
+                "{e}"
+            );
+        }
+        // Not UTF-8: an error naming the byte and the file.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bin.json");
+        std::fs::write(&p, b"{\"threads\": 1}\xff").unwrap();
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("UTF-8") && e.contains("byte 14") && e.contains("bin.json"),
+            "{e}"
+        );
     }
 
     #[test]
