@@ -159,6 +159,22 @@ pub fn run_input_observed(
                     }
                 }
             };
+            // A non-finite pose would be written into the TUM file and place the scan
+            // nowhere: an error, not output.
+            if let Some((k, (field, v))) = scans
+                .iter()
+                .enumerate()
+                .find_map(|(k, s)| s.world_from_sensor.non_finite().map(|f| (k, f)))
+            {
+                return Err(Error::Method {
+                    method: "register",
+                    reason: format!(
+                        "{}: scan {k}: the registered pose has {field} = {v}, expected finite \
+                         (no poses written)",
+                        stats.method
+                    ),
+                });
+            }
             let poses = scans
                 .iter()
                 .map(|s| crate::scan::Scan {

@@ -19,6 +19,18 @@ impl Pose2 {
     pub fn origin(&self) -> Point2 {
         Point2::new(self.x_m, self.y_m)
     }
+
+    /// The first component that is NaN or infinite, by field name (`x_m`, `y_m`,
+    /// `theta_rad`) and value; `None` when the pose is finite.
+    pub fn non_finite(&self) -> Option<(&'static str, f64)> {
+        [
+            ("x_m", self.x_m),
+            ("y_m", self.y_m),
+            ("theta_rad", self.theta_rad),
+        ]
+        .into_iter()
+        .find(|(_, v)| !v.is_finite())
+    }
 }
 
 /// One laser sweep.

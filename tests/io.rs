@@ -816,3 +816,32 @@ fn gzip_from_a_pipe_is_bounded_before_and_after_decompression() {
     let (_, stats) = load(&p, &cfg).unwrap();
     assert!(stats.gzip && stats.valid_points == 2, "{stats:?}");
 }
+
+/// A pose that is not finite is an error naming the scan and the field, and nothing of
+/// that scan is written (the reader would refuse the line).
+#[test]
+fn writing_a_non_finite_pose_is_an_error() {
+    let scan = |x_m: f64| Scan {
+        stamp_s: 1.0,
+        world_from_sensor: Pose2 {
+            x_m,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        },
+        angle_min_rad: -1.0,
+        angle_increment_rad: 1.0,
+        ranges_m: vec![1.0, 2.0, 3.0],
+    };
+    let mut out = Vec::new();
+    let e = linemap::io::carmen::write_flaser(&mut out, &[scan(0.0), scan(f64::NAN)], 81.91)
+        .unwrap_err();
+    assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+    let e = e.to_string();
+    assert!(
+        e.contains("scan 1") && e.contains("x_m") && e.contains("NaN"),
+        "{e}"
+    );
+    let text = String::from_utf8(out).unwrap();
+    assert_eq!(text.lines().count(), 1, "{text}");
+    assert!(!text.contains("NaN"), "{text}");
+}

@@ -517,6 +517,161 @@ fn a_truncated_bag_yields_what_came_before_the_cut() {
     assert!(e.contains("no sensor_msgs/msg/LaserScan"), "{e}");
 }
 
+/// NaN or infinity in a transform (/tf, /tf_static) or a pose topic (Odometry,
+/// PoseStamped), in the translation or the quaternion, is an error naming the topic,
+/// the message index and the field. It used to be accepted: the scan's points
+/// vanished, `--register icp` wrote NaN poses into the TUM file and `drift` NaN into a
+/// CARMEN log. CARMEN input refuses a non-finite pose the same way.
+#[test]
+fn non_finite_transforms_and_poses_are_errors() {
+    let scans = office();
+    let scans = &scans[..3];
+    let io = IoConfig::default();
+    // /tf: map -> laser for each scan; scan 1's transform (message 2) is `bad`.
+    let tf_bag = |bad: &dyn Fn(&[u8]) -> Vec<u8>| {
+        let mut bag = Bag::new(None, true);
+        for (i, s) in scans.iter().enumerate() {
+            let msg = tf("map", "laser", t_ns(i), planar(s));
+            let msg = if i == 1 { bad(&msg) } else { msg };
+            bag.put("/tf", ros2::TF_MESSAGE, t_ns(i), &msg);
+            bag.put(
+                "/scan",
+                ros2::LASER_SCAN,
+                t_ns(i),
+                &laser_msg(s, t_ns(i), "laser"),
+            );
+        }
+        bag.finish()
+    };
+    // The message with one f64 of the pose replaced: `k` = 0 x, 1 y, 2 z, 3..=6 the
+    // quaternion x, y, z, w (they follow x in the message, 8 bytes each).
+    let with = |k: usize, v: f64| {
+        move |msg: &[u8]| {
+            let x = planar(&scans[1]).x.to_le_bytes();
+            let at = msg.windows(8).position(|w| w == x).unwrap() + 8 * k;
+            let mut m = msg.to_vec();
+            m[at..at + 8].copy_from_slice(&v.to_le_bytes());
+            m
+        }
+    };
+    for (k, v, field) in [
+        (
+            0,
+            f64::NAN,
+            "transform.translation.x: expected a finite number, got NaN",
+        ),
+        (
+            1,
+            f64::INFINITY,
+            "transform.translation.y: expected a finite number, got inf",
+        ),
+        (2, f64::NAN, "transform.translation.z"),
+        (
+            3,
+            f64::NEG_INFINITY,
+            "transform.rotation.x: expected a finite number, got -inf",
+        ),
+        (4, f64::NAN, "transform.rotation.y"),
+        (5, f64::NAN, "transform.rotation.z"),
+        (6, f64::INFINITY, "transform.rotation.w"),
+    ] {
+        let e = err(&tf_bag(&with(k, v)), &io);
+        assert!(
+            e.contains("topic /tf, message 2: byte") && e.contains(field),
+            "{k}: {e}"
+        );
+    }
+    // /tf_static: map -> base_link on /tf, base_link -> laser static, with a NaN yaw.
+    let mut bag = Bag::new(None, true);
+    let nan_yaw = Planar {
+        x: 0.1,
+        y: 0.0,
+        yaw: f64::NAN,
+    };
+    bag.put(
+        "/tf_static",
+        ros2::TF_MESSAGE,
+        t_ns(0),
+        &tf("base_link", "laser", t_ns(0), nan_yaw),
+    );
+    for (i, s) in scans.iter().enumerate() {
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("map", "base_link", t_ns(i), planar(s)),
+        );
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "laser"),
+        );
+    }
+    let e = err(&bag.finish(), &io);
+    assert!(
+        e.contains("topic /tf_static, message 0: byte") && e.contains("transform.rotation.z"),
+        "{e}"
+    );
+    // Odometry (found automatically) and PoseStamped (named): message 2 is scan 1's pose.
+    for (schema, topic, field) in [
+        (
+            ros2::ODOMETRY,
+            "/odom",
+            "pose.pose.position.x: expected a finite number, got NaN",
+        ),
+        (
+            ros2::POSE_STAMPED,
+            "/pose",
+            "pose.position.x: expected a finite number, got NaN",
+        ),
+    ] {
+        let mut bag = Bag::new(None, true);
+        for (i, s) in scans.iter().enumerate() {
+            let mut pose = StampedPose {
+                header: header(t_ns(i), "odom"),
+                child_frame: Some("base_link".into()),
+                pose: planar(s),
+            };
+            if i == 1 {
+                pose.pose.x = f64::NAN;
+            }
+            let msg = if schema == ros2::ODOMETRY {
+                cdr::encode_odometry(&pose)
+            } else {
+                cdr::encode_pose_stamped(&pose)
+            };
+            bag.put(topic, schema, t_ns(i), &msg);
+            bag.put(
+                "/scan",
+                ros2::LASER_SCAN,
+                t_ns(i),
+                &laser_msg(s, t_ns(i), "base_link"),
+            );
+        }
+        let io = IoConfig {
+            pose_topic: (schema == ros2::POSE_STAMPED).then(|| topic.to_string()),
+            ..IoConfig::default()
+        };
+        let e = err(&bag.finish(), &io);
+        assert!(
+            e.contains(&format!("topic {topic}, message 2: byte")) && e.contains(field),
+            "{e}"
+        );
+    }
+}
+
+/// Writing a bag refuses a non-finite pose (it would be a NaN transform on /tf).
+#[test]
+fn writing_a_bag_with_a_non_finite_pose_is_an_error() {
+    let mut scans = office()[..3].to_vec();
+    scans[2].world_from_sensor.theta_rad = f64::NAN;
+    let e = write_bag(&scans, &BagOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("scan 2") && e.contains("theta_rad = NaN"), "{e}");
+}
+
 fn err(bytes: &[u8], io: &IoConfig) -> String {
     read_bag(bytes, io).unwrap_err().to_string()
 }
@@ -779,4 +934,26 @@ fn the_map_mcap_decodes_with_the_official_library() {
             );
         }
     }
+}
+
+/// A registered pose that is not finite is an error, and no TUM file is written from
+/// it: scans given straight to the pipeline (past the loaders' checks) with a NaN pose
+/// used to come out of `--register icp` as NaN rows of the TUM file.
+#[test]
+fn registered_poses_that_are_not_finite_are_an_error() {
+    let mut scans = office()[..20].to_vec();
+    scans[5].world_from_sensor.x_m = f64::NAN;
+    let mut cfg = Config::default();
+    cfg.register.method = Some(linemap::register::Register::Icp);
+    let e = run_input(Input::Scans(scans), LoadStats::default(), &cfg)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("method register")
+            && e.contains("scan ")
+            && e.contains("NaN")
+            && e.contains("no poses written"),
+        "{e}"
+    );
 }

@@ -534,9 +534,17 @@ fn describe(kinds: &std::collections::BTreeMap<String, u64>) -> String {
 
 /// Writes `scans` as `FLASER` lines (the registered pose in both pose fields), with
 /// no-return and invalid readings written as `no_return_m` (CARMEN's sentinel, e.g.
-/// 81.91).
+/// 81.91). A scan whose pose is not finite is an [`std::io::ErrorKind::InvalidData`]
+/// error naming the scan and the field, before anything of that scan is written (the
+/// reader refuses such a line, so the log would not load back).
 pub fn write_flaser(out: &mut impl Write, scans: &[Scan], no_return_m: f32) -> std::io::Result<()> {
-    for s in scans {
+    for (k, s) in scans.iter().enumerate() {
+        if let Some((field, v)) = s.world_from_sensor.non_finite() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("scan {k}: pose {field} = {v}, expected finite (not written)"),
+            ));
+        }
         write!(out, "FLASER {}", s.ranges_m.len())?;
         for r in &s.ranges_m {
             let r = if r.is_finite() && *r > 0.0 {

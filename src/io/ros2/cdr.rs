@@ -114,6 +114,19 @@ impl<'a> Reader<'a> {
         }))
     }
 
+    /// A `float64` that must be finite (a pose component): NaN or infinity is an error
+    /// at the value's offset.
+    pub fn finite_f64(&mut self, what: &str) -> CdrResult<f64> {
+        let v = self.f64(what)?;
+        if v.is_finite() {
+            return Ok(v);
+        }
+        Err(CdrError {
+            offset: self.pos - 8,
+            what: format!("{what}: expected a finite number, got {v}"),
+        })
+    }
+
     /// A `string` (UTF-8, the terminating NUL dropped).
     pub fn string(&mut self, what: &str) -> CdrResult<String> {
         let at = self.pos;
@@ -399,14 +412,18 @@ pub fn yaw_of(x: f64, y: f64, z: f64, w: f64) -> f64 {
     }
 }
 
-fn pose(r: &mut Reader, what: &str) -> CdrResult<Planar> {
-    let x = r.f64(&format!("{what}.x"))?;
-    let y = r.f64(&format!("{what}.y"))?;
-    let _z = r.f64(&format!("{what}.z"))?;
-    let qx = r.f64(&format!("{what} rotation x"))?;
-    let qy = r.f64(&format!("{what} rotation y"))?;
-    let qz = r.f64(&format!("{what} rotation z"))?;
-    let qw = r.f64(&format!("{what} rotation w"))?;
+/// A `geometry_msgs/msg/Pose` or `Transform`: the translation (`position`) under
+/// `translation`, the quaternion under `rotation`. Every component must be finite, as
+/// tf2 itself requires of a transform (`TF_NAN_INPUT`): a NaN or infinite one is an
+/// error naming the field, not a pose that silently loses its scan.
+fn pose(r: &mut Reader, translation: &str, rotation: &str) -> CdrResult<Planar> {
+    let x = r.finite_f64(&format!("{translation}.x"))?;
+    let y = r.finite_f64(&format!("{translation}.y"))?;
+    let _z = r.finite_f64(&format!("{translation}.z"))?;
+    let qx = r.finite_f64(&format!("{rotation}.x"))?;
+    let qy = r.finite_f64(&format!("{rotation}.y"))?;
+    let qz = r.finite_f64(&format!("{rotation}.z"))?;
+    let qw = r.finite_f64(&format!("{rotation}.w"))?;
     Ok(Planar {
         x,
         y,
@@ -469,7 +486,7 @@ pub fn decode_tf(buf: &[u8]) -> CdrResult<Vec<TransformStamped>> {
     for _ in 0..n {
         let header = header(&mut r)?;
         let child_frame_id = r.string("child_frame_id")?;
-        let transform = pose(&mut r, "transform.translation")?;
+        let transform = pose(&mut r, "transform.translation", "transform.rotation")?;
         out.push(TransformStamped {
             header,
             child_frame_id,
@@ -509,7 +526,7 @@ pub fn decode_odometry(buf: &[u8]) -> CdrResult<StampedPose> {
     let mut r = Reader::new(buf)?;
     let header = header(&mut r)?;
     let child = r.string("child_frame_id")?;
-    let pose = pose(&mut r, "pose.pose.position")?;
+    let pose = pose(&mut r, "pose.pose.position", "pose.pose.orientation")?;
     Ok(StampedPose {
         header,
         child_frame: Some(child),
@@ -522,7 +539,7 @@ pub fn decode_odometry(buf: &[u8]) -> CdrResult<StampedPose> {
 pub fn decode_pose_stamped(buf: &[u8]) -> CdrResult<StampedPose> {
     let mut r = Reader::new(buf)?;
     let header = header(&mut r)?;
-    let pose = pose(&mut r, "pose.position")?;
+    let pose = pose(&mut r, "pose.position", "pose.orientation")?;
     Ok(StampedPose {
         header,
         child_frame: None,

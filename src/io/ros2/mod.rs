@@ -26,7 +26,10 @@
 //! interpolated linearly (yaw the short way round) between the two nearest samples.
 //! Scans outside an edge's time range are skipped and counted
 //! (`skipped_messages["scans without a pose"]`). The maps are planar: of a 3-D transform
-//! only x, y and the yaw are used.
+//! only x, y and the yaw are used. Every component of a transform's or pose's
+//! translation and quaternion must be finite (tf2 refuses such input too): NaN or
+//! infinity is an error naming the topic, the message index and the field, as a
+//! non-finite pose is in a CARMEN log.
 //!
 //! **Ranges** (REP 117): finite values from `range_min` to `range_max` are returns,
 //! `+inf` and values above `range_max` no-returns, NaN, `-inf` and values below
@@ -42,7 +45,8 @@
 //! **Writing** ([`write_bag`], `linemap convert`): a CARMEN log becomes a bag with the
 //! scans on `/scan` (frame `laser`), `map -> base_link` on `/tf` at each scan's stamp and
 //! `base_link -> laser` (identity) on `/tf_static`, with the ROS 2 schema texts, so any
-//! ROS 2 tool reads it and linemap builds the same map from it as from the log.
+//! ROS 2 tool reads it and linemap builds the same map from it as from the log. A scan
+//! whose pose is not finite is an error, not written.
 
 pub mod cdr;
 
@@ -534,12 +538,12 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
         let s = LaserScan::decode(data)
             .map_err(|e| bag_error(path, format!("topic {topic}, message {index}: {e}")))?;
         check_beams(&s, &topic, *index, cfg, path)?;
-        decoded.push(s);
+        decoded.push((*index, s));
     }
     let fixed = trim(&cfg.fixed_frame).to_string();
     let sensor_frame = decoded
         .first()
-        .map(|s| trim(&s.header.frame_id).to_string())
+        .map(|(_, s)| trim(&s.header.frame_id).to_string())
         .unwrap_or_default();
 
     let poses = match &cfg.pose_topic {
@@ -600,7 +604,7 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
 
     let mut scans = Vec::with_capacity(decoded.len());
     let mut no_pose = 0u64;
-    for s in decoded {
+    for (index, s) in decoded {
         let t = s.header.stamp_ns;
         let frame = trim(&s.header.frame_id);
         let pose = match &poses {
@@ -632,6 +636,21 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
             no_pose += 1;
             continue;
         };
+        // The transforms and poses read are finite (cdr checks each); composing or
+        // interpolating huge ones can still overflow.
+        if let Some((field, v)) = [("x", pose.x), ("y", pose.y), ("yaw", pose.yaw)]
+            .into_iter()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(bag_error(
+                path,
+                format!(
+                    "topic {topic}, message {index}: the scan's pose in '{fixed}' at stamp \
+                     {t} ns has {field} = {v}, expected finite (the transforms or poses \
+                     overflow)"
+                ),
+            ));
+        }
         scans.push(to_scan(&s, pose, cfg, &mut stats));
     }
     if no_pose > 0 {
@@ -840,13 +859,21 @@ pub fn write_bag(scans: &[Scan], opts: &BagOptions) -> Result<Vec<u8>> {
         transform: IDENTITY,
     };
     put(&mut w, static_ch, first_ns, &cdr::encode_tf(&[identity]))?;
-    for s in scans {
+    for (k, s) in scans.iter().enumerate() {
         let mut t = log_time_ns(s.stamp_s);
         if let Some(prev) = last_ns.filter(|&p| t <= p) {
             t = prev + 1;
         }
         last_ns = Some(t);
         let p = &s.world_from_sensor;
+        if let Some((field, v)) = p.non_finite() {
+            return Err(Error::Bag {
+                reason: format!(
+                    "writing MCAP: scan {k}: pose {field} = {v}, expected finite (not written)"
+                ),
+                path: std::path::PathBuf::from("(in memory)"),
+            });
+        }
         let tf = cdr::TransformStamped {
             header: header(t, "map"),
             child_frame_id: "base_link".into(),
