@@ -510,11 +510,44 @@ fn a_truncated_bag_yields_what_came_before_the_cut() {
             "{w}"
         );
     }
-    // Cut inside the first chunk: nothing to read, an error that says so.
+    // Cut inside the first chunk: nothing to read, an error that says the file is cut
+    // short and where (it used to say only "no sensor_msgs/msg/LaserScan messages in
+    // the bag (0 messages read)").
     let e = read_bag(&whole[..60], &IoConfig::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("no sensor_msgs/msg/LaserScan"), "{e}");
+    assert!(
+        e.contains("cut short at byte")
+            && e.contains(" of 60 (")
+            && e.contains("sensor_msgs/msg/LaserScan"),
+        "{e}"
+    );
+}
+
+/// The first kilobyte of a bag from `linemap convert` (`head -c 1000`): no chunk is
+/// whole, and the error says the file is cut short, at which byte, and how much is
+/// lost, with or without a --topic.
+#[test]
+fn a_bag_cut_before_its_first_chunk_ends_says_so() {
+    let whole = write_bag(&office(), &BagOptions::default()).unwrap();
+    let head = &whole[..1000];
+    let e = err(head, &IoConfig::default());
+    assert!(
+        e.contains("the file is cut short at byte")
+            && e.contains(" of 1000 (")
+            && e.contains("bytes lost")
+            && e.contains("before any complete sensor_msgs/msg/LaserScan message"),
+        "{e}"
+    );
+    let io = IoConfig {
+        scan_topic: Some("/scan".into()),
+        ..IoConfig::default()
+    };
+    let e = err(head, &io);
+    assert!(
+        e.contains("/scan") && e.contains("cut short at byte"),
+        "{e}"
+    );
 }
 
 /// NaN or infinity in a transform (/tf, /tf_static) or a pose topic (Odometry,

@@ -38,9 +38,10 @@
 //!
 //! **Damaged files**: a file cut short (a record running past the end) gives every
 //! message before the cut and a warning in [`LoadStats::warnings`] with the byte offset
-//! and the bytes lost; any other damage is an error naming the byte offset or the
-//! message. The chunks' declared uncompressed sizes are checked against
-//! `io.max_input_bytes` before anything is decompressed.
+//! and the bytes lost (an error that says so when no scan came before the cut); any
+//! other damage is an error naming the byte offset or the message. The chunks' declared
+//! uncompressed sizes are checked against `io.max_input_bytes` before anything is
+//! decompressed.
 //!
 //! **Writing** ([`write_bag`], `linemap convert`): a CARMEN log becomes a bag with the
 //! scans on `/scan` (frame `laser`), `map -> base_link` on `/tf` at each scan's stamp and
@@ -311,6 +312,21 @@ struct Collected {
     poses: BTreeMap<String, Vec<(usize, Vec<u8>)>>,
     tf: Vec<(String, usize, Vec<u8>)>,
     messages: usize,
+    /// Where the file is cut short (the offset of the first record that runs past the
+    /// end), and the file's length; `None` for a whole file.
+    cut: Option<(usize, usize)>,
+}
+
+impl Collected {
+    /// "the file is cut short at byte N of M (K bytes lost)", when it is.
+    fn cut_text(&self) -> Option<String> {
+        self.cut.map(|(at, len)| {
+            format!(
+                "the file is cut short at byte {at} of {len} ({} bytes lost)",
+                len - at
+            )
+        })
+    }
 }
 
 fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Result<Collected> {
@@ -327,7 +343,11 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
     let stream =
         mcap::MessageStream::new_with_options(buf, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|e| bag_error(path, format!("not a readable MCAP file: {e}")))?;
-    let mut c = Collected::default();
+    let mut c = Collected {
+        cut: cut.map(|at| (at, buf.len())),
+        ..Collected::default()
+    };
+    let mut warned = false;
     for (index, m) in stream.enumerate() {
         let m = match m {
             Ok(m) => m,
@@ -340,6 +360,7 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
                         buf.len(),
                         buf.len() - at
                     ));
+                    warned = true;
                     break;
                 }
                 None => {
@@ -382,6 +403,14 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
             }
         }
     }
+    // The reader can also stop at the cut without an error (a chunk or a schema record
+    // that runs past the end is never started); the cut is reported all the same.
+    if let (Some(text), false) = (c.cut_text(), warned) {
+        stats.warnings.push(format!(
+            "{text}; {} complete messages before the cut were read",
+            c.messages
+        ));
+    }
     Ok(c)
 }
 
@@ -409,9 +438,10 @@ fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
         Some(t) => {
             let Some(info) = channel_of(c, t) else {
                 let all: BTreeSet<&str> = c.channels.values().map(|i| i.topic.as_str()).collect();
+                let cut = c.cut_text().map(|t| format!("; {t}")).unwrap_or_default();
                 return Err(bag_error(
                     path,
-                    format!("no messages on topic {t} (topics with messages: {all:?})"),
+                    format!("no messages on topic {t} (topics with messages: {all:?}){cut}"),
                 ));
             };
             if info.schema != LASER_SCAN {
@@ -428,13 +458,18 @@ fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
         None => match laser.as_slice() {
             [one] => (*one).clone(),
             [] => {
-                return Err(bag_error(
-                    path,
-                    format!(
+                let reason = match c.cut_text() {
+                    Some(cut) => format!(
+                        "{cut}, before any complete {LASER_SCAN} message ({} messages read \
+                         before the cut)",
+                        c.messages
+                    ),
+                    None => format!(
                         "no {LASER_SCAN} messages in the bag ({} messages read)",
                         c.messages
                     ),
-                ));
+                };
+                return Err(bag_error(path, reason));
             }
             many => {
                 return Err(bag_error(
