@@ -508,18 +508,7 @@ fn registration_table() {
         "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
     );
     eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
-    for rel in [
-        "fr079-gfs/freiburg-079-corrected.log.gz",
-        "fr101-gfs/freiburg-101-corrected.log.gz",
-        "intel-gfs/intel-corrected.log.gz",
-        "aces-gfs/aces-corrected.log.gz",
-        "csail-gfs/csail-corrected.log.gz",
-    ] {
-        if let Some(p) = shared_file_or_skip("registration_table", rel) {
-            logs.push((rel.split('/').next().unwrap().to_string(), p));
-        }
-    }
+    let logs = table_logs("registration_table");
     for (name, path) in logs {
         let scans = scans_of(&path);
         let (reference, drifted, odo) = drifted(&scans);
@@ -591,6 +580,24 @@ fn final_paths_hold_the_chosen_trajectory() {
     );
 }
 
+/// The logs of the README's registration tables: the simulated office and the five
+/// drifted shared logs (each skipped loudly, for `test`, when absent).
+fn table_logs(test: &str) -> Vec<(String, PathBuf)> {
+    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
+    for rel in [
+        "fr079-gfs/freiburg-079-corrected.log.gz",
+        "fr101-gfs/freiburg-101-corrected.log.gz",
+        "intel-gfs/intel-corrected.log.gz",
+        "aces-gfs/aces-corrected.log.gz",
+        "csail-gfs/csail-corrected.log.gz",
+    ] {
+        if let Some(p) = shared_file_or_skip(test, rel) {
+            logs.push((rel.split('/').next().unwrap().to_string(), p));
+        }
+    }
+    logs
+}
+
 /// For the README: how close FastSLAM's particle set came to the reference, whichever
 /// particle the weights picked. Per model, FastSLAM seeds 1-3 on drift seed 1: the ATE
 /// of the path of largest weight, of the best particle's path in hindsight (chosen with
@@ -602,18 +609,7 @@ fn final_paths_hold_the_chosen_trajectory() {
 fn particle_set_table() {
     eprintln!("| log | model | chosen | best in hindsight | median particle | paths differ on |");
     eprintln!("|---|---|---:|---:|---:|---:|");
-    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
-    for rel in [
-        "fr079-gfs/freiburg-079-corrected.log.gz",
-        "fr101-gfs/freiburg-101-corrected.log.gz",
-        "intel-gfs/intel-corrected.log.gz",
-        "aces-gfs/aces-corrected.log.gz",
-        "csail-gfs/csail-corrected.log.gz",
-    ] {
-        if let Some(p) = shared_file_or_skip("particle_set_table", rel) {
-            logs.push((rel.split('/').next().unwrap().to_string(), p));
-        }
-    }
+    let logs = table_logs("particle_set_table");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     for (name, path) in logs {
         let scans = scans_of(&path);
