@@ -990,3 +990,277 @@ fn registered_poses_that_are_not_finite_are_an_error() {
         "{e}"
     );
 }
+
+/// A bag of `msgs` on /scan in frame `laser`, each with map -> laser on /tf at its stamp
+/// (message 2i the transform, 2i + 1 the scan).
+fn scans_bag(msgs: &[LaserScan]) -> Vec<u8> {
+    let mut bag = Bag::new(None, true);
+    let p = Planar {
+        x: 1.0,
+        y: 2.0,
+        yaw: 0.3,
+    };
+    for (i, m) in msgs.iter().enumerate() {
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("map", "laser", t_ns(i), p),
+        );
+        let mut m = m.clone();
+        m.header = header(t_ns(i), "laser");
+        bag.put("/scan", ros2::LASER_SCAN, t_ns(i), &m.encode());
+    }
+    bag.finish()
+}
+
+/// A scan of `ranges` over 1 degree steps from -45 degrees, ranges 0.1 to 30 m.
+fn scan_of(ranges: Vec<f32>) -> LaserScan {
+    let inc = 1f32.to_radians();
+    let n = ranges.len();
+    LaserScan {
+        header: header(0, "laser"),
+        angle_min: -45f32.to_radians(),
+        angle_max: -45f32.to_radians() + n.saturating_sub(1) as f32 * inc,
+        angle_increment: inc,
+        range_min: 0.1,
+        range_max: 30.0,
+        ranges,
+    }
+}
+
+/// Scans whose readings are all dropped (all +inf, all negative, all NaN, all beyond
+/// range_max, all below range_min, or no ranges at all) are an error that counts the
+/// readings by reason, as a CARMEN log without valid readings is. They used to load
+/// and end in "no points left after filtering", which did not say why.
+#[test]
+fn bags_without_valid_readings_say_why() {
+    let io = IoConfig::default();
+    for (ranges, expect) in [
+        (vec![f32::INFINITY; 10], "30 +inf (no return)"),
+        (vec![-1.0; 10], "30 zero or negative"),
+        (vec![f32::NAN; 10], "30 NaN"),
+        (vec![f32::NEG_INFINITY; 10], "30 -inf"),
+        (vec![40.0; 10], "30 above range_max"),
+        (vec![0.05; 10], "30 below range_min"),
+        (vec![], "3 scans with no ranges"),
+    ] {
+        let bag = scans_bag(&[
+            scan_of(ranges.clone()),
+            scan_of(ranges.clone()),
+            scan_of(ranges),
+        ]);
+        let e = err(&bag, &io);
+        assert!(
+            e.contains("topic /scan: no valid readings in 3 scans") && e.contains(expect),
+            "{expect}: {e}"
+        );
+    }
+    // Mixed: every reason counted.
+    let mixed = vec![f32::INFINITY, -1.0, f32::NAN, 40.0, 0.05, 0.0];
+    let e = err(&scans_bag(&[scan_of(mixed)]), &io);
+    for part in [
+        "6 beams",
+        "1 +inf (no return)",
+        "2 zero or negative",
+        "1 NaN",
+        "1 above range_max",
+        "1 below range_min",
+    ] {
+        assert!(e.contains(part), "{part}: {e}");
+    }
+    // At or above io.max_range_m.
+    let io_max = IoConfig {
+        max_range_m: Some(5.0),
+        ..IoConfig::default()
+    };
+    let e = err(&scans_bag(&[scan_of(vec![6.0; 4])]), &io_max);
+    assert!(e.contains("4 at or above io.max_range_m (5 m)"), "{e}");
+    // One valid reading is enough.
+    let (back, stats) = read_bag(&scans_bag(&[scan_of(vec![f32::INFINITY, 2.0])]), &io).unwrap();
+    assert_eq!((back.len(), stats.valid_points), (1, 1));
+}
+
+/// angle_min, angle_max or angle_increment that is not finite or absurd (a scan turning
+/// 1e30 rad) is an error naming the topic, the message and the field; a finite absurd
+/// value used to be accepted.
+#[test]
+fn absurd_scan_angles_are_errors() {
+    let io = IoConfig::default();
+    let good = scan_of(vec![1.0, 2.0, 3.0]);
+    let one = |f: &dyn Fn(&mut LaserScan)| {
+        let mut s = good.clone();
+        f(&mut s);
+        // Scan 0 is good, scan 1 (message 3) is bad.
+        scans_bag(&[good.clone(), s])
+    };
+    for (what, bag, field) in [
+        (
+            "1e308 (inf as float32)",
+            one(&|s| s.angle_min = 1e308_f64 as f32),
+            "angle_min = inf",
+        ),
+        (
+            "NaN increment",
+            one(&|s| s.angle_increment = f32::NAN),
+            "angle_increment = NaN",
+        ),
+        (
+            "huge increment, one beam",
+            one(&|s| {
+                s.ranges.truncate(1);
+                s.angle_min = 0.0;
+                s.angle_max = 0.0;
+                s.angle_increment = 1e38;
+            }),
+            "angle_increment = 100000000000000000000000000000000000000",
+        ),
+        (
+            "huge angles, one beam",
+            one(&|s| {
+                s.ranges.truncate(1);
+                s.angle_min = 1e30;
+                s.angle_max = 1e30;
+            }),
+            "angle_min = 1000000000000000000000000000000",
+        ),
+        (
+            "zero increment",
+            one(&|s| s.angle_increment = 0.0),
+            "angle_increment = 0",
+        ),
+    ] {
+        let e = err(&bag, &io);
+        assert!(
+            e.contains("topic /scan, message 3: ") && e.contains(field),
+            "{what}: {e}"
+        );
+    }
+    assert!(read_bag(&one(&|_| ()), &io).is_ok());
+}
+
+/// A cycle in the transforms (map -> laser and laser -> map on /tf; or map -> odom ->
+/// base_link -> map) is an error naming the frames of the cycle and the topic. It used
+/// to be accepted and gave the poses of one direction, ignoring the other.
+#[test]
+fn a_cycle_in_the_transforms_is_an_error() {
+    let scans = office();
+    let scans = &scans[..3];
+    let mut bag = Bag::new(None, true);
+    for (i, s) in scans.iter().enumerate() {
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("map", "laser", t_ns(i), planar(s)),
+        );
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("laser", "map", t_ns(i), IDENTITY_PLANAR),
+        );
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "laser"),
+        );
+    }
+    let e = err(&bag.finish(), &IoConfig::default());
+    assert!(
+        e.contains("cycle")
+            && (e.contains("'map' -> 'laser' -> 'map'")
+                || e.contains("'laser' -> 'map' -> 'laser'"))
+            && e.contains("/tf"),
+        "{e}"
+    );
+    // A longer cycle above the laser, with one edge on /tf_static.
+    let mut bag = Bag::new(None, true);
+    bag.put(
+        "/tf_static",
+        ros2::TF_MESSAGE,
+        t_ns(0),
+        &tf("base_link", "laser", t_ns(0), IDENTITY_PLANAR),
+    );
+    bag.put(
+        "/tf_static",
+        ros2::TF_MESSAGE,
+        t_ns(0),
+        &tf("base_link", "map", t_ns(0), IDENTITY_PLANAR),
+    );
+    for (i, s) in scans.iter().enumerate() {
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("map", "odom", t_ns(i), IDENTITY_PLANAR),
+        );
+        bag.put(
+            "/tf",
+            ros2::TF_MESSAGE,
+            t_ns(i),
+            &tf("odom", "base_link", t_ns(i), planar(s)),
+        );
+        bag.put(
+            "/scan",
+            ros2::LASER_SCAN,
+            t_ns(i),
+            &laser_msg(s, t_ns(i), "laser"),
+        );
+    }
+    let e = err(&bag.finish(), &IoConfig::default());
+    assert!(
+        e.contains("cycle")
+            && e.contains("'base_link'")
+            && e.contains("'odom'")
+            && e.contains("'map'")
+            && !e.contains("'laser'")
+            && e.contains("/tf")
+            && e.contains("/tf_static"),
+        "{e}"
+    );
+}
+
+const IDENTITY_PLANAR: Planar = Planar {
+    x: 0.0,
+    y: 0.0,
+    yaw: 0.0,
+};
+
+/// In a complete bag (it ends with its footer and the end magic), a record whose length
+/// runs past the end of the file is damage, an error naming the record's offset, the
+/// length it claims and the file's length. A chunk whose length field was set to 2^63
+/// used to be taken for a cut: "the file is cut short at byte ..." and every message
+/// read.
+#[test]
+fn a_record_longer_than_a_whole_file_is_damage_not_a_cut() {
+    let scans = office();
+    let whole = tf_only(&scans, Some(mcap::Compression::Zstd), true);
+    // The first chunk (opcode 0x06).
+    let mut pos = ros2::MAGIC.len();
+    while whole[pos] != 0x06 {
+        let len = u64::from_le_bytes(whole[pos + 1..pos + 9].try_into().unwrap());
+        pos += 9 + len as usize;
+    }
+    let mut bad = whole.clone();
+    bad[pos + 1..pos + 9].copy_from_slice(&(1u64 << 63).to_le_bytes());
+    let e = err(&bad, &IoConfig::default());
+    assert!(
+        e.contains(&format!(
+            "record at byte {pos} claims 9223372036854775808 bytes, past the end of the file ({} bytes)",
+            whole.len()
+        )),
+        "{e}"
+    );
+    assert!(!e.contains("cut short"), "{e}");
+    // The same bag cut short is still a cut: the scans before it and a warning.
+    let cut = &whole[..whole.len() * 3 / 4];
+    let (part, stats) = read_bag(cut, &IoConfig::default()).unwrap();
+    assert!(!part.is_empty());
+    assert!(
+        stats.warnings.join("; ").contains("cut short at byte"),
+        "{:?}",
+        stats.warnings
+    );
+}

@@ -20,6 +20,10 @@
 //!   mounted on a static offset both work); when they never reach the scan's frame and
 //!   the bag has exactly one Odometry topic, that topic is used as above.
 //!
+//! A cycle in the transforms (`/tf` holding both `map -> laser` and `laser -> map`)
+//! above the fixed frame, a scan's frame or the pose topic's base frame is an error
+//! naming the frames of the cycle and the topics of its transforms.
+//!
 //! Transforms on a topic named `/tf_static` (or ending in `tf_static`) hold for all time;
 //! the others are time series per parent/child pair, looked up at the stamp: the sample
 //! itself when the stamps are equal to the nanosecond, else translation and yaw
@@ -33,13 +37,21 @@
 //!
 //! **Ranges** (REP 117): finite values from `range_min` to `range_max` are returns,
 //! `+inf` and values above `range_max` no-returns, NaN, `-inf` and values below
-//! `range_min` say nothing. The beam count must match `angle_min`, `angle_max` and
-//! `angle_increment` within one beam.
+//! `range_min` say nothing; the readings dropped are counted by reason, and a bag
+//! with no valid reading at all is an error that gives those counts (`+inf`, above
+//! `range_max`, NaN, `-inf`, zero or negative, below `range_min`, scans with no ranges),
+//! as a CARMEN log without one is. `angle_min` and `angle_max` must be finite and within
+//! two turns (4 pi rad), `angle_increment` finite, non-zero and within one turn; else
+//! the error names the topic, the message and the field. The beam count must match
+//! `angle_min`, `angle_max` and `angle_increment` within one beam.
 //!
 //! **Damaged files**: a file cut short (a record running past the end) gives every
 //! message before the cut and a warning in [`LoadStats::warnings`] with the byte offset
 //! and the bytes lost (an error that says so when no scan came before the cut); any
-//! other damage is an error naming the byte offset or the message. The chunks' declared
+//! other damage is an error naming the byte offset or the message. A file that ends
+//! with its footer and the end magic is not cut short: there a record whose length runs
+//! past the end is damage, an error naming the record's offset, the length it claims and
+//! the file's length. The chunks' declared
 //! uncompressed sizes are checked against `io.max_input_bytes` before anything is
 //! decompressed.
 //!
@@ -147,6 +159,8 @@ impl Series {
 #[derive(Debug, Clone)]
 struct Edge {
     parent: String,
+    /// The topics the edge's transforms came from.
+    topics: BTreeSet<String>,
     /// A static transform, or else the time series.
     fixed: Option<Planar>,
     series: Series,
@@ -174,12 +188,14 @@ impl TfTree {
     fn add(
         &mut self,
         t: &cdr::TransformStamped,
+        topic: &str,
         is_static: bool,
     ) -> std::result::Result<(), String> {
         let child = trim(&t.child_frame_id).to_string();
         let parent = trim(&t.header.frame_id).to_string();
         let e = self.edges.entry(child.clone()).or_insert_with(|| Edge {
             parent: parent.clone(),
+            topics: BTreeSet::new(),
             fixed: None,
             series: Series::default(),
         });
@@ -188,6 +204,9 @@ impl TfTree {
                 "frame '{child}' has two parents in the transforms: '{}' and '{parent}'",
                 e.parent
             ));
+        }
+        if !e.topics.contains(topic) {
+            e.topics.insert(topic.to_string());
         }
         if is_static {
             e.fixed = Some(t.transform);
@@ -213,6 +232,55 @@ impl TfTree {
             out.push(e.parent.clone());
         }
         out
+    }
+
+    /// The cycle above `frame`, if its parents lead back to a frame already passed: the
+    /// frames of the cycle from parent to child, the first repeated at the end, and the
+    /// topics of its transforms.
+    fn cycle_above(&self, frame: &str) -> Option<(Vec<String>, BTreeSet<String>)> {
+        let mut seen = vec![frame.to_string()];
+        while let Some(e) = self.edges.get(seen.last().map_or("", |s| s.as_str())) {
+            if let Some(k) = seen.iter().position(|f| f == &e.parent) {
+                let mut cycle = seen[k..].to_vec();
+                let topics = cycle
+                    .iter()
+                    .filter_map(|c| self.edges.get(c))
+                    .flat_map(|e| e.topics.iter().cloned())
+                    .collect();
+                cycle.push(e.parent.clone());
+                cycle.reverse();
+                return Some((cycle, topics));
+            }
+            if seen.len() > 1000 {
+                return None;
+            }
+            seen.push(e.parent.clone());
+        }
+        None
+    }
+
+    /// An error text for a cycle above any of `frames` (see [`TfTree::cycle_above`]).
+    fn check_cycles(&self, frames: &[&str], fixed: &str) -> std::result::Result<(), String> {
+        for frame in frames {
+            let Some((cycle, topics)) = self.cycle_above(frame) else {
+                continue;
+            };
+            let chain = cycle
+                .iter()
+                .map(|f| format!("'{f}'"))
+                .collect::<Vec<_>>()
+                .join(" -> ");
+            let topics = topics.into_iter().collect::<Vec<_>>();
+            let which = if topics.len() == 1 { "topic" } else { "topics" };
+            return Err(format!(
+                "{which} {}: the transforms form a cycle, {chain} (each frame the parent of \
+                 the next), above the frame '{frame}', so the chain from the fixed frame \
+                 '{fixed}' has no root; a transform tree has no cycles: drop one of these \
+                 transforms",
+                topics.join(", ")
+            ));
+        }
+        Ok(())
     }
 
     /// `ancestor_from_frame` at `t` along the chain `up` (from `frame` to `ancestor`).
@@ -270,26 +338,48 @@ struct ChannelInfo {
     encoding: String,
 }
 
+/// True when `buf` ends as a whole MCAP file does: a footer record (opcode 0x02, 20
+/// bytes) and the end magic. A file cut short does not (its last bytes are whatever
+/// record the cut fell into).
+fn ends_whole(buf: &[u8]) -> bool {
+    const FOOTER: usize = 1 + 8 + 20;
+    let n = buf.len();
+    n >= 2 * MAGIC.len() + FOOTER
+        && buf[n - MAGIC.len()..] == MAGIC[..]
+        && buf[n - MAGIC.len() - FOOTER] == 0x02
+        && buf[n - MAGIC.len() - FOOTER + 1..n - MAGIC.len() - FOOTER + 9] == 20u64.to_le_bytes()
+}
+
 /// Where the top-level records of `buf` stop being whole: `None` for a complete file,
 /// else the offset of the first record that runs past the end. Also sums the chunks'
-/// declared uncompressed sizes.
-fn walk_records(buf: &[u8]) -> (Option<usize>, u64) {
+/// declared uncompressed sizes. In a file that ends whole (footer and end magic), a
+/// record running past the end is damage, not a cut: an error text naming it.
+fn walk_records(buf: &[u8]) -> std::result::Result<(Option<usize>, u64), String> {
+    let whole = ends_whole(buf);
     let mut pos = MAGIC.len();
     let mut uncompressed = 0u64;
     while pos < buf.len() {
         if buf.len() - pos < 9 {
             // The end magic is 8 bytes; anything else this short is a cut record.
-            return (
+            return Ok((
                 (buf[pos..] != MAGIC[..buf.len() - pos]).then_some(pos),
                 uncompressed,
-            );
+            ));
         }
         let op = buf[pos];
         let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap_or([0; 8]));
         let body = pos + 9;
         let end = (body as u64).saturating_add(len);
         if end > buf.len() as u64 {
-            return (Some(pos), uncompressed);
+            if whole {
+                return Err(format!(
+                    "record at byte {pos} claims {len} bytes, past the end of the file ({} \
+                     bytes); the file ends with its footer and end magic, so the record \
+                     (opcode {op:#04x}) is damaged, not truncated",
+                    buf.len()
+                ));
+            }
+            return Ok((Some(pos), uncompressed));
         }
         if op == 0x06 && len >= 24 {
             let size = u64::from_le_bytes(buf[body + 16..body + 24].try_into().unwrap_or([0; 8]));
@@ -297,11 +387,11 @@ fn walk_records(buf: &[u8]) -> (Option<usize>, u64) {
         }
         if op == 0x02 {
             // The footer: the end magic follows.
-            return (None, uncompressed);
+            return Ok((None, uncompressed));
         }
         pos = end as usize;
     }
-    (None, uncompressed)
+    Ok((None, uncompressed))
 }
 
 /// Messages of the bag sorted into what the reader needs.
@@ -330,7 +420,7 @@ impl Collected {
 }
 
 fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Result<Collected> {
-    let (cut, uncompressed) = walk_records(buf);
+    let (cut, uncompressed) = walk_records(buf).map_err(|e| bag_error(path, e))?;
     if uncompressed > cfg.max_input_bytes {
         return Err(Error::Limit {
             what: "decompressed chunk bytes the bag declares",
@@ -561,7 +651,7 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
         let transforms = cdr::decode_tf(data)
             .map_err(|e| bag_error(path, format!("topic {t}, message {index}: {e}")))?;
         for tr in &transforms {
-            tree.add(tr, is_static)
+            tree.add(tr, t, is_static)
                 .map_err(|e| bag_error(path, format!("topic {t}, message {index}: {e}")))?;
         }
     }
@@ -580,6 +670,17 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
         .first()
         .map(|(_, s)| trim(&s.header.frame_id).to_string())
         .unwrap_or_default();
+    // A cycle makes the chains ambiguous (`up` stops where it closes): refused.
+    let mut cycles_checked: BTreeSet<String> = BTreeSet::new();
+    let mut no_cycle = |tree: &TfTree, frame: &str| -> Result<()> {
+        if cycles_checked.insert(frame.to_string()) {
+            tree.check_cycles(&[frame], &fixed)
+                .map_err(|e| bag_error(path, e))?;
+        }
+        Ok(())
+    };
+    no_cycle(&tree, &fixed)?;
+    no_cycle(&tree, &sensor_frame)?;
 
     let poses = match &cfg.pose_topic {
         Some(t) => {
@@ -621,6 +722,9 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
             }
         }
     };
+    if let Poses::Topic { base, .. } = &poses {
+        no_cycle(&tree, base)?;
+    }
     if let Poses::Topic {
         topic: pt, base, ..
     } = &poses
@@ -639,9 +743,11 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
 
     let mut scans = Vec::with_capacity(decoded.len());
     let mut no_pose = 0u64;
+    let mut why = Dropped::default();
     for (index, s) in decoded {
         let t = s.header.stamp_ns;
         let frame = trim(&s.header.frame_id);
+        no_cycle(&tree, frame)?;
         let pose = match &poses {
             Poses::Tf => match tree.lookup(&fixed, frame, t) {
                 Ok(p) => Some(p),
@@ -686,7 +792,7 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
                 ),
             ));
         }
-        scans.push(to_scan(&s, pose, cfg, &mut stats));
+        scans.push(to_scan(&s, pose, cfg, &mut stats, &mut why));
     }
     if no_pose > 0 {
         stats
@@ -702,9 +808,25 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
             path: path.to_path_buf(),
         });
     }
+    if stats.valid_points == 0 {
+        return Err(Error::EmptyInput {
+            reason: format!(
+                "topic {topic}: no valid readings in {} scans ({} beams): {}",
+                scans.len(),
+                stats.beams,
+                why.describe(cfg)
+            ),
+            path: path.to_path_buf(),
+        });
+    }
     stats.scans = scans.len() as u64;
     Ok((scans, stats))
 }
+
+/// Largest `angle_min` / `angle_max` magnitude accepted, radians: two turns.
+const MAX_ANGLE_RAD: f64 = 4.0 * std::f64::consts::PI;
+/// Largest `angle_increment` magnitude accepted, radians: one turn.
+const MAX_INCREMENT_RAD: f64 = 2.0 * std::f64::consts::PI;
 
 fn check_beams(
     s: &LaserScan,
@@ -726,10 +848,23 @@ fn check_beams(
             cfg.max_beams_per_scan
         )));
     }
-    if !(lo.is_finite() && hi.is_finite() && inc.is_finite() && inc != 0.0) {
-        return Err(fail(format!(
-            "angle_min {lo}, angle_max {hi}, angle_increment {inc}: expected finite angles and a non-zero increment"
-        )));
+    // Each angle by name: finite, within MAX_ANGLE_RAD, and the increment not zero and
+    // at most a turn (REP 117 angles are in [-pi, pi]; some drivers use [0, 2 pi]).
+    for (field, v, limit) in [
+        ("angle_min", s.angle_min, MAX_ANGLE_RAD),
+        ("angle_max", s.angle_max, MAX_ANGLE_RAD),
+        ("angle_increment", s.angle_increment, MAX_INCREMENT_RAD),
+    ] {
+        if !v.is_finite() || f64::from(v).abs() > limit {
+            return Err(fail(format!(
+                "{field} = {v}: expected a finite angle within +-{limit:.3} rad"
+            )));
+        }
+    }
+    if inc == 0.0 {
+        return Err(fail(
+            "angle_increment = 0: expected a non-zero increment".to_string(),
+        ));
     }
     let expected = (hi - lo) / inc + 1.0;
     if n > 0 && (expected - n as f64).abs() > 1.5 {
@@ -740,20 +875,90 @@ fn check_beams(
     Ok(())
 }
 
-fn to_scan(s: &LaserScan, pose: Planar, cfg: &IoConfig, stats: &mut LoadStats) -> Scan {
+/// Readings of a bag dropped, by the REP 117 reason; summed into
+/// [`LoadStats::dropped`] and named in the error when no reading is left.
+#[derive(Debug, Default)]
+struct Dropped {
+    inf: u64,
+    above_max: u64,
+    above_user_max: u64,
+    nan: u64,
+    neg_inf: u64,
+    non_positive: u64,
+    below_min: u64,
+    /// Scans with no ranges at all.
+    empty_scans: u64,
+}
+
+impl Dropped {
+    /// "30 +inf (no return), 2 NaN", the reasons that occur.
+    fn describe(&self, cfg: &IoConfig) -> String {
+        let user = cfg
+            .max_range_m
+            .map(|m| format!("at or above io.max_range_m ({m} m)"))
+            .unwrap_or_default();
+        let parts: Vec<String> = [
+            (self.inf, "+inf (no return)"),
+            (self.above_max, "above range_max (no return)"),
+            (self.above_user_max, user.as_str()),
+            (self.nan, "NaN"),
+            (self.neg_inf, "-inf"),
+            (self.non_positive, "zero or negative"),
+            (self.below_min, "below range_min"),
+            (self.empty_scans, "scans with no ranges"),
+        ]
+        .into_iter()
+        .filter(|(n, _)| *n > 0)
+        .map(|(n, what)| format!("{n} {what}"))
+        .collect();
+        if parts.is_empty() {
+            "nothing dropped".into()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
+fn to_scan(
+    s: &LaserScan,
+    pose: Planar,
+    cfg: &IoConfig,
+    stats: &mut LoadStats,
+    why: &mut Dropped,
+) -> Scan {
     let user_max = cfg.max_range_m.map(|m| m as f32);
+    if s.ranges.is_empty() {
+        why.empty_scans += 1;
+    }
     let ranges_m: Vec<f32> = s
         .ranges
         .iter()
         .map(|&r| {
             if r.is_nan() || r == f32::NEG_INFINITY {
                 stats.dropped.non_finite += 1;
+                if r.is_nan() {
+                    why.nan += 1;
+                } else {
+                    why.neg_inf += 1;
+                }
                 f32::NAN
             } else if r == f32::INFINITY || r > s.range_max || user_max.is_some_and(|m| r >= m) {
                 stats.dropped.max_range += 1;
+                if r == f32::INFINITY {
+                    why.inf += 1;
+                } else if r > s.range_max {
+                    why.above_max += 1;
+                } else {
+                    why.above_user_max += 1;
+                }
                 NO_RETURN
             } else if r <= 0.0 || r < s.range_min {
                 stats.dropped.non_positive += 1;
+                if r <= 0.0 {
+                    why.non_positive += 1;
+                } else {
+                    why.below_min += 1;
+                }
                 f32::NAN
             } else {
                 stats.valid_points += 1;
@@ -983,10 +1188,16 @@ mod tests {
             child_frame_id: child.into(),
             transform: Planar { x, y: 0.0, yaw },
         };
-        tree.add(&tr("map", "odom", 1.0, std::f64::consts::FRAC_PI_2), true)
+        tree.add(
+            &tr("map", "odom", 1.0, std::f64::consts::FRAC_PI_2),
+            "/tf_static",
+            true,
+        )
+        .unwrap();
+        tree.add(&tr("odom", "base_link", 2.0, 0.0), "/tf_static", true)
             .unwrap();
-        tree.add(&tr("odom", "base_link", 2.0, 0.0), true).unwrap();
-        tree.add(&tr("base_link", "laser", 0.5, 0.0), true).unwrap();
+        tree.add(&tr("base_link", "laser", 0.5, 0.0), "/tf_static", true)
+            .unwrap();
         tree.finish();
         let p = tree.lookup("map", "laser", 0).ok().unwrap();
         assert!(
@@ -997,7 +1208,10 @@ mod tests {
         let q = tree.lookup("laser", "map", 0).ok().unwrap();
         let id = compose(&p, &q);
         assert!(id.x.abs() < 1e-12 && id.y.abs() < 1e-12 && id.yaw.abs() < 1e-12);
-        assert!(tree.add(&tr("world", "odom", 0.0, 0.0), true).is_err());
+        assert!(
+            tree.add(&tr("world", "odom", 0.0, 0.0), "/tf_static", true)
+                .is_err()
+        );
         assert!(!tree.connected("map", "camera"));
     }
 }
