@@ -144,19 +144,7 @@ fn icp_on_drifted_logs() {
 /// off, the wide search must be what closes it.
 #[test]
 fn default_icp_meets_the_bound_on_every_log() {
-    let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
-    for rel in [
-        "fr079-gfs/freiburg-079-corrected.log.gz",
-        "fr101-gfs/freiburg-101-corrected.log.gz",
-        "intel-gfs/intel-corrected.log.gz",
-        "aces-gfs/aces-corrected.log.gz",
-        "csail-gfs/csail-corrected.log.gz",
-    ] {
-        if let Some(p) = shared_file_or_skip("default_icp_meets_the_bound_on_every_log", rel) {
-            logs.push((rel.split('/').next().unwrap().to_string(), p));
-        }
-    }
-    for (name, path) in logs {
+    for (name, path) in table_logs("default_icp_meets_the_bound_on_every_log") {
         let scans = scans_of(&path);
         let base = build(scans.clone(), false, 2).report.error.mean_m;
         for seed in [1, 2] {
@@ -580,8 +568,8 @@ fn final_paths_hold_the_chosen_trajectory() {
     );
 }
 
-/// The logs of the README's registration tables: the simulated office and the five
-/// drifted shared logs (each skipped loudly, for `test`, when absent).
+/// The logs of the README's registration tables and of the ICP bound test: the
+/// simulated office and the five shared logs (each skipped loudly, for `test`, when absent).
 fn table_logs(test: &str) -> Vec<(String, PathBuf)> {
     let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
     for rel in [
