@@ -504,27 +504,23 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     // A registration flag for a registration that will not run is a mistake, not a
     // no-op (the method may come from the config file too).
-    let fastslam_flags = [
-        (args.landmarks.is_some(), "--landmarks"),
-        (args.association.is_some(), "--association"),
-        (args.proposal.is_some(), "--proposal"),
-        (args.particles.is_some(), "--particles"),
-        (args.seed.is_some(), "--seed"),
-    ];
     use crate::register::Register;
-    for (given, flag, needs, method) in fastslam_flags
-        .iter()
-        .map(|&(g, f)| (g, f, "--register fastslam", Register::Fastslam))
-        .chain([(
-            args.no_loop_closure,
-            "--no-loop-closure",
-            "--register icp",
-            Register::Icp,
-        )])
-    {
+    for (given, flag, method) in [
+        (args.landmarks.is_some(), "--landmarks", Register::Fastslam),
+        (
+            args.association.is_some(),
+            "--association",
+            Register::Fastslam,
+        ),
+        (args.proposal.is_some(), "--proposal", Register::Fastslam),
+        (args.particles.is_some(), "--particles", Register::Fastslam),
+        (args.seed.is_some(), "--seed", Register::Fastslam),
+        (args.no_loop_closure, "--no-loop-closure", Register::Icp),
+    ] {
         if given && cfg.register.method != Some(method) {
             return Err(Error::Config(format!(
-                "{flag} is a setting of {needs}, which this build does not run"
+                "{flag} is a setting of --register {}, which this build does not run",
+                crate::register::value_name(method)
             )));
         }
     }
@@ -615,29 +611,6 @@ fn drift(args: DriftArgs) -> Result<()> {
     let bytes = if is_mcap {
         crate::io::ros2::write_bag(&drifted, &crate::io::ros2::BagOptions::default())?
     } else {
-        // FLASER has no beam angles: a reader assumes them from the beam count.
-        for (k, s) in drifted.iter().enumerate() {
-            let (min, inc) = crate::io::carmen::flaser_angles(s.ranges_m.len());
-            if (s.angle_min_rad - min).abs() > 1e-6 || (s.angle_increment_rad - inc).abs() > 1e-6 {
-                return Err(Error::Io {
-                    action: "writing log",
-                    source: std::io::Error::new(
-                        std::io::ErrorKind::InvalidInput,
-                        format!(
-                            "scan {k}: {} beams from {:.4} rad every {:.6} rad, which FLASER (beam \
-                         angles implied by the count: {:.4} rad every {:.6} rad) cannot hold; \
-                         write a .mcap instead",
-                            s.ranges_m.len(),
-                            s.angle_min_rad,
-                            s.angle_increment_rad,
-                            min,
-                            inc
-                        ),
-                    ),
-                    path: args.output.clone(),
-                });
-            }
-        }
         let mut text = Vec::new();
         crate::io::carmen::write_flaser(&mut text, &drifted, 81.91).map_err(|source| {
             Error::Io {

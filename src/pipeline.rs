@@ -143,10 +143,7 @@ pub fn run_input_observed(
                                 crate::register::fastslam::Proposal::Lines => "2.0",
                             },
                             cfg.register.fastslam.landmarks,
-                            match cfg.register.fastslam.association {
-                                crate::register::fastslam::Association::Nn => "nn",
-                                crate::register::fastslam::Association::Ml => "ml",
-                            },
+                            crate::register::value_name(cfg.register.fastslam.association),
                             cfg.register.fastslam.particles
                         ),
                         scans: scans.len(),

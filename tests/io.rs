@@ -828,8 +828,9 @@ fn writing_a_non_finite_pose_is_an_error() {
             y_m: 0.0,
             theta_rad: 0.0,
         },
-        angle_min_rad: -1.0,
-        angle_increment_rad: 1.0,
+        // FLASER's own layout for 3 beams (-90 degrees every 90), so only the pose is wrong.
+        angle_min_rad: -std::f64::consts::FRAC_PI_2,
+        angle_increment_rad: std::f64::consts::FRAC_PI_2,
         ranges_m: vec![1.0, 2.0, 3.0],
     };
     let mut out = Vec::new();

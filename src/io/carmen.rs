@@ -534,15 +534,30 @@ fn describe(kinds: &std::collections::BTreeMap<String, u64>) -> String {
 
 /// Writes `scans` as `FLASER` lines (the registered pose in both pose fields), with
 /// no-return and invalid readings written as `no_return_m` (CARMEN's sentinel, e.g.
-/// 81.91). A scan whose pose is not finite is an [`std::io::ErrorKind::InvalidData`]
-/// error naming the scan and the field, before anything of that scan is written (the
-/// reader refuses such a line, so the log would not load back).
+/// 81.91). A scan whose pose is not finite, or whose beam angles FLASER cannot hold
+/// (they are implied by the beam count, [`flaser_angles`]), is an
+/// [`std::io::ErrorKind::InvalidData`] error naming the scan, before anything of that
+/// scan is written: the log would not load back, or its beams would point elsewhere.
 pub fn write_flaser(out: &mut impl Write, scans: &[Scan], no_return_m: f32) -> std::io::Result<()> {
     for (k, s) in scans.iter().enumerate() {
         if let Some((field, v)) = s.world_from_sensor.non_finite() {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
                 format!("scan {k}: pose {field} = {v}, expected finite (not written)"),
+            ));
+        }
+        let (min, inc) = flaser_angles(s.ranges_m.len());
+        if (s.angle_min_rad - min).abs() > 1e-6 || (s.angle_increment_rad - inc).abs() > 1e-6 {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "scan {k}: {} beams from {:.4} rad every {:.6} rad, which FLASER (beam \
+                     angles implied by the count: {min:.4} rad every {inc:.6} rad) cannot \
+                     hold; write a .mcap instead",
+                    s.ranges_m.len(),
+                    s.angle_min_rad,
+                    s.angle_increment_rad,
+                ),
             ));
         }
         write!(out, "FLASER {}", s.ranges_m.len())?;

@@ -68,6 +68,13 @@ pub enum Register {
     Fastslam,
 }
 
+/// The name a value enum has on the command line and in config files (`icp`, `nn`).
+pub(crate) fn value_name(v: impl clap::ValueEnum) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
+}
+
 /// Parameters of registration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
