@@ -1135,9 +1135,9 @@ fn eval(args: EvalArgs) -> Result<()> {
         cfg.grid.enabled = false;
     }
     cfg.validate()?;
-    let (_, mut segments) = crate::eval::read_line_map(&args.map)?;
+    let (_, mut segments) = crate::eval::read_line_map(&args.map, cfg.io.max_input_bytes)?;
     let truth = match &args.truth {
-        Some(t) => Some(crate::eval::read_line_map(t)?.1),
+        Some(t) => Some(crate::eval::read_line_map(t, cfg.io.max_input_bytes)?.1),
         None => None,
     };
     let static_map = match &args.log {
@@ -1231,7 +1231,7 @@ fn render_map(args: RenderArgs) -> Result<()> {
     }
     args.view.apply(&mut cfg.render);
     cfg.validate()?;
-    let (json, segments) = crate::eval::read_line_map(&args.map)?;
+    let (json, segments) = crate::eval::read_line_map(&args.map, cfg.io.max_input_bytes)?;
     let (input, _) = crate::io::load(&args.log, &cfg.io)?;
     let (map, _) =
         crate::pipeline::static_points(input, &cfg.grid).map_err(|e| e.in_file(&args.log))?;

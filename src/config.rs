@@ -306,7 +306,14 @@ impl Config {
                 p => format!("{p}: {}", e.inner()),
             })
         };
-        parsed.map_err(|e| Error::Config(format!("{e}: {}", path.display())))
+        let cfg: Config = parsed.map_err(|e| Error::Config(format!("{e}: {}", path.display())))?;
+        // Checked here too, so an out-of-range value names the file it came from (the
+        // run checks again after the command-line flags are applied).
+        cfg.validate().map_err(|e| match e {
+            Error::Config(m) => Error::Config(format!("{m}: {}", path.display())),
+            e => e,
+        })?;
+        Ok(cfg)
     }
 }
 
@@ -406,14 +413,17 @@ mod tests {
         assert!(e.contains("object") && e.contains("c.json"), "{e}");
     }
 
-    /// The validation error of a config file `name` holding `text`.
+    /// The error of reading a config file `name` holding `text`, which validates it.
     fn invalid(name: &str, text: &str) -> String {
         let (_d, p) = write(name, text);
-        let cfg = Config::from_file(&p).unwrap();
-        cfg.validate().unwrap_err().to_string()
+        let e = Config::from_file(&p).unwrap_err().to_string();
+        assert!(e.ends_with(name), "{e}");
+        e
     }
 
-    /// Issue 11: negative, NaN and zero thresholds are errors naming the key and unit.
+    /// Issue 11: negative, NaN and zero thresholds are errors naming the key and unit,
+    /// and the config file when it held them (they used to name the key only, checked
+    /// after the flags were applied).
     #[test]
     fn bad_thresholds_are_errors() {
         assert!(Config::default().validate().is_ok());

@@ -648,26 +648,11 @@ pub fn evaluate_truth(
 
 /// Reads a map JSON file, plain or gzipped ([`LineMapJson`]: a linemap map, the
 /// simulator's truth, or any file with `segments` of `start` and `end`) into segments. Segments without a
-/// covariance get a zero one. Errors name the file, line and column.
-pub fn read_line_map(path: &Path) -> Result<(LineMapJson, Vec<Segment>)> {
-    use std::io::Read;
-    let io_err = |source| Error::Io {
-        action: "reading map",
-        source,
-        path: path.to_path_buf(),
-    };
-    let bytes = std::fs::read(path).map_err(io_err)?;
-    // Gzipped maps (by the magic bytes) are read too.
-    let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&bytes[..])
-            .take(1 << 30)
-            .read_to_end(&mut out)
-            .map_err(io_err)?;
-        out
-    } else {
-        bytes
-    };
+/// covariance get a zero one. The file is read as an input is ([`crate::io::read_input`]):
+/// at most `max_bytes` (`io.max_input_bytes`), after decompression for a gzip, from a
+/// file, a pipe or a device alike. Errors name the file, line and column.
+pub fn read_line_map(path: &Path, max_bytes: u64) -> Result<(LineMapJson, Vec<Segment>)> {
+    let (bytes, _) = crate::io::read_bounded(path, max_bytes, "reading map")?;
     let text = String::from_utf8(bytes).map_err(|e| Error::Parse {
         line: 0,
         field: "text".into(),

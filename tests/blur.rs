@@ -26,7 +26,8 @@ fn build(stem: &str, cfg: &Config) -> (Output, Vec<Segment>, TruthEval) {
 
 fn build_eval(stem: &str, cfg: &Config, eval: &EvalConfig) -> (Output, Vec<Segment>, TruthEval) {
     let out = linemap::run(&repo(&format!("data/{stem}.log.gz")), cfg).expect("builds");
-    let (_, truth) = read_line_map(&repo(&format!("data/{stem}.truth.json"))).expect("truth");
+    let (_, truth) =
+        read_line_map(&repo(&format!("data/{stem}.truth.json")), u64::MAX).expect("truth");
     let e = evaluate_truth(&out.segments, &truth, Some(&out.map.points), eval);
     (out, truth, e)
 }

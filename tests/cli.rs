@@ -117,6 +117,36 @@ fn eval_errors_name_the_file() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// `eval` and `render` read the map under `io.max_input_bytes`: an endless map
+/// (`/dev/zero`) is refused at the limit with the file and the key named, instead of
+/// being read until memory runs out.
+#[cfg(unix)]
+#[test]
+fn an_endless_map_is_refused_at_the_input_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("small.json");
+    write(&cfg, r#"{"io": {"max_input_bytes": 1048576}}"#);
+    let log = dir.path().join("pts.txt");
+    write(&log, "0 0\n1 0\n");
+    for args in [
+        vec!["eval", "/dev/zero"],
+        vec!["render", "/dev/zero", "--log"],
+    ] {
+        let mut cmd = linemap();
+        cmd.args(&args);
+        if args[0] == "render" {
+            cmd.arg(&log).arg("-o").arg(dir.path().join("out.png"));
+        }
+        let out = cmd.arg("--config").arg(&cfg).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("/dev/zero") && err.contains("io.max_input_bytes"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
 #[test]
 fn compare_reports_failures_without_crashing() {
     // A folder without logs is an error; a broken log is reported as failed.

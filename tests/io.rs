@@ -846,3 +846,28 @@ fn writing_a_non_finite_pose_is_an_error() {
     assert_eq!(text.lines().count(), 1, "{text}");
     assert!(!text.contains("NaN"), "{text}");
 }
+
+/// Map files (`eval`, `render`, `compare`'s truth) are read under the input limit too:
+/// a map from a pipe over `io.max_input_bytes` is refused with the file and the key
+/// named (it used to be read whole, so `eval /dev/zero` had no bound), and one under it
+/// reads as a file does.
+#[cfg(unix)]
+#[test]
+fn map_files_are_bounded_by_the_input_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let big = pipe_of(dir.path(), "big.map.fifo", vec![b' '; 3 << 20]);
+    let err = linemap::eval::read_line_map(&big, 1 << 20)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("exceeds the limit of 1048576")
+            && err.contains("io.max_input_bytes")
+            && err.contains("big.map.fifo"),
+        "{err}"
+    );
+    let map = br#"{"segments": [{"start": [0, 0], "end": [1, 0]}]}"#.to_vec();
+    let ok = pipe_of(dir.path(), "ok.map.fifo", map);
+    let (_, segments) = linemap::eval::read_line_map(&ok, 1 << 20).unwrap();
+    assert_eq!(segments.len(), 1);
+}

@@ -126,7 +126,7 @@ fn scanlines_writes_every_scans_lines() {
 fn the_incremental_map_with_each_scan_extractor() {
     use linemap::eval::{EvalConfig, evaluate_truth, read_line_map};
     let repo = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let (_, truth) = read_line_map(&repo.join("data/office.truth.json")).unwrap();
+    let (_, truth) = read_line_map(&repo.join("data/office.truth.json"), u64::MAX).unwrap();
     for name in linemap::scan_lines::names() {
         let mut cfg = linemap::Config::default();
         cfg.extract.incremental.scan_extractor = Some(name.to_string());

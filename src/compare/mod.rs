@@ -442,7 +442,7 @@ fn compare_one(
 
     let tp = truth_path(input);
     let truth = if tp.is_file() {
-        match crate::eval::read_line_map(&tp) {
+        match crate::eval::read_line_map(&tp, cfg.io.max_input_bytes) {
             Ok((_, t)) => {
                 ds.truth = Some(tp);
                 Some(t)
@@ -499,7 +499,8 @@ pub fn compare_map(
                     let plain = dir.join(format!("{name}.{method}.lines.json"));
                     let gz = dir.join(format!("{name}.{method}.lines.json.gz"));
                     let path = if plain.is_file() { plain } else { gz };
-                    let (_, mut segs) = crate::eval::read_line_map(&path).ok()?;
+                    let (_, mut segs) =
+                        crate::eval::read_line_map(&path, cfg.io.max_input_bytes).ok()?;
                     crate::merge::observe(&mut segs, map, &cfg.merge);
                     Some(crate::eval::duplicates(&segs, &cfg.eval).share)
                 });

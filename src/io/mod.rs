@@ -215,6 +215,11 @@ pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, Loa
 /// whose size is not known in advance too (pipes, `/dev/zero`, `<(...)`): reading stops
 /// one byte past the limit. Returns the bytes and whether they were gzipped.
 pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
+    read_bounded(path, max_bytes, "reading input")
+}
+
+/// [`read_input`] with its own words for a failed read (`action`, as "reading map").
+pub fn read_bounded(path: &Path, max_bytes: u64, action: &'static str) -> Result<(Vec<u8>, bool)> {
     let io_error = |action: &'static str| {
         move |source| Error::Io {
             action,
@@ -222,11 +227,11 @@ pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
             path: path.to_path_buf(),
         }
     };
-    let mut file = std::fs::File::open(path).map_err(io_error("reading input"))?;
-    let meta = file.metadata().map_err(io_error("reading input"))?;
+    let mut file = std::fs::File::open(path).map_err(io_error(action))?;
+    let meta = file.metadata().map_err(io_error(action))?;
     if meta.is_dir() {
         return Err(Error::Unsupported {
-            reason: "is a directory; expected a CARMEN log or a point file".into(),
+            reason: "is a directory; expected a file".into(),
             path: path.to_path_buf(),
         });
     }
@@ -248,7 +253,7 @@ pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
     (&mut file)
         .take(2)
         .read_to_end(&mut magic)
-        .map_err(io_error("reading input"))?;
+        .map_err(io_error(action))?;
     let gzip = magic == [0x1f, 0x8b];
     // The file's own bytes are bounded in both cases, so a pipe of empty gzip members
     // cannot run forever either.
@@ -257,8 +262,7 @@ pub fn read_input(path: &Path, max_bytes: u64) -> Result<(Vec<u8>, bool)> {
         .chain(file)
         .take(max_bytes.saturating_add(1));
     if !gzip {
-        let (out, over) =
-            read_capped(raw, max_bytes, meta.len()).map_err(io_error("reading input"))?;
+        let (out, over) = read_capped(raw, max_bytes, meta.len()).map_err(io_error(action))?;
         if over {
             return Err(too_large(FILE_BYTES, max_bytes.saturating_add(1)));
         }
