@@ -117,6 +117,14 @@
 //!   there. On fr101 it is 0.095 (model I, chosen 0.134): the weights missed a path
 //!   that would. The paths still differ on the last 136-440 scans of aces and csail
 //!   ([`FastSlamStats::diverse_scans`]), so resampling had not left one history.
+//!   Choosing the final path by how crisp its point map is instead of by weight (the
+//!   fewest distinct 10 cm cells hit by all returns, which needs no reference; a
+//!   script outside the repository, 2026-12-17, seeds 1-3, means; weight -> crisp):
+//!   fr101 I 0.134 -> 0.112 (bound 0.103), csail I 0.314 -> 0.287, csail III 0.301 ->
+//!   0.306, aces II 0.766 -> 0.756, aces I 0.909 -> 0.905, intel I 0.151 -> 0.149,
+//!   office I 0.033 -> 0.033 (5 cm or 20 cm cells: fr101 0.112 / 0.111). It meets no
+//!   bound the weights miss, costs a pass over every return per distinct path, and was
+//!   not kept.
 //! - *Per-scan lines.* RANSAC gives 3-5 lines a scan on these logs (intel 3.6, aces
 //!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
 //!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
