@@ -369,7 +369,7 @@ pub struct SynthArgs {
     #[arg(long, num_args = 2, value_names = ["SIGMA_M", "SIGMA_DEG"])]
     pub pose_noise: Option<Vec<f64>>,
     /// Wall thickness, metres: the office's walls and free-standing wall pieces get two
-    /// faces this far apart (0: walls without thickness).
+    /// faces this far apart, at most 0.5 (0: walls without thickness).
     #[arg(long, default_value_t = 0.0)]
     pub wall_thickness: f64,
     /// Hall only: a glass pane between two pillars returns this share of the beams (0 to
@@ -1248,6 +1248,9 @@ fn render_map(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// The thickest walls `synth` builds, metres.
+const MAX_WALL_THICKNESS_M: f64 = 0.5;
+
 fn synth(args: SynthArgs) -> Result<()> {
     let (pose_noise_m, pose_noise_deg) = match args.pose_noise.as_deref() {
         Some(&[m, deg]) => (m, deg),
@@ -1263,6 +1266,15 @@ fn synth(args: SynthArgs) -> Result<()> {
                 "{name} must be a finite number >= 0, got {v}"
             )));
         }
+    }
+    // Half of it stays clear of the furniture (at least 0.3 m from the walls) and of the
+    // robot's path; thicker walls would overlap them and close the doors.
+    if args.wall_thickness > MAX_WALL_THICKNESS_M {
+        return Err(Error::Config(format!(
+            "--wall-thickness must be at most {MAX_WALL_THICKNESS_M} m (thicker walls would \
+             overlap the office's furniture and the robot's path), got {}",
+            args.wall_thickness
+        )));
     }
     for (name, v) in [("--glass", args.glass), ("--parked", args.parked)] {
         if !(0.0..=1.0).contains(&v) {

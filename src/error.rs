@@ -65,7 +65,7 @@ pub enum Error {
         reason: String,
     },
     /// A stage ran out of a configured limit.
-    #[error("{what}: {} exceeds the limit of {limit} (raise {setting} in the config)", count_text(*got))]
+    #[error("{what}: {} the limit of {limit} (raise {setting} in the config)", over_text(*got))]
     Limit {
         /// What was counted.
         what: &'static str,
@@ -113,12 +113,13 @@ impl Error {
     }
 }
 
-/// A count for a message: saturated counts (`u64::MAX`) read "too many to count".
-fn count_text(n: u64) -> String {
+/// A count over a limit, for a message: "N exceeds", and for a saturated count
+/// (`u64::MAX`) "too many to count, over".
+fn over_text(n: u64) -> String {
     if n == u64::MAX {
-        "too many to count".into()
+        "too many to count, over".into()
     } else {
-        n.to_string()
+        format!("{n} exceeds")
     }
 }
 

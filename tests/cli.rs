@@ -300,6 +300,44 @@ fn build_exports_and_eval_of_the_office_log() {
     assert!(v["points"].as_u64().unwrap() > 1000);
 }
 
+/// `synth`'s world options are checked before anything is simulated: a share outside
+/// 0..1, a NaN noise and walls thicker than the rooms allow (they used to be built: 1e9
+/// m walls gave 92 million km of truth walls) are errors naming the flag, and nothing is
+/// written.
+#[test]
+fn synth_refuses_impossible_worlds() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, flag) in [
+        (vec!["--wall-thickness", "0.6"], "--wall-thickness"),
+        (vec!["--wall-thickness", "1e9"], "--wall-thickness"),
+        (vec!["--pose-noise", "nan", "0.3"], "--pose-noise"),
+        (vec!["--parked", "2"], "--parked"),
+    ] {
+        let out = linemap()
+            .arg("synth")
+            .args(&args)
+            .arg("--out-dir")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    // The bound itself is accepted.
+    let out = linemap()
+        .args(["synth", "--wall-thickness", "0.5", "-q", "--out-dir"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Issue 15: `synth` and `compare` with their default paths, run in a copy of the
 /// repository's `data/` and `maps/`, write under `out/` and change no committed file.
 #[test]
