@@ -1090,19 +1090,41 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
             String::new()
         };
         say!(
-            "{}: {} points{dynamic}, {} segments ({:.1} m), error {:.2} cm mean / {:.2} cm p95, {:.3} s; wrote {} files {}{stale}",
+            "{}: {} points{dynamic}, {} segments ({:.1} m), {}, {:.3} s; wrote {} files {}{stale}",
             input.display(),
             r.points,
             r.segments.count,
-            r.segments.total_length_m,
-            r.error.mean_m * 100.0,
-            r.error.p95_m * 100.0,
+            // An empty sum of floats is -0.0.
+            r.segments.total_length_m + 0.0,
+            error_summary(&r.error),
             r.timings_secs.total,
             written.len(),
             args.out_dir.join(format!("{stem}.*")).display(),
         );
     }
     Ok(out.report)
+}
+
+/// The per-point error for the summary line: mean and p95 of the points within
+/// `max_distance_m` of a segment, and what share they are when not all.
+fn error_summary(e: &crate::report::ErrorStats) -> String {
+    if e.points_within == 0 {
+        return format!("no point within {} m of a segment", e.max_distance_m);
+    }
+    let share = if e.points_within < e.points {
+        format!(
+            " of the {:.1} % of points within {} m",
+            e.fraction_within * 100.0,
+            e.max_distance_m
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "error {:.2} cm mean / {:.2} cm p95{share}",
+        e.mean_m * 100.0,
+        e.p95_m * 100.0
+    )
 }
 
 /// What `linemap eval` prints.

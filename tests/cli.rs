@@ -951,6 +951,43 @@ fn help_texts_cite_papers_by_name() {
     assert!(all.contains("Nguyen et al."), "no paper named");
 }
 
+/// The summary line's error says which points it is over: all (nothing added), some
+/// (the share within 1 m of a segment), or none, instead of a mean of 0.00 cm over no
+/// points, and an empty map's length is 0.0 m, not -0.0 m.
+#[test]
+fn the_summary_line_says_which_points_its_error_is_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = |name: &str, text: &str| {
+        let input = dir.path().join(name);
+        write(&input, text);
+        let out = linemap()
+            .args(["build", "--method", "offline", "--out-dir"])
+            .arg(dir.path())
+            .arg(&input)
+            .output()
+            .unwrap();
+        assert_success(&out);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let wall: String = (0..300)
+        .map(|i| format!("{} 0\n", f64::from(i) * 0.01))
+        .collect();
+    let all = summary("wall.txt", &wall);
+    assert!(all.contains("cm p95,") && !all.contains("within"), "{all}");
+    // One point in 100 lies 10 m off: the error is over the other 99.
+    let stray: String = (0..3).map(|k| format!("{k} 10\n")).collect();
+    let some = summary("stray.txt", &format!("{wall}{stray}"));
+    assert!(
+        some.contains("of the 99.0 % of points within 1 m"),
+        "{some}"
+    );
+    let none = summary("two.txt", "0 0\n1 0\n");
+    assert!(
+        none.contains("0 segments (0.0 m)") && none.contains("no point within 1 m of a segment"),
+        "{none}"
+    );
+}
+
 /// Issue 15: with stderr not a terminal (a file, a pipe), a build names each stage
 /// with its time as it ends, in order, then one summary line.
 #[test]

@@ -51,8 +51,10 @@
 //! # The model
 //!
 //! A point `z` has density `p(z) = π₀ u + Σⱼ πⱼ qⱼ(z)`, with `u = 1 / A` uniform over
-//! the points' bounding box (the outlier component: clutter and people do not drag
-//! lines) and
+//! the points' bounding box, each side at least 1 m (the outlier component: clutter and
+//! people do not drag lines; with a floor on the area alone, the points of one straight
+//! wall, whose box is a sliver, had an outlier density above any line's once the wall
+//! was longer than about 13 m at σ = 3 cm, and EM kept no component) and
 //!
 //! ```text
 //! qⱼ(z) = N(d(z, θⱼ); σ) / Lⱼ'       N the 1-D Gaussian of Sack & Burgard eq. 3
@@ -256,6 +258,12 @@ const CHUNK: usize = 1 << 16;
 const MIN_OUTLIER_WEIGHT: f64 = 1e-4;
 /// A component with less responsibility than this is dropped.
 const MIN_COMPONENT_WEIGHT: f64 = 2.0;
+
+/// The area `A` of the outlier component's uniform density: the bounding box `lo..hi`,
+/// each side at least 1 m.
+fn outlier_area(lo: Point2, hi: Point2) -> f64 {
+    (hi.x - lo.x).max(1.0) * (hi.y - lo.y).max(1.0)
+}
 
 /// One line component.
 #[derive(Debug, Clone)]
@@ -1218,7 +1226,7 @@ impl EmConfig {
         let t_all = Instant::now();
         let mut model = self.initial(map, incremental, merge, stats)?;
         let n = map.points.len() as f64;
-        let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(1.0);
+        let area = outlier_area(lo, hi);
         let groups = Groups::new(
             &map.points,
             &vec![None; map.points.len()],
@@ -1366,6 +1374,22 @@ mod tests {
         assert!((segs[0].length() - 5.0f64.hypot(0.5)).abs() < 0.05);
     }
 
+    /// A plain point file of one long straight wall is one segment. Its bounding box is
+    /// a sliver; with the outlier area floored as a whole (1 m²) instead of per side,
+    /// the uniform density beat every line longer than about 13 m and EM kept nothing.
+    #[test]
+    fn long_lone_wall_is_one_segment() {
+        let mut rng = SplitMix64::new(4);
+        let map = PointMap {
+            points: wall((0.0, 0.0), (60.0, 0.0), 6000, 0.005, &mut rng),
+            scans: Vec::new(),
+        };
+        let mut st = MethodStats::new();
+        let segs = EmConfig::default().extract(&map, &mut st).unwrap();
+        assert_eq!(segs.len(), 1, "{segs:?} {st:?}");
+        assert!((segs[0].length() - 60.0).abs() < 0.1, "{segs:?}");
+    }
+
     /// Point groups change the EM steps' points, not the result's: two crossing walls
     /// sampled densely (most 1.5 cm squares hold several points) give the same segments
     /// with and without groups, each with the support of its own points.
@@ -1431,7 +1455,7 @@ mod tests {
             n_points: pts.len() as f64,
             lo,
             hi,
-            log_u: -((hi.x - lo.x) * (hi.y - lo.y)).ln(),
+            log_u: -outlier_area(lo, hi).ln(),
             penalty: 2.5 * (pts.len() as f64).ln(),
             dens: vec![0.0; pts.len()],
         };
