@@ -374,6 +374,41 @@ fn fastslam_seed(
     (ate_rmse(&poses(&s), reference), t.elapsed().as_secs_f64())
 }
 
+/// A robot standing still: one office scan repeated 150 times from one pose. FastSLAM
+/// updates only after the odometry has moved (`update_m`, `update_deg`), so the
+/// trajectory stays where the robot stood; updating on every scan, the motion noise's
+/// floors and the same lines seen again as new evidence walk it away.
+#[test]
+fn fastslam_stands_still_with_the_robot() {
+    let first = scans_of(&repo("data/office.log.gz")).swap_remove(0);
+    let still: Vec<Scan> = (0..150)
+        .map(|i| Scan {
+            stamp_s: first.stamp_s + f64::from(i) * 0.1,
+            ..first.clone()
+        })
+        .collect();
+    let reference = poses(&still);
+    let worst = |cfg: &FastSlamConfig| {
+        let mut s = still.clone();
+        linemap::register::fastslam::fastslam(&mut s, cfg);
+        s.iter()
+            .zip(&reference)
+            .map(|(a, b)| {
+                let (p, q) = (a.world_from_sensor, *b);
+                (p.x_m - q.x_m).hypot(p.y_m - q.y_m)
+            })
+            .fold(0.0, f64::max)
+    };
+    let default = worst(&FastSlamConfig::default());
+    assert!(default < 1e-9, "moved {default} m");
+    let every_scan = worst(&FastSlamConfig {
+        update_m: 0.0,
+        update_deg: 0.0,
+        ..FastSlamConfig::default()
+    });
+    assert!(every_scan > 0.02, "moved {every_scan} m");
+}
+
 const MODELS: [(&str, Association, &str); 4] = [
     ("ransac", Association::Nn, "I: RANSAC + NN"),
     ("ransac", Association::Ml, "II: RANSAC + ML"),

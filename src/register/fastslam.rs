@@ -3,9 +3,12 @@
 //! FastSLAM 2.0 proposal (Montemerlo et al., "FastSLAM 2.0", 2003) by default.
 //!
 //! Each particle carries a pose and a map of line landmarks `(r, alpha)` in the world
-//! frame, each with its own 2x2 EKF and the extent seen of it. Per scan:
-//! 1. **Motion**: the logged odometry increment, with Gaussian noise of `motion_share`
-//!    (5 %) of its length and rotation plus `motion_floor_m` (1 cm) and
+//! frame, each with its own 2x2 EKF and the extent seen of it. Per scan that has moved
+//! `update_m` (0.2 m) or turned `update_deg` (5 degrees) by the odometry since the last
+//! one that updated (the scans between follow the odometry from the particles' poses,
+//! as in gmapping's `linearUpdate` and `angularUpdate`):
+//! 1. **Motion**: the logged odometry increment since that scan, with Gaussian noise of
+//!    `motion_share` (5 %) of its length and rotation plus `motion_floor_m` (1 cm) and
 //!    `motion_floor_deg` (0.5 degrees).
 //! 2. **Lines**: the scan's lines from a per-scan extractor ([`crate::scan_lines`]:
 //!    `ransac` or `hough`, clustered), each with its `(r, alpha)` covariance (floored at
@@ -125,6 +128,17 @@
 //!   office I 0.033 -> 0.033 (5 cm or 20 cm cells: fr101 0.112 / 0.111). It meets no
 //!   bound the weights miss, costs a pass over every return per distinct path, and was
 //!   not kept.
+//! - *Updates after motion only* (`update_m`, `update_deg`; measured 2026-12-17, model
+//!   I, seeds 1-3, means, every scan / 0.2 m or 5 degrees / 0.5 m or 15 degrees). A
+//!   robot standing still gave every scan the floors' noise and the same lines again,
+//!   as if they were new evidence: 200 identical scans from one pose drifted along their
+//!   one wall into 6 segments of 36 m (with the update rule: one of 14.9 m, as ICP
+//!   gives). Of the shared logs only fr079 keeps scans that close (median step 0.10 m
+//!   and 1.9 degrees; 3,343 of its 4,790 steps are below both bounds): fr079 0.127 /
+//!   0.121 / 0.142, in 15.0 / 6.8 / 2.1 s a seed; intel 0.151 / 0.162 / 0.162 (3 scans
+//!   skipped at 0.2 m); office, fr101, csail and aces unchanged at 0.2 m (their steps
+//!   are 0.25 m or a turn of 10 degrees, or about a metre); at 0.5 m aces 0.91 ->
+//!   2.38 and fr101 0.13 -> 0.16.
 //! - *Per-scan lines.* RANSAC gives 3-5 lines a scan on these logs (intel 3.6, aces
 //!   3.2, csail 4.8, fr079 5.1), 75-94 % of them matched to a landmark (the report's
 //!   `matched_share`). A looser InlierThreshold (3 or 4 cm) barely adds lines (seed 1:
@@ -210,6 +224,13 @@ pub struct FastSlamConfig {
     pub sigma_r_m: f64,
     /// Floor of the observation covariance: sigma alpha, degrees. Default 2.
     pub sigma_alpha_deg: f64,
+    /// A scan updates the filter only once the odometry has moved this far since the
+    /// last scan that did, metres (or turned `update_deg`); the scans between get the
+    /// particles' poses moved by the odometry, as gmapping's `linearUpdate`. 0: every
+    /// scan updates. Default 0.2 (module docs).
+    pub update_m: f64,
+    /// See `update_m`, degrees. Default 5.
+    pub update_deg: f64,
 }
 
 impl Default for FastSlamConfig {
@@ -230,6 +251,8 @@ impl Default for FastSlamConfig {
             weight_exponent: 0.1,
             sigma_r_m: 0.03,
             sigma_alpha_deg: 2.0,
+            update_m: 0.2,
+            update_deg: 5.0,
         }
     }
 }
@@ -597,7 +620,25 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
         cfg.sigma_alpha_deg.to_radians().powi(2),
     );
     let ln_p0 = cfg.new_likelihood.max(1e-300).ln();
+    let mut last = 0;
     for k in 0..scans.len() {
+        let inc = if k == 0 {
+            Pose2::default()
+        } else {
+            compose(&inverse(&odom[last]), &odom[k])
+        };
+        if k > 0
+            && inc.x_m.hypot(inc.y_m) < cfg.update_m
+            && inc.theta_rad.abs() < cfg.update_deg.to_radians()
+        {
+            // Too little motion to update: every particle's path moves by the odometry.
+            for p in &mut parts {
+                arena.push((p.node, compose(&p.pose, &inc)));
+                p.node = (arena.len() - 1) as u32;
+            }
+            continue;
+        }
+        last = k;
         // Lines of this scan, sensor frame.
         let pts = crate::scan_lines::scan_points(&scans[k]);
         let mut rng =
@@ -616,11 +657,6 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                 })
                 .collect();
         stats.observed_lines += lines.len();
-        let inc = if k == 0 {
-            Pose2::default()
-        } else {
-            compose(&inverse(&odom[k - 1]), &odom[k])
-        };
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
         matched += parts
             .par_iter_mut()

@@ -208,6 +208,13 @@ impl RegisterConfig {
                 )));
             }
         }
+        for (key, v) in [("update_m", f.update_m), ("update_deg", f.update_deg)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!(
+                    "register.fastslam.{key} must be >= 0, got {v}"
+                )));
+            }
+        }
         if !(f.weight_exponent.is_finite() && f.weight_exponent > 0.0 && f.weight_exponent <= 1.0) {
             return Err(Error::Config(format!(
                 "register.fastslam.weight_exponent must be in (0, 1], got {}",
