@@ -1264,3 +1264,46 @@ fn a_record_longer_than_a_whole_file_is_damage_not_a_cut() {
         stats.warnings
     );
 }
+
+/// A log of one-beam scans (FLASER's angles give them no increment) converts to a bag
+/// that linemap reads back: a one-range LaserScan with `angle_increment` 0 and
+/// `angle_min` = `angle_max` is accepted (it used to be refused as a zero increment, so
+/// `convert` wrote a bag linemap could not read); a zero increment with more ranges is
+/// still an error.
+#[test]
+fn one_beam_scans_round_trip_through_a_bag() {
+    let text: String = (0..5)
+        .map(|i| {
+            let t = f64::from(i);
+            format!("FLASER 1 2.0 {x} 0 0 {x} 0 0 {t} host {t}\n", x = 0.1 * t)
+        })
+        .collect();
+    let (input, _) = load_bytes(
+        text.as_bytes(),
+        Path::new("one-beam.log"),
+        &IoConfig::default(),
+    )
+    .unwrap();
+    let Input::Scans(scans) = input else {
+        panic!("no scans")
+    };
+    assert_eq!(scans[0].angle_increment_rad, 0.0);
+    let bag = write_bag(&scans, &BagOptions::default()).unwrap();
+    let (back, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
+    assert_eq!(back.len(), 5);
+    assert_eq!(stats.valid_points, 5);
+    assert!(back.iter().all(|s| s.ranges_m == [2.0]));
+    // Two beams with no increment between them are still refused.
+    let two: Vec<Scan> = scans
+        .iter()
+        .map(|s| Scan {
+            ranges_m: vec![2.0, 2.0],
+            ..s.clone()
+        })
+        .collect();
+    let bag = write_bag(&two, &BagOptions::default()).unwrap();
+    let e = read_bag(&bag, &IoConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("angle_increment = 0"), "{e}");
+}

@@ -861,12 +861,18 @@ fn check_beams(
             )));
         }
     }
-    if inc == 0.0 {
+    // One beam has no increment: a scan of one range from angle_min to angle_max =
+    // angle_min may give 0 (linemap's own writer does, for FLASER's one-beam scans).
+    if inc == 0.0 && !(n <= 1 && lo == hi) {
         return Err(fail(
             "angle_increment = 0: expected a non-zero increment".to_string(),
         ));
     }
-    let expected = (hi - lo) / inc + 1.0;
+    let expected = if inc == 0.0 {
+        1.0
+    } else {
+        (hi - lo) / inc + 1.0
+    };
     if n > 0 && (expected - n as f64).abs() > 1.5 {
         return Err(fail(format!(
             "{n} ranges, but angle_min {lo}, angle_max {hi} and angle_increment {inc} give {expected:.0} beams"
