@@ -1214,6 +1214,15 @@ fn compare(args: CompareArgs) -> Result<()> {
     if args.no_sweep {
         sweeps.clear();
     }
+    // A mistyped baseline would leave its column empty without a word.
+    if let Some(dir) = &args.baseline
+        && !dir.is_dir()
+    {
+        return Err(Error::Unsupported {
+            reason: "--baseline must be a folder of earlier maps".into(),
+            path: dir.clone(),
+        });
+    }
     let opts = crate::compare::CompareOptions {
         inputs: args.inputs,
         methods: args.methods,

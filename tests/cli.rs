@@ -338,6 +338,32 @@ fn synth_refuses_impossible_worlds() {
     );
 }
 
+/// `compare --baseline` with a path that is not a folder is an error naming it, before
+/// any run (a mistyped baseline used to leave the report's baseline column empty
+/// without a word).
+#[test]
+fn compare_refuses_a_missing_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = linemap()
+        .arg("compare")
+        .arg(repo.join("data/office.log.gz"))
+        .arg("--baseline")
+        .arg(dir.path().join("no-such-maps"))
+        .arg("--out-dir")
+        .arg(dir.path().join("report"))
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--baseline") && err.contains("no-such-maps"),
+        "{err}"
+    );
+    assert!(!dir.path().join("report").exists());
+}
+
 /// Issue 15: `synth` and `compare` with their default paths, run in a copy of the
 /// repository's `data/` and `maps/`, write under `out/` and change no committed file.
 #[test]
