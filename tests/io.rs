@@ -549,6 +549,31 @@ fn non_finite_pose_is_a_parse_error() {
     assert_parse_error(r, &p, 1, "laser_y (field 13)");
 }
 
+/// ROBOTLASER1 angles are bounded as the ROS 2 reader's are: a start angle beyond two
+/// turns, an increment beyond one, or no increment between several readings is an error
+/// naming the line and field (such lines used to load, every beam's direction noise,
+/// and the build ended with "no points left after filtering").
+#[test]
+fn absurd_robotlaser1_angles_are_parse_errors() {
+    let line = |start: &str, res: &str| {
+        format!(
+            "ROBOTLASER1 0 {start} 2.0 {res} 5.0 0.01 0 2 1.0 1.1 0 0 0 0 0 0 0 0 0 0 0 0 1 h 1\n"
+        )
+    };
+    let (r, p) = load_text("start.log", &line("-1e300", "0.5"), &strict());
+    let msg = assert_parse_error(r, &p, 1, "start_angle (field 3)");
+    assert!(msg.contains("within +-12.566 rad"), "{msg}");
+    let (r, p) = load_text("res.log", &line("-1.0", "1e300"), &strict());
+    let msg = assert_parse_error(r, &p, 1, "angular_res (field 5)");
+    assert!(msg.contains("within +-6.283 rad"), "{msg}");
+    let (r, p) = load_text("zero.log", &line("-1.0", "0"), &strict());
+    let msg = assert_parse_error(r, &p, 1, "angular_res (field 5)");
+    assert!(msg.contains("non-zero increment"), "{msg}");
+    // Within the bounds (a negative increment sweeps the other way) it loads.
+    let (r, _) = load_text("ok.log", &line("1.0", "-0.5"), &strict());
+    assert!(r.is_ok());
+}
+
 #[test]
 fn truncated_robotlaser1_is_a_parse_error() {
     let (r, p) = load_text("rl.log", "ROBOTLASER1 0 -1.0 2.0 0.5\n", &strict());

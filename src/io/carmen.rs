@@ -126,6 +126,27 @@ fn finite_f64(toks: &[&[u8]], i: usize, name: &str) -> std::result::Result<f64, 
     }
 }
 
+/// An angle field: finite and at most `limit` radians in magnitude (the ROS 2 reader's
+/// bounds), so a corrupt field is named instead of turning every beam into noise.
+fn angle_f64(
+    toks: &[&[u8]],
+    i: usize,
+    name: &str,
+    limit: f64,
+) -> std::result::Result<f64, LineError> {
+    let v = finite_f64(toks, i, name)?;
+    if v.abs() > limit {
+        return Err(LineError::new(
+            format!("{name} (field {})", i + 1),
+            format!(
+                "expected an angle within +-{limit:.3} rad, got {}",
+                show(toks[i])
+            ),
+        ));
+    }
+    Ok(v)
+}
+
 fn count(
     toks: &[&[u8]],
     i: usize,
@@ -274,11 +295,17 @@ pub(crate) fn parse_robotlaser1(
         },
         "the ROBOTLASER1 header and num_readings",
     )?;
-    let start = finite_f64(toks, 2, "start_angle")?;
+    let start = angle_f64(toks, 2, "start_angle", super::MAX_ANGLE_RAD)?;
     num_f64(toks, 3, "fov")?;
-    let res = finite_f64(toks, 4, "angular_res")?;
+    let res = angle_f64(toks, 4, "angular_res", super::MAX_INCREMENT_RAD)?;
     let max_range = num_f64(toks, 5, "max_range")?;
     let n = count(toks, 8, "num_readings", cfg)?;
+    if res == 0.0 && n > 1 {
+        return Err(LineError::new(
+            "angular_res (field 5)",
+            format!("0 with {n} readings: expected a non-zero increment"),
+        ));
+    }
     let rem_at = 9 + n;
     need(
         toks,

@@ -209,6 +209,11 @@ pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, Loa
     }
 }
 
+/// Largest start-angle magnitude a scan reader accepts, radians: two turns.
+pub(crate) const MAX_ANGLE_RAD: f64 = 4.0 * std::f64::consts::PI;
+/// Largest beam-increment magnitude a scan reader accepts, radians: one turn.
+pub(crate) const MAX_INCREMENT_RAD: f64 = 2.0 * std::f64::consts::PI;
+
 /// Reads `path` whole, gunzipping it when it starts with the gzip magic `1f 8b`, and at
 /// most `max_bytes` bytes of it, both of the file and (for gzip) after decompression;
 /// more is an [`Error::Limit`] naming `io.max_input_bytes`. The bound holds for files

@@ -823,10 +823,7 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
     Ok((scans, stats))
 }
 
-/// Largest `angle_min` / `angle_max` magnitude accepted, radians: two turns.
-const MAX_ANGLE_RAD: f64 = 4.0 * std::f64::consts::PI;
-/// Largest `angle_increment` magnitude accepted, radians: one turn.
-const MAX_INCREMENT_RAD: f64 = 2.0 * std::f64::consts::PI;
+use crate::io::{MAX_ANGLE_RAD, MAX_INCREMENT_RAD};
 
 fn check_beams(
     s: &LaserScan,
