@@ -622,14 +622,16 @@ pub fn evaluate_truth(
         observed_walls: observed.len(),
         observed_length_m: observed_length,
         coverage: if observed_length > 0.0 {
-            covered_length / observed_length
+            (covered_length / observed_length).min(1.0)
         } else {
             0.0
         },
         segments: extracted.len(),
         extracted_length_m: extracted_length,
+        // The two sums add the same samples in a different order: clamp their rounding
+        // (a perfect map read 1.0000000000000007).
         precision: if extracted_length > 0.0 {
-            precise / extracted_length
+            (precise / extracted_length).min(1.0)
         } else {
             0.0
         },
@@ -709,6 +711,17 @@ mod tests {
         assert!((e.precision - 1.0).abs() < 1e-9);
         assert_eq!(e.phantom_length_m, 0.0);
         assert!((e.segments_per_observed_wall - 1.0).abs() < 1e-9);
+    }
+
+    /// Shares stay shares: a perfect map with a zero-length segment beside a 2 m one
+    /// scored a precision of 1.0000000000000007 (two sums of the same samples in a
+    /// different order).
+    #[test]
+    fn shares_never_exceed_one() {
+        let t = vec![seg((0.0, 0.0), (0.0, 0.0)), seg((1.0, 1.0), (3.0, 1.0))];
+        let e = evaluate_truth(&t, &t, None, &EvalConfig::default());
+        assert!(e.precision <= 1.0 && e.coverage <= 1.0, "{e:?}");
+        assert!(e.precision > 0.999 && e.coverage > 0.999, "{e:?}");
     }
 
     #[test]
