@@ -291,13 +291,19 @@ fn tf_only(scans: &[Scan], compression: Option<mcap::Compression>, chunked: bool
     tf_only_in(scans, Bag::new(compression, chunked))
 }
 
-fn tf_only_in(scans: &[Scan], mut bag: Bag) -> Vec<u8> {
+fn tf_only_in(scans: &[Scan], bag: Bag) -> Vec<u8> {
+    tf_to_in(scans, bag, "laser")
+}
+
+/// `bag` with every scan on /scan (frame `laser`) and map -> `child` on /tf at its
+/// stamp; `child` other than `laser` needs a child -> laser transform put before.
+fn tf_to_in(scans: &[Scan], mut bag: Bag, child: &str) -> Vec<u8> {
     for (i, s) in scans.iter().enumerate() {
         bag.put(
             "/tf",
             ros2::TF_MESSAGE,
             t_ns(i),
-            &tf("map", "laser", t_ns(i), planar(s)),
+            &tf("map", child, t_ns(i), planar(s)),
         );
         bag.put(
             "/scan",
@@ -627,21 +633,7 @@ fn non_finite_transforms_and_poses_are_errors() {
         t_ns(0),
         &tf("base_link", "laser", t_ns(0), nan_yaw),
     );
-    for (i, s) in scans.iter().enumerate() {
-        bag.put(
-            "/tf",
-            ros2::TF_MESSAGE,
-            t_ns(i),
-            &tf("map", "base_link", t_ns(i), planar(s)),
-        );
-        bag.put(
-            "/scan",
-            ros2::LASER_SCAN,
-            t_ns(i),
-            &laser_msg(s, t_ns(i), "laser"),
-        );
-    }
-    let e = err(&bag.finish(), &io);
+    let e = err(&tf_to_in(scans, bag, "base_link"), &io);
     assert!(
         e.contains("topic /tf_static, message 0: byte") && e.contains("transform.rotation.z"),
         "{e}"
