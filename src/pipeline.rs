@@ -141,6 +141,7 @@ pub fn run_input_observed(
                             match cfg.register.fastslam.proposal {
                                 crate::register::fastslam::Proposal::Odometry => "1.0",
                                 crate::register::fastslam::Proposal::Lines => "2.0",
+                                crate::register::fastslam::Proposal::Scan => "2.0 scan",
                             },
                             cfg.register.fastslam.landmarks,
                             crate::register::value_name(cfg.register.fastslam.association),

@@ -360,13 +360,27 @@ fn fastslam_seed(
     threads: usize,
     seed: u64,
 ) -> (f64, f64) {
+    fastslam_run(
+        drifted,
+        reference,
+        threads,
+        FastSlamConfig {
+            landmarks: landmarks.into(),
+            association: assoc,
+            seed,
+            ..FastSlamConfig::default()
+        },
+    )
+}
+
+/// The ATE and the seconds of FastSLAM with `cfg` on `threads` threads.
+fn fastslam_run(
+    drifted: &[Scan],
+    reference: &[Pose2],
+    threads: usize,
+    cfg: FastSlamConfig,
+) -> (f64, f64) {
     let mut s = drifted.to_vec();
-    let cfg = FastSlamConfig {
-        landmarks: landmarks.into(),
-        association: assoc,
-        seed,
-        ..FastSlamConfig::default()
-    };
     let t = std::time::Instant::now();
     with_threads(threads, || {
         linemap::register::fastslam::fastslam(&mut s, &cfg)
@@ -521,16 +535,86 @@ fn tempered_weights_help_on_csail() {
     );
 }
 
+/// The scan-matching proposal (`proposal: scan`) on drifted aces, model I, seeds 1-3:
+/// the mean error under 0.6 of the lines proposal's (measured 0.34 against 0.91 m), so a
+/// proposal whose point matching did nothing would fail here.
+#[test]
+fn scan_proposal_beats_lines_on_aces() {
+    let Some(path) = shared_file_or_skip(
+        "scan_proposal_beats_lines_on_aces",
+        "aces-gfs/aces-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let run = |proposal, seed| {
+        let cfg = FastSlamConfig {
+            proposal,
+            seed,
+            ..FastSlamConfig::default()
+        };
+        fastslam_with(&drifted, &reference, &cfg)
+    };
+    let (mut scan, mut lines) = (0.0, 0.0);
+    for seed in 1..=3 {
+        let (s, l) = (run(Proposal::Scan, seed), run(Proposal::Lines, seed));
+        eprintln!("aces, seed {seed}: scan {s:.3} m, lines {l:.3} m, odometry {odo:.3} m");
+        scan += s / 3.0;
+        lines += l / 3.0;
+    }
+    assert!(scan < 0.6 * lines, "mean scan {scan} m, lines {lines} m");
+}
+
+/// The scan-matching proposal on drifted fr101, model II, seeds 1-3: the mean within
+/// issue 14's bound (0.3 m and 10 % of the odometry's error), which the lines proposal
+/// misses there (README, registration); the same trajectory on 1 and 2 threads.
+#[test]
+fn scan_proposal_meets_the_bound_on_fr101() {
+    let Some(path) = shared_file_or_skip(
+        "scan_proposal_meets_the_bound_on_fr101",
+        "fr101-gfs/freiburg-101-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let cfg = |seed| FastSlamConfig {
+        association: Association::Ml,
+        proposal: Proposal::Scan,
+        seed,
+        ..FastSlamConfig::default()
+    };
+    let mut mean = 0.0;
+    for seed in 1..=3 {
+        let (e, _) = fastslam_run(&drifted, &reference, 2, cfg(seed));
+        eprintln!("fr101, seed {seed}: scan proposal {e:.3} m, odometry {odo:.3} m");
+        mean += e / 3.0;
+    }
+    assert!(
+        mean <= 0.3 && mean <= 0.1 * odo,
+        "mean {mean} m, odometry {odo} m"
+    );
+    let path_on = |threads| {
+        let mut s = drifted.clone();
+        with_threads(threads, || {
+            linemap::register::fastslam::fastslam(&mut s, &cfg(1))
+        });
+        poses(&s)
+    };
+    assert_eq!(path_on(1), path_on(2));
+}
+
 /// The README's registration table: odometry, ICP and the four FastSLAM models (mean and
-/// range over seeds 1-3) on the drifted office and shared logs (`--ignored`: about 5
-/// minutes).
+/// range over seeds 1-3), with the lines proposal (the default) and the scan proposal, on
+/// the drifted office and shared logs (`--ignored`: about 15 minutes).
 #[test]
 #[ignore]
 fn registration_table() {
     eprintln!(
-        "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+        "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML | I, scan | II, scan | III, scan | IV, scan |"
     );
-    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let logs = table_logs("registration_table");
     for (name, path) in logs {
         let scans = scans_of(&path);
@@ -559,9 +643,21 @@ fn registration_table() {
             format!("{lc:.3} ({lc_s:.1} s)"),
             format!("{wl:.3} ({wl_s:.1} s)"),
         ];
-        for (lm, assoc, _) in MODELS {
+        for (proposal, (lm, assoc, _)) in [Proposal::Lines, Proposal::Scan]
+            .into_iter()
+            .flat_map(|p| MODELS.map(|m| (p, m)))
+        {
             let runs: Vec<(f64, f64)> = (1..=3)
-                .map(|seed| fastslam_seed(&drifted, &reference, lm, assoc, 2, seed))
+                .map(|seed| {
+                    let cfg = FastSlamConfig {
+                        landmarks: lm.into(),
+                        association: assoc,
+                        proposal,
+                        seed,
+                        ..FastSlamConfig::default()
+                    };
+                    fastslam_run(&drifted, &reference, 2, cfg)
+                })
                 .collect();
             let mean = runs.iter().map(|r| r.0).sum::<f64>() / 3.0;
             let (lo, hi) = runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {

@@ -180,6 +180,10 @@ pub enum Proposal {
     Odometry,
     /// FastSLAM 2.0: the motion model updated by the scan's matched lines.
     Lines,
+    /// FastSLAM 2.0 with the scan's points: the motion model updated by point-to-line
+    /// matching of the scan's returns against the particle's landmarks (as gmapping's
+    /// improved proposal matches against its grid), then by the matched lines.
+    Scan,
 }
 
 /// FastSLAM settings.
@@ -231,6 +235,24 @@ pub struct FastSlamConfig {
     pub update_m: f64,
     /// See `update_m`, degrees. Default 5.
     pub update_deg: f64,
+    /// `proposal: scan`: the weight of one scan point against a landmark, as a share of
+    /// an independent measurement of sigma `sigma_r_m`. Default 0.1.
+    pub scan_point_weight: f64,
+    /// `proposal: scan`: Huber kernel width, metres. Default 0.05.
+    pub scan_huber_m: f64,
+    /// `proposal: scan`: Gauss-Newton iterations at most. Default 10.
+    pub scan_iterations: usize,
+    /// `proposal: scan`: how far a scan point may be from a landmark to pair with it in
+    /// the first three iterations, metres. Default 1.
+    pub scan_coarse_m: f64,
+    /// `proposal: scan`: the same in the later iterations, metres; a point farther
+    /// from every landmark counts in the weight as one this far. Default 0.3.
+    pub scan_fine_m: f64,
+    /// `proposal: scan`: the share of the scan points' fit (each point's squared
+    /// distance to its landmark, at most `scan_fine_m`, over `sigma_r_m` squared, times
+    /// `scan_point_weight`) in the particle's log weight, on top of the lines' and
+    /// tempered as theirs. Default 0.1.
+    pub scan_weight: f64,
 }
 
 impl Default for FastSlamConfig {
@@ -253,6 +275,12 @@ impl Default for FastSlamConfig {
             sigma_alpha_deg: 2.0,
             update_m: 0.2,
             update_deg: 5.0,
+            scan_point_weight: 0.1,
+            scan_huber_m: 0.05,
+            scan_iterations: 10,
+            scan_coarse_m: 1.0,
+            scan_fine_m: 0.3,
+            scan_weight: 0.1,
         }
     }
 }
@@ -571,6 +599,128 @@ fn observe_all(
     hits
 }
 
+/// The scan-matching proposal: the pose that best fits the scan points `pts` (sensor
+/// frame) to the landmarks' segments under the Gaussian prior `(mean, cov)` of the
+/// motion, by Gauss-Newton with a Huber kernel. Returns the pose, its covariance (the
+/// inverse of the Hessian at the optimum: the Laplace approximation of the proposal)
+/// and the points' misfit (each point's squared distance to its landmark, at most
+/// `scan_fine_m`, over `sigma_r_m` squared, times `scan_point_weight`).
+fn match_points(
+    landmarks: &[Landmark],
+    pts: &[Point2],
+    mean: Pose2,
+    cov: M3,
+    cfg: &FastSlamConfig,
+) -> (Pose2, M3, f64) {
+    let info = cfg.scan_point_weight / cfg.sigma_r_m.powi(2);
+    let (coarse, fine) = (cfg.scan_coarse_m, cfg.scan_fine_m);
+    let Some(prior_info) = cov.try_inverse() else {
+        return (mean, cov, 0.0);
+    };
+    // Each point's candidate landmarks, found once from the prior's pose: those it lies
+    // near (with slack for the corrections to come, wider for far points, which a turn
+    // moves more) and that face the sensor (a face is seen from its own side only).
+    let world: Vec<Point2> = pts.iter().map(|q| super::apply(&mean, q)).collect();
+    let (lo, hi) = world.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), w| {
+            (
+                [lo[0].min(w.x), lo[1].min(w.y)],
+                [hi[0].max(w.x), hi[1].max(w.y)],
+            )
+        },
+    );
+    let pad = coarse + 1.0;
+    let facing: Vec<(&Landmark, (f64, f64))> = landmarks
+        .iter()
+        .filter(|l| {
+            let (a, b) = (l.ends[0], l.ends[1]);
+            a.x.min(b.x) <= hi[0] + pad
+                && a.x.max(b.x) >= lo[0] - pad
+                && a.y.min(b.y) <= hi[1] + pad
+                && a.y.max(b.y) >= lo[1] - pad
+                && (l.cos_a * mean.x_m + l.sin_a * mean.y_m > l.r) == l.flipped
+        })
+        .map(|l| (l, span(l, &l.ends)))
+        .collect();
+    let mut offsets = Vec::with_capacity(pts.len() + 1);
+    let mut cands: Vec<&Landmark> = Vec::new();
+    offsets.push(0);
+    for (q, w) in pts.iter().zip(&world) {
+        let slack = 0.5 + 0.03 * q.x.hypot(q.y);
+        for (l, (lo, hi)) in &facing {
+            let t = -l.sin_a * w.x + l.cos_a * w.y;
+            let e = l.cos_a * w.x + l.sin_a * w.y - l.r;
+            if e.abs() < coarse + slack && t > lo - 0.2 - slack && t < hi + 0.2 + slack {
+                cands.push(l);
+            }
+        }
+        offsets.push(cands.len());
+    }
+    let mut x = mean;
+    let mut hess = prior_info;
+    let mut cost = 0.0;
+    for it in 0..cfg.scan_iterations {
+        let dmax = if it < 3 { coarse } else { fine };
+        let (s, c) = x.theta_rad.sin_cos();
+        let mut a = prior_info;
+        let mut g = prior_info
+            * nalgebra::Vector3::new(
+                x.x_m - mean.x_m,
+                x.y_m - mean.y_m,
+                wrap_angle(x.theta_rad - mean.theta_rad),
+            );
+        cost = 0.0;
+        for (i, q) in pts.iter().enumerate() {
+            let w = Point2::new(x.x_m + c * q.x - s * q.y, x.y_m + s * q.x + c * q.y);
+            let mut best: Option<(f64, &Landmark)> = None;
+            for l in &cands[offsets[i]..offsets[i + 1]] {
+                let (lo, hi) = span(l, &l.ends);
+                let t = -l.sin_a * w.x + l.cos_a * w.y;
+                let e = l.cos_a * w.x + l.sin_a * w.y - l.r;
+                if t >= lo - 0.2
+                    && t <= hi + 0.2
+                    && e.abs() < dmax
+                    && best.is_none_or(|(be, _)| e.abs() < be.abs())
+                {
+                    best = Some((e, l));
+                }
+            }
+            let Some((e, l)) = best else {
+                cost += fine * fine * info;
+                continue;
+            };
+            cost += e.abs().min(fine).powi(2) * info;
+            let k = if e.abs() <= cfg.scan_huber_m {
+                1.0
+            } else {
+                cfg.scan_huber_m / e.abs()
+            };
+            // d w / d theta = (-s qx - c qy, c qx - s qy).
+            let jt = l.cos_a * (-s * q.x - c * q.y) + l.sin_a * (c * q.x - s * q.y);
+            let j = nalgebra::Vector3::new(l.cos_a, l.sin_a, jt);
+            a += j * j.transpose() * (k * info);
+            g += j * (k * info * e);
+        }
+        hess = a;
+        let Some(dx) = a.try_inverse().map(|ai| -(ai * g)) else {
+            break;
+        };
+        x = Pose2 {
+            x_m: x.x_m + dx[0],
+            y_m: x.y_m + dx[1],
+            theta_rad: wrap_angle(x.theta_rad + dx[2]),
+        };
+        if it >= 3 && dx[0].hypot(dx[1]) < 1e-4 && dx[2].abs() < 1e-5 {
+            break;
+        }
+    }
+    match hess.try_inverse() {
+        Some(c) => (x, (c + c.transpose()) * 0.5, cost),
+        None => (mean, cov, 0.0),
+    }
+}
+
 /// What FastSLAM did.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FastSlamStats {
@@ -604,6 +754,7 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
     let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
     let n = cfg.particles.max(1);
     let mut arena: Vec<(u32, Pose2)> = vec![(u32::MAX, odom.first().copied().unwrap_or_default())];
+    let mut master = SplitMix64::new(cfg.seed);
     let mut parts: Vec<Particle> = (0..n)
         .map(|_| Particle {
             pose: odom.first().copied().unwrap_or_default(),
@@ -612,7 +763,6 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
             log_w: 0.0,
         })
         .collect();
-    let mut master = SplitMix64::new(cfg.seed);
     let mut stats = FastSlamStats::default();
     let mut matched = 0usize;
     let (sr2, sa2) = (
@@ -657,6 +807,8 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                 })
                 .collect();
         stats.observed_lines += lines.len();
+        let step = (pts.len() / 120).max(1);
+        let sample: Vec<Point2> = pts.iter().step_by(step).copied().collect();
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
         matched += parts
             .par_iter_mut()
@@ -678,7 +830,7 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                         }
                         lines.iter().filter(|o| observe(p, o, cfg, ln_p0)).count()
                     }
-                    Proposal::Lines => {
+                    Proposal::Lines | Proposal::Scan => {
                         // The increment's noise, turned into the world frame.
                         let (mean, cov) = if k > 0 {
                             let (s, c) = p.pose.theta_rad.sin_cos();
@@ -691,6 +843,13 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                             (compose(&p.pose, &inc), g * q * g.transpose())
                         } else {
                             (p.pose, M3::zeros())
+                        };
+                        let (mean, cov) = if cfg.proposal == Proposal::Scan && k > 0 {
+                            let (m, c, cost) = match_points(&p.landmarks, &sample, mean, cov, cfg);
+                            p.log_w -= 0.5 * cfg.scan_weight * cfg.weight_exponent * cost;
+                            (m, c)
+                        } else {
+                            (mean, cov)
                         };
                         observe_all(p, mean, cov, &lines, cfg, ln_p0, &mut rng)
                     }
@@ -946,6 +1105,69 @@ mod tests {
         assert!(!lm.flipped && !predict(&from, &lm).2, "{lm:?}");
         let cfg = one_sided();
         assert!(associate(&[lm], &from, &M3::zeros(), &ahead(1.05), &cfg, 0.01f64.ln()).is_some());
+    }
+
+    /// Scan points of the walls `x = 2` (y from -2 to 2) and `y = 1.5` (x from -2 to
+    /// 1.9), seen from `truth`, in the sensor frame.
+    fn corner_points(truth: &Pose2) -> Vec<Point2> {
+        let inv = inverse(truth);
+        (0..40)
+            .map(|i| Point2::new(2.0, -2.0 + 0.1 * f64::from(i)))
+            .chain((0..39).map(|i| Point2::new(-2.0 + 0.1 * f64::from(i), 1.5)))
+            .map(|w| super::super::apply(&inv, &w))
+            .collect()
+    }
+
+    /// The scan-matching proposal pulls a prediction 18 cm and 3 degrees off back onto
+    /// two known, crossing walls, and its covariance is far tighter than the prior's.
+    #[test]
+    fn scan_proposal_matches_points_to_landmarks() {
+        let walls = [
+            landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]),
+            landmark(1.5, std::f64::consts::FRAC_PI_2, [(-3.0, 1.5), (3.0, 1.5)]),
+        ];
+        let truth = Pose2 {
+            x_m: 0.2,
+            y_m: -0.1,
+            theta_rad: 0.05,
+        };
+        let guess = Pose2 {
+            x_m: 0.35,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
+        let prior = M3::from_diagonal(&nalgebra::Vector3::new(0.04, 0.04, 0.01));
+        let cfg = FastSlamConfig::default();
+        let (pose, cov, misfit) = match_points(&walls, &corner_points(&truth), guess, prior, &cfg);
+        let err = (pose.x_m - truth.x_m).hypot(pose.y_m - truth.y_m);
+        assert!(err < 0.01, "{pose:?}");
+        assert!((pose.theta_rad - truth.theta_rad).abs() < 0.002, "{pose:?}");
+        assert!(cov[(0, 0)] < 0.01 * prior[(0, 0)], "{cov}");
+        assert!(misfit < 1.0, "{misfit}");
+        // Without landmarks the prior is all there is.
+        let (alone, same, _) = match_points(&[], &corner_points(&truth), guess, prior, &cfg);
+        assert_eq!((alone, same), (guess, prior));
+    }
+
+    /// A landmark seen from the far side of its line does not pull the scan: a face
+    /// is seen from its own side only.
+    #[test]
+    fn scan_proposal_ignores_faces_seen_from_behind() {
+        let mut back = landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]);
+        back.flipped = true; // recorded as seen from x > 2
+        let truth = Pose2::default();
+        let guess = Pose2 {
+            x_m: 0.1,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
+        let prior = M3::from_diagonal(&nalgebra::Vector3::new(0.04, 0.04, 0.01));
+        let pts = corner_points(&truth);
+        let (pose, _, _) = match_points(&[back], &pts, guess, prior, &FastSlamConfig::default());
+        assert_eq!(pose, guess);
+        back.flipped = false;
+        let (pose, _, _) = match_points(&[back], &pts, guess, prior, &FastSlamConfig::default());
+        assert!(pose.x_m.abs() < 0.01, "{pose:?}");
     }
 
     /// FastSLAM 2.0's pose update pulls a displaced prediction back onto two known,
