@@ -283,8 +283,9 @@ pub struct BuildArgs {
     #[arg(long, value_enum)]
     pub association: Option<crate::register::fastslam::Association>,
     /// FastSLAM: where each particle's pose is drawn from: the odometry's motion model
-    /// (FastSLAM 1.0) or that model updated by the scan's matched lines (FastSLAM 2.0,
-    /// the default).
+    /// (FastSLAM 1.0), that model updated by the scan's matched lines (FastSLAM 2.0), or
+    /// updated by the scan's points matched to the particle's landmarks and then by its
+    /// lines (the default).
     #[arg(long, value_enum)]
     pub proposal: Option<crate::register::fastslam::Proposal>,
     /// FastSLAM: particles.

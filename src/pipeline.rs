@@ -137,12 +137,8 @@ pub fn run_input_observed(
                     let f = crate::register::fastslam::fastslam(&mut scans, &cfg.register.fastslam);
                     crate::register::RegisterStats {
                         method: format!(
-                            "fastslam {} ({}, {}, {} particles)",
-                            match cfg.register.fastslam.proposal {
-                                crate::register::fastslam::Proposal::Odometry => "1.0",
-                                crate::register::fastslam::Proposal::Lines => "2.0",
-                                crate::register::fastslam::Proposal::Scan => "2.0 scan",
-                            },
+                            "fastslam ({} proposal, {}, {}, {} particles)",
+                            crate::register::value_name(cfg.register.fastslam.proposal),
                             cfg.register.fastslam.landmarks,
                             crate::register::value_name(cfg.register.fastslam.association),
                             cfg.register.fastslam.particles

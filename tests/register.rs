@@ -499,9 +499,9 @@ fn fastslam_2_beats_1_on_intel() {
     assert!(two < 0.75 * one, "mean 2.0: {two} m, 1.0: {one} m");
 }
 
-/// Tempered weights (`weight_exponent` 0.1) on drifted csail, model I, seeds 1-3: the
-/// mean error under 0.6 of the untempered weights' (measured 0.31 against 0.71 m), so
-/// weights that ignored the exponent would fail here.
+/// Tempered weights (`weight_exponent` 0.1) on drifted csail, model I with the lines
+/// proposal, seeds 1-3: the mean error under 0.6 of the untempered weights' (measured
+/// 0.31 against 0.71 m), so weights that ignored the exponent would fail here.
 #[test]
 fn tempered_weights_help_on_csail() {
     let Some(path) = shared_file_or_skip(
@@ -515,6 +515,7 @@ fn tempered_weights_help_on_csail() {
     let run = |weight_exponent, seed| {
         let cfg = FastSlamConfig {
             weight_exponent,
+            proposal: Proposal::Lines,
             seed,
             ..FastSlamConfig::default()
         };
@@ -740,6 +741,7 @@ fn particle_set_table() {
                 let cfg = FastSlamConfig {
                     landmarks: lm.into(),
                     association: assoc,
+                    proposal: Proposal::Lines,
                     seed,
                     ..FastSlamConfig::default()
                 };

@@ -1,6 +1,7 @@
 //! FastSLAM with line landmarks, as in the IST Lisbon landmark paper (*Discussion of
-//! the application of several landmark extraction and matching algorithms*), with the
-//! FastSLAM 2.0 proposal (Montemerlo et al., "FastSLAM 2.0", 2003) by default.
+//! the application of several landmark extraction and matching algorithms*), with a
+//! FastSLAM 2.0 proposal (Montemerlo et al., "FastSLAM 2.0", 2003) that matches the
+//! scan's points to each particle's landmarks first, by default.
 //!
 //! Each particle carries a pose and a map of line landmarks `(r, alpha)` in the world
 //! frame, each with its own 2x2 EKF and the extent seen of it. Per scan that has moved
@@ -33,11 +34,51 @@
 //! step 1 gives a Gaussian over the pose instead; the matched lines update it in turn (an
 //! EKF on the pose), each line's likelihood taken under the pose's covariance before its
 //! own update (so the weight is the likelihood of all the lines given the motion alone);
-//! the pose is drawn from the result and the landmarks are updated from it.
+//! the pose is drawn from the result and the landmarks are updated from it. With
+//! `proposal: scan` (the default) the Gaussian of step 1 is first updated by the scan's
+//! points ([`match_points`]): about 120 of its returns are fitted to the particle's own
+//! landmark segments by point-to-line Gauss-Newton under that Gaussian as a prior
+//! (pairs within `scan_coarse_m`, 1 m, for three iterations, then `scan_fine_m`, 0.3 m;
+//! a Huber kernel of 5 cm; each point worth `scan_point_weight`, 0.1, of a measurement
+//! of sigma `sigma_r_m`, as neighbouring beams of one wall are not independent; a
+//! landmark pairs only with points seen from a side it has been seen from); the optimum
+//! and its inverse Hessian are the prior of the lines' step, and the points' misfit
+//! (squared distances capped at 0.3 m, a point with no landmark counted at the cap)
+//! enters the log weight with the share `scan_weight`, 0.1, tempered as the lines'.
 //!
 //! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
 //! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models; every
 //! figure before the *Tempered weights* bullet with untempered weights, exponent 1):
+//! - *The scan proposal* (measured 2026-12-17, the README's registration table gives
+//!   the final figures). The lines proposal corrects a particle's pose with the 3-5
+//!   lines of a scan; its points say more, as in gmapping's improved proposal (Grisetti
+//!   et al., "Improved techniques for grid mapping with Rao-Blackwellized particle
+//!   filters", 2007), which matches each scan against the particle's own grid map.
+//!   Matched against the particle's landmarks instead, the best model per log went
+//!   (means over seeds 1-3, lines -> scan) from 0.134 to 0.073 m on fr101, 0.766 to
+//!   0.305 on aces, 0.301 to 0.250 on csail and 0.030 to 0.020 on the office, and
+//!   from 0.158 to 0.251 on intel (still within its bound of 0.3 m), at 3-5 times the
+//!   time. Steps on the way, each measured on the same logs: the points alone, with
+//!   no side rule and no share in the weight, made csail worse (model I 0.31 -> 0.56
+//!   m) and helped aces (II 0.77 -> 0.39); pairing points only with landmarks seen from
+//!   the sensor's side took csail to 0.46 and aces to 0.29 (model I); the points'
+//!   misfit in the weight (share 0.1; 1 was worse everywhere: csail 0.73, aces 0.45)
+//!   brought csail to 0.24 and fr101 to 0.08 but the office from 0.03 to 0.05-0.09.
+//!   The office's walls have no thickness and are seen from both sides, where a line
+//!   from the far side matches the near face's landmark while its points, seen from
+//!   behind, did not: a particle that had made a second landmark for the far face
+//!   (failed the association) scored better. Landmarks matched from both sides
+//!   (`both_sides`) now pair with points from both: office 0.020, fr101 0.073. Not
+//!   kept (each before `both_sides` but the first): a point with no landmark counted
+//!   as no misfit (office 0.023, but aces 0.43-2.06 by model) or as 0.3 of the cap
+//!   (aces 0.29-0.58, office 0.096): the points with no landmark are what tells a
+//!   particle whose loop has closed from one that has not; another point share in the
+//!   proposal (0.03: csail 0.27, aces 0.45, model I; 0.3: csail 0.34, aces 0.82) or in
+//!   the weight (0.03 / 0.01: aces III 0.40 / 0.45, fr101 II 0.11 / 0.11); 200 or 300
+//!   particles (aces I 0.32 / 0.36, csail 0.27 / 0.33).
+//!   A per-particle odometry rotation gain (the particles' gains spread by 2 or 4 %,
+//!   for the drift's 2 % gyro bias) did nothing with the lines proposal (csail 0.31 /
+//!   0.42, aces 1.59, fr101 0.13) and was not kept.
 //! - *FastSLAM 2.0.* With 1.0 the lines only weigh particles the odometry put in the
 //!   right place; 2.0 moves them there. With the extents below, model I (RANSAC + NN)
 //!   gave intel 0.23 with 2.0 against 0.54 with 1.0, fr101 0.10 against 0.13 (means);
@@ -194,7 +235,8 @@ pub struct FastSlamConfig {
     pub landmarks: String,
     /// Association rule. Default NN.
     pub association: Association,
-    /// Proposal distribution. Default `lines` (FastSLAM 2.0).
+    /// Proposal distribution. Default `scan` (FastSLAM 2.0 with the scan's points and
+    /// lines; module docs).
     pub proposal: Proposal,
     /// Particles. Default 100.
     pub particles: usize,
@@ -260,7 +302,7 @@ impl Default for FastSlamConfig {
         FastSlamConfig {
             landmarks: "ransac".into(),
             association: Association::Nn,
-            proposal: Proposal::Lines,
+            proposal: Proposal::Scan,
             particles: 100,
             seed: 1,
             motion_share: 0.05,
@@ -303,6 +345,9 @@ struct Landmark {
     /// [`predict`]). A wall's face is seen from one side only; the face behind it is
     /// another landmark.
     flipped: bool,
+    /// Whether a line seen from the other side has been matched to it too (only with
+    /// `one_sided` off: a wall too thin to tell its faces apart).
+    both_sides: bool,
 }
 
 impl Landmark {
@@ -316,6 +361,7 @@ impl Landmark {
             p,
             ends,
             flipped: false,
+            both_sides: false,
         }
     }
 
@@ -493,7 +539,8 @@ fn associate(
 fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
     let (rs, as_, rcov) = (o.rs, o.as_, &o.cov);
     extend(l, &ends_in_world(pose, &o.ends));
-    let (jac, nu, _) = innovation(pose, l, rs, as_);
+    let (jac, nu, flip) = innovation(pose, l, rs, as_);
+    l.both_sides |= flip != l.flipped;
     let s = jac * l.p * jac.transpose() + rcov;
     let Some(si) = s.try_inverse() else { return };
     let gain = l.p * jac.transpose() * si;
@@ -639,7 +686,7 @@ fn match_points(
                 && a.x.max(b.x) >= lo[0] - pad
                 && a.y.min(b.y) <= hi[1] + pad
                 && a.y.max(b.y) >= lo[1] - pad
-                && (l.cos_a * mean.x_m + l.sin_a * mean.y_m > l.r) == l.flipped
+                && (l.both_sides || (l.cos_a * mean.x_m + l.sin_a * mean.y_m > l.r) == l.flipped)
         })
         .map(|l| (l, span(l, &l.ends)))
         .collect();
