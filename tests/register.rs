@@ -671,6 +671,41 @@ fn registration_table() {
     }
 }
 
+/// For the README: the map from FastSLAM's poses against the map from the original
+/// poses, per model (drift seed 1, FastSLAM seed 1, the default scan proposal): the ATE
+/// and the per-point error of both maps (issue 14 asks for the registered map within
+/// 1.5x). `--ignored`: about 5 minutes.
+/// `cargo test --release --test integration register::fastslam_map_table -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn fastslam_map_table() {
+    eprintln!(
+        "| log | map error, original poses | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+    );
+    eprintln!("|---|---:|---:|---:|---:|---:|");
+    for (name, path) in table_logs("fastslam_map_table") {
+        let scans = scans_of(&path);
+        let (reference, drifted, _) = drifted(&scans);
+        let base = build(scans, false, 2).report.error.mean_m;
+        let mut cells = vec![format!("{:.2} cm", base * 100.0)];
+        for (lm, assoc, _) in MODELS {
+            let out = build_cfg(drifted.clone(), 2, |cfg| {
+                cfg.register.method = Some(Register::Fastslam);
+                cfg.register.fastslam.landmarks = lm.into();
+                cfg.register.fastslam.association = assoc;
+            });
+            let e = out.report.error.mean_m;
+            cells.push(format!(
+                "{:.3} m, {:.2} cm ({:.2}x)",
+                ate(&out, &reference),
+                e * 100.0,
+                e / base
+            ));
+        }
+        eprintln!("| {name} | {} |", cells.join(" | "));
+    }
+}
+
 /// `final_paths` runs the same filter as `fastslam`: the path of largest weight among
 /// them is the trajectory `fastslam` gives, and every path has one pose per scan.
 #[test]

@@ -36,7 +36,7 @@
 //! own update (so the weight is the likelihood of all the lines given the motion alone);
 //! the pose is drawn from the result and the landmarks are updated from it. With
 //! `proposal: scan` (the default) the Gaussian of step 1 is first updated by the scan's
-//! points ([`match_points`]): about 120 of its returns are fitted to the particle's own
+//! points (`match_points`): about 120 of its returns are fitted to the particle's own
 //! landmark segments by point-to-line Gauss-Newton under that Gaussian as a prior
 //! (pairs within `scan_coarse_m`, 1 m, for three iterations, then `scan_fine_m`, 0.3 m;
 //! a Huber kernel of 5 cm; each point worth `scan_point_weight`, 0.1, of a measurement

@@ -201,6 +201,10 @@ impl RegisterConfig {
             ("new_likelihood", f.new_likelihood),
             ("sigma_r_m", f.sigma_r_m),
             ("sigma_alpha_deg", f.sigma_alpha_deg),
+            ("scan_point_weight", f.scan_point_weight),
+            ("scan_huber_m", f.scan_huber_m),
+            ("scan_coarse_m", f.scan_coarse_m),
+            ("scan_fine_m", f.scan_fine_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Config(format!(
@@ -208,7 +212,23 @@ impl RegisterConfig {
                 )));
             }
         }
-        for (key, v) in [("update_m", f.update_m), ("update_deg", f.update_deg)] {
+        if f.scan_coarse_m > 10.0 || f.scan_fine_m > f.scan_coarse_m {
+            return Err(Error::Config(format!(
+                "register.fastslam.scan_fine_m ({}) must be at most scan_coarse_m ({}), and that at most 10 m",
+                f.scan_fine_m, f.scan_coarse_m
+            )));
+        }
+        if !(1..=1000).contains(&f.scan_iterations) {
+            return Err(Error::Config(format!(
+                "register.fastslam.scan_iterations must be from 1 to 1000, got {}",
+                f.scan_iterations
+            )));
+        }
+        for (key, v) in [
+            ("update_m", f.update_m),
+            ("update_deg", f.update_deg),
+            ("scan_weight", f.scan_weight),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Config(format!(
                     "register.fastslam.{key} must be >= 0, got {v}"
