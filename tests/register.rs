@@ -388,6 +388,28 @@ fn fastslam_run(
     (ate_rmse(&poses(&s), reference), t.elapsed().as_secs_f64())
 }
 
+/// FastSLAM with `a(seed)` and `b(seed)` on `drifted` for seeds 1-3, each seed's pair
+/// printed under `label`: the ATEs of `a` per seed and the means of both.
+fn paired_seeds(
+    label: &str,
+    drifted: &[Scan],
+    reference: &[Pose2],
+    a: impl Fn(u64) -> FastSlamConfig,
+    b: impl Fn(u64) -> FastSlamConfig,
+) -> (Vec<f64>, f64, f64) {
+    let odo = ate_rmse(&poses(drifted), reference);
+    let (mut firsts, mut mean_b) = (Vec::new(), 0.0);
+    for seed in 1..=3 {
+        let ea = fastslam_with(drifted, reference, &a(seed));
+        let eb = fastslam_with(drifted, reference, &b(seed));
+        eprintln!("{label}, seed {seed}: {ea:.3} m against {eb:.3} m, odometry {odo:.3} m");
+        firsts.push(ea);
+        mean_b += eb / 3.0;
+    }
+    let mean_a = firsts.iter().sum::<f64>() / 3.0;
+    (firsts, mean_a, mean_b)
+}
+
 /// A robot standing still: one office scan repeated 150 times from one pose. FastSLAM
 /// updates only after the odometry has moved (`update_m`, `update_deg`), so the
 /// trajectory stays where the robot stood; updating on every scan, the motion noise's
@@ -478,23 +500,28 @@ fn fastslam_2_beats_1_on_intel() {
     };
     let scans = scans_of(&path);
     let (reference, drifted, odo) = drifted(&scans);
-    let run = |proposal, seed| {
-        let cfg = FastSlamConfig {
+    let cfg = |proposal| {
+        move |seed| FastSlamConfig {
             landmarks: "ransac".into(),
             association: Association::Nn,
             proposal,
             seed,
             ..FastSlamConfig::default()
-        };
-        fastslam_with(&drifted, &reference, &cfg)
+        }
     };
-    let (mut two, mut one) = (0.0, 0.0);
-    for seed in 1..=3 {
-        let (t, o) = (run(Proposal::Lines, seed), run(Proposal::Odometry, seed));
-        eprintln!("intel, seed {seed}: FastSLAM 2.0 {t:.3} m, 1.0 {o:.3} m, odometry {odo:.3} m");
-        assert!(t <= 0.3 && t <= 0.1 * odo, "seed {seed}, 2.0: {t} m");
-        two += t / 3.0;
-        one += o / 3.0;
+    let (each, two, one) = paired_seeds(
+        "intel, FastSLAM 2.0 against 1.0",
+        &drifted,
+        &reference,
+        cfg(Proposal::Lines),
+        cfg(Proposal::Odometry),
+    );
+    for (seed, t) in each.iter().enumerate() {
+        assert!(
+            *t <= 0.3 && *t <= 0.1 * odo,
+            "seed {}, 2.0: {t} m",
+            seed + 1
+        );
     }
     assert!(two < 0.75 * one, "mean 2.0: {two} m, 1.0: {one} m");
 }
@@ -511,25 +538,22 @@ fn tempered_weights_help_on_csail() {
         return;
     };
     let scans = scans_of(&path);
-    let (reference, drifted, odo) = drifted(&scans);
-    let run = |weight_exponent, seed| {
-        let cfg = FastSlamConfig {
+    let (reference, drifted, _) = drifted(&scans);
+    let cfg = |weight_exponent| {
+        move |seed| FastSlamConfig {
             weight_exponent,
             proposal: Proposal::Lines,
             seed,
             ..FastSlamConfig::default()
-        };
-        fastslam_with(&drifted, &reference, &cfg)
+        }
     };
-    let (mut tempered, mut plain) = (0.0, 0.0);
-    for seed in 1..=3 {
-        let (t, p) = (run(0.1, seed), run(1.0, seed));
-        eprintln!(
-            "csail, seed {seed}: tempered {t:.3} m, untempered {p:.3} m, odometry {odo:.3} m"
-        );
-        tempered += t / 3.0;
-        plain += p / 3.0;
-    }
+    let (_, tempered, plain) = paired_seeds(
+        "csail, tempered against untempered",
+        &drifted,
+        &reference,
+        cfg(0.1),
+        cfg(1.0),
+    );
     assert!(
         tempered < 0.6 * plain,
         "mean tempered {tempered} m, untempered {plain} m"
@@ -548,22 +572,21 @@ fn scan_proposal_beats_lines_on_aces() {
         return;
     };
     let scans = scans_of(&path);
-    let (reference, drifted, odo) = drifted(&scans);
-    let run = |proposal, seed| {
-        let cfg = FastSlamConfig {
+    let (reference, drifted, _) = drifted(&scans);
+    let cfg = |proposal| {
+        move |seed| FastSlamConfig {
             proposal,
             seed,
             ..FastSlamConfig::default()
-        };
-        fastslam_with(&drifted, &reference, &cfg)
+        }
     };
-    let (mut scan, mut lines) = (0.0, 0.0);
-    for seed in 1..=3 {
-        let (s, l) = (run(Proposal::Scan, seed), run(Proposal::Lines, seed));
-        eprintln!("aces, seed {seed}: scan {s:.3} m, lines {l:.3} m, odometry {odo:.3} m");
-        scan += s / 3.0;
-        lines += l / 3.0;
-    }
+    let (_, scan, lines) = paired_seeds(
+        "aces, scan against lines proposal",
+        &drifted,
+        &reference,
+        cfg(Proposal::Scan),
+        cfg(Proposal::Lines),
+    );
     assert!(scan < 0.6 * lines, "mean scan {scan} m, lines {lines} m");
 }
 

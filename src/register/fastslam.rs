@@ -48,37 +48,8 @@
 //!
 //! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
 //! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models; every
-//! figure before the *Tempered weights* bullet with untempered weights, exponent 1):
-//! - *The scan proposal* (measured 2026-12-17, the README's registration table gives
-//!   the final figures). The lines proposal corrects a particle's pose with the 3-5
-//!   lines of a scan; its points say more, as in gmapping's improved proposal (Grisetti
-//!   et al., "Improved techniques for grid mapping with Rao-Blackwellized particle
-//!   filters", 2007), which matches each scan against the particle's own grid map.
-//!   Matched against the particle's landmarks instead, the best model per log went
-//!   (means over seeds 1-3, lines -> scan) from 0.134 to 0.073 m on fr101, 0.766 to
-//!   0.305 on aces, 0.301 to 0.250 on csail and 0.030 to 0.020 on the office, and
-//!   from 0.158 to 0.251 on intel (still within its bound of 0.3 m), at 3-5 times the
-//!   time. Steps on the way, each measured on the same logs: the points alone, with
-//!   no side rule and no share in the weight, made csail worse (model I 0.31 -> 0.56
-//!   m) and helped aces (II 0.77 -> 0.39); pairing points only with landmarks seen from
-//!   the sensor's side took csail to 0.46 and aces to 0.29 (model I); the points'
-//!   misfit in the weight (share 0.1; 1 was worse everywhere: csail 0.73, aces 0.45)
-//!   brought csail to 0.24 and fr101 to 0.08 but the office from 0.03 to 0.05-0.09.
-//!   The office's walls have no thickness and are seen from both sides, where a line
-//!   from the far side matches the near face's landmark while its points, seen from
-//!   behind, did not: a particle that had made a second landmark for the far face
-//!   (failed the association) scored better. Landmarks matched from both sides
-//!   (`both_sides`) now pair with points from both: office 0.020, fr101 0.073. Not
-//!   kept (each before `both_sides` but the first): a point with no landmark counted
-//!   as no misfit (office 0.023, but aces 0.43-2.06 by model) or as 0.3 of the cap
-//!   (aces 0.29-0.58, office 0.096): the points with no landmark are what tells a
-//!   particle whose loop has closed from one that has not; another point share in the
-//!   proposal (0.03: csail 0.27, aces 0.45, model I; 0.3: csail 0.34, aces 0.82) or in
-//!   the weight (0.03 / 0.01: aces III 0.40 / 0.45, fr101 II 0.11 / 0.11); 200 or 300
-//!   particles (aces I 0.32 / 0.36, csail 0.27 / 0.33).
-//!   A per-particle odometry rotation gain (the particles' gains spread by 2 or 4 %,
-//!   for the drift's 2 % gyro bias) did nothing with the lines proposal (csail 0.31 /
-//!   0.42, aces 1.59, fr101 0.13) and was not kept.
+//! figure before the *Tempered weights* bullet with untempered weights, exponent 1, and
+//! every figure before the last bullet, *The scan proposal*, with the lines proposal):
 //! - *FastSLAM 2.0.* With 1.0 the lines only weigh particles the odometry put in the
 //!   right place; 2.0 moves them there. With the extents below, model I (RANSAC + NN)
 //!   gave intel 0.23 with 2.0 against 0.54 with 1.0, fr101 0.10 against 0.13 (means);
@@ -155,7 +126,7 @@
 //!   1.18: noise small enough to keep ICP's local accuracy leaves the particles too
 //!   close together to close the loops, and noise large enough to close intel's spoils
 //!   csail and aces (1 % with 5 mm and 0.1 degrees: between the two).
-//! - *The particle set.* The best final particle in hindsight (picked with the reference,
+//! - *The particle set* (lines proposal). The best final particle in hindsight (picked with the reference,
 //!   [`final_paths`]; FastSLAM seeds 1-3, means) is at 0.53 on aces (model II, chosen
 //!   0.77) and 0.28 on csail (model I, chosen 0.31): no path in the set meets the bound
 //!   there. On fr101 it is 0.095 (model I, chosen 0.134): the weights missed a path
@@ -186,6 +157,36 @@
 //!   csail 0.39 -> 0.17 or 0.37, aces 0.98 -> 3.6 or 1.8); shorter lines (6 points,
 //!   0.3 m) add 1-2 a scan and made intel, csail and aces worse (0.44, 1.09, 2.09;
 //!   fr101 0.11 -> 0.09).
+//! - *The scan proposal* (measured 2026-12-17, the README's registration table gives
+//!   the final figures). The lines proposal corrects a particle's pose with the 3-5
+//!   lines of a scan; its points say more, as in gmapping's improved proposal (Grisetti
+//!   et al., "Improved techniques for grid mapping with Rao-Blackwellized particle
+//!   filters", 2007), which matches each scan against the particle's own grid map.
+//!   Matched against the particle's landmarks instead, the best model per log went
+//!   (means over seeds 1-3, lines -> scan) from 0.134 to 0.073 m on fr101, 0.766 to
+//!   0.305 on aces, 0.301 to 0.250 on csail and 0.030 to 0.020 on the office, and
+//!   from 0.158 to 0.251 on intel (still within its bound of 0.3 m), at 3-5 times the
+//!   time. Steps on the way, each measured on the same logs: the points alone, with
+//!   no side rule and no share in the weight, made csail worse (model I 0.31 -> 0.56
+//!   m) and helped aces (II 0.77 -> 0.39); pairing points only with landmarks seen from
+//!   the sensor's side took csail to 0.46 and aces to 0.29 (model I); the points'
+//!   misfit in the weight (share 0.1; 1 was worse everywhere: csail 0.73, aces 0.45)
+//!   brought csail to 0.24 and fr101 to 0.08 but the office from 0.03 to 0.05-0.09.
+//!   The office's walls have no thickness and are seen from both sides, where a line
+//!   from the far side matches the near face's landmark while its points, seen from
+//!   behind, did not: a particle that had made a second landmark for the far face
+//!   (failed the association) scored better. Landmarks matched from both sides
+//!   (`both_sides`) now pair with points from both: office 0.020, fr101 0.073. Not
+//!   kept (each before `both_sides` but the first): a point with no landmark counted
+//!   as no misfit (office 0.023, but aces 0.43-2.06 by model) or as 0.3 of the cap
+//!   (aces 0.29-0.58, office 0.096): the points with no landmark are what tells a
+//!   particle whose loop has closed from one that has not; another point share in the
+//!   proposal (0.03: csail 0.27, aces 0.45, model I; 0.3: csail 0.34, aces 0.82) or in
+//!   the weight (0.03 / 0.01: aces III 0.40 / 0.45, fr101 II 0.11 / 0.11); 200 or 300
+//!   particles (aces I 0.32 / 0.36, csail 0.27 / 0.33).
+//!   A per-particle odometry rotation gain (the particles' gains spread by 2 or 4 %,
+//!   for the drift's 2 % gyro bias) did nothing with the lines proposal (csail 0.31 /
+//!   0.42, aces 1.59, fr101 0.13) and was not kept.
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
 //! resampling copies indices). Particles are updated in parallel, each from its own
@@ -1154,6 +1155,21 @@ mod tests {
         assert!(associate(&[lm], &from, &M3::zeros(), &ahead(1.05), &cfg, 0.01f64.ln()).is_some());
     }
 
+    /// Two crossing walls, `x = 2` and `y = 1.5`, known from y -3 to 3 and x -3 to 3, and
+    /// the true pose they are seen from in the pose-correction tests.
+    fn corner() -> ([Landmark; 2], Pose2) {
+        let walls = [
+            landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]),
+            landmark(1.5, std::f64::consts::FRAC_PI_2, [(-3.0, 1.5), (3.0, 1.5)]),
+        ];
+        let truth = Pose2 {
+            x_m: 0.2,
+            y_m: -0.1,
+            theta_rad: 0.05,
+        };
+        (walls, truth)
+    }
+
     /// Scan points of the walls `x = 2` (y from -2 to 2) and `y = 1.5` (x from -2 to
     /// 1.9), seen from `truth`, in the sensor frame.
     fn corner_points(truth: &Pose2) -> Vec<Point2> {
@@ -1169,15 +1185,7 @@ mod tests {
     /// two known, crossing walls, and its covariance is far tighter than the prior's.
     #[test]
     fn scan_proposal_matches_points_to_landmarks() {
-        let walls = [
-            landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]),
-            landmark(1.5, std::f64::consts::FRAC_PI_2, [(-3.0, 1.5), (3.0, 1.5)]),
-        ];
-        let truth = Pose2 {
-            x_m: 0.2,
-            y_m: -0.1,
-            theta_rad: 0.05,
-        };
+        let (walls, truth) = corner();
         let guess = Pose2 {
             x_m: 0.35,
             y_m: 0.0,
@@ -1221,15 +1229,7 @@ mod tests {
     /// crossing walls.
     #[test]
     fn lines_proposal_corrects_the_pose() {
-        let walls = [
-            landmark(2.0, 0.0, [(2.0, -3.0), (2.0, 3.0)]),
-            landmark(1.5, std::f64::consts::FRAC_PI_2, [(-3.0, 1.5), (3.0, 1.5)]),
-        ];
-        let truth = Pose2 {
-            x_m: 0.2,
-            y_m: -0.1,
-            theta_rad: 0.05,
-        };
+        let (walls, truth) = corner();
         let lines: Vec<Observed> = walls
             .iter()
             .map(|w| {
