@@ -456,8 +456,8 @@ pub struct CompareArgs {
     /// the report shows beside each run's, e.g. maps of an earlier version.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
-    /// Width of each map in the side-by-side PNGs, pixels.
-    #[arg(long, default_value_t = 640)]
+    /// Width of each map in the side-by-side PNGs, pixels (100 to 20000).
+    #[arg(long, default_value_t = 640, value_parser = clap::value_parser!(u32).range(100..=20_000))]
     pub map_width_px: u32,
     /// Worker threads (0 = one per core).
     #[arg(long)]

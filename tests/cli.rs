@@ -364,6 +364,27 @@ fn compare_refuses_a_missing_baseline() {
     assert!(!dir.path().join("report").exists());
 }
 
+/// `compare --map-width-px` out of its range (100 to 20000) is a usage error naming the
+/// flag; it used to be clamped to 50 pixels (0) or tried at any size.
+#[test]
+fn compare_refuses_an_impossible_map_width() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for width in ["0", "99", "20001"] {
+        let out = linemap()
+            .arg("compare")
+            .arg(repo.join("data/office.log.gz"))
+            .args(["--map-width-px", width, "-q", "--out-dir"])
+            .arg(dir.path().join("report"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{width}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--map-width-px"), "{width}: {err}");
+        assert!(!dir.path().join("report").exists());
+    }
+}
+
 /// Issue 15: `synth` and `compare` with their default paths, run in a copy of the
 /// repository's `data/` and `maps/`, write under `out/` and change no committed file.
 #[test]
