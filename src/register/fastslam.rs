@@ -183,7 +183,10 @@
 //!   particle whose loop has closed from one that has not; another point share in the
 //!   proposal (0.03: csail 0.27, aces 0.45, model I; 0.3: csail 0.34, aces 0.82) or in
 //!   the weight (0.03 / 0.01: aces III 0.40 / 0.45, fr101 II 0.11 / 0.11); 200 or 300
-//!   particles (aces I 0.32 / 0.36, csail 0.27 / 0.33).
+//!   particles (aces I 0.32 / 0.36, csail 0.27 / 0.33). After `both_sides`: a share
+//!   of 0.2 in the weight (aces 0.31-1.43 by model, csail II 0.27); 240 or 60 points a
+//!   scan instead of 120 (csail II 0.30 / 0.33; aces I 0.31 / 0.39: its scans have
+//!   fewer than 240 returns, so it already uses every one).
 //!   A per-particle odometry rotation gain (the particles' gains spread by 2 or 4 %,
 //!   for the drift's 2 % gyro bias) did nothing with the lines proposal (csail 0.31 /
 //!   0.42, aces 1.59, fr101 0.13) and was not kept.
