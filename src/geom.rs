@@ -111,6 +111,17 @@ impl Line {
     }
 }
 
+/// Axis-aligned bounds `(min, max)` of `points`, `None` when empty.
+pub fn bounds(points: &[Point2]) -> Option<(Point2, Point2)> {
+    let first = *points.first()?;
+    Some(points.iter().fold((first, first), |(lo, hi), p| {
+        (
+            Point2::new(lo.x.min(p.x), lo.y.min(p.y)),
+            Point2::new(hi.x.max(p.x), hi.y.max(p.y)),
+        )
+    }))
+}
+
 /// Wraps an angle to `(-π, π]`.
 pub fn wrap_angle(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};

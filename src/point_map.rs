@@ -66,15 +66,6 @@ impl PointMap {
 
     /// Axis-aligned bounds `(min, max)` of the points, `None` when empty.
     pub fn bounds(&self) -> Option<(Point2, Point2)> {
-        let first = self.points.first()?;
-        let mut lo = *first;
-        let mut hi = *first;
-        for p in &self.points {
-            lo.x = lo.x.min(p.x);
-            lo.y = lo.y.min(p.y);
-            hi.x = hi.x.max(p.x);
-            hi.y = hi.y.max(p.y);
-        }
-        Some((lo, hi))
+        crate::geom::bounds(&self.points)
     }
 }

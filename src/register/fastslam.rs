@@ -672,38 +672,31 @@ fn match_points(
     // near (with slack for the corrections to come, wider for far points, which a turn
     // moves more) and that face the sensor (a face is seen from its own side only).
     let world: Vec<Point2> = pts.iter().map(|q| super::apply(&mean, q)).collect();
-    let (lo, hi) = world.iter().fold(
-        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-        |(lo, hi), w| {
-            (
-                [lo[0].min(w.x), lo[1].min(w.y)],
-                [hi[0].max(w.x), hi[1].max(w.y)],
-            )
-        },
-    );
+    let far = Point2::new(f64::INFINITY, f64::INFINITY);
+    let (lo, hi) = crate::geom::bounds(&world).unwrap_or((far, -far));
     let pad = coarse + 1.0;
     let facing: Vec<(&Landmark, (f64, f64))> = landmarks
         .iter()
         .filter(|l| {
             let (a, b) = (l.ends[0], l.ends[1]);
-            a.x.min(b.x) <= hi[0] + pad
-                && a.x.max(b.x) >= lo[0] - pad
-                && a.y.min(b.y) <= hi[1] + pad
-                && a.y.max(b.y) >= lo[1] - pad
-                && (l.both_sides || (l.cos_a * mean.x_m + l.sin_a * mean.y_m > l.r) == l.flipped)
+            a.x.min(b.x) <= hi.x + pad
+                && a.x.max(b.x) >= lo.x - pad
+                && a.y.min(b.y) <= hi.y + pad
+                && a.y.max(b.y) >= lo.y - pad
+                && (l.both_sides || predict(&mean, l).2 == l.flipped)
         })
         .map(|l| (l, span(l, &l.ends)))
         .collect();
     let mut offsets = Vec::with_capacity(pts.len() + 1);
-    let mut cands: Vec<&Landmark> = Vec::new();
+    let mut cands: Vec<(&Landmark, (f64, f64))> = Vec::new();
     offsets.push(0);
     for (q, w) in pts.iter().zip(&world) {
         let slack = 0.5 + 0.03 * q.x.hypot(q.y);
-        for (l, (lo, hi)) in &facing {
+        for &(l, (lo, hi)) in &facing {
             let t = -l.sin_a * w.x + l.cos_a * w.y;
             let e = l.cos_a * w.x + l.sin_a * w.y - l.r;
             if e.abs() < coarse + slack && t > lo - 0.2 - slack && t < hi + 0.2 + slack {
-                cands.push(l);
+                cands.push((l, (lo, hi)));
             }
         }
         offsets.push(cands.len());
@@ -725,8 +718,7 @@ fn match_points(
         for (i, q) in pts.iter().enumerate() {
             let w = Point2::new(x.x_m + c * q.x - s * q.y, x.y_m + s * q.x + c * q.y);
             let mut best: Option<(f64, &Landmark)> = None;
-            for l in &cands[offsets[i]..offsets[i + 1]] {
-                let (lo, hi) = span(l, &l.ends);
+            for &(l, (lo, hi)) in &cands[offsets[i]..offsets[i + 1]] {
                 let t = -l.sin_a * w.x + l.cos_a * w.y;
                 let e = l.cos_a * w.x + l.sin_a * w.y - l.r;
                 if t >= lo - 0.2
@@ -742,11 +734,7 @@ fn match_points(
                 continue;
             };
             cost += e.abs().min(fine).powi(2) * info;
-            let k = if e.abs() <= cfg.scan_huber_m {
-                1.0
-            } else {
-                cfg.scan_huber_m / e.abs()
-            };
+            let k = super::huber_weight(e, cfg.scan_huber_m);
             // d w / d theta = (-s qx - c qy, c qx - s qy).
             let jt = l.cos_a * (-s * q.x - c * q.y) + l.sin_a * (c * q.x - s * q.y);
             let j = nalgebra::Vector3::new(l.cos_a, l.sin_a, jt);

@@ -335,6 +335,15 @@ pub(crate) fn inverse(a: &Pose2) -> Pose2 {
     }
 }
 
+/// The Huber kernel's weight of residual `r` for kernel width `width`.
+pub(crate) fn huber_weight(r: f64, width: f64) -> f64 {
+    if r.abs() <= width {
+        1.0
+    } else {
+        width / r.abs()
+    }
+}
+
 pub(crate) fn apply(p: &Pose2, q: &Point2) -> Point2 {
     let (s, c) = p.theta_rad.sin_cos();
     Point2::new(p.x_m + c * q.x - s * q.y, p.y_m + s * q.x + c * q.y)
@@ -1100,11 +1109,7 @@ fn refine(
                     let (s, c) = pose.theta_rad.sin_cos();
                     // d(R q)/d theta = (-s qx - c qy, c qx - s qy).
                     let dth = n.x * (-s * q.x - c * q.y) + n.y * (c * q.x - s * q.y);
-                    let wt = if r.abs() <= huber {
-                        1.0
-                    } else {
-                        huber / r.abs()
-                    };
+                    let wt = huber_weight(r, huber);
                     Some(([n.x, n.y, dth], r, wt))
                 })
                 .collect();
