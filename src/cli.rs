@@ -288,6 +288,11 @@ pub struct BuildArgs {
     /// lines (the default).
     #[arg(long, value_enum)]
     pub proposal: Option<crate::register::fastslam::Proposal>,
+    /// FastSLAM: what stands for the odometry: the logged poses, or plain scan-to-map
+    /// ICP's poses from them (the landmark paper's fifth model; its own motion noise,
+    /// `register.fastslam.icp_motion_*`).
+    #[arg(long, value_enum)]
+    pub motion: Option<crate::register::fastslam::Motion>,
     /// FastSLAM: particles.
     #[arg(long)]
     pub particles: Option<usize>,
@@ -514,6 +519,7 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
             Register::Fastslam,
         ),
         (args.proposal.is_some(), "--proposal", Register::Fastslam),
+        (args.motion.is_some(), "--motion", Register::Fastslam),
         (args.particles.is_some(), "--particles", Register::Fastslam),
         (args.seed.is_some(), "--seed", Register::Fastslam),
         (args.no_loop_closure, "--no-loop-closure", Register::Icp),
@@ -534,6 +540,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if let Some(p) = args.proposal {
         f.proposal = p;
+    }
+    if let Some(m) = args.motion {
+        f.motion = m;
     }
     if let Some(n) = args.particles {
         f.particles = n;

@@ -134,20 +134,26 @@ pub fn run_input_observed(
                 crate::register::Register::Icp => crate::register::icp(&mut scans, &cfg.register),
                 crate::register::Register::Fastslam => {
                     let t = Instant::now();
-                    let f = crate::register::fastslam::fastslam(&mut scans, &cfg.register.fastslam);
+                    let f = crate::register::fastslam_registration(&mut scans, &cfg.register);
+                    let fc = &cfg.register.fastslam;
                     crate::register::RegisterStats {
                         method: format!(
-                            "fastslam ({} proposal, {}, {}, {} particles)",
-                            crate::register::value_name(cfg.register.fastslam.proposal),
-                            cfg.register.fastslam.landmarks,
-                            crate::register::value_name(cfg.register.fastslam.association),
-                            cfg.register.fastslam.particles
+                            "fastslam ({} proposal, {}, {}, {} particles{})",
+                            crate::register::value_name(fc.proposal),
+                            fc.landmarks,
+                            crate::register::value_name(fc.association),
+                            fc.particles,
+                            match fc.motion {
+                                crate::register::fastslam::Motion::Odometry => "",
+                                crate::register::fastslam::Motion::Icp => ", on icp's poses",
+                            }
                         ),
                         scans: scans.len(),
                         matched_share: f.matched_share,
                         landmarks: Some(f.landmarks),
                         resamplings: Some(f.resamplings),
                         diverse_scans: Some(f.diverse_scans),
+                        polish_shift_m: cfg.register.fastslam.polish.then_some(f.polish_shift_m),
                         time_s: t.elapsed().as_secs_f64(),
                         ..Default::default()
                     }

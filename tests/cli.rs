@@ -1144,6 +1144,7 @@ fn registration_flags_need_their_registration() {
             vec!["--register", "fastslam", "--no-loop-closure"],
             "--no-loop-closure",
         ),
+        (vec!["--register", "icp", "--motion", "icp"], "--motion"),
     ] {
         let out = linemap()
             .arg("build")

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use linemap::io::{Input, IoConfig, LoadStats, load};
 use linemap::pipeline::run_input;
-use linemap::register::fastslam::{Association, FastSlamConfig, Proposal};
+use linemap::register::fastslam::{Association, FastSlamConfig, Motion, Proposal};
 use linemap::register::{Register, ate_rmse, drift};
 use linemap::scan::{Pose2, Scan};
 use linemap::{Config, Output};
@@ -309,6 +309,8 @@ fn register_cli_writes_a_tum_trajectory() {
             "nn",
             "--particles",
             "20",
+            "--motion",
+            "icp",
             "-q",
             "--out-dir",
         ])
@@ -322,9 +324,14 @@ fn register_cli_writes_a_tum_trajectory() {
     .unwrap();
     let method = report["register"]["method"].as_str().unwrap();
     assert!(
-        method.contains("fastslam") && method.contains("hough") && method.contains("20"),
+        method.contains("fastslam")
+            && method.contains("hough")
+            && method.contains("20")
+            && method.contains("on icp's poses"),
         "{method}"
     );
+    let shift = report["register"]["polish_shift_m"].as_f64().unwrap();
+    assert!(shift > 0.0 && shift < 0.05, "{shift}");
     assert!(report["register"]["landmarks"].as_u64().unwrap() > 10);
     let share = report["register"]["matched_share"].as_f64().unwrap();
     assert!(share > 0.5 && share <= 1.0, "{share}");
@@ -345,10 +352,20 @@ fn fastslam_ate(
     fastslam_seed(drifted, reference, landmarks, assoc, threads, 1)
 }
 
+/// FastSLAM with `cfg` on `scans` as `--register fastslam` runs it (with `motion: icp`,
+/// on ICP's poses).
+fn fastslam_registration(scans: &mut [Scan], cfg: &FastSlamConfig) {
+    let cfg = linemap::register::RegisterConfig {
+        fastslam: cfg.clone(),
+        ..Default::default()
+    };
+    linemap::register::fastslam_registration(scans, &cfg);
+}
+
 /// The ATE of FastSLAM with `cfg` on `drifted` against `reference`.
 fn fastslam_with(drifted: &[Scan], reference: &[Pose2], cfg: &FastSlamConfig) -> f64 {
     let mut s = drifted.to_vec();
-    linemap::register::fastslam::fastslam(&mut s, cfg);
+    fastslam_registration(&mut s, cfg);
     ate_rmse(&poses(&s), reference)
 }
 
@@ -382,9 +399,7 @@ fn fastslam_run(
 ) -> (f64, f64) {
     let mut s = drifted.to_vec();
     let t = std::time::Instant::now();
-    with_threads(threads, || {
-        linemap::register::fastslam::fastslam(&mut s, &cfg)
-    });
+    with_threads(threads, || fastslam_registration(&mut s, &cfg));
     (ate_rmse(&poses(&s), reference), t.elapsed().as_secs_f64())
 }
 
@@ -412,8 +427,9 @@ fn paired_seeds(
 
 /// A robot standing still: one office scan repeated 150 times from one pose. FastSLAM
 /// updates only after the odometry has moved (`update_m`, `update_deg`), so the
-/// trajectory stays where the robot stood; updating on every scan, the motion noise's
-/// floors and the same lines seen again as new evidence walk it away.
+/// trajectory stays where the robot stood (the polish after it moves it by millimetres);
+/// updating on every scan, the motion noise's floors and the same lines seen again as
+/// new evidence walk it away.
 #[test]
 fn fastslam_stands_still_with_the_robot() {
     let first = scans_of(&repo("data/office.log.gz")).swap_remove(0);
@@ -435,12 +451,20 @@ fn fastslam_stands_still_with_the_robot() {
             })
             .fold(0.0, f64::max)
     };
+    // The filter alone leaves every pose where it was; the final polish refits each
+    // to the landmarks by millimetres.
+    let filter = FastSlamConfig {
+        polish: false,
+        ..FastSlamConfig::default()
+    };
+    let unpolished = worst(&filter);
+    assert!(unpolished < 1e-9, "moved {unpolished} m");
     let default = worst(&FastSlamConfig::default());
-    assert!(default < 1e-9, "moved {default} m");
+    assert!(default < 0.01, "moved {default} m");
     let every_scan = worst(&FastSlamConfig {
         update_m: 0.0,
         update_deg: 0.0,
-        ..FastSlamConfig::default()
+        ..filter
     });
     assert!(every_scan > 0.02, "moved {every_scan} m");
 }
@@ -629,16 +653,87 @@ fn scan_proposal_meets_the_bound_on_fr101() {
     assert_eq!(path_on(1), path_on(2));
 }
 
+/// FastSLAM's map of the drifted office (model II, the README's best there): within
+/// issue 14's 1.5x of the map from the true poses with the final polish, and the polish
+/// takes at least a fifth off the map's per-point error (measured 1.15 -> 0.68 cm
+/// against 0.65 cm), so a polish that did nothing would fail here.
+#[test]
+fn polish_brings_the_office_map_within_the_bound() {
+    let scans = scans_of(&repo("data/office.log.gz"));
+    let (_, drifted, _) = drifted(&scans);
+    let base = build(scans, false, 2).report.error.mean_m;
+    let map = |polish| {
+        let out = build_cfg(drifted.clone(), 2, |cfg| {
+            cfg.register.method = Some(Register::Fastslam);
+            cfg.register.fastslam.association = Association::Ml;
+            cfg.register.fastslam.polish = polish;
+        });
+        let shift = out.report.register.as_ref().unwrap().polish_shift_m;
+        assert_eq!(shift.is_some(), polish, "polish_shift_m in the report");
+        out.report.error.mean_m
+    };
+    let (on, off) = (map(true), map(false));
+    eprintln!(
+        "office map error: original poses {:.2} cm, FastSLAM {:.2} cm polished, {:.2} cm not",
+        base * 100.0,
+        on * 100.0,
+        off * 100.0
+    );
+    assert!(on <= 1.5 * base, "polished {on} m, original poses {base} m");
+    assert!(on < 0.8 * off, "polished {on} m, unpolished {off} m");
+}
+
+/// The IST paper's fifth model, FastSLAM on ICP's poses (`motion: icp`, RANSAC + ML)
+/// on drifted csail, seeds 1-3: the mean within issue 14's bound, which FastSLAM on the
+/// odometry misses there (measured 0.139 against 0.250 m, model II), and under three
+/// quarters of the odometry's mean, so a `motion: icp` that did nothing would fail.
+#[test]
+fn icp_motion_meets_the_bound_on_csail() {
+    let Some(path) = shared_file_or_skip(
+        "icp_motion_meets_the_bound_on_csail",
+        "csail-gfs/csail-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let cfg = |motion| {
+        move |seed| FastSlamConfig {
+            association: Association::Ml,
+            motion,
+            seed,
+            ..FastSlamConfig::default()
+        }
+    };
+    let (_, on_icp, on_odometry) = paired_seeds(
+        "csail, on ICP's poses against the odometry",
+        &drifted,
+        &reference,
+        cfg(Motion::Icp),
+        cfg(Motion::Odometry),
+    );
+    assert!(
+        on_icp <= 0.3 && on_icp <= 0.1 * odo,
+        "mean {on_icp} m, odometry {odo} m"
+    );
+    assert!(
+        on_icp < 0.75 * on_odometry,
+        "mean on ICP {on_icp} m, on odometry {on_odometry} m"
+    );
+}
+
 /// The README's registration table: odometry, ICP and the four FastSLAM models (mean and
-/// range over seeds 1-3), with the lines proposal (the default) and the scan proposal, on
-/// the drifted office and shared logs (`--ignored`: about 15 minutes).
+/// range over seeds 1-3), with the lines proposal and the scan proposal (the default),
+/// and the IST paper's fifth model (ICP's poses as odometry, RANSAC, NN or ML, the scan
+/// proposal), each with the final polish, on the drifted office and shared logs
+/// (`--ignored`: about 12 minutes).
 #[test]
 #[ignore]
 fn registration_table() {
     eprintln!(
-        "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML | I, scan | II, scan | III, scan | IV, scan |"
+        "| log | odometry | ICP alone | ICP + loop closure, 2 m, no wide search | ICP (default: loop closure, wide search) | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML | I, scan | II, scan | III, scan | IV, scan | V: ICP + RANSAC + NN, scan | V, ML, scan |"
     );
-    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let logs = table_logs("registration_table");
     for (name, path) in logs {
         let scans = scans_of(&path);
@@ -667,9 +762,12 @@ fn registration_table() {
             format!("{lc:.3} ({lc_s:.1} s)"),
             format!("{wl:.3} ({wl_s:.1} s)"),
         ];
-        for (proposal, (lm, assoc, _)) in [Proposal::Lines, Proposal::Scan]
+        let fifth =
+            [Association::Nn, Association::Ml].map(|a| (Proposal::Scan, "ransac", a, Motion::Icp));
+        for (proposal, lm, assoc, motion) in [Proposal::Lines, Proposal::Scan]
             .into_iter()
-            .flat_map(|p| MODELS.map(|m| (p, m)))
+            .flat_map(|p| MODELS.map(|(lm, a, _)| (p, lm, a, Motion::Odometry)))
+            .chain(fifth)
         {
             let runs: Vec<(f64, f64)> = (1..=3)
                 .map(|seed| {
@@ -677,6 +775,7 @@ fn registration_table() {
                         landmarks: lm.into(),
                         association: assoc,
                         proposal,
+                        motion,
                         seed,
                         ..FastSlamConfig::default()
                     };
@@ -695,27 +794,34 @@ fn registration_table() {
 }
 
 /// For the README: the map from FastSLAM's poses against the map from the original
-/// poses, per model (drift seed 1, FastSLAM seed 1, the default scan proposal): the ATE
-/// and the per-point error of both maps (issue 14 asks for the registered map within
-/// 1.5x). `--ignored`: about 5 minutes.
+/// poses, per model (drift seed 1, FastSLAM seed 1, the default scan proposal; the four
+/// models on the odometry and the fifth, RANSAC + ML, on ICP's poses): the ATE and the
+/// per-point error of both maps (issue 14 asks for the registered map within 1.5x).
+/// `--ignored`: about 5 minutes.
 /// `cargo test --release --test integration register::fastslam_map_table -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn fastslam_map_table() {
     eprintln!(
-        "| log | map error, original poses | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML |"
+        "| log | map error, original poses | I: RANSAC + NN | II: RANSAC + ML | III: Hough + NN | IV: Hough + ML | V, ML: on ICP's poses |"
     );
-    eprintln!("|---|---:|---:|---:|---:|---:|");
+    eprintln!("|---|---:|---:|---:|---:|---:|---:|");
     for (name, path) in table_logs("fastslam_map_table") {
         let scans = scans_of(&path);
         let (reference, drifted, _) = drifted(&scans);
         let base = build(scans, false, 2).report.error.mean_m;
         let mut cells = vec![format!("{:.2} cm", base * 100.0)];
-        for (lm, assoc, _) in MODELS {
+        let fifth = ("ransac", Association::Ml, Motion::Icp);
+        for (lm, assoc, motion) in MODELS
+            .map(|(lm, a, _)| (lm, a, Motion::Odometry))
+            .into_iter()
+            .chain([fifth])
+        {
             let out = build_cfg(drifted.clone(), 2, |cfg| {
                 cfg.register.method = Some(Register::Fastslam);
                 cfg.register.fastslam.landmarks = lm.into();
                 cfg.register.fastslam.association = assoc;
+                cfg.register.fastslam.motion = motion;
             });
             let e = out.report.error.mean_m;
             cells.push(format!(
@@ -735,8 +841,10 @@ fn fastslam_map_table() {
 fn final_paths_hold_the_chosen_trajectory() {
     let scans = scans_of(&repo("data/office.log.gz"));
     let (_, drifted, _) = drifted(&scans);
+    // The filter's own paths: `polish` refits the chosen one after the filter.
     let cfg = FastSlamConfig {
         particles: 20,
+        polish: false,
         ..FastSlamConfig::default()
     };
     let paths = linemap::register::fastslam::final_paths(&drifted, &cfg);
@@ -800,6 +908,7 @@ fn particle_set_table() {
                     landmarks: lm.into(),
                     association: assoc,
                     proposal: Proposal::Lines,
+                    polish: false,
                     seed,
                     ..FastSlamConfig::default()
                 };

@@ -28,6 +28,8 @@
 //!    contributes p0), raised to `weight_exponent` (0.1).
 //! 5. **Resampling** (low variance, seeded) when the effective sample size falls below
 //!    half the particles.
+//! 6. **Polish**, after the last scan: every scan's pose refitted to the chosen
+//!    particle's final landmarks (`polish`, *Polish* below).
 //!
 //! With `proposal: odometry` (FastSLAM 1.0, as in the paper) step 1 draws each particle's
 //! pose from the motion model and steps 3-4 follow. With `proposal: lines` (FastSLAM 2.0)
@@ -45,6 +47,12 @@
 //! and its inverse Hessian are the prior of the lines' step, and the points' misfit
 //! (squared distances capped at 0.3 m, a point with no landmark counted at the cap)
 //! enters the log weight with the share `scan_weight`, 0.1, tempered as the lines'.
+//!
+//! With `motion: icp` (the paper's fifth model, which it runs on ICP instead of
+//! odometry; [`crate::register::fastslam_registration`]) the logged poses are first
+//! replaced by plain scan-to-map ICP's (no loop closure), and the motion noise is
+//! `icp_motion_share` (2 %), `icp_motion_floor_m` (5 mm) and `icp_motion_floor_deg`
+//! (0.2 degrees).
 //!
 //! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
 //! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models; every
@@ -116,7 +124,8 @@
 //!   or csail.
 //! - *Not kept:* floors on the landmarks' covariance (process noise of 1 or 3 cm per
 //!   update, model II: aces and csail worse) and FastSLAM 2.0 on plain ICP's increments
-//!   in place of odometry (the paper's fifth model, model II): with 5 % motion noise it
+//!   in place of odometry (the paper's fifth model, model II, with the lines proposal;
+//!   with the scan proposal it is `motion: icp`, below): with 5 % motion noise it
 //!   closed most of intel's loop (1.55 -> 0.18-0.28) but spoilt csail (0.11 ->
 //!   0.33-0.88); with 2 % csail 0.21-0.40 and intel 0.54-0.87. Again with tempered
 //!   weights (model I, seeds 1-3, means; ICP alone: csail 0.11, aces 1.47, fr101 0.04,
@@ -190,10 +199,39 @@
 //!   A per-particle odometry rotation gain (the particles' gains spread by 2 or 4 %,
 //!   for the drift's 2 % gyro bias) did nothing with the lines proposal (csail 0.31 /
 //!   0.42, aces 1.59, fr101 0.13) and was not kept.
+//! - *Polish* (`polish`, on by default; measured 2026-12-17, drift seed 1, FastSLAM
+//!   seeds 1-3, means, model II unless named; the README's registration table gives
+//!   the final figures). A particle's poses are draws from each step's proposal, each
+//!   fitted to the landmarks as they were at that step; the chosen particle's
+//!   landmarks at the end have seen every scan. Refitting every scan's pose to them
+//!   (`match_points`, 120 points, pairs within `scan_fine_m`, a prior of 5 cm and 1
+//!   degree about the filter's pose) took the office from 0.020 to 0.011 m (models
+//!   I-IV 0.019 / 0.011 / 0.014 / 0.012) and its map's per-point error from 1.15 to
+//!   0.68 cm (0.65 cm from the true poses: 1.77x -> 1.05x), fr101 from 0.073 to 0.066
+//!   m; csail (0.250), aces (0.329) and intel (0.298) moved by 1 mm at most: their
+//!   error is in the landmarks themselves. All 1,000-odd points of a scan, a prior of
+//!   10 cm and 2 degrees, or pairs within 0.15 m after three iterations within 0.3 m
+//!   changed no figure by more than 2 mm. Not kept: alternating the refit with a
+//!   total-least-squares refit of every landmark to the points paired with it (3 / 6
+//!   rounds: office 0.009 / 0.008, fr101 0.056 / 0.052, but csail 0.249 / 0.248, aces
+//!   0.326 / 0.321, fr079 IV 0.078 -> 0.076, intel III 0.250 -> 0.252: millimetres
+//!   where the bound is already met, for another pass over every landmark), and the
+//!   proposal's mean as the particle's pose instead of a draw from it (office 0.013,
+//!   but csail 0.434, aces 0.541, fr101 0.093: the draws keep the particles apart).
+//! - *ICP as odometry with the scan proposal* (`motion: icp`, the paper's fifth model;
+//!   ICP without loop closure, model II, seeds 1-3, with the polish): with the motion
+//!   noise for odometry (5 %, 1 cm, 0.5 degrees; before the polish) csail 0.267, aces
+//!   0.537, intel 0.342; with 2 %, 5 mm and 0.2 degrees (the `icp_motion_*` defaults)
+//!   csail 0.139, within its bound of 0.153 where FastSLAM on the odometry is not, but
+//!   aces 0.456 and intel 0.339 (with NN, the paper's model V: csail 0.160, aces
+//!   0.655, intel 0.220); with 1 %, 5 mm and 0.1 degrees (before the polish) csail
+//!   0.129, aces 0.607, intel 0.671. ICP's increments are precise but slide in places
+//!   (intel and aces come back metres off with ICP alone), and noise small enough to
+//!   keep the precision cannot undo a slide. So it is a setting, not the default.
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
-//! resampling copies indices). Particles are updated in parallel, each from its own
-//! seeded stream, so the result does not depend on the number of threads.
+//! resampling copies indices), polished. Particles are updated in parallel, each from its
+//! own seeded stream, so the result does not depend on the number of threads.
 
 use rayon::prelude::*;
 
@@ -231,6 +269,19 @@ pub enum Proposal {
     Scan,
 }
 
+/// What stands for the odometry.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    /// The logged poses.
+    Odometry,
+    /// Plain scan-to-map ICP's poses (no loop closure) from the logged ones, with the
+    /// motion noise `icp_motion_*`: the IST paper's fifth model.
+    Icp,
+}
+
 /// FastSLAM settings.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -242,6 +293,10 @@ pub struct FastSlamConfig {
     /// Proposal distribution. Default `scan` (FastSLAM 2.0 with the scan's points and
     /// lines; module docs).
     pub proposal: Proposal,
+    /// What stands for the odometry: the logged poses, or ICP's from them (the IST
+    /// paper's model V; run by [`crate::register::fastslam_registration`]). Default
+    /// odometry.
+    pub motion: Motion,
     /// Particles. Default 100.
     pub particles: usize,
     /// Seed. Default 1.
@@ -252,6 +307,13 @@ pub struct FastSlamConfig {
     pub motion_floor_m: f64,
     /// Motion noise added to every increment's rotation, degrees. Default 0.5.
     pub motion_floor_deg: f64,
+    /// `motion: icp`: the motion noise's share of ICP's increment, in place of
+    /// `motion_share`. Default 0.02.
+    pub icp_motion_share: f64,
+    /// `motion: icp`: in place of `motion_floor_m`. Default 0.005.
+    pub icp_motion_floor_m: f64,
+    /// `motion: icp`: in place of `motion_floor_deg`. Default 0.2.
+    pub icp_motion_floor_deg: f64,
     /// Chi-square gate of NN association. Default 9.21.
     pub gate: f64,
     /// p0: the likelihood of a new landmark (ML threshold and weight). Default 0.01.
@@ -299,6 +361,13 @@ pub struct FastSlamConfig {
     /// `scan_point_weight`) in the particle's log weight, on top of the lines' and
     /// tempered as theirs. Default 0.1.
     pub scan_weight: f64,
+    /// After the filter, refit every scan's pose to the chosen particle's final
+    /// landmarks (module docs, *Polish*). Default true.
+    pub polish: bool,
+    /// `polish`: sigma of the prior about the filter's pose, metres. Default 0.05.
+    pub polish_prior_m: f64,
+    /// `polish`: the same for the heading, degrees. Default 1.
+    pub polish_prior_deg: f64,
 }
 
 impl Default for FastSlamConfig {
@@ -307,11 +376,15 @@ impl Default for FastSlamConfig {
             landmarks: "ransac".into(),
             association: Association::Nn,
             proposal: Proposal::Scan,
+            motion: Motion::Odometry,
             particles: 100,
             seed: 1,
             motion_share: 0.05,
             motion_floor_m: 0.01,
             motion_floor_deg: 0.5,
+            icp_motion_share: 0.02,
+            icp_motion_floor_m: 0.005,
+            icp_motion_floor_deg: 0.2,
             gate: 9.21,
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
@@ -327,6 +400,9 @@ impl Default for FastSlamConfig {
             scan_coarse_m: 1.0,
             scan_fine_m: 0.3,
             scan_weight: 0.1,
+            polish: true,
+            polish_prior_m: 0.05,
+            polish_prior_deg: 1.0,
         }
     }
 }
@@ -776,6 +852,8 @@ pub struct FastSlamStats {
     /// poses (resampling depletes the path history; Bailey et al., "Consistency of the
     /// FastSLAM algorithm", 2006).
     pub diverse_scans: usize,
+    /// With `polish`: the mean distance the final pass moved a pose, metres.
+    pub polish_shift_m: f64,
 }
 
 /// The particle set at the end of a run, the arena of their paths and the figures.
@@ -846,8 +924,7 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                 })
                 .collect();
         stats.observed_lines += lines.len();
-        let step = (pts.len() / 120).max(1);
-        let sample: Vec<Point2> = pts.iter().step_by(step).copied().collect();
+        let sample = sample_points(&pts);
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
         matched += parts
             .par_iter_mut()
@@ -970,7 +1047,41 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
     for (s, p) in scans.iter_mut().zip(path) {
         s.world_from_sensor = p;
     }
+    if cfg.polish {
+        stats.polish_shift_m = polish(scans, &parts[best].landmarks, cfg);
+    }
     stats
+}
+
+/// The final pass: each scan's pose refitted to the chosen particle's landmarks at the
+/// end (`match_points` under a prior of `polish_prior_m` and `polish_prior_deg` about
+/// the filter's pose, pairs within `scan_fine_m` throughout). The filter's poses are
+/// draws from each step's proposal, fitted to the landmarks as they were then; the
+/// landmarks at the end have seen every scan. Returns the mean distance a pose moved.
+fn polish(scans: &mut [Scan], landmarks: &[Landmark], cfg: &FastSlamConfig) -> f64 {
+    let fit = FastSlamConfig {
+        scan_coarse_m: cfg.scan_fine_m,
+        ..cfg.clone()
+    };
+    let (sp, sa) = (cfg.polish_prior_m, cfg.polish_prior_deg.to_radians());
+    let prior = M3::from_diagonal(&nalgebra::Vector3::new(sp * sp, sp * sp, sa * sa));
+    let moved: f64 = scans
+        .par_iter_mut()
+        .map(|s| {
+            let pts = sample_points(&crate::scan_lines::scan_points(s));
+            let before = s.world_from_sensor;
+            let (pose, _, _) = match_points(landmarks, &pts, before, prior, &fit);
+            s.world_from_sensor = pose;
+            (pose.x_m - before.x_m).hypot(pose.y_m - before.y_m)
+        })
+        .sum();
+    moved / scans.len().max(1) as f64
+}
+
+/// About 120 of a scan's returns, evenly spread: what the scan proposal fits.
+fn sample_points(pts: &[Point2]) -> Vec<Point2> {
+    let step = (pts.len() / 120).max(1);
+    pts.iter().step_by(step).copied().collect()
 }
 
 /// Every final particle's log weight and path, in particle order, for analysis: how
@@ -1193,6 +1304,58 @@ mod tests {
         // Without landmarks the prior is all there is.
         let (alone, same, _) = match_points(&[], &corner_points(&truth), guess, prior, &cfg);
         assert_eq!((alone, same), (guess, prior));
+    }
+
+    /// The final polish moves scans that are a few centimetres and a degree off back
+    /// onto the landmarks, and reports how far it moved them.
+    #[test]
+    fn polish_refits_the_poses_to_the_landmarks() {
+        let (walls, truth) = corner();
+        // A scan of the two walls from `truth`, beams every degree over +-80 degrees:
+        // the range along sensor angle `a` to the nearer wall.
+        let ray = |a: f64| {
+            let (s, c) = (truth.theta_rad + a).sin_cos();
+            let tx = if c > 1e-9 {
+                (2.0 - truth.x_m) / c
+            } else {
+                f64::INFINITY
+            };
+            let ty = if s > 1e-9 {
+                (1.5 - truth.y_m) / s
+            } else {
+                f64::INFINITY
+            };
+            tx.min(ty) as f32
+        };
+        let scan = |off: Pose2| Scan {
+            stamp_s: 0.0,
+            world_from_sensor: off,
+            angle_min_rad: (-80.0f64).to_radians(),
+            angle_increment_rad: 1.0f64.to_radians(),
+            ranges_m: (0..161)
+                .map(|i| ray(f64::from(i - 80).to_radians()))
+                .collect(),
+        };
+        let off = Pose2 {
+            x_m: truth.x_m + 0.04,
+            y_m: truth.y_m - 0.03,
+            theta_rad: truth.theta_rad + 1.0f64.to_radians(),
+        };
+        let mut scans = vec![scan(off), scan(truth)];
+        let moved = polish(&mut scans, &walls, &FastSlamConfig::default());
+        let err = |p: Pose2| {
+            (
+                (p.x_m - truth.x_m).hypot(p.y_m - truth.y_m),
+                (p.theta_rad - truth.theta_rad).abs(),
+            )
+        };
+        // The prior about the filter's pose holds a little of the offset back.
+        let (d, a) = err(scans[0].world_from_sensor);
+        assert!(d < 0.01 && a < 0.2f64.to_radians(), "{:?}", scans[0]);
+        let (d, a) = err(scans[1].world_from_sensor);
+        assert!(d < 1e-3 && a < 1e-4, "{:?}", scans[1]);
+        // The first scan moved about 5 cm, the second not at all.
+        assert!((moved - 0.025).abs() < 0.005, "{moved}");
     }
 
     /// A landmark seen from the far side of its line does not pull the scan: a face

@@ -205,6 +205,11 @@ impl RegisterConfig {
             ("scan_huber_m", f.scan_huber_m),
             ("scan_coarse_m", f.scan_coarse_m),
             ("scan_fine_m", f.scan_fine_m),
+            ("icp_motion_share", f.icp_motion_share),
+            ("icp_motion_floor_m", f.icp_motion_floor_m),
+            ("icp_motion_floor_deg", f.icp_motion_floor_deg),
+            ("polish_prior_m", f.polish_prior_m),
+            ("polish_prior_deg", f.polish_prior_deg),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Config(format!(
@@ -311,6 +316,9 @@ pub struct RegisterStats {
     /// before them all particles share, so no weighting could have corrected them.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diverse_scans: Option<usize>,
+    /// FastSLAM with `polish`: the mean distance the final refit moved a pose, metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polish_shift_m: Option<f64>,
     /// Seconds.
     pub time_s: f64,
 }
@@ -506,6 +514,31 @@ impl MapGrid {
     }
 }
 
+/// Registers `scans` in place by FastSLAM as `--register fastslam` runs it: on the
+/// logged poses as odometry, or with `fastslam.motion: icp` (the IST paper's fifth
+/// model) on plain scan-to-map ICP's poses from them (no loop closure), with the
+/// motion noise `fastslam.icp_motion_*`.
+pub fn fastslam_registration(scans: &mut [Scan], cfg: &RegisterConfig) -> fastslam::FastSlamStats {
+    let f = &cfg.fastslam;
+    match f.motion {
+        fastslam::Motion::Odometry => fastslam::fastslam(scans, f),
+        fastslam::Motion::Icp => {
+            let plain = RegisterConfig {
+                loop_closure: false,
+                ..cfg.clone()
+            };
+            icp(scans, &plain);
+            let on_icp = fastslam::FastSlamConfig {
+                motion_share: f.icp_motion_share,
+                motion_floor_m: f.icp_motion_floor_m,
+                motion_floor_deg: f.icp_motion_floor_deg,
+                ..f.clone()
+            };
+            fastslam::fastslam(scans, &on_icp)
+        }
+    }
+}
+
 /// Registers `scans` in place by scan-to-map ICP (see the module docs); their logged
 /// poses are the odometry.
 pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
@@ -588,6 +621,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         landmarks: None,
         resamplings: None,
         diverse_scans: None,
+        polish_shift_m: None,
         time_s: t0.elapsed().as_secs_f64(),
     }
 }
