@@ -769,28 +769,103 @@ fn registration_table() {
             .flat_map(|p| MODELS.map(|(lm, a, _)| (p, lm, a, Motion::Odometry)))
             .chain(fifth)
         {
-            let runs: Vec<(f64, f64)> = (1..=3)
-                .map(|seed| {
-                    let cfg = FastSlamConfig {
-                        landmarks: lm.into(),
-                        association: assoc,
-                        proposal,
-                        motion,
-                        seed,
-                        ..FastSlamConfig::default()
-                    };
-                    fastslam_run(&drifted, &reference, 2, cfg)
-                })
-                .collect();
-            let mean = runs.iter().map(|r| r.0).sum::<f64>() / 3.0;
-            let (lo, hi) = runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
-                (a.min(r.0), b.max(r.0))
-            });
-            let secs = runs.iter().map(|r| r.1).sum::<f64>() / 3.0;
-            cells.push(format!("{mean:.3} ({lo:.2}-{hi:.2}; {secs:.1} s)"));
+            cells.push(seeds_cell(&drifted, &reference, |seed| FastSlamConfig {
+                landmarks: lm.into(),
+                association: assoc,
+                proposal,
+                motion,
+                seed,
+                ..FastSlamConfig::default()
+            }));
         }
         eprintln!("| {name} | {} |", cells.join(" | "));
     }
+}
+
+/// For the README: FastSLAM with 1,000 particles instead of 100 on the drifted logs the
+/// default misses or nearly misses (intel, aces, csail): model I on the odometry and the
+/// fifth model with ML on ICP's poses, the scan proposal, mean and range over seeds 1-3
+/// with the mean seconds (`--ignored`: about 6 minutes).
+/// `cargo test --release --test integration register::particle_count_table -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn particle_count_table() {
+    eprintln!("| log | odometry | I, 1,000 particles | V, ML, 1,000 particles |");
+    eprintln!("|---|---:|---:|---:|");
+    for (name, rel) in [
+        ("intel-gfs", "intel-gfs/intel-corrected.log.gz"),
+        ("aces-gfs", "aces-gfs/aces-corrected.log.gz"),
+        ("csail-gfs", "csail-gfs/csail-corrected.log.gz"),
+    ] {
+        let Some(path) = shared_file_or_skip("particle_count_table", rel) else {
+            continue;
+        };
+        let scans = scans_of(&path);
+        let (reference, drifted, odo) = drifted(&scans);
+        let mut cells = vec![format!("{odo:.3}")];
+        for (assoc, motion) in [
+            (Association::Nn, Motion::Odometry),
+            (Association::Ml, Motion::Icp),
+        ] {
+            cells.push(seeds_cell(&drifted, &reference, |seed| FastSlamConfig {
+                association: assoc,
+                motion,
+                particles: 1000,
+                seed,
+                ..FastSlamConfig::default()
+            }));
+        }
+        eprintln!("| {name} | {} |", cells.join(" | "));
+    }
+}
+
+/// FastSLAM with `cfg(seed)` for seeds 1-3 on 2 threads, as the registration tables
+/// print it: `mean (lo-hi; secs s)` of the ATEs, with the mean seconds a run.
+fn seeds_cell(
+    drifted: &[Scan],
+    reference: &[Pose2],
+    cfg: impl Fn(u64) -> FastSlamConfig,
+) -> String {
+    let runs: Vec<(f64, f64)> = (1..=3)
+        .map(|seed| fastslam_run(drifted, reference, 2, cfg(seed)))
+        .collect();
+    let mean = runs.iter().map(|r| r.0).sum::<f64>() / 3.0;
+    let (lo, hi) = runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+        (a.min(r.0), b.max(r.0))
+    });
+    let secs = runs.iter().map(|r| r.1).sum::<f64>() / 3.0;
+    format!("{mean:.3} ({lo:.2}-{hi:.2}; {secs:.1} s)")
+}
+
+/// FastSLAM with 1,000 particles on drifted aces (model I, the scan proposal, seeds
+/// 1-3): the mean within issue 14's bound, which 100 particles miss there (measured
+/// 0.261 against 0.306 m; over seeds 1-12, 0.244 against 0.346 m), so a particle count
+/// that did nothing would fail here.
+#[test]
+fn a_thousand_particles_meet_the_bound_on_aces() {
+    let Some(path) = shared_file_or_skip(
+        "a_thousand_particles_meet_the_bound_on_aces",
+        "aces-gfs/aces-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let mut mean = 0.0;
+    for seed in 1..=3 {
+        let cfg = FastSlamConfig {
+            particles: 1000,
+            seed,
+            ..FastSlamConfig::default()
+        };
+        let (e, _) = fastslam_run(&drifted, &reference, 2, cfg);
+        eprintln!("aces, seed {seed}, 1,000 particles: {e:.3} m, odometry {odo:.3} m");
+        mean += e / 3.0;
+    }
+    assert!(
+        mean <= 0.3 && mean <= 0.1 * odo,
+        "mean {mean} m, odometry {odo} m"
+    );
 }
 
 /// For the README: the map from FastSLAM's poses against the map from the original

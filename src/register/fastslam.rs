@@ -228,6 +228,20 @@
 //!   0.129, aces 0.607, intel 0.671. ICP's increments are precise but slide in places
 //!   (intel and aces come back metres off with ICP alone), and noise small enough to
 //!   keep the precision cannot undo a slide. So it is a setting, not the default.
+//! - *Particles with the scan proposal* (aces, model I, with the polish, means over
+//!   six seeds: the three-seed means of the tables move by several centimetres with
+//!   the seeds). 100 / 250 / 500 / 1,000 particles, seeds 1-6: 0.333 / 0.291 / 0.313 /
+//!   0.238 m; seeds 7-12: 100 0.359, 1,000 0.250. So 1,000 particles meet aces' bound
+//!   (0.278 m) on the mean over twelve seeds (0.244 against 0.346 m), single seeds
+//!   still 0.16-0.37 m, at ten times the time (9 s a run on aces against 0.9 s; the
+//!   work grows with the particles, and fr079 takes 11-22 s a run with 100, so 100
+//!   stays the default). Not so for every model or log: aces III
+//!   0.336 (seeds 1-6), csail I 0.280 and II 0.242 (seeds 1-3); the fifth model (ML)
+//!   with 1,000: aces 0.270, intel 0.180, but csail 0.180 (0.138 with 100). Other
+//!   settings on aces (model I, seeds 1-6; default 0.333): `motion_share` 0.03 / 0.08
+//!   0.326 / 0.450, `weight_exponent` 0.05 / 0.2 0.340 / 0.457, motion floors of 5 mm
+//!   and 0.25 degrees 0.355, of 2 cm and 1 degree 0.491, `scan_point_weight` 0.2 with
+//!   `scan_weight` 0.05 0.545.
 //!
 //! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
 //! resampling copies indices), polished. Particles are updated in parallel, each from its
