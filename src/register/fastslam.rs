@@ -1101,7 +1101,7 @@ fn sample_points(pts: &[Point2]) -> Vec<Point2> {
 /// Every final particle's log weight and path, in particle order, for analysis: how
 /// close the particle set came to a reference trajectory, whichever particle the
 /// weights pick. The same filter as [`fastslam`], which returns the path of largest
-/// weight among these.
+/// weight among these (then polished, with `polish`; these are the filter's own).
 pub fn final_paths(scans: &[Scan], cfg: &FastSlamConfig) -> Vec<(f64, Vec<Pose2>)> {
     let Some(f) = filter(scans, cfg) else {
         return Vec::new();
