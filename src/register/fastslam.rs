@@ -237,7 +237,8 @@
 //!   work grows with the particles, and fr079 takes 11-22 s a run with 100, so 100
 //!   stays the default). Not so for every model or log: aces III
 //!   0.336 (seeds 1-6), csail I 0.280 and II 0.242 (seeds 1-3); the fifth model (ML)
-//!   with 1,000: aces 0.270, intel 0.180, but csail 0.180 (0.138 with 100). Other
+//!   with 1,000: aces 0.270, intel 0.180, but csail 0.180 (0.138 with 100; over seeds
+//!   1-6, 0.177 against 0.135, so not the seeds' noise). Other
 //!   settings on aces (model I, seeds 1-6; default 0.333): `motion_share` 0.03 / 0.08
 //!   0.326 / 0.450, `weight_exponent` 0.05 / 0.2 0.340 / 0.457, motion floors of 5 mm
 //!   and 0.25 degrees 0.355, of 2 cm and 1 degree 0.491, `scan_point_weight` 0.2 with
