@@ -153,7 +153,7 @@ pub fn run_input_observed(
                         landmarks: Some(f.landmarks),
                         resamplings: Some(f.resamplings),
                         diverse_scans: Some(f.diverse_scans),
-                        polish_shift_m: cfg.register.fastslam.polish.then_some(f.polish_shift_m),
+                        polish_shift_m: fc.polish.then_some(f.polish_shift_m),
                         time_s: t.elapsed().as_secs_f64(),
                         ..Default::default()
                     }

@@ -1080,7 +1080,9 @@ fn polish(scans: &mut [Scan], landmarks: &[Landmark], cfg: &FastSlamConfig) -> f
     };
     let (sp, sa) = (cfg.polish_prior_m, cfg.polish_prior_deg.to_radians());
     let prior = M3::from_diagonal(&nalgebra::Vector3::new(sp * sp, sp * sp, sa * sa));
-    let moved: f64 = scans
+    // Collected in scan order and summed in that order: a parallel float sum would
+    // depend on how the work was split, so on the number of threads.
+    let moved: Vec<f64> = scans
         .par_iter_mut()
         .map(|s| {
             let pts = sample_points(&crate::scan_lines::scan_points(s));
@@ -1089,8 +1091,8 @@ fn polish(scans: &mut [Scan], landmarks: &[Landmark], cfg: &FastSlamConfig) -> f
             s.world_from_sensor = pose;
             (pose.x_m - before.x_m).hypot(pose.y_m - before.y_m)
         })
-        .sum();
-    moved / scans.len().max(1) as f64
+        .collect();
+    moved.iter().sum::<f64>() / scans.len().max(1) as f64
 }
 
 /// About 120 of a scan's returns, evenly spread: what the scan proposal fits.
