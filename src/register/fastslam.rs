@@ -207,9 +207,10 @@
 //!   (`match_points`, 120 points, pairs within `scan_fine_m`, a prior of 5 cm and 1
 //!   degree about the filter's pose) took the office from 0.020 to 0.011 m (models
 //!   I-IV 0.019 / 0.011 / 0.014 / 0.012) and its map's per-point error from 1.15 to
-//!   0.68 cm (0.65 cm from the true poses: 1.77x -> 1.05x), fr101 from 0.073 to 0.066
-//!   m; csail (0.250), aces (0.329) and intel (0.298) moved by 1 mm at most: their
-//!   error is in the landmarks themselves. All 1,000-odd points of a scan, a prior of
+//!   0.68 cm (0.65 cm from the true poses: 1.77x -> 1.06x), fr101 from 0.073 to 0.066
+//!   m; csail (0.250), aces (0.329) and intel (0.298) moved by 2 mm at most (any model
+//!   on fr079, intel, aces and csail by 5 mm at most): their error is in the landmarks
+//!   themselves. All 1,000-odd points of a scan, a prior of
 //!   10 cm and 2 degrees, or pairs within 0.15 m after three iterations within 0.3 m
 //!   changed no figure by more than 2 mm. Not kept: alternating the refit with a
 //!   total-least-squares refit of every landmark to the points paired with it (3 / 6
