@@ -330,6 +330,11 @@ pub struct FastSlamConfig {
     pub icp_motion_floor_m: f64,
     /// `motion: icp`: in place of `motion_floor_deg`. Default 0.2.
     pub icp_motion_floor_deg: f64,
+    /// `motion: icp`: where ICP's increment and the odometry's differ on an axis by
+    /// more than the odometry's own motion noise (`motion_share`, `motion_floor_m`,
+    /// `motion_floor_deg`), that axis's motion noise grows by this share of the excess
+    /// (module docs, *Where ICP and the odometry disagree*). 0: off. Default 1.
+    pub icp_disagreement: f64,
     /// Chi-square gate of NN association. Default 9.21.
     pub gate: f64,
     /// p0: the likelihood of a new landmark (ML threshold and weight). Default 0.01.
@@ -401,6 +406,7 @@ impl Default for FastSlamConfig {
             icp_motion_share: 0.02,
             icp_motion_floor_m: 0.005,
             icp_motion_floor_deg: 0.2,
+            icp_disagreement: 1.0,
             gate: 9.21,
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
@@ -521,7 +527,11 @@ struct Particle {
     pose: Pose2,
     node: u32,
     landmarks: Vec<Landmark>,
+    /// Log weight since the last resampling, which resets it.
     log_w: f64,
+    /// Log weight of the particle's whole path: every step's increment to `log_w`,
+    /// carried through resampling. What the final path is chosen by.
+    path_log_w: f64,
 }
 
 /// The landmark `l` seen from `pose`: `(r_s, a_s, flipped)`.
@@ -881,7 +891,9 @@ struct Filtered {
 
 /// Runs the filter over `scans` (their logged poses are the odometry); `None` for an
 /// unknown extractor.
-fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
+/// The filter over `scans`, whose poses are the motion: the logged odometry, or with
+/// `odometry` given (`motion: icp`), ICP's poses from those logged ones.
+fn filter(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> Option<Filtered> {
     let extractor = crate::scan_lines::by_name(&cfg.landmarks)?;
     let common = crate::scan_lines::Common::default();
     let odom: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
@@ -894,6 +906,7 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
             node: 0,
             landmarks: Vec::new(),
             log_w: 0.0,
+            path_log_w: 0.0,
         })
         .collect();
     let mut stats = FastSlamStats::default();
@@ -921,6 +934,16 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
             }
             continue;
         }
+        // The motion noise, per axis of the increment: x, y, heading.
+        let len = inc.x_m.hypot(inc.y_m);
+        let noise = match odometry {
+            None => [
+                cfg.motion_share * len + cfg.motion_floor_m,
+                cfg.motion_share * len + cfg.motion_floor_m,
+                cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians(),
+            ],
+            Some(odom) => icp_noise(&inc, &compose(&inverse(&odom[last]), &odom[k]), cfg),
+        };
         last = k;
         // Lines of this scan, sensor frame.
         let pts = crate::scan_lines::scan_points(&scans[k]);
@@ -942,20 +965,19 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
         stats.observed_lines += lines.len();
         let sample = sample_points(&pts);
         let seeds: Vec<u64> = (0..n).map(|_| master.next_u64()).collect();
+        let before: Vec<f64> = parts.iter().map(|p| p.log_w).collect();
         matched += parts
             .par_iter_mut()
             .zip(seeds)
             .map(|(p, seed)| {
                 let mut rng = SplitMix64::new(seed);
-                let len = inc.x_m.hypot(inc.y_m);
-                let st = cfg.motion_share * len + cfg.motion_floor_m;
-                let sa = cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians();
+                let [sx, sy, sa] = noise;
                 match cfg.proposal {
                     Proposal::Odometry => {
                         if k > 0 {
                             let noisy = Pose2 {
-                                x_m: inc.x_m + st * rng.normal(),
-                                y_m: inc.y_m + st * rng.normal(),
+                                x_m: inc.x_m + sx * rng.normal(),
+                                y_m: inc.y_m + sy * rng.normal(),
                                 theta_rad: inc.theta_rad + sa * rng.normal(),
                             };
                             p.pose = compose(&p.pose, &noisy);
@@ -968,8 +990,8 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                             let (s, c) = p.pose.theta_rad.sin_cos();
                             let g = M3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
                             let q = M3::from_diagonal(&nalgebra::Vector3::new(
-                                st * st,
-                                st * st,
+                                sx * sx,
+                                sy * sy,
                                 sa * sa,
                             ));
                             (compose(&p.pose, &inc), g * q * g.transpose())
@@ -988,6 +1010,9 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
                 }
             })
             .sum::<usize>();
+        for (p, b) in parts.iter_mut().zip(before) {
+            p.path_log_w += p.log_w - b;
+        }
         // Paths.
         for p in &mut parts {
             arena.push((p.node, p.pose));
@@ -1029,6 +1054,24 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig) -> Option<Filtered> {
     })
 }
 
+/// `motion: icp`: the motion noise (sigmas) of ICP's increment `inc` (x, y, heading),
+/// widened on each axis by `icp_disagreement` times the excess of its difference from
+/// the odometry's increment `odo` over the odometry's own noise there, added in
+/// quadrature.
+fn icp_noise(inc: &Pose2, odo: &Pose2, cfg: &FastSlamConfig) -> [f64; 3] {
+    let len = inc.x_m.hypot(inc.y_m);
+    let st = cfg.icp_motion_share * len + cfg.icp_motion_floor_m;
+    let sa = cfg.icp_motion_share * inc.theta_rad.abs() + cfg.icp_motion_floor_deg.to_radians();
+    let odo_t = cfg.motion_share * odo.x_m.hypot(odo.y_m) + cfg.motion_floor_m;
+    let odo_a = cfg.motion_share * odo.theta_rad.abs() + cfg.motion_floor_deg.to_radians();
+    let excess = |d: f64, z: f64| cfg.icp_disagreement * (d.abs() - z).max(0.0);
+    [
+        st.hypot(excess(inc.x_m - odo.x_m, odo_t)),
+        st.hypot(excess(inc.y_m - odo.y_m, odo_t)),
+        sa.hypot(excess(wrap_angle(inc.theta_rad - odo.theta_rad), odo_a)),
+    ]
+}
+
 /// The path of the particle whose last node is `node`, one pose per scan.
 fn path_of(arena: &[(u32, Pose2)], mut node: u32, scans: usize) -> Vec<Pose2> {
     let mut path = Vec::with_capacity(scans);
@@ -1042,20 +1085,44 @@ fn path_of(arena: &[(u32, Pose2)], mut node: u32, scans: usize) -> Vec<Pose2> {
 }
 
 /// Registers `scans` in place by FastSLAM with line landmarks; their logged poses are the
-/// odometry. The trajectory is the path of the particle of largest weight at the end.
+/// odometry. The trajectory is the path of largest whole-path weight at the end (module
+/// docs, *Choosing the path*), polished with `polish`.
 pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
+    let filtered = filter(scans, cfg, None);
+    finish(scans, filtered, cfg)
+}
+
+/// [`fastslam`] on ICP's poses (`motion: icp`): `scans` hold plain ICP's poses from the
+/// logged `odometry` (one pose per scan), whose increments are the motion, with the
+/// noise `icp_motion_*` widened where the odometry disagrees (`icp_disagreement`).
+/// [`crate::register::fastslam_registration`] runs the ICP first.
+///
+/// # Panics
+/// If `odometry` does not hold one pose per scan.
+pub fn fastslam_on_icp(scans: &mut [Scan], cfg: &FastSlamConfig, odometry: &[Pose2]) -> FastSlamStats {
+    assert_eq!(odometry.len(), scans.len(), "one odometry pose per scan");
+    let filtered = filter(scans, cfg, Some(odometry));
+    finish(scans, filtered, cfg)
+}
+
+/// The chosen particle's path into `scans`, polished.
+fn finish(scans: &mut [Scan], filtered: Option<Filtered>, cfg: &FastSlamConfig) -> FastSlamStats {
     let Some(Filtered {
         parts,
         arena,
         mut stats,
-    }) = filter(scans, cfg)
+    }) = filtered
     else {
         return FastSlamStats::default();
     };
     let best = parts
         .iter()
         .enumerate()
-        .max_by(|a, b| a.1.log_w.total_cmp(&b.1.log_w).then(b.0.cmp(&a.0)))
+        .max_by(|a, b| {
+            a.1.path_log_w
+                .total_cmp(&b.1.path_log_w)
+                .then(b.0.cmp(&a.0))
+        })
         .map(|(i, _)| i)
         .unwrap_or(0);
     stats.landmarks = parts[best].landmarks.len();
@@ -1102,17 +1169,18 @@ fn sample_points(pts: &[Point2]) -> Vec<Point2> {
     pts.iter().step_by(step).copied().collect()
 }
 
-/// Every final particle's log weight and path, in particle order, for analysis: how
-/// close the particle set came to a reference trajectory, whichever particle the
-/// weights pick. The same filter as [`fastslam`], which returns the path of largest
-/// weight among these (then polished, with `polish`; these are the filter's own).
+/// Every final particle's whole-path log weight and path, in particle order, for
+/// analysis: how close the particle set came to a reference trajectory, whichever
+/// particle the weights pick. The same filter as [`fastslam`], which returns the path
+/// of largest weight among these (then polished, with `polish`; these are the
+/// filter's own).
 pub fn final_paths(scans: &[Scan], cfg: &FastSlamConfig) -> Vec<(f64, Vec<Pose2>)> {
-    let Some(f) = filter(scans, cfg) else {
+    let Some(f) = filter(scans, cfg, None) else {
         return Vec::new();
     };
     f.parts
         .iter()
-        .map(|p| (p.log_w, path_of(&f.arena, p.node, scans.len())))
+        .map(|p| (p.path_log_w, path_of(&f.arena, p.node, scans.len())))
         .collect()
 }
 

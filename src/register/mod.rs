@@ -233,6 +233,7 @@ impl RegisterConfig {
             ("update_m", f.update_m),
             ("update_deg", f.update_deg),
             ("scan_weight", f.scan_weight),
+            ("icp_disagreement", f.icp_disagreement),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Config(format!(
@@ -527,14 +528,9 @@ pub fn fastslam_registration(scans: &mut [Scan], cfg: &RegisterConfig) -> fastsl
                 loop_closure: false,
                 ..cfg.clone()
             };
+            let odometry: Vec<Pose2> = scans.iter().map(|s| s.world_from_sensor).collect();
             icp(scans, &plain);
-            let on_icp = fastslam::FastSlamConfig {
-                motion_share: f.icp_motion_share,
-                motion_floor_m: f.icp_motion_floor_m,
-                motion_floor_deg: f.icp_motion_floor_deg,
-                ..f.clone()
-            };
-            fastslam::fastslam(scans, &on_icp)
+            fastslam::fastslam_on_icp(scans, f, &odometry)
         }
     }
 }
