@@ -1099,7 +1099,11 @@ pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
 ///
 /// # Panics
 /// If `odometry` does not hold one pose per scan.
-pub fn fastslam_on_icp(scans: &mut [Scan], cfg: &FastSlamConfig, odometry: &[Pose2]) -> FastSlamStats {
+pub fn fastslam_on_icp(
+    scans: &mut [Scan],
+    cfg: &FastSlamConfig,
+    odometry: &[Pose2],
+) -> FastSlamStats {
     assert_eq!(odometry.len(), scans.len(), "one odometry pose per scan");
     let filtered = filter(scans, cfg, Some(odometry));
     finish(scans, filtered, cfg)
@@ -1488,6 +1492,7 @@ mod tests {
             node: 0,
             landmarks: walls.to_vec(),
             log_w: 0.0,
+            path_log_w: 0.0,
         };
         let guess = Pose2 {
             x_m: 0.35,
