@@ -782,40 +782,46 @@ fn registration_table() {
     }
 }
 
-/// For the README: FastSLAM with 1,000 particles instead of 100 on the drifted logs the
-/// default misses or nearly misses (intel, aces, csail): model I on the odometry and the
-/// fifth model with ML on ICP's poses, the scan proposal, mean and range over seeds 1-3
-/// with the mean seconds (`--ignored`: about 6 minutes).
-/// `cargo test --release --test integration register::particle_count_table -- --ignored --nocapture`
+/// The one FastSLAM setting that meets issue 14's bounds on every log: the fifth model
+/// (ICP's poses as odometry, RANSAC + ML, the scan proposal) with 1,000 particles.
+fn one_setting(seed: u64) -> FastSlamConfig {
+    FastSlamConfig {
+        association: Association::Ml,
+        motion: Motion::Icp,
+        particles: 1000,
+        seed,
+        ..FastSlamConfig::default()
+    }
+}
+
+/// For the README: the one setting ([`one_setting`]) on the drifted office and shared
+/// logs: the ATE (mean and range over seeds 1-3, with the mean seconds) and the map
+/// from seed 1's poses against the map from the original poses (`--ignored`: about 12
+/// minutes, most of it fr079).
+/// `cargo test --release --test integration register::one_setting_table -- --ignored --nocapture`
 #[test]
 #[ignore]
-fn particle_count_table() {
-    eprintln!("| log | odometry | I, 1,000 particles | V, ML, 1,000 particles |");
-    eprintln!("|---|---:|---:|---:|");
-    for (name, rel) in [
-        ("intel-gfs", "intel-gfs/intel-corrected.log.gz"),
-        ("aces-gfs", "aces-gfs/aces-corrected.log.gz"),
-        ("csail-gfs", "csail-gfs/csail-corrected.log.gz"),
-    ] {
-        let Some(path) = shared_file_or_skip("particle_count_table", rel) else {
-            continue;
-        };
+fn one_setting_table() {
+    eprintln!(
+        "| log | odometry | V, ML, 1,000 particles: ATE | map error, original poses | map error, seed 1 |"
+    );
+    eprintln!("|---|---:|---:|---:|---:|");
+    for (name, path) in table_logs("one_setting_table") {
         let scans = scans_of(&path);
         let (reference, drifted, odo) = drifted(&scans);
-        let mut cells = vec![format!("{odo:.3}")];
-        for (assoc, motion) in [
-            (Association::Nn, Motion::Odometry),
-            (Association::Ml, Motion::Icp),
-        ] {
-            cells.push(seeds_cell(&drifted, &reference, |seed| FastSlamConfig {
-                association: assoc,
-                motion,
-                particles: 1000,
-                seed,
-                ..FastSlamConfig::default()
-            }));
-        }
-        eprintln!("| {name} | {} |", cells.join(" | "));
+        let cell = seeds_cell(&drifted, &reference, one_setting);
+        let base = build(scans, false, 2).report.error.mean_m;
+        let out = build_cfg(drifted.clone(), 2, |cfg| {
+            cfg.register.method = Some(Register::Fastslam);
+            cfg.register.fastslam = one_setting(1);
+        });
+        let e = out.report.error.mean_m;
+        eprintln!(
+            "| {name} | {odo:.3} | {cell} | {:.2} cm | {:.2} cm ({:.2}x) |",
+            base * 100.0,
+            e * 100.0,
+            e / base
+        );
     }
 }
 
@@ -837,34 +843,73 @@ fn seeds_cell(
     format!("{mean:.3} ({lo:.2}-{hi:.2}; {secs:.1} s)")
 }
 
-/// FastSLAM with 1,000 particles on drifted aces (model I, the scan proposal, seeds
-/// 1-3): the mean within issue 14's bound, which 100 particles miss there (measured
-/// 0.261 against 0.306 m; over seeds 1-12, 0.244 against 0.346 m), so a particle count
-/// that did nothing would fail here.
+/// The one setting ([`one_setting`]: the fifth model, ML, 1,000 particles) on drifted
+/// aces and csail, seeds 1-3: each mean within issue 14's bound. With 100 particles
+/// aces misses it (measured 0.356 against 0.244 m), so a particle count that did
+/// nothing would fail here; without the widening where ICP and the odometry disagree,
+/// csail is at 0.170 m over seeds 1-6 (against 0.148).
 #[test]
-fn a_thousand_particles_meet_the_bound_on_aces() {
+fn one_setting_meets_the_bound_on_aces_and_csail() {
+    for (rel, name) in [
+        ("aces-gfs/aces-corrected.log.gz", "aces"),
+        ("csail-gfs/csail-corrected.log.gz", "csail"),
+    ] {
+        let Some(path) = shared_file_or_skip("one_setting_meets_the_bound_on_aces_and_csail", rel)
+        else {
+            continue;
+        };
+        let scans = scans_of(&path);
+        let (reference, drifted, odo) = drifted(&scans);
+        let mut mean = 0.0;
+        for seed in 1..=3 {
+            let (e, _) = fastslam_run(&drifted, &reference, 2, one_setting(seed));
+            eprintln!("{name}, seed {seed}, the one setting: {e:.3} m, odometry {odo:.3} m");
+            mean += e / 3.0;
+        }
+        assert!(
+            mean <= 0.3 && mean <= 0.1 * odo,
+            "{name}: mean {mean} m, odometry {odo} m"
+        );
+    }
+}
+
+/// `icp_disagreement` on drifted intel (the fifth model, ML, 100 particles, seeds 1-3):
+/// where ICP's increment slides from the odometry's beyond the odometry's noise, the
+/// wider motion noise lets the particles find the way back (measured 0.197 against
+/// 0.391 m without it). Fails if the widening does nothing.
+#[test]
+fn disagreement_widening_helps_on_intel() {
     let Some(path) = shared_file_or_skip(
-        "a_thousand_particles_meet_the_bound_on_aces",
-        "aces-gfs/aces-corrected.log.gz",
+        "disagreement_widening_helps_on_intel",
+        "intel-gfs/intel-corrected.log.gz",
     ) else {
         return;
     };
     let scans = scans_of(&path);
     let (reference, drifted, odo) = drifted(&scans);
-    let mut mean = 0.0;
-    for seed in 1..=3 {
-        let cfg = FastSlamConfig {
-            particles: 1000,
+    let cfg = |gain| {
+        move |seed| FastSlamConfig {
+            association: Association::Ml,
+            motion: Motion::Icp,
+            icp_disagreement: gain,
             seed,
             ..FastSlamConfig::default()
-        };
-        let (e, _) = fastslam_run(&drifted, &reference, 2, cfg);
-        eprintln!("aces, seed {seed}, 1,000 particles: {e:.3} m, odometry {odo:.3} m");
-        mean += e / 3.0;
-    }
+        }
+    };
+    let (_, widened, plain) = paired_seeds(
+        "intel, the fifth model widened against not",
+        &drifted,
+        &reference,
+        cfg(1.0),
+        cfg(0.0),
+    );
     assert!(
-        mean <= 0.3 && mean <= 0.1 * odo,
-        "mean {mean} m, odometry {odo} m"
+        widened <= 0.3 && widened <= 0.1 * odo,
+        "mean {widened} m, odometry {odo} m"
+    );
+    assert!(
+        widened < 0.75 * plain,
+        "widened {widened} m, without {plain} m"
     );
 }
 

@@ -10,7 +10,7 @@
 //! as in gmapping's `linearUpdate` and `angularUpdate`):
 //! 1. **Motion**: the logged odometry increment since that scan, with Gaussian noise of
 //!    `motion_share` (5 %) of its length and rotation plus `motion_floor_m` (1 cm) and
-//!    `motion_floor_deg` (0.5 degrees).
+//!    `motion_floor_deg` (0.5 degrees); with `motion: icp`, ICP's increment (below).
 //! 2. **Lines**: the scan's lines from a per-scan extractor ([`crate::scan_lines`]:
 //!    `ransac` or `hough`, clustered), each with its `(r, alpha)` covariance (floored at
 //!    `sigma_r_m`, `sigma_alpha_deg`) and end points.
@@ -52,7 +52,13 @@
 //! odometry; [`crate::register::fastslam_registration`]) the logged poses are first
 //! replaced by plain scan-to-map ICP's (no loop closure), and the motion noise is
 //! `icp_motion_share` (2 %), `icp_motion_floor_m` (5 mm) and `icp_motion_floor_deg`
-//! (0.2 degrees).
+//! (0.2 degrees), widened on each axis where ICP's increment and the odometry's differ
+//! by more than the odometry's own noise (`icp_disagreement`, *Where ICP and the
+//! odometry disagree* below).
+//!
+//! The trajectory is the path of the particle whose whole path weighs most: every
+//! step's increment to its log weight, summed through resampling (*Choosing the path*
+//! below).
 //!
 //! Why these choices (drift seed 1, FastSLAM seeds 1-3, 100 particles, measured
 //! 2026-12-17 on the drifted shared logs, ATE in metres, the paper's four models; every
@@ -243,10 +249,61 @@
 //!   settings on aces (model I, seeds 1-6; default 0.333): `motion_share` 0.03 / 0.08
 //!   0.326 / 0.450, `weight_exponent` 0.05 / 0.2 0.340 / 0.457, motion floors of 5 mm
 //!   and 0.25 degrees 0.355, of 2 cm and 1 degree 0.491, `scan_point_weight` 0.2 with
-//!   `scan_weight` 0.05 0.545.
+//!   `scan_weight` 0.05 0.545. (These figures are from before *Choosing the path*.)
+//! - *Where ICP and the odometry disagree* (`icp_disagreement`, 1; measured 2026-12-18,
+//!   the fifth model with ML, means over seeds 1-3 unless named). ICP's increments are
+//!   precise where the scan fixes the pose and slide where it does not (intel and aces
+//!   come back metres off with ICP alone); the odometry's drift slowly but do not
+//!   slide. Where the two differ on an axis by more than the odometry's own motion
+//!   noise (`motion_share`, `motion_floor_*`: 5 % of the step plus 1 cm, 5 % of the
+//!   turn plus 0.5 degrees), the excess times the gain is added in quadrature to that
+//!   axis's noise, so the particles spread where ICP may have slid and keep ICP's
+//!   precision elsewhere. On drifted aces 110 of 439 steps differ so, intel 331 of 909,
+//!   csail 46 of 405, fr101 54 of 291 (every scan's step; the odometry was the closer
+//!   to the reference in 83, 262, 27 and 40 of them). 100 particles, gain 0 / 1: intel
+//!   0.391 -> 0.197 (`disagreement_widening_helps_on_intel`), aces 0.457 -> 0.356,
+//!   csail 0.138 -> 0.133 (these two before *Choosing the path*); 1,000 particles,
+//!   seeds 1-6: aces 0.265 -> 0.251, csail 0.170 -> 0.148. Other gains (100 particles,
+//!   before *Choosing the path*, aces / csail / intel): 0.5 0.464 /
+//!   0.153 / 0.193, 2 0.481 / 0.208 / 0.229; a dead zone of twice the odometry's noise
+//!   0.424 / 0.153 / 0.196, of half 0.347 / 0.173 / 0.186; no dead zone (the whole
+//!   difference), gain 0.5: 0.238 / 0.215 / 0.185, and the heading alone 0.281 / 0.187
+//!   / 0.194, the translation alone 0.477 / 0.158 / 0.339. Not kept (seeds 1-6): a
+//!   mixture, where half the particles draw the odometry's increment at the steps that
+//!   differ instead of the widening (100 particles: aces 0.222, intel 0.168, but csail
+//!   0.219; 1,000: aces 0.158, csail 0.187; with the widening too 0.126 / 0.242; a fifth
+//!   of the particles 0.161 / 0.224; only beyond three times the odometry's noise,
+//!   csail 0.159, aces unchanged, as none of its steps differ so much): csail's
+//!   odometry carries the drift's 2 % heading bias on steps of 20 degrees, and paths
+//!   that take it at random steps do not close the loops; the mixture at the steps
+//!   where the scan's normals spread less than 0.1 or 0.2 of the larger eigenvalue (a
+//!   corridor, as ICP's loop closure tests) instead: aces 0.497 / 0.512; a smaller
+//!   base noise with the widening (1 %, 0.1 or 0.2 degrees): csail 0.125 / 0.136, aces
+//!   0.851 / 0.774, intel 0.460 / 0.275; FastSLAM on loop-closed ICP's poses (the
+//!   default `--register icp`; seeds 1-3, before the widening): aces 0.325, csail
+//!   0.138, intel 0.143 against ICP's own 0.189 / 0.111 / 0.103, the filter's draws
+//!   only adding noise to a trajectory that already agrees with its loops.
+//! - *Choosing the path* (measured 2026-12-18). The particles' log weights restart at
+//!   each resampling, so the largest weight at the end says which path fits the scans
+//!   since the last resampling best (13-18 resamplings over csail's 406 scans). With
+//!   1,000 particles on csail (the fifth model, ML, before the widening and the
+//!   polish) the best path in the set in hindsight was at 0.077 / 0.107 m for seeds 1 /
+//!   2 and the chosen one at 0.169 / 0.227. Each particle now also sums every step's
+//!   increment to its log weight through resampling (`path_log_w`, the tempered
+//!   likelihood of its whole path), and the final path is the one of largest sum:
+//!   1,000 particles, the fifth model, csail 0.180 -> 0.142 (seeds 1-3, no widening)
+//!   and 0.165 -> 0.148 (seeds 1-6, widened), aces 0.251 either way; 100 particles,
+//!   model I: aces 0.306 -> 0.303, csail 0.333 -> 0.335.
+//! - *One setting for every log* (2026-12-18; the README's `one_setting_table`): the
+//!   fifth model with ML and 1,000 particles (`--motion icp --association ml
+//!   --particles 1000`) is within issue 14's bound on the six logs over seeds 1-3,
+//!   and on aces and csail over seeds 1-6 (0.251 against 0.278 m, 0.148 against 0.153
+//!   m). Over seeds 7-12 csail is at 0.138, but aces at 0.479: seed 12's loop did not
+//!   close (1.684 m; the others 0.14-0.36), so aces' mean over twelve seeds is 0.365
+//!   and its median 0.22. Model I with 1,000 particles, whose aces seeds spread less
+//!   (0.16-0.37 over twelve), misses csail (0.280).
 //!
-//! The trajectory is the best particle's at the end (paths are kept in a shared arena, so
-//! resampling copies indices), polished. Particles are updated in parallel, each from its
+//! Paths are kept in a shared arena, so resampling copies indices. Particles are updated in parallel, each from its
 //! own seeded stream, so the result does not depend on the number of threads.
 
 use rayon::prelude::*;
