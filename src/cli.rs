@@ -268,6 +268,9 @@ pub struct BuildArgs {
     pub method: Option<Method>,
     /// Register the scans first (their logged poses become odometry): scan-to-map ICP,
     /// or FastSLAM with line landmarks. Writes `<stem>.<method>.poses.tum` beside the map.
+    /// ICP is the one to use; the FastSLAM setting that met the README's bound on every
+    /// drifted log (mean over seeds 1-3) is `--motion icp --association ml --particles
+    /// 1000`, at ten times the time of the default 100 particles.
     #[arg(long, value_enum)]
     pub register: Option<crate::register::Register>,
     /// ICP: plain scan-to-map ICP, without the pose graph that closes loops after it
@@ -290,7 +293,8 @@ pub struct BuildArgs {
     pub proposal: Option<crate::register::fastslam::Proposal>,
     /// FastSLAM: what stands for the odometry: the logged poses, or plain scan-to-map
     /// ICP's poses from them (the landmark paper's fifth model; its own motion noise,
-    /// `register.fastslam.icp_motion_*`).
+    /// `register.fastslam.icp_motion_*`, wider where ICP and the logged odometry
+    /// disagree, `register.fastslam.icp_disagreement`).
     #[arg(long, value_enum)]
     pub motion: Option<crate::register::fastslam::Motion>,
     /// FastSLAM: particles.

@@ -873,6 +873,20 @@ fn one_setting_meets_the_bound_on_aces_and_csail() {
     }
 }
 
+/// The one setting (ICP first, then FastSLAM with 1,000 particles, the widening and the
+/// whole-path choice) gives the same trajectory on 1 and 2 threads, on the drifted office.
+#[test]
+fn one_setting_does_not_depend_on_the_thread_count() {
+    let scans = scans_of(&repo("data/office.log.gz"));
+    let (_, drifted, _) = drifted(&scans);
+    let on = |threads| {
+        let mut s = drifted.clone();
+        with_threads(threads, || fastslam_registration(&mut s, &one_setting(1)));
+        poses(&s)
+    };
+    assert_eq!(on(1), on(2));
+}
+
 /// `icp_disagreement` on drifted intel (the fifth model, ML, 100 particles, seeds 1-3):
 /// where ICP's increment slides from the odometry's beyond the odometry's noise, the
 /// wider motion noise lets the particles find the way back (measured 0.197 against
@@ -967,7 +981,7 @@ fn final_paths_hold_the_chosen_trajectory() {
         polish: false,
         ..FastSlamConfig::default()
     };
-    let paths = linemap::register::fastslam::final_paths(&drifted, &cfg);
+    let paths = linemap::register::fastslam::final_paths(&drifted, &cfg, None);
     assert_eq!(paths.len(), 20);
     assert!(paths.iter().all(|(_, p)| p.len() == drifted.len()));
     let mut s = drifted.clone();
@@ -1032,7 +1046,7 @@ fn particle_set_table() {
                     seed,
                     ..FastSlamConfig::default()
                 };
-                let paths = linemap::register::fastslam::final_paths(&drifted, &cfg);
+                let paths = linemap::register::fastslam::final_paths(&drifted, &cfg, None);
                 let mut s = drifted.clone();
                 let stats = linemap::register::fastslam::fastslam(&mut s, &cfg);
                 chosen.push(ate_rmse(&poses(&s), &reference));

@@ -1234,9 +1234,19 @@ fn sample_points(pts: &[Point2]) -> Vec<Point2> {
 /// analysis: how close the particle set came to a reference trajectory, whichever
 /// particle the weights pick. The same filter as [`fastslam`], which returns the path
 /// of largest weight among these (then polished, with `polish`; these are the
-/// filter's own).
-pub fn final_paths(scans: &[Scan], cfg: &FastSlamConfig) -> Vec<(f64, Vec<Pose2>)> {
-    let Some(f) = filter(scans, cfg, None) else {
+/// filter's own). With `odometry`, as [`fastslam_on_icp`] (`scans` hold ICP's poses).
+///
+/// # Panics
+/// If `odometry` does not hold one pose per scan.
+pub fn final_paths(
+    scans: &[Scan],
+    cfg: &FastSlamConfig,
+    odometry: Option<&[Pose2]>,
+) -> Vec<(f64, Vec<Pose2>)> {
+    if let Some(o) = odometry {
+        assert_eq!(o.len(), scans.len(), "one odometry pose per scan");
+    }
+    let Some(f) = filter(scans, cfg, odometry) else {
         return Vec::new();
     };
     f.parts
@@ -1265,6 +1275,37 @@ fn diverse_scans(arena: &[(u32, Pose2)], mut nodes: Vec<u32>) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// ICP's motion noise widens only on the axis where ICP's increment and the
+    /// odometry's differ by more than the odometry's own noise, by the excess.
+    #[test]
+    fn icp_noise_widens_where_the_odometry_disagrees() {
+        let cfg = FastSlamConfig::default();
+        let icp = Pose2 {
+            x_m: 1.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
+        let base = icp_noise(&icp, &icp, &cfg);
+        let st = cfg.icp_motion_share + cfg.icp_motion_floor_m;
+        assert!((base[0] - st).abs() < 1e-12 && (base[1] - st).abs() < 1e-12);
+        assert!((base[2] - cfg.icp_motion_floor_deg.to_radians()).abs() < 1e-12);
+        // Within the odometry's noise (5 % of 1 m plus 1 cm): no change.
+        let near = Pose2 { x_m: 1.05, ..icp };
+        assert_eq!(icp_noise(&icp, &near, &cfg), base);
+        // 0.16 m along x: beyond the odometry's noise of its 1.16 m step, on x alone.
+        let far = Pose2 { x_m: 1.16, ..icp };
+        let w = icp_noise(&icp, &far, &cfg);
+        let excess = 0.16 - (cfg.motion_share * 1.16 + cfg.motion_floor_m);
+        assert!((w[0] - st.hypot(excess)).abs() < 1e-9, "{w:?}");
+        assert_eq!((w[1], w[2]), (base[1], base[2]));
+        // Off: the plain noise.
+        let off = FastSlamConfig {
+            icp_disagreement: 0.0,
+            ..cfg.clone()
+        };
+        assert_eq!(icp_noise(&icp, &far, &off), base);
+    }
 
     fn landmark(r: f64, a: f64, ends: [(f64, f64); 2]) -> Landmark {
         Landmark::new(

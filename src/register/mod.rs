@@ -518,7 +518,8 @@ impl MapGrid {
 /// Registers `scans` in place by FastSLAM as `--register fastslam` runs it: on the
 /// logged poses as odometry, or with `fastslam.motion: icp` (the IST paper's fifth
 /// model) on plain scan-to-map ICP's poses from them (no loop closure), with the
-/// motion noise `fastslam.icp_motion_*`.
+/// motion noise `fastslam.icp_motion_*`, widened where the logged poses disagree
+/// (`fastslam.icp_disagreement`; [`fastslam::fastslam_on_icp`]).
 pub fn fastslam_registration(scans: &mut [Scan], cfg: &RegisterConfig) -> fastslam::FastSlamStats {
     let f = &cfg.fastslam;
     match f.motion {
