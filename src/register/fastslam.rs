@@ -351,7 +351,8 @@ pub enum Motion {
     /// The logged poses.
     Odometry,
     /// Plain scan-to-map ICP's poses (no loop closure) from the logged ones, with the
-    /// motion noise `icp_motion_*`: the IST paper's fifth model.
+    /// motion noise `icp_motion_*`, widened where the logged odometry disagrees
+    /// (`icp_disagreement`): the IST paper's fifth model.
     Icp,
 }
 
@@ -946,10 +947,9 @@ struct Filtered {
     stats: FastSlamStats,
 }
 
-/// Runs the filter over `scans` (their logged poses are the odometry); `None` for an
-/// unknown extractor.
-/// The filter over `scans`, whose poses are the motion: the logged odometry, or with
-/// `odometry` given (`motion: icp`), ICP's poses from those logged ones.
+/// Runs the filter over `scans`, whose poses are the motion: the logged odometry, or,
+/// with `odometry` given (`motion: icp`), ICP's poses from those logged ones. `None`
+/// for an unknown extractor.
 fn filter(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> Option<Filtered> {
     let extractor = crate::scan_lines::by_name(&cfg.landmarks)?;
     let common = crate::scan_lines::Common::default();
