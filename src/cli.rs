@@ -300,6 +300,10 @@ pub struct BuildArgs {
     /// FastSLAM: particles.
     #[arg(long)]
     pub particles: Option<usize>,
+    /// FastSLAM: independent runs of the filter, each with its own seed; the path of
+    /// largest whole-path weight over them is kept (default 1).
+    #[arg(long)]
+    pub restarts: Option<usize>,
     /// FastSLAM: seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -525,6 +529,7 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
         (args.proposal.is_some(), "--proposal", Register::Fastslam),
         (args.motion.is_some(), "--motion", Register::Fastslam),
         (args.particles.is_some(), "--particles", Register::Fastslam),
+        (args.restarts.is_some(), "--restarts", Register::Fastslam),
         (args.seed.is_some(), "--seed", Register::Fastslam),
         (args.no_loop_closure, "--no-loop-closure", Register::Icp),
     ] {
@@ -550,6 +555,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if let Some(n) = args.particles {
         f.particles = n;
+    }
+    if let Some(n) = args.restarts {
+        f.restarts = n;
     }
     if let Some(s) = args.seed {
         f.seed = s;

@@ -1145,6 +1145,7 @@ fn registration_flags_need_their_registration() {
             "--no-loop-closure",
         ),
         (vec!["--register", "icp", "--motion", "icp"], "--motion"),
+        (vec!["--restarts", "3"], "--restarts"),
     ] {
         let out = linemap()
             .arg("build")

@@ -873,6 +873,30 @@ fn one_setting_meets_the_bound_on_aces_and_csail() {
     }
 }
 
+/// Restarts (`restarts`: independent runs of the filter, the path of largest
+/// whole-path weight kept) on drifted aces with the one setting, seed 1: within the
+/// bound, where the single run of seed 1 is at 0.391 m (its path weighs less than the
+/// other runs' best: the diverged runs of aces weigh least). Fails if restarts do
+/// nothing.
+#[test]
+fn restarts_keep_the_heaviest_run_on_aces() {
+    let Some(path) = shared_file_or_skip(
+        "restarts_keep_the_heaviest_run_on_aces",
+        "aces-gfs/aces-corrected.log.gz",
+    ) else {
+        return;
+    };
+    let scans = scans_of(&path);
+    let (reference, drifted, odo) = drifted(&scans);
+    let cfg = FastSlamConfig {
+        restarts: 3,
+        ..one_setting(1)
+    };
+    let (e, _) = fastslam_run(&drifted, &reference, 2, cfg);
+    eprintln!("aces, the one setting with 3 restarts, seed 1: {e:.3} m, odometry {odo:.3} m");
+    assert!(e <= 0.3 && e <= 0.1 * odo, "{e} m, odometry {odo} m");
+}
+
 /// The one setting (ICP first, then FastSLAM with 1,000 particles, the widening and the
 /// whole-path choice) gives the same trajectory on 1 and 2 threads, on the drifted office.
 #[test]

@@ -300,8 +300,23 @@
 //!   and on aces and csail over seeds 1-6 (0.251 against 0.278 m, 0.148 against 0.153
 //!   m). Over seeds 7-12 csail is at 0.138, but aces at 0.479: seed 12's loop did not
 //!   close (1.684 m; the others 0.14-0.36), so aces' mean over twelve seeds is 0.365
-//!   and its median 0.22. Model I with 1,000 particles, whose aces seeds spread less
-//!   (0.16-0.37 over twelve), misses csail (0.280).
+//!   and its median 0.22. Over seeds 13-18 aces is at 0.338 (seed 13: 1.129) and
+//!   csail at 0.167, so over eighteen seeds csail's mean is 0.151, at its bound. Model
+//!   I with 1,000 particles, whose aces seeds spread less (0.16-0.37 over twelve),
+//!   misses csail (0.280).
+//! - *Restarts* (`restarts`, 1; measured 2026-12-18, the one setting, drift seed 1).
+//!   On aces the runs that diverge weigh least: over seeds 1-18 the two that left
+//!   their loop open (1.69 and 1.13 m) had whole-path log weights of -865 and -864, the
+//!   other sixteen -763 to -832. With `restarts: 3` the filter runs three times, the
+//!   first with `seed` and the others with seeds drawn from it, and the path of
+//!   largest whole-path weight over the three is kept: aces over seeds 1-6 0.251 ->
+//!   0.189 m, every seed 0.15-0.22 (`restarts_keep_the_heaviest_run_on_aces`); but
+//!   csail 0.148 -> 0.167, over its bound of 0.153: there the weights do not tell the
+//!   better runs apart (over seeds 1-18 the five heaviest were at 0.115-0.179 m). With
+//!   100 particles (without the polish, seeds 1-30, the best of groups of 3 / 5 / 10
+//!   runs): aces 0.632 -> 0.266 / 0.257 / 0.237, csail 0.190 -> 0.202 / 0.184 / 0.188,
+//!   intel 0.204 -> 0.191 / 0.197 / 0.183. So it is a setting for logs like aces, at
+//!   the restarts' multiple of the time, and the default stays 1.
 //!
 //! Paths are kept in a shared arena, so resampling copies indices. Particles are updated in parallel, each from its
 //! own seeded stream, so the result does not depend on the number of threads.
@@ -373,6 +388,10 @@ pub struct FastSlamConfig {
     pub motion: Motion,
     /// Particles. Default 100.
     pub particles: usize,
+    /// Independent runs of the filter, each with its own seed (the first with `seed`);
+    /// the path of largest whole-path weight over all of them is kept (module docs,
+    /// *Restarts*). Default 1.
+    pub restarts: usize,
     /// Seed. Default 1.
     pub seed: u64,
     /// Motion noise, share of the increment. Default 0.05.
@@ -457,6 +476,7 @@ impl Default for FastSlamConfig {
             proposal: Proposal::Scan,
             motion: Motion::Odometry,
             particles: 100,
+            restarts: 1,
             seed: 1,
             motion_share: 0.05,
             motion_floor_m: 0.01,
@@ -1145,7 +1165,7 @@ fn path_of(arena: &[(u32, Pose2)], mut node: u32, scans: usize) -> Vec<Pose2> {
 /// odometry. The trajectory is the path of largest whole-path weight at the end (module
 /// docs, *Choosing the path*), polished with `polish`.
 pub fn fastslam(scans: &mut [Scan], cfg: &FastSlamConfig) -> FastSlamStats {
-    let filtered = filter(scans, cfg, None);
+    let filtered = restarted(scans, cfg, None);
     finish(scans, filtered, cfg)
 }
 
@@ -1162,8 +1182,33 @@ pub fn fastslam_on_icp(
     odometry: &[Pose2],
 ) -> FastSlamStats {
     assert_eq!(odometry.len(), scans.len(), "one odometry pose per scan");
-    let filtered = filter(scans, cfg, Some(odometry));
+    let filtered = restarted(scans, cfg, Some(odometry));
     finish(scans, filtered, cfg)
+}
+
+/// The filter `cfg.restarts` times (at least once), the first with `cfg.seed` and each
+/// later one with a seed drawn from it; the run whose best particle has the largest
+/// whole-path weight (the earlier among equals).
+fn restarted(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> Option<Filtered> {
+    let mut seeds = SplitMix64::new(cfg.seed ^ 0x0005_EED0_F2E5_7A27);
+    let mut best: Option<(f64, Filtered)> = None;
+    for r in 0..cfg.restarts.max(1) {
+        let seed = if r == 0 { cfg.seed } else { seeds.next_u64() };
+        let run = FastSlamConfig {
+            seed,
+            ..cfg.clone()
+        };
+        let f = filter(scans, &run, odometry)?;
+        let w = f
+            .parts
+            .iter()
+            .map(|p| p.path_log_w)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if best.as_ref().is_none_or(|(bw, _)| w > *bw) {
+            best = Some((w, f));
+        }
+    }
+    best.map(|(_, f)| f)
 }
 
 /// The chosen particle's path into `scans`, polished.
@@ -1246,7 +1291,7 @@ pub fn final_paths(
     if let Some(o) = odometry {
         assert_eq!(o.len(), scans.len(), "one odometry pose per scan");
     }
-    let Some(f) = filter(scans, cfg, odometry) else {
+    let Some(f) = restarted(scans, cfg, odometry) else {
         return Vec::new();
     };
     f.parts

@@ -253,6 +253,12 @@ impl RegisterConfig {
                 f.extent_margin_m
             )));
         }
+        if !(1..=100).contains(&f.restarts) {
+            return Err(Error::Config(format!(
+                "register.fastslam.restarts must be from 1 to 100, got {}",
+                f.restarts
+            )));
+        }
         if !(1..=10_000).contains(&f.particles) {
             return Err(Error::Config(format!(
                 "register.fastslam.particles must be from 1 to 10000, got {}",
