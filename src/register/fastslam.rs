@@ -1019,7 +1019,7 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> O
                 cfg.motion_share * len + cfg.motion_floor_m,
                 cfg.motion_share * inc.theta_rad.abs() + cfg.motion_floor_deg.to_radians(),
             ],
-            Some(odom) => icp_noise(&inc, &compose(&inverse(&odom[last]), &odom[k]), cfg),
+            Some(logged) => icp_noise(&inc, &compose(&inverse(&logged[last]), &logged[k]), cfg),
         };
         last = k;
         // Lines of this scan, sensor frame.
@@ -1181,7 +1181,6 @@ pub fn fastslam_on_icp(
     cfg: &FastSlamConfig,
     odometry: &[Pose2],
 ) -> FastSlamStats {
-    assert_eq!(odometry.len(), scans.len(), "one odometry pose per scan");
     let filtered = restarted(scans, cfg, Some(odometry));
     finish(scans, filtered, cfg)
 }
@@ -1189,7 +1188,13 @@ pub fn fastslam_on_icp(
 /// The filter `cfg.restarts` times (at least once), the first with `cfg.seed` and each
 /// later one with a seed drawn from it; the run whose best particle has the largest
 /// whole-path weight (the earlier among equals).
+///
+/// # Panics
+/// If `odometry` does not hold one pose per scan.
 fn restarted(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> Option<Filtered> {
+    if let Some(o) = odometry {
+        assert_eq!(o.len(), scans.len(), "one odometry pose per scan");
+    }
     let mut seeds = SplitMix64::new(cfg.seed ^ 0x0005_EED0_F2E5_7A27);
     let mut best: Option<(f64, Filtered)> = None;
     for r in 0..cfg.restarts.max(1) {
@@ -1288,9 +1293,6 @@ pub fn final_paths(
     cfg: &FastSlamConfig,
     odometry: Option<&[Pose2]>,
 ) -> Vec<(f64, Vec<Pose2>)> {
-    if let Some(o) = odometry {
-        assert_eq!(o.len(), scans.len(), "one odometry pose per scan");
-    }
     let Some(f) = restarted(scans, cfg, odometry) else {
         return Vec::new();
     };
