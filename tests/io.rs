@@ -722,11 +722,12 @@ fn binary_file_is_unsupported() {
     }
 }
 
-/// Issue 11: input is bounded after decompression. A gzip that inflates past
-/// `io.max_input_bytes` is refused with the file and the key named, after reading no
-/// more than the limit; a plain file over the limit is refused before it is read.
+/// Issue 30: text is read as a stream, so `io.max_input_bytes` bounds one line, not
+/// the file. A gzip of 4 MB of zeros (one endless line) is refused naming the line, the
+/// file and the key, after reading little more than the limit; a plain file over the
+/// limit in short lines loads whole (it used to be refused).
 #[test]
-fn input_over_the_decompressed_limit_is_a_clear_error() {
+fn a_line_over_the_limit_is_a_clear_error_and_the_file_is_not_bounded() {
     use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     // 4 MB of zeros in a few kilobytes of gzip.
@@ -742,19 +743,17 @@ fn input_over_the_decompressed_limit_is_a_clear_error() {
     };
     let err = linemap::io::load(&bomb, &cfg).unwrap_err().to_string();
     assert!(
-        err.contains("io.max_input_bytes") && err.contains("zeros.log.gz"),
+        err.contains("io.max_input_bytes")
+            && err.contains("line 1,")
+            && err.contains("after decompression")
+            && err.contains("zeros.log.gz"),
         "{err}"
     );
     let plain = dir.path().join("big.txt");
     std::fs::write(&plain, "0 0\n".repeat(300_000)).unwrap();
-    let err = linemap::io::load(&plain, &cfg).unwrap_err().to_string();
-    assert!(
-        err.contains("io.max_input_bytes") && err.contains("big.txt"),
-        "{err}"
-    );
-    // Under the limit both load as before.
-    let ok = linemap::io::IoConfig::default();
-    assert!(linemap::io::load(&plain, &ok).is_ok());
+    let (_, stats) = linemap::io::load(&plain, &cfg).unwrap();
+    assert_eq!(stats.valid_points, 300_000);
+    assert_eq!(stats.lines, 300_000);
 }
 
 /// A named pipe at `dir/name` that a thread feeds `bytes`: a file whose size the reader
@@ -775,41 +774,35 @@ fn pipe_of(dir: &Path, name: &str, bytes: Vec<u8>) -> PathBuf {
     p
 }
 
-/// The input limit holds for files of unknown size too: a pipe over
-/// `io.max_input_bytes` is refused after reading one byte past the limit (it used to be
-/// read whole: `linemap build /dev/zero` was OOM-killed at 24 GB), with the file and the
-/// key named; a pipe under the limit loads as a file does.
+/// Pipes stream like files: a pipe of short lines larger than `io.max_input_bytes`
+/// loads whole (it used to be refused), and a pipe of one endless line (as
+/// `/dev/zero`, which once OOM-killed `linemap build` at 24 GB) is refused after
+/// little more than the limit, naming the line, the file and the key.
 #[cfg(unix)]
 #[test]
-fn input_from_a_pipe_is_bounded_by_the_limit() {
+fn pipes_stream_and_one_endless_line_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = IoConfig {
         max_input_bytes: 1 << 20,
         ..IoConfig::default()
     };
     let big = pipe_of(dir.path(), "big.fifo", "0 0\n".repeat(1 << 19).into_bytes());
-    let err = load(&big, &cfg).map(|_| ()).unwrap_err().to_string();
+    let (input, stats) = load(&big, &cfg).unwrap();
+    assert!(matches!(input, Input::Points(_)));
+    assert_eq!(stats.valid_points, 1 << 19);
+    let zeros = pipe_of(dir.path(), "zeros.fifo", vec![b'0'; 3 << 20]);
+    let err = load(&zeros, &cfg).map(|_| ()).unwrap_err().to_string();
     assert!(
-        err.contains("input bytes")
-            && !err.contains("decompression")
-            && err.contains("exceeds the limit of 1048576")
-            && err.contains("io.max_input_bytes")
-            && err.contains("big.fifo"),
+        err.contains("line 1,") && err.contains("io.max_input_bytes") && err.contains("zeros.fifo"),
         "{err}"
     );
-    // Exactly at the limit is not over it.
-    let at = pipe_of(dir.path(), "at.fifo", "0 0\n".repeat(1 << 18).into_bytes());
-    let (input, stats) = load(&at, &cfg).unwrap();
-    assert!(matches!(input, Input::Points(_)));
-    assert_eq!(stats.valid_points, 1 << 18);
 }
 
-/// Gzip through a pipe: the decompressed bytes are bounded (the error says it is the
-/// decompressed size), and so are the compressed ones, which a pipe of empty gzip
-/// members would otherwise make endless (it used to be read whole before inflating).
+/// Gzip through a pipe streams too: a gzip bomb of short lines loads, a pipe of empty
+/// gzip members is an empty input, and a small gzip pipe loads as a gzip file does.
 #[cfg(unix)]
 #[test]
-fn gzip_from_a_pipe_is_bounded_before_and_after_decompression() {
+fn gzip_from_a_pipe_streams() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = IoConfig {
         max_input_bytes: 1 << 20,
@@ -818,25 +811,16 @@ fn gzip_from_a_pipe_is_bounded_before_and_after_decompression() {
     let bomb = gzip(&"0 0\n".repeat(1 << 20).into_bytes());
     assert!(bomb.len() < 50_000);
     let p = pipe_of(dir.path(), "bomb.fifo", bomb);
-    let err = load(&p, &cfg).map(|_| ()).unwrap_err().to_string();
-    assert!(
-        err.contains("gzip input bytes after decompression")
-            && err.contains("exceeds the limit of 1048576")
-            && err.contains("io.max_input_bytes")
-            && err.contains("bomb.fifo"),
-        "{err}"
-    );
+    let (_, stats) = load(&p, &cfg).unwrap();
+    assert!(stats.gzip && stats.valid_points == 1 << 20, "{stats:?}");
     let empty_member = gzip(b"");
     let members = empty_member.repeat((2 << 20) / empty_member.len());
     let p = pipe_of(dir.path(), "members.fifo", members);
     let err = load(&p, &cfg).map(|_| ()).unwrap_err().to_string();
     assert!(
-        err.contains("input bytes (reading stops one byte past the limit)")
-            && err.contains("exceeds the limit of 1048576")
-            && err.contains("members.fifo"),
+        err.contains("empty") && err.contains("members.fifo"),
         "{err}"
     );
-    // Under the limit a gzip pipe loads as a gzip file does.
     let p = pipe_of(dir.path(), "ok.fifo", gzip(b"1 2\n3 4\n"));
     let (_, stats) = load(&p, &cfg).unwrap();
     assert!(stats.gzip && stats.valid_points == 2, "{stats:?}");

@@ -7,8 +7,10 @@
 //!
 //! - `enabled` (default true): run the filter (`--no-filter` turns it off).
 //! - `resolution_m` (default 0.05): cell side.
-//! - `max_cells` (default 50,000,000): largest grid accepted; it also bounds the memory of the
-//!   per-worker count grids (8 bytes per cell in all of them together).
+//! - `max_cells` (default 50,000,000): most cells stored (the 16 x 16-cell blocks beams
+//!   touched, see step 2); the box may hold up to 16 times as many. Each worker's count
+//!   grid holds at most this many cells too, so memory is bounded by
+//!   `(2 + threads) * 4` bytes per cell.
 //! - `max_free_range_m` (default 20.0): free-space marking along a return stops this far from the
 //!   sensor.
 //! - `no_return_clear_m` (default 10.0): a no-return beam marks cells free up to this range.
@@ -31,13 +33,23 @@
 //!    (none when that length is not positive); (b) for a no-return (`+inf`): the free
 //!    segment `o -> o + no_return_clear_m d` and no hit; (c) NaN, zero or negative
 //!    readings, or non-finite poses, are skipped.
-//! 2. **Extent.** The grid covers the bounding box of all ray ends and origins plus
-//!    `neighbourhood_cells + 1` cells of margin (and half a cell on the low side). More than `max_cells` cells is an
-//!    [`Error::Limit`] naming `grid.max_cells`. The grid's bounds and indexing are a
-//!    [`CellIndex`] ([`OccupancyGrid::cells`]), as EM's and the segment grid's are.
+//! 2. **Extent and storage.** The grid covers the bounding box of all ray ends and
+//!    origins plus `neighbourhood_cells + 1` cells of margin (and half a cell on the low
+//!    side); its bounds are a [`CellIndex`] ([`OccupancyGrid::cells`]), as EM's and the
+//!    segment grid's are. Cells are *stored* in blocks of 16 x 16 ([`blocks`]): only the
+//!    blocks a beam ends in or passes through, so time and memory follow the traversed
+//!    cells, not the box (a campus's box is mostly space no beam reaches). A box of more
+//!    than 16 x `max_cells` cells, or more than `max_cells` stored cells, is an
+//!    [`Error::Limit`] naming `grid.max_cells`.
 //! 3. **Counts.** Every free segment is walked with the exact Amanatides-Woo traversal
-//!    ([`raycast::traverse`], in its branch-free flat-index form [`raycast::count_cells`]); each cell it visits (start and end cell included) gets one
+//!    ([`raycast::traverse`]); each cell it visits (start and end cell included) gets one
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.
+//!    The hits come first; then, when the blocks hit cover at least a quarter of the box
+//!    (a building), the misses are counted in a flat dense grid of the box
+//!    ([`raycast::count_cells`], the fastest walk), else (a campus, a long corridor) only
+//!    in the blocks a free segment passes, found by a walk at block scale first
+//!    ([`blocks::count_ray`]). Both count exactly the same cells; the choice follows the
+//!    data alone, not the threads.
 //! 4. **Occupancy from counts.** With the whole log at hand the counts themselves are the
 //!    evidence: the hit ratio `q(c) = hits / (hits + misses)`. A cell is *occupied* when
 //!    `hits > 0`, `q >= occupied_ratio` and it is not transient (step 5), *free* when
@@ -123,12 +135,13 @@
 //!
 //! # Parallelism and determinism
 //!
-//! Scans are split into contiguous chunks, one per rayon worker (fewer when their count
-//! grids together would exceed `max_cells`); each chunk counts into its own grid and the
-//! grids are summed. Integer addition is exact and commutative, so the counts, and hence
+//! Scans are split into contiguous chunks, one per rayon worker; each chunk counts into
+//! its own grid and the grids are summed. The stored blocks are laid out in row-major
+//! block order whatever worker touched them first. Integer addition is exact and commutative, so the counts, and hence
 //! every classification, are identical for any number of threads. The classification
 //! is a per-scan parallel map collected in order.
 
+pub mod blocks;
 pub mod raycast;
 pub mod render;
 #[cfg(test)]
@@ -144,6 +157,7 @@ use crate::error::{Error, Result};
 use crate::geom::Point2;
 use crate::point_map::PointMap;
 use crate::scan::Scan;
+use blocks::{BLOCK_CELLS, BlockCounts, BlockLayout};
 
 pub use render::{render_filter, render_grid};
 
@@ -155,8 +169,9 @@ pub struct GridConfig {
     pub enabled: bool,
     /// Cell side, metres. Default 0.05 (issue 3; Sack & Burgard does not give its resolution).
     pub resolution_m: f64,
-    /// Largest grid accepted, cells; also bounds all per-worker count grids together.
-    /// Default 50,000,000 (400 MB of counts).
+    /// Most cells stored (16 x 16-cell blocks beams touched; the box may hold 16 times
+    /// as many); each worker's count grid holds at most this many too. Default
+    /// 50,000,000 (200 MB per count array).
     pub max_cells: u64,
     /// Free-space marking along a return stops this far from the sensor, metres.
     /// Default 20.0 (issue 3's cost note; indoor logs rarely see farther).
@@ -326,6 +341,9 @@ pub struct FilterStats {
     pub grid_width_cells: usize,
     /// Grid height, cells.
     pub grid_height_cells: usize,
+    /// Cells with storage: the 16 x 16-cell blocks that beams touched (the box has
+    /// `grid_width_cells * grid_height_cells`).
+    pub stored_cells: u64,
     /// World position of the grid's lower-left corner, metres.
     pub grid_origin_m: [f64; 2],
     /// Cells classified occupied.
@@ -358,9 +376,12 @@ pub struct OccupancyGrid {
     pub width: usize,
     /// Rows.
     pub height: usize,
-    /// Beams ending in each cell, row-major (`j * width + i`).
+    /// Where each cell's counts are: blocks of 16 x 16 cells, stored only where beams
+    /// passed ([`blocks`]); [`Self::index`] gives a cell's flat index.
+    pub layout: BlockLayout,
+    /// Beams ending in each stored cell, by flat index ([`Self::index`]).
     pub hits: Vec<u32>,
-    /// Beams passing through each cell (free-space marks), row-major.
+    /// Beams passing through each stored cell (free-space marks), by flat index.
     pub misses: Vec<u32>,
     /// Occupied at or above this hit ratio.
     pub occupied_ratio: f64,
@@ -386,9 +407,16 @@ impl OccupancyGrid {
         self.cells().cell_of(p)
     }
 
-    /// Flat index of cell `(i, j)`.
+    /// Flat index of cell `(i, j)` into [`Self::hits`] and [`Self::misses`]; a cell
+    /// no beam came near has an index into a block of zeros (never seen).
     pub fn index(&self, i: usize, j: usize) -> usize {
-        self.cells().index(i, j)
+        self.layout.index(i, j)
+    }
+
+    /// Cells with storage: the blocks beams touched, 256 cells each (the box has
+    /// `width * height`).
+    pub fn stored_cells(&self) -> usize {
+        self.hits.len()
     }
 
     /// The grid's bounds and indexing (origin, cell side, columns, rows).
@@ -479,6 +507,34 @@ impl OccupancyGrid {
     /// True when no beam touched cell `idx`.
     pub fn is_unknown(&self, idx: usize) -> bool {
         self.hits[idx] == 0 && self.misses[idx] == 0
+    }
+
+    /// Per stored cell, [`CELL_OCCUPIED`] when an occupied cell lies within `radius`
+    /// (Chebyshev distance) and [`CELL_PERSISTENT`] when a persistent one does, from
+    /// the cell states `state` ([`Self::cell_state`] of every stored cell). Both kinds
+    /// are hit cells, so each marks its neighbourhood: the cost follows the hit cells,
+    /// not the returns times the neighbourhood. Cells of blocks without storage are
+    /// never the end cell of a return, so their marks are not kept.
+    fn near_marks(&self, state: &[u8], radius: u32) -> Vec<u8> {
+        let r = radius as usize;
+        let mut near = vec![0u8; state.len()];
+        for &c in &self.hit_cells {
+            let bits = state[c] & (CELL_OCCUPIED | CELL_PERSISTENT);
+            if bits == 0 {
+                continue;
+            }
+            let (i, j) = self.layout.cell(c);
+            let (i0, i1) = (i.saturating_sub(r), (i + r).min(self.width - 1));
+            let (j0, j1) = (j.saturating_sub(r), (j + r).min(self.height - 1));
+            for jj in j0..=j1 {
+                for ii in i0..=i1 {
+                    if self.layout.is_stored(ii, jj) {
+                        near[self.layout.index(ii, jj)] |= bits;
+                    }
+                }
+            }
+        }
+        near
     }
 
     /// True when a beam ending at world point `p` is dynamic (see the module docs, step 6,
@@ -626,21 +682,40 @@ fn build_grid_with(
     let w = ((b[2] - origin_m[0]) / res).floor() + 1.0 + margin;
     let h = ((b[3] - origin_m[1]) / res).floor() + 1.0 + margin;
     let cells_f = w * h;
-    if cells_f.is_nan() || cells_f > cfg.max_cells as f64 {
+    // The directory holds one u32 per 256 cells of the box; only the blocks beams touch
+    // have storage. The box may be up to `BOX_CELLS_PER_CELL` times `max_cells`.
+    let box_limit = cfg.max_cells.saturating_mul(BOX_CELLS_PER_CELL);
+    if cells_f.is_nan() || cells_f > box_limit as f64 {
         return Err(Error::Limit {
-            what: "occupancy grid cells (extent of the log at grid.resolution_m)",
+            what: "occupancy grid box cells (extent of the log at grid.resolution_m; \
+                   at most 16 x grid.max_cells)",
             got: if cells_f.is_finite() {
                 cells_f as u64
             } else {
                 u64::MAX
             },
-            limit: cfg.max_cells,
+            limit: box_limit,
             setting: "grid.max_cells",
         });
     }
     let (width, height) = (w as usize, h as usize);
     let index = CellIndex::from_parts(Point2::new(origin_m[0], origin_m[1]), res, width, height);
-    let cells = index.len();
+    let empty = || {
+        BlockCounts::empty(width, height).ok_or(Error::Limit {
+            what: "occupancy grid blocks",
+            got: u64::MAX,
+            limit: u64::from(u32::MAX),
+            setting: "grid.max_cells",
+        })
+    };
+    // Stored cells of one worker's grid (a subset of the summed grid's, so a worker over
+    // the limit means the sum is over it too: the error does not depend on the threads).
+    let over_limit = |c: &BlockCounts| -> Result<()> {
+        if c.stored_cells() as u64 > cfg.max_cells {
+            return Err(stored_limit(c.stored_cells() as u64, cfg.max_cells));
+        }
+        Ok(())
+    };
     let beams: u64 = scans.iter().map(|s| s.ranges_m.len() as u64).sum();
     if beams >= u64::from(u32::MAX) {
         return Err(Error::Limit {
@@ -654,20 +729,15 @@ fn build_grid_with(
     // Epochs: equal runs of scans, fixed by the log alone (not by the thread count).
     let epochs = (cfg.epochs as usize).clamp(1, scans.len().max(1));
     let epoch_start = |e: usize| e * scans.len() / epochs;
-    // Count grids: one per chunk of whole epochs, fewer when their grids together would
-    // exceed `max_cells`.
-    let by_memory = (cfg.max_cells as usize / cells.max(1)).max(1);
-    let n_chunks = rayon::current_num_threads()
-        .min(by_memory)
-        .min(epochs)
-        .max(1);
+    // Count grids: one per chunk of whole epochs.
+    let n_chunks = rayon::current_num_threads().min(epochs).max(1);
     let chunk_epochs: Vec<std::ops::Range<usize>> = (0..n_chunks)
         .map(|c| c * epochs / n_chunks..(c + 1) * epochs / n_chunks)
         .collect();
     let to_grid = |p: [f64; 2]| index.grid_coords(p[0], p[1]);
     let hit_cell = |p: [f64; 2]| {
         let g = to_grid(p);
-        index.index(g[0] as usize, g[1] as usize)
+        (g[0] as usize, g[1] as usize)
     };
 
     crate::progress::start("beams traversed", Some(2 * beams));
@@ -676,80 +746,177 @@ fn build_grid_with(
     };
 
     // Step 3a: hits, one grid per chunk, summed exactly.
-    let parts: Vec<Vec<u32>> = chunk_epochs
+    let parts: Vec<BlockCounts> = chunk_epochs
         .par_iter()
         .map(|es| {
-            let mut hits = vec![0u32; cells];
+            let mut hits = empty()?;
             for e in es.clone() {
                 let range = epoch_start(e)..epoch_start(e + 1);
                 for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range.clone()]) {
                     for (i, &d) in dirs.iter().enumerate() {
                         if let Some(p) = ray(scan, i, d, cfg).and_then(|r| r.hit) {
-                            hits[hit_cell(p)] += 1;
+                            let (ci, cj) = hit_cell(p);
+                            hits.add(ci, cj);
                         }
                     }
                 }
+                over_limit(&hits)?;
                 crate::progress::advance(epoch_beams(range));
             }
-            hits
+            Ok(hits)
         })
+        .collect::<Result<_>>()?;
+    let hit_layout = union_of(parts.iter().map(|p| &p.layout))?;
+    let hits = BlockCounts::sum(hit_layout, &parts);
+    drop(parts);
+    let hit_coords: Vec<(usize, usize)> = (BLOCK_CELLS..hits.counts.len())
+        .filter(|&c| hits.counts[c] > 0)
+        .map(|c| hits.layout.cell(c))
         .collect();
-    let hits = sum_grids(parts, cells);
-    let hit_cells: Vec<usize> = (0..cells)
-        .into_par_iter()
-        .filter(|&c| hits[c] > 0)
+
+    // Step 3b: misses. Where the blocks hit cover much of the box (a building), the
+    // box is counted densely, as a flat row-major grid (the fastest walk); where they
+    // do not (a campus, a long corridor), only the blocks a free segment passes get
+    // storage. Both count exactly the same cells; the choice follows the data alone.
+    let mut hit_rank = vec![NO_SLOT; hits.counts.len()];
+    for (s, &(i, j)) in hit_coords.iter().enumerate() {
+        hit_rank[hits.layout.index(i, j)] = s as u32;
+    }
+    let box_cells = width * height;
+    let dense = box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len()
+        && (box_cells * n_chunks) as u64 <= cfg.max_cells;
+    let pass = MissPass {
+        scans,
+        dirs,
+        cfg,
+        chunk_epochs: &chunk_epochs,
+        epoch_start: &epoch_start,
+        hit_coords: &hit_coords,
+        hits: &hits,
+        hit_rank: &hit_rank,
+        to_grid: &to_grid,
+        epoch_beams: &epoch_beams,
+    };
+    let (layout, misses, per_epoch) = if dense {
+        let (parts, per_epoch) = pass.run(&DenseMisses { width, height })?;
+        let misses = parts
+            .into_iter()
+            .map(|(m, _)| m)
+            .reduce(|mut a, b| {
+                a.par_iter_mut()
+                    .zip(b.par_iter())
+                    .for_each(|(x, y)| *x += y);
+                a
+            })
+            .unwrap_or_else(|| vec![0; box_cells]);
+        // Blocks with storage: those hit and those passed.
+        let mut marked = vec![false; hits.layout.directory_blocks()];
+        let bx = width.div_ceil(blocks::BLOCK);
+        for (c, &m) in misses.iter().enumerate() {
+            if m > 0 {
+                let (i, j) = (c % width, c / width);
+                marked[(j / blocks::BLOCK) * bx + i / blocks::BLOCK] = true;
+            }
+        }
+        let layout = blocks::layout_with(&hits.layout, &marked);
+        if layout.len() as u64 > cfg.max_cells {
+            return Err(stored_limit(layout.len() as u64, cfg.max_cells));
+        }
+        let mut stored = vec![0u32; layout.len()];
+        for (c, &m) in misses.iter().enumerate() {
+            if m > 0 {
+                stored[layout.index(c % width, c / width)] = m;
+            }
+        }
+        (layout, stored, per_epoch)
+    } else {
+        // The blocks every free segment passes, walked at block scale (1/256 of the
+        // cells), and those hit; slots in row-major block order.
+        let marks: Vec<Vec<bool>> = chunk_epochs
+            .par_iter()
+            .map(|es| {
+                let mut marks = vec![false; hits.layout.directory_blocks()];
+                let range = epoch_start(es.start)..epoch_start(es.end);
+                for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
+                    for (i, &d) in dirs.iter().enumerate() {
+                        if let Some(r) = ray(scan, i, d, cfg)
+                            && let Some(e) = r.free_end
+                        {
+                            blocks::mark_ray(
+                                &hits.layout,
+                                &mut marks,
+                                to_grid(r.origin),
+                                to_grid(e),
+                            );
+                        }
+                    }
+                }
+                marks
+            })
+            .collect();
+        let mut marked = vec![false; hits.layout.directory_blocks()];
+        for m in &marks {
+            marked.iter_mut().zip(m).for_each(|(a, b)| *a |= b);
+        }
+        drop(marks);
+        let layout = blocks::layout_with(&hits.layout, &marked);
+        drop(marked);
+        if layout.len() as u64 > cfg.max_cells {
+            return Err(stored_limit(layout.len() as u64, cfg.max_cells));
+        }
+        let sparse = SparseMisses { layout: &layout };
+        let (parts, per_epoch) = pass.run(&sparse)?;
+        let mut overflow = Vec::new();
+        let mut misses: Option<Vec<u32>> = None;
+        for (mut m, o) in parts {
+            overflow.extend(o);
+            m.truncate(layout.len());
+            misses = Some(match misses {
+                None => m,
+                Some(mut a) => {
+                    a.par_iter_mut()
+                        .zip(m.par_iter())
+                        .for_each(|(x, y)| *x += y);
+                    a
+                }
+            });
+        }
+        let misses = misses.unwrap_or_else(|| vec![0; layout.len()]);
+        if overflow.is_empty() {
+            (layout, misses, per_epoch)
+        } else {
+            // Cells the block walk missed (a segment through a block corner): give
+            // their blocks storage, in the canonical order, and add them. Counts are
+            // integers, so the order they are added in does not matter.
+            let mut extra = empty()?;
+            for &[a, b] in &overflow {
+                blocks::count_unstored(&layout, &mut extra, a, b);
+            }
+            let wide = union_of([&layout, &extra.layout].into_iter())?;
+            if wide.len() as u64 > cfg.max_cells {
+                return Err(stored_limit(wide.len() as u64, cfg.max_cells));
+            }
+            let old = BlockCounts {
+                layout,
+                counts: misses,
+            };
+            let misses = BlockCounts::sum(wide.clone(), &[old, extra]);
+            (wide, misses.counts, per_epoch)
+        }
+    };
+    // Hits in the final layout. Its slots follow the blocks in row-major order, as the
+    // hit layout's do, so the hit cells keep their order.
+    let hits = BlockCounts::sum(layout.clone(), std::slice::from_ref(&hits)).counts;
+    let hit_cells: Vec<usize> = hit_coords
+        .iter()
+        .map(|&(i, j)| layout.index(i, j))
         .collect();
     // Slots fit u32: there are fewer hit cells than beams, and beams < u32::MAX.
-    let mut slot_of = vec![NO_SLOT; cells];
+    let mut slot_of = vec![NO_SLOT; layout.len()];
     for (s, &c) in hit_cells.iter().enumerate() {
         slot_of[c] = s as u32;
     }
-
-    // Step 3b: misses, one grid per chunk, and per epoch the hits and misses of every
-    // hit cell (differences of the chunk's running counts at the epoch's end).
     let slots = hit_cells.len();
-    let parts: Vec<(Vec<u32>, Vec<[u32; 2]>)> = chunk_epochs
-        .par_iter()
-        .map(|es| {
-            let mut misses = vec![0u32; cells];
-            let mut per_epoch = vec![[0u32; 2]; es.len() * slots];
-            let mut seen = vec![0u32; slots];
-            for (k, e) in es.clone().enumerate() {
-                let row = &mut per_epoch[k * slots..(k + 1) * slots];
-                let range = epoch_start(e)..epoch_start(e + 1);
-                for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
-                    for (i, &d) in dirs.iter().enumerate() {
-                        let Some(r) = ray(scan, i, d, cfg) else {
-                            continue;
-                        };
-                        if let Some(e) = r.free_end {
-                            raycast::count_cells(&mut misses, width, to_grid(r.origin), to_grid(e));
-                        }
-                        if let Some(p) = r.hit {
-                            row[slot_of[hit_cell(p)] as usize][0] += 1;
-                        }
-                    }
-                }
-                for (s, &c) in hit_cells.iter().enumerate() {
-                    row[s][1] = misses[c] - seen[s];
-                    seen[s] = misses[c];
-                }
-                crate::progress::advance(epoch_beams(epoch_start(e)..epoch_start(e + 1)));
-            }
-            (misses, per_epoch)
-        })
-        .collect();
-    let mut per_epoch = Vec::with_capacity(epochs * slots);
-    let misses = sum_grids(
-        parts
-            .into_iter()
-            .map(|(m, e)| {
-                per_epoch.extend(e);
-                m
-            })
-            .collect(),
-        cells,
-    );
 
     // Step 5: the evidence over time of every hit cell.
     let change: Vec<u8> = (0..slots)
@@ -800,11 +967,11 @@ fn build_grid_with(
                 if change[s] & TRANSIENT != 0 || !own_q_ok {
                     return change[s];
                 }
-                let (i, j) = (c % width, c / width);
+                let (i, j) = hit_coords[s];
                 pooled.fill(0);
                 for jj in j.saturating_sub(1)..=(j + 1).min(height - 1) {
                     for ii in i.saturating_sub(1)..=(i + 1).min(width - 1) {
-                        let n = slot_of[jj * width + ii];
+                        let n = slot_of[layout.index(ii, jj)];
                         if n == NO_SLOT || change[n as usize] & TRANSIENT != 0 {
                             continue;
                         }
@@ -829,6 +996,7 @@ fn build_grid_with(
             resolution_m: res,
             width,
             height,
+            layout,
             hits,
             misses,
             occupied_ratio: cfg.occupied_ratio,
@@ -842,6 +1010,148 @@ fn build_grid_with(
         },
         n_chunks,
     ))
+}
+
+/// A dense count grid (the box, row-major) is used for the misses when the box holds at
+/// most this many cells per stored cell of the blocks hit (see step 3b).
+const DENSE_BOX_PER_HIT_CELL: usize = 4;
+
+/// Where a pass counts the misses of its free segments: a flat dense grid or the
+/// stored blocks.
+trait MissGrid: Sync {
+    /// A worker's empty counts, and the flat index of each hit cell in them.
+    fn counts(&self, hit_coords: &[(usize, usize)]) -> (Vec<u32>, Vec<usize>);
+    /// Counts the segment `a -> b` (cell units); false when some cells went to the
+    /// sink (see [`blocks::count_ray`]).
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool;
+}
+
+/// The box as one row-major grid.
+struct DenseMisses {
+    width: usize,
+    height: usize,
+}
+
+impl MissGrid for DenseMisses {
+    fn counts(&self, hit_coords: &[(usize, usize)]) -> (Vec<u32>, Vec<usize>) {
+        let flat = hit_coords
+            .iter()
+            .map(|&(i, j)| j * self.width + i)
+            .collect();
+        (vec![0; self.width * self.height], flat)
+    }
+    #[inline]
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool {
+        raycast::count_cells(counts, self.width, a, b);
+        true
+    }
+}
+
+/// The stored blocks, with one sink block more.
+struct SparseMisses<'a> {
+    layout: &'a BlockLayout,
+}
+
+impl MissGrid for SparseMisses<'_> {
+    fn counts(&self, hit_coords: &[(usize, usize)]) -> (Vec<u32>, Vec<usize>) {
+        let flat = hit_coords
+            .iter()
+            .map(|&(i, j)| self.layout.index(i, j))
+            .collect();
+        (vec![0; self.layout.len() + BLOCK_CELLS], flat)
+    }
+    #[inline]
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool {
+        blocks::count_ray(self.layout, counts, a, b)
+    }
+}
+
+/// What the misses pass (step 3b) reads.
+struct MissPass<'a> {
+    scans: &'a [Scan],
+    dirs: &'a [Vec<(f64, f64)>],
+    cfg: &'a GridConfig,
+    chunk_epochs: &'a [std::ops::Range<usize>],
+    epoch_start: &'a (dyn Fn(usize) -> usize + Sync),
+    hit_coords: &'a [(usize, usize)],
+    hits: &'a BlockCounts,
+    /// Per flat index of the hit layout, the cell's rank among the hit cells.
+    hit_rank: &'a [u32],
+    to_grid: &'a (dyn Fn([f64; 2]) -> [f64; 2] + Sync),
+    epoch_beams: &'a (dyn Fn(std::ops::Range<usize>) -> u64 + Sync),
+}
+
+/// Per worker its miss counts and the segments that reached the sink.
+type MissParts = Vec<(Vec<u32>, Vec<[[f64; 2]; 2]>)>;
+
+impl MissPass<'_> {
+    /// Counts the misses, one grid per chunk of epochs, and per epoch the hits and
+    /// misses of every hit cell (differences of the chunk's running counts at the
+    /// epoch's end), in epoch order.
+    fn run<G: MissGrid>(&self, grid: &G) -> Result<(MissParts, Vec<[u32; 2]>)> {
+        let slots = self.hit_coords.len();
+        let parts: Vec<(Vec<u32>, Vec<[[f64; 2]; 2]>, Vec<[u32; 2]>)> = self
+            .chunk_epochs
+            .par_iter()
+            .map(|es| {
+                let (mut misses, flat) = grid.counts(self.hit_coords);
+                let mut sunk = Vec::new();
+                let mut per_epoch = vec![[0u32; 2]; es.len() * slots];
+                let mut seen = vec![0u32; slots];
+                for (k, e) in es.clone().enumerate() {
+                    let row = &mut per_epoch[k * slots..(k + 1) * slots];
+                    let range = (self.epoch_start)(e)..(self.epoch_start)(e + 1);
+                    let scans = self.scans[range.clone()].iter();
+                    for (scan, dirs) in scans.zip(&self.dirs[range.clone()]) {
+                        for (i, &d) in dirs.iter().enumerate() {
+                            let Some(r) = ray(scan, i, d, self.cfg) else {
+                                continue;
+                            };
+                            if let Some(e) = r.free_end {
+                                let (a, b) = ((self.to_grid)(r.origin), (self.to_grid)(e));
+                                if !grid.count(&mut misses, a, b) {
+                                    sunk.push([a, b]);
+                                }
+                            }
+                            if let Some(p) = r.hit {
+                                let g = (self.to_grid)(p);
+                                let c = self.hits.layout.index(g[0] as usize, g[1] as usize);
+                                row[self.hit_rank[c] as usize][0] += 1;
+                            }
+                        }
+                    }
+                    // Hit cells are stored, so the sink never holds one.
+                    for (s, &c) in flat.iter().enumerate() {
+                        row[s][1] = misses[c] - seen[s];
+                        seen[s] = misses[c];
+                    }
+                    crate::progress::advance((self.epoch_beams)(range));
+                }
+                (misses, sunk, per_epoch)
+            })
+            .collect();
+        let mut per_epoch = Vec::with_capacity(self.chunk_epochs.len() * slots);
+        let mut out = Vec::with_capacity(parts.len());
+        for (m, o, e) in parts {
+            per_epoch.extend(e);
+            out.push((m, o));
+        }
+        Ok((out, per_epoch))
+    }
+}
+
+/// The rule of step 6 from a cell's own state and its neighbourhood's marks
+/// ([`OccupancyGrid::near_marks`]): transient with no occupied cell near, or free
+/// (neither transient nor persistent) with no occupied or persistent cell near.
+#[inline]
+fn dynamic_from(own: u8, near: u8) -> bool {
+    if own & CELL_TRANSIENT != 0 {
+        near & CELL_OCCUPIED == 0
+    } else if own & (CELL_FREE | CELL_PERSISTENT) == CELL_FREE {
+        near & (CELL_OCCUPIED | CELL_PERSISTENT) == 0
+    } else {
+        false
+    }
 }
 
 /// [`OccupancyGrid::cell_state`] bit: occupied ([`OccupancyGrid::is_occupied`]).
@@ -861,15 +1171,29 @@ const TRANSIENT: u8 = 1;
 /// Flag of a hit cell, not transient, hit steadily over time (see `build_grid_with`).
 const PERSISTENT: u8 = 2;
 
-/// The cell-wise sum of count grids (the last one is the accumulator); exact.
-fn sum_grids(mut parts: Vec<Vec<u32>>, cells: usize) -> Vec<u32> {
-    let mut sum = parts.pop().unwrap_or_else(|| vec![0; cells]);
-    for p in &parts {
-        sum.par_iter_mut()
-            .zip(p.par_iter())
-            .for_each(|(a, b)| *a += b);
+/// The box of the grid may hold this many times `grid.max_cells` cells: its block
+/// directory costs 4 bytes per 256 of them.
+const BOX_CELLS_PER_CELL: u64 = 16;
+
+/// The canonical union of block layouts over one grid.
+fn union_of<'a>(layouts: impl Iterator<Item = &'a BlockLayout>) -> Result<BlockLayout> {
+    let layouts: Vec<&BlockLayout> = layouts.collect();
+    BlockCounts::union(&layouts).ok_or(Error::Limit {
+        what: "occupancy grid blocks",
+        got: u64::MAX,
+        limit: u64::from(u32::MAX),
+        setting: "grid.max_cells",
+    })
+}
+
+/// The error for a grid whose stored cells exceed `grid.max_cells`.
+fn stored_limit(got: u64, limit: u64) -> Error {
+    Error::Limit {
+        what: "occupancy grid cells stored (the 16 x 16-cell blocks beams touched)",
+        got,
+        limit,
+        setting: "grid.max_cells",
     }
-    sum
 }
 
 /// Removes beams that end in free space (Sack & Burgard s2.2): builds the occupancy grid over all
@@ -881,14 +1205,19 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
     let (grid, count_grids) = build_grid_with(scans, &dirs, cfg)?;
 
     // Step 6: classify every return, scans in parallel, collected in order. Cell states
-    // first, so the neighbourhood test reads bytes.
+    // first, then which cells have an occupied or a persistent cell within the
+    // neighbourhood (each such cell marks the cells around it), so the test of a return
+    // reads two bytes.
     let state: Vec<u8> = (0..grid.hits.len())
         .into_par_iter()
         .map(|c| grid.cell_state(c))
         .collect();
+    let near = grid.near_marks(&state, cfg.neighbourhood_cells);
     let is_dynamic = |p: &Point2| {
-        grid.cell_of(p)
-            .is_some_and(|(i, j)| grid.dynamic_at(i, j, cfg.neighbourhood_cells, |c| state[c]))
+        grid.cell_of(p).is_some_and(|(i, j)| {
+            let c = grid.index(i, j);
+            dynamic_from(state[c], near[c])
+        })
     };
     // Per scan: the flags, and the kept and removed end points (from the same
     // directions, so they are the points `Scan::endpoint_in_world` gives).
@@ -967,6 +1296,7 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
         resolution_m: grid.resolution_m,
         grid_width_cells: grid.width,
         grid_height_cells: grid.height,
+        stored_cells: grid.stored_cells() as u64,
         grid_origin_m: grid.origin_m,
         occupied_cells,
         free_cells,

@@ -97,7 +97,7 @@ pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) {
 /// Step sign, parameter step between boundaries and parameter of the first boundary for
 /// one axis starting at `p` in cell `c` and moving by `d` over the whole segment.
 #[inline]
-fn axis(p: f64, d: f64, c: i64) -> (i64, f64, f64) {
+pub(crate) fn axis(p: f64, d: f64, c: i64) -> (i64, f64, f64) {
     if d > 0.0 {
         (1, 1.0 / d, ((c + 1) as f64 - p) / d)
     } else if d < 0.0 {

@@ -494,6 +494,28 @@ fn check(
 /// Reads a CARMEN log from its (decompressed) bytes; `path` names it in messages.
 pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> {
     let parsed = parse_lines(buf, path, cfg.lenient, |toks| parse_line(toks, cfg))?;
+    finish(parsed, path, cfg)
+}
+
+/// Reads a CARMEN log as a stream of line batches ([`crate::io::stream`]): the text of
+/// one batch at a time is in memory, the parsed scans as they grow. The same scans and
+/// stats as [`read`] of the whole text.
+pub fn read_stream(
+    batches: crate::io::stream::Batches<'_>,
+    path: &Path,
+    cfg: &IoConfig,
+) -> Result<(Vec<Scan>, LoadStats)> {
+    let parsed = crate::io::parse_stream(batches, path, cfg.lenient, |toks| parse_line(toks, cfg))?;
+    finish(parsed, path, cfg)
+}
+
+/// The scans and stats of a parsed log: the sentinel found over all readings, then
+/// every scan checked.
+fn finish(
+    parsed: crate::io::ParsedLines<RawScan>,
+    path: &Path,
+    cfg: &IoConfig,
+) -> Result<(Vec<Scan>, LoadStats)> {
     let raw = parsed.records;
     let sentinel = find_sentinel(&raw, cfg);
     let mut stats = LoadStats {

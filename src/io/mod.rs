@@ -29,6 +29,7 @@
 pub mod carmen;
 pub mod points;
 pub mod ros2;
+pub mod stream;
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -167,12 +168,68 @@ pub enum Input {
     Points(PointMap),
 }
 
-/// Loads `path`, detecting the format (see the module docs).
+/// Loads `path`, detecting the format (see the module docs). Text (CARMEN logs and
+/// point files, plain or gzip) is read as a stream of line batches
+/// ([`stream::Batches`]): `io.max_input_bytes` bounds one line, not the file. A bag is
+/// read whole, within `io.max_input_bytes`.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let (buf, gzip) = read_input(path, cfg.max_input_bytes)?;
-    let mut out = load_bytes(&buf, path, cfg)?;
+    let mut opened = stream::open(path)?;
+    let head = opened.peek(ros2::MAGIC.len()).map_err(|source| Error::Io {
+        action: if opened.gzip {
+            "decompressing gzip input (corrupt or truncated?)"
+        } else {
+            "reading input"
+        },
+        source,
+        path: path.to_path_buf(),
+    })?;
+    if ros2::is_mcap(&head) {
+        drop(opened);
+        let (buf, gzip) = read_input(path, cfg.max_input_bytes)?;
+        let mut out = load_bytes(&buf, path, cfg)?;
+        out.1.gzip = gzip;
+        return Ok(out);
+    }
+    let gzip = opened.gzip;
+    let mut batches = stream::Batches::new(opened, path, cfg.max_input_bytes);
+    let Some(first) = batches.next_batch()? else {
+        return Err(Error::EmptyInput {
+            reason: "empty file".into(),
+            path: path.to_path_buf(),
+        });
+    };
+    let format = detect(&first);
+    batches.unread(first);
+    let mut out = match format {
+        Format::Carmen => {
+            let (scans, stats) = carmen::read_stream(batches, path, cfg)?;
+            (Input::Scans(scans), stats)
+        }
+        Format::Points => {
+            let (map, stats) = points::read_stream(batches, path, cfg)?;
+            (Input::Points(map), stats)
+        }
+        Format::Empty => {
+            return Err(Error::EmptyInput {
+                reason: "no data lines (only blank lines and comments)".into(),
+                path: path.to_path_buf(),
+            });
+        }
+        Format::Unknown(first) => return Err(unknown_format(first, path)),
+    };
     out.1.gzip = gzip;
     Ok(out)
+}
+
+/// The error for a text whose first data line (`line`) is neither format.
+fn unknown_format(line: usize, path: &Path) -> Error {
+    Error::Unsupported {
+        reason: format!(
+            "line {line}: expected a CARMEN message keyword (FLASER, ROBOTLASER1, ...) \
+             or two numbers `x y`"
+        ),
+        path: path.to_path_buf(),
+    }
 }
 
 /// Parses an already read (and decompressed) input; `path` is only used in messages
@@ -199,13 +256,7 @@ pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, Loa
             },
             path: path.to_path_buf(),
         }),
-        Format::Unknown(first) => Err(Error::Unsupported {
-            reason: format!(
-                "line {first}: expected a CARMEN message keyword (FLASER, ROBOTLASER1, ...) \
-                 or two numbers `x y`"
-            ),
-            path: path.to_path_buf(),
-        }),
+        Format::Unknown(first) => Err(unknown_format(first, path)),
     }
 }
 
@@ -478,6 +529,60 @@ where
     T: Send,
     F: Fn(&[&[u8]]) -> std::result::Result<Parsed<T>, LineError> + Sync,
 {
+    parse_lines_at(buf, 0, path, lenient, &parse_line)
+}
+
+/// Parses every line of a stream ([`stream::Batches`]) as [`parse_lines`] does, batch by
+/// batch, with line numbers counted over the whole stream; the text of one batch at a
+/// time is in memory.
+pub(crate) fn parse_stream<T, F>(
+    mut batches: stream::Batches<'_>,
+    path: &Path,
+    lenient: bool,
+    parse_line: F,
+) -> Result<ParsedLines<T>>
+where
+    T: Send,
+    F: Fn(&[&[u8]]) -> std::result::Result<Parsed<T>, LineError> + Sync,
+{
+    let mut all = ParsedLines {
+        records: Vec::new(),
+        lines: 0,
+        skipped: BTreeMap::new(),
+        broken: 0,
+        broken_examples: Vec::new(),
+    };
+    while let Some(batch) = batches.next_batch()? {
+        let part = parse_lines_at(&batch, batches.lines_before, path, lenient, &parse_line)?;
+        drop(batch);
+        batches.consumed(part.lines as usize);
+        all.lines += part.lines;
+        all.broken += part.broken;
+        for (k, v) in part.skipped {
+            *all.skipped.entry(k).or_default() += v;
+        }
+        for e in part.broken_examples {
+            if all.broken_examples.len() < BROKEN_LINE_EXAMPLES {
+                all.broken_examples.push(e);
+            }
+        }
+        all.records.extend(part.records);
+    }
+    Ok(all)
+}
+
+/// [`parse_lines`] of a buffer whose first line is line `first_line + 1` of the file.
+fn parse_lines_at<T, F>(
+    buf: &[u8],
+    first_line: usize,
+    path: &Path,
+    lenient: bool,
+    parse_line: &F,
+) -> Result<ParsedLines<T>>
+where
+    T: Send,
+    F: Fn(&[&[u8]]) -> std::result::Result<Parsed<T>, LineError> + Sync,
+{
     let parts: Vec<ChunkOut<T>> = chunks(buf)
         .into_par_iter()
         .map(|chunk| {
@@ -535,7 +640,7 @@ where
         broken: 0,
         broken_examples: Vec::new(),
     };
-    let mut line0 = 0usize;
+    let mut line0 = first_line;
     for part in parts {
         if let Some(mut e) = part.error {
             e.line += line0;
@@ -554,7 +659,7 @@ where
         all.records.extend(part.records);
         line0 += part.lines;
     }
-    all.lines = line0 as u64;
+    all.lines = (line0 - first_line) as u64;
     Ok(all)
 }
 
@@ -604,6 +709,47 @@ mod tests {
         assert_eq!(detect(b""), Format::Empty);
         // A keyword on a later line still makes it CARMEN.
         assert_eq!(detect(b"garbage\nODOM 0 0 0\n"), Format::Carmen);
+    }
+
+    /// Streamed in small batches, a text parses to the same records, line counts and
+    /// first-error line as parsed whole.
+    #[test]
+    fn a_stream_parses_as_the_whole_text() {
+        let mut buf = Vec::new();
+        for i in 0..20_000 {
+            buf.extend_from_slice(format!("{i} 1\n").as_bytes());
+            if i % 997 == 0 {
+                buf.extend_from_slice(b"# note\n\n");
+            }
+        }
+        let parse = |t: &[&[u8]]| {
+            parse_f64(t[0])
+                .map(Parsed::Record)
+                .ok_or_else(|| LineError::new("x", "not a number"))
+        };
+        let path = Path::new("f");
+        let streamed = |text: &[u8]| {
+            let opened = stream::Opened {
+                reader: Box::new(std::io::Cursor::new(text.to_vec())),
+                gzip: false,
+            };
+            let batches = stream::Batches::new(opened, path, 1 << 20).with_batch_bytes(1000);
+            parse_stream(batches, path, false, parse)
+        };
+        let whole = parse_lines(&buf, path, false, parse).expect("valid");
+        let s = streamed(&buf).expect("valid");
+        assert_eq!(s.records, whole.records);
+        assert_eq!((s.lines, &s.skipped), (whole.lines, &whole.skipped));
+        buf.extend_from_slice(b"x 1\n");
+        let want = parse_lines(&buf, path, false, parse)
+            .err()
+            .map(|e| e.to_string());
+        let got = streamed(&buf).err().map(|e| e.to_string());
+        assert!(
+            want.as_deref().is_some_and(|w| w.contains("line 20043")),
+            "{want:?}"
+        );
+        assert_eq!(got, want);
     }
 
     #[test]

@@ -50,7 +50,24 @@ fn parse_point(toks: &[&[u8]]) -> std::result::Result<Parsed<Point2>, LineError>
 
 /// Reads a point file from its bytes; `path` names it in messages.
 pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(PointMap, LoadStats)> {
-    let parsed = parse_lines(buf, path, cfg.lenient, parse_point)?;
+    finish(parse_lines(buf, path, cfg.lenient, parse_point)?, path)
+}
+
+/// Reads a point file as a stream of line batches ([`crate::io::stream`]); the same map
+/// and stats as [`read`] of the whole text.
+pub fn read_stream(
+    batches: crate::io::stream::Batches<'_>,
+    path: &Path,
+    cfg: &IoConfig,
+) -> Result<(PointMap, LoadStats)> {
+    finish(
+        crate::io::parse_stream(batches, path, cfg.lenient, parse_point)?,
+        path,
+    )
+}
+
+/// The map and stats of a parsed point file.
+fn finish(parsed: crate::io::ParsedLines<Point2>, path: &Path) -> Result<(PointMap, LoadStats)> {
     let n = parsed.records.len() as u64;
     let stats = LoadStats {
         path: path.to_path_buf(),
