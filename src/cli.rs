@@ -63,6 +63,43 @@ pub enum Command {
     /// Nguyen et al.'s Table I: every per-scan extractor, with and without clustering, on
     /// simulated scans with truth lines (or on a log's scans: speed and line counts).
     Scanbench(ScanBenchArgs),
+    /// Plan a batch of logs for a job array: writes `OUT_DIR/plan.json` (the tasks, one
+    /// per log, the inputs' SHA-256, the full config, the outputs asked for), taking the
+    /// flags of `build`. See docs/cluster.md.
+    Plan(BuildArgs),
+    /// Run one task of a plan: `--task K`, else `SLURM_ARRAY_TASK_ID`, else
+    /// `JOB_COMPLETION_INDEX`. Writes `tasks/<plan hash>-<K>/` beside the plan.
+    RunTask(RunTaskArgs),
+    /// Gather a plan's tasks into the output folder: the maps and `batch.json`, as
+    /// `build` of the same inputs writes them (exit code 1 when an input failed).
+    Stitch(StitchArgs),
+}
+
+/// Arguments of `linemap run-task`.
+#[derive(Debug, clap::Args)]
+pub struct RunTaskArgs {
+    /// The plan (`plan.json` written by `linemap plan`).
+    pub plan: PathBuf,
+    /// The task to run, from 0 (default: `SLURM_ARRAY_TASK_ID`, else
+    /// `JOB_COMPLETION_INDEX`).
+    #[arg(long, value_name = "K")]
+    pub task: Option<usize>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Arguments of `linemap stitch`.
+#[derive(Debug, clap::Args)]
+pub struct StitchArgs {
+    /// The plan (`plan.json` written by `linemap plan`).
+    pub plan: PathBuf,
+    /// Folder for the maps and `batch.json` (default: the plan's folder).
+    #[arg(long)]
+    pub out_dir: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// Arguments of `linemap drift`.
@@ -209,7 +246,7 @@ fn parse_region(s: &str) -> std::result::Result<[f64; 4], String> {
 }
 
 /// The part of a map a PNG shows and its scale (`build --png`, `render`).
-#[derive(Debug, clap::Args)]
+#[derive(Debug, Default, clap::Args)]
 pub struct ViewArgs {
     /// Draw only this part of the map, world metres: `X0,Y0,X1,Y1`.
     #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, value_parser = parse_region)]
@@ -253,8 +290,8 @@ pub struct RenderArgs {
     pub no_filter: bool,
 }
 
-/// Arguments of `linemap build`.
-#[derive(Debug, clap::Args)]
+/// Arguments of `linemap build` (and `linemap plan`).
+#[derive(Debug, Default, clap::Args)]
 pub struct BuildArgs {
     /// Inputs: CARMEN logs (plain or .gz), `x y` point files, or folders (every
     /// `.log`, `.log.gz`, `.clf`, `.carmen` and `.carmen.log.gz` file in them, sorted).
@@ -492,6 +529,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Scanlines(args) => scanlines(args),
         Command::Drift(args) => drift(args),
         Command::Scanbench(args) => scanbench(args),
+        Command::Plan(args) => plan(args),
+        Command::RunTask(args) => run_task(args),
+        Command::Stitch(args) => stitch(args),
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -603,7 +643,7 @@ fn log_scans(path: &Path, bag: &BagArgs) -> Result<Vec<crate::scan::Scan>> {
 }
 
 /// The suffixes of the files `build` writes only on request (`<stem>.<suffix>`).
-const OPTIONAL_OUTPUTS: [&str; 10] = [
+pub const OPTIONAL_OUTPUTS: [&str; 10] = [
     "png",
     "svg",
     "dxf",
@@ -861,19 +901,7 @@ fn build(args: BuildArgs) -> Result<()> {
     {
         return build_one(&args, &cfg, one).map(|_| ());
     }
-    // Two inputs of one stem would write the same files, the second over the first.
-    let mut stems: std::collections::BTreeMap<String, &PathBuf> = Default::default();
-    for input in &inputs {
-        if let Some(first) = stems.insert(crate::pipeline::output_stem(input), input) {
-            return Err(Error::Config(format!(
-                "{} and {} would both write {}.* into {}: build them into different --out-dir folders",
-                first.display(),
-                input.display(),
-                crate::pipeline::output_stem(input),
-                args.out_dir.display()
-            )));
-        }
-    }
+    distinct_stems(&inputs, &args.out_dir)?;
     // A batch: keep going past failures, say which failed, summarise.
     let mut entries = Vec::with_capacity(inputs.len());
     for input in &inputs {
@@ -909,12 +937,7 @@ fn build(args: BuildArgs) -> Result<()> {
     let summary = args.out_dir.join("batch.json");
     write_json(
         &summary,
-        &serde_json::json!({
-            "inputs": entries.len(),
-            "failed": failed,
-            "method": cfg.extract.method,
-            "entries": entries,
-        }),
+        &crate::cluster::batch_json(&entries, cfg.extract.method),
     )?;
     if !args.quiet {
         say!(
@@ -934,19 +957,134 @@ fn build(args: BuildArgs) -> Result<()> {
     Ok(())
 }
 
-/// One input's outcome in `batch.json`.
-#[derive(Debug, serde::Serialize)]
-struct BatchEntry {
-    input: PathBuf,
-    ok: bool,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    segments: Option<usize>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error_mean_m: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    time_s: Option<f64>,
+use crate::cluster::BatchEntry;
+
+/// Refuses a batch in which two inputs of one stem would write the same files into
+/// `out_dir`, the second over the first.
+fn distinct_stems(inputs: &[PathBuf], out_dir: &Path) -> Result<()> {
+    let mut stems: std::collections::BTreeMap<String, &PathBuf> = Default::default();
+    for input in inputs {
+        if let Some(first) = stems.insert(crate::pipeline::output_stem(input), input) {
+            return Err(Error::Config(format!(
+                "{} and {} would both write {}.* into {}: build them into different --out-dir folders",
+                first.display(),
+                input.display(),
+                crate::pipeline::output_stem(input),
+                out_dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `linemap plan`: the batch `build` would run, as a plan of one task per log.
+fn plan(args: BuildArgs) -> Result<()> {
+    let cfg = build_config(&args)?;
+    if args.inputs.is_empty() {
+        return Err(Error::Config(
+            "plan needs at least one INPUT (logs, or folders of logs)".into(),
+        ));
+    }
+    let inputs = expand_inputs(&args.inputs)?;
+    distinct_stems(&inputs, &args.out_dir)?;
+    let outputs = crate::cluster::Outputs {
+        png: args.png,
+        svg: args.svg,
+        dxf: args.dxf,
+        geojson: args.geojson,
+        mcap: args.mcap,
+        ros_map: args.ros_map,
+        grid_png: args.grid_png,
+        filter_png: args.filter_png,
+    };
+    let plan = crate::cluster::Plan::new(&inputs, cfg, outputs)?;
+    let path = plan.write(&args.out_dir)?;
+    if !args.quiet {
+        say!(
+            "plan {}: {} tasks (0 to {}); run `linemap run-task {} --task K` for each (or as \
+             a job array), then `linemap stitch {}`",
+            &plan.plan_hash[..crate::cluster::HASH_PREFIX_LEN],
+            plan.tasks.len(),
+            plan.tasks.len() - 1,
+            path.display(),
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// `linemap run-task`: one task of a plan, built as `build` builds it.
+fn run_task(args: RunTaskArgs) -> Result<()> {
+    let plan = crate::cluster::Plan::load(&args.plan)?;
+    let k = crate::cluster::task_index(args.task, |v| std::env::var(v).ok())?;
+    let o = plan.outputs;
+    let build = |input: &Path, out_dir: &Path| {
+        let b = BuildArgs {
+            out_dir: out_dir.to_path_buf(),
+            png: o.png,
+            svg: o.svg,
+            dxf: o.dxf,
+            geojson: o.geojson,
+            mcap: o.mcap,
+            ros_map: o.ros_map,
+            grid_png: o.grid_png,
+            filter_png: o.filter_png,
+            quiet: args.quiet,
+            ..BuildArgs::default()
+        };
+        build_one(&b, &plan.config, input)
+    };
+    let result = crate::cluster::run_task(&args.plan, &plan, k, &build)?;
+    if let Some(e) = &result.error {
+        // Recorded for stitch, like a failed input of a batch: the task itself succeeded.
+        eprintln!("linemap: error: {e}");
+    }
+    if !args.quiet {
+        say!(
+            "task {k} of {}: {}; wrote {}",
+            plan.tasks.len(),
+            if result.ok { "built" } else { "failed" },
+            plan.task_dir(&args.plan, k)
+                .join(crate::cluster::TASK_RESULT)
+                .display()
+        );
+    }
+    Ok(())
+}
+
+/// `linemap stitch`: a plan's tasks gathered into the maps and `batch.json`.
+fn stitch(args: StitchArgs) -> Result<()> {
+    let plan = crate::cluster::Plan::load(&args.plan)?;
+    let out_dir = args.out_dir.clone().unwrap_or_else(|| {
+        args.plan
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."))
+            .to_path_buf()
+    });
+    let done = crate::cluster::stitch(&args.plan, &plan, &out_dir, &OPTIONAL_OUTPUTS)?;
+    let failed: Vec<&BatchEntry> = done.entries.iter().filter(|e| !e.ok).collect();
+    for e in &failed {
+        eprintln!("linemap: error: {}", e.error.as_deref().unwrap_or("failed"));
+    }
+    let total = done.entries.len();
+    if !args.quiet {
+        say!(
+            "batch: {} of {total} inputs built, {} failed; wrote {} files into {}",
+            total - failed.len(),
+            failed.len(),
+            done.written.len(),
+            out_dir.display()
+        );
+    }
+    if !failed.is_empty() {
+        return Err(Error::Batch {
+            failed: failed.len(),
+            total,
+            summary: done.summary,
+        });
+    }
+    Ok(())
 }
 
 /// The inputs with folders replaced by the logs in them, sorted (not recursive).

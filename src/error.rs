@@ -86,6 +86,15 @@ pub enum Error {
         /// The batch summary file.
         summary: std::path::PathBuf,
     },
+    /// A cluster plan cannot be used as asked (an input changed since planning, a task
+    /// index out of range, a task without a result), with the task and file named.
+    #[error("plan: {reason}: {}", path.display())]
+    Plan {
+        /// What is wrong, with the task, the input and the values involved.
+        reason: String,
+        /// The plan file.
+        path: PathBuf,
+    },
     /// Rendering or encoding an image failed.
     #[error("image: {0}")]
     Image(String),

@@ -13,10 +13,12 @@
 //! 4. [`merge::merge_and_extend`]: merge collinear segments, extend them into corners;
 //! 5. [`report::evaluate`]: the per-point approximation error.
 //!
-//! [`pipeline::run`] does all of it.
+//! [`pipeline::run`] does all of it; [`cluster`] splits a batch of logs over the tasks of
+//! a job array (Slurm, Kubernetes).
 
 pub mod cells;
 pub mod cli;
+pub mod cluster;
 pub mod compare;
 pub mod config;
 pub mod error;
