@@ -5,6 +5,7 @@
 
 mod blur;
 mod cli;
+mod cluster;
 mod em;
 mod eval;
 mod fuzz;
