@@ -8,7 +8,7 @@
 //! | 2 | `extract`, `scan_lines`, `merge` | line extraction, per scan and global, and merging |
 //! | 3 | `report`, `render`, `export`, `register` | figures, pictures and exports of a map; registration (built on the per-scan extractors) |
 //! | 4 | `config`, `pipeline`, `eval` | the whole run: its configuration, the pipeline, truth-based evaluation |
-//! | 5 | `compare` | the comparison of methods |
+//! | 5 | `compare`, `cluster` | the comparison of methods; a batch split into the tasks of a job array |
 //! | 6 | `cli`, `main`, `lib` | the command line and the crate root |
 //!
 //! The test reads every `src/**/*.rs`, takes a file's module from its first path
@@ -47,6 +47,7 @@ const FLOORS: &[(&str, u32)] = &[
     ("pipeline", 4),
     ("eval", 4),
     ("compare", 5),
+    ("cluster", 5),
     ("cli", 6),
     ("main", 6),
     ("lib", 6),
