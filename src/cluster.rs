@@ -23,8 +23,8 @@
 //!    all-or-nothing [`OutputSet`].
 //!
 //! Plan, every task and stitch write the same bytes as `build INPUT... --out-dir D` for
-//! every file but those holding wall-clock times: `<stem>.<method>.report.json`
-//! (`timings_secs`) and `batch.json` (`time_s`). Tasks run the same code on the same
+//! every file but those holding wall-clock times: `<stem>.<method>.report.json` (its
+//! `timings_secs` and `time_s` fields) and `batch.json` (`time_s`). Tasks run the same code on the same
 //! config, and the pipeline is deterministic whatever the thread count.
 //!
 //! Paths: a plan stores its inputs as they were given and the folder it was made in
