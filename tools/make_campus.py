@@ -21,8 +21,9 @@ What is shifted, line by line (layouts as in src/io/carmen.rs):
 
 Time: the copies are written one after another (copy 0 whole, then copy 1, ...), so
 every copy's timestamps (the ``timestamp`` and ``logger_timestamp`` fields of the three
-messages above) are shifted by ``c * (span + 1 s)``, span being the input's time span:
-time keeps increasing through the file, as in one long log.
+messages above) are shifted by ``c * (span + 1 s)``, span being the input's time span
+in that field (some logs count the logger's time from 0, others in Unix time): time keeps
+increasing through the file, as in one long log.
 
 Other lines: ``PARAM`` lines and ``#`` comments are copied once, from copy 0 (they
 describe the robot, not a place); every other message (``NEFF``, ``SYNC``, ``RLASER``,
@@ -79,8 +80,10 @@ def pose_indices(fields, lineno):
 
 
 def parse(path):
-    """The input's lines as (fields, x/y/time indices) and its time span, seconds."""
-    lines, t_min, t_max = [], None, None
+    """The input's lines as (text, fields, x/y/time indices), and the time span (seconds)
+    of each time field: the message's own timestamp and the logger's, which some logs
+    count from 0 and others in Unix time."""
+    lines, t_min, t_max = [], [None, None], [None, None]
     with open_text(path, "r", path.endswith(".gz")) as f:
         for lineno, raw in enumerate(f, 1):
             text = raw.rstrip("\r\n")
@@ -95,29 +98,30 @@ def parse(path):
                         float(fields[i])
                     except ValueError:
                         sys.exit(f"make_campus: line {lineno}: field {i + 1} is no coordinate")
-                for i in times:
+                for slot, i in enumerate(times):
                     try:
                         t = float(fields[i])
                     except ValueError:
                         sys.exit(f"make_campus: line {lineno}: field {i + 1} is no timestamp")
-                    t_min = t if t_min is None else min(t_min, t)
-                    t_max = t if t_max is None else max(t_max, t)
+                    t_min[slot] = t if t_min[slot] is None else min(t_min[slot], t)
+                    t_max[slot] = t if t_max[slot] is None else max(t_max[slot], t)
                 lines.append((text, fields, (xs, ys, times)))
             elif kind in KEPT_ONCE or kind.startswith("#"):
                 lines.append((text, None, None))
-    span = 0.0 if t_min is None else t_max - t_min
-    return lines, span
+    spans = [0.0 if lo is None else hi - lo for lo, hi in zip(t_min, t_max)]
+    return lines, spans
 
 
-def shifted(fields, idx, dx, dy, dt):
-    """The message with its poses moved by (dx, dy) and its times by dt (checked in parse)."""
+def shifted(fields, idx, dx, dy, dts):
+    """The message with its poses moved by (dx, dy) and its time fields by dts (checked in
+    parse)."""
     xs, ys, times = idx
     out = list(fields)
     for i in xs:
         out[i] = f"{float(fields[i]) + dx:.6f}"
     for i in ys:
         out[i] = f"{float(fields[i]) + dy:.6f}"
-    for i in times:
+    for i, dt in zip(times, dts):
         out[i] = f"{float(fields[i]) + dt:.6f}"
     return " ".join(out)
 
@@ -133,10 +137,10 @@ def main():
     a = ap.parse_args()
     if a.copies < 1 or a.per_row < 1:
         sys.exit("make_campus: --copies and --per-row must be at least 1")
-    lines, span = parse(a.input)
+    lines, spans = parse(a.input)
     if not any(f is not None for _, f, _ in lines):
         sys.exit(f"make_campus: {a.input} has no FLASER, ROBOTLASER1 or ODOM line")
-    step_s = span + 1.0
+    steps_s = [span + 1.0 for span in spans]
     out_dir = os.path.dirname(os.path.abspath(a.output))
     fd, tmp = tempfile.mkstemp(prefix=".make_campus-", dir=out_dir)
     os.close(fd)
@@ -146,7 +150,7 @@ def main():
             for c in range(a.copies):
                 dx = (c % a.per_row) * a.dx
                 dy = (c // a.per_row) * a.dy
-                dt = c * step_s
+                dts = [c * step for step in steps_s]
                 for text, fields, idx in lines:
                     if fields is None:
                         if c == 0:
@@ -154,7 +158,7 @@ def main():
                         continue
                     if fields[0] != "ODOM":
                         scans += 1
-                    out.write((text if c == 0 else shifted(fields, idx, dx, dy, dt)) + "\n")
+                    out.write((text if c == 0 else shifted(fields, idx, dx, dy, dts)) + "\n")
         os.chmod(tmp, 0o644)
         os.replace(tmp, a.output)
     except BaseException:
@@ -163,7 +167,7 @@ def main():
     rows = -(-a.copies // a.per_row)
     print(
         f"{a.output}: {a.copies} copies of {a.input} ({a.per_row} to a row, {rows} rows, "
-        f"{a.dx:g} m x {a.dy:g} m apart), {scans} scans, time span {a.copies * step_s:.0f} s"
+        f"{a.dx:g} m x {a.dy:g} m apart), {scans} scans, time span {a.copies * steps_s[0]:.0f} s"
     )
 
 

@@ -81,7 +81,11 @@ write_conf() {
   host=$(hostname -s)
   cpus=$(nproc)
   # Below what slurmd measures (MemTotal), so the node is not drained for low memory.
-  mem_mb=$(free -m | awk '/^Mem:/ { print int($2 * 0.9) }')
+  if command -v free >/dev/null; then
+    mem_mb=$(free -m | awk '/^Mem:/ { print int($2 * 0.9) }')
+  else
+    mem_mb=$(awk '/^MemTotal:/ { print int($2 / 1024 * 0.9) }' /proc/meminfo)
+  fi
   mkdir -p /etc/slurm "$STATE/ctld" "$STATE/d" "$LOGS"
   cat >"$CONF" <<EOF
 $MARK: a one-node test cluster.
@@ -171,7 +175,7 @@ stop() {
     if kill -0 "$pid" 2>/dev/null && grep -q "$name" "/proc/$pid/comm" 2>/dev/null; then
       kill "$pid" 2>/dev/null || true
       for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done
-      kill -0 "$pid" 2>/dev/null && kill -9 "$pid" 2>/dev/null || true
+      if kill -0 "$pid" 2>/dev/null; then kill -9 "$pid" 2>/dev/null || true; fi
       say "stopped $name ($pid)"
     fi
   done
