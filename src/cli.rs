@@ -393,6 +393,12 @@ pub struct BuildArgs {
     /// Skip broken input lines (counted in the report) instead of failing.
     #[arg(long)]
     pub lenient: bool,
+    /// Build the map in square tiles of this side, metres, each filtered, extracted and
+    /// merged alone, then stitched across the seams (`tiles.size_m`). Without it, logs
+    /// of more than `tiles.auto_above_returns` returns (5,000,000) are built in tiles of
+    /// `tiles.auto_size_m` (50 m).
+    #[arg(long, value_name = "M")]
+    pub tile_size: Option<f64>,
     /// Worker threads (0 = one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -610,6 +616,9 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     }
     if args.lenient {
         cfg.io.lenient = true;
+    }
+    if let Some(m) = args.tile_size {
+        cfg.tiles.size_m = Some(m);
     }
     if let Some(t) = args.threads {
         cfg.threads = t;

@@ -32,6 +32,8 @@ pub struct Config {
     pub render: crate::render::RenderConfig,
     /// Truth-based evaluation (`linemap eval`, `linemap compare`).
     pub eval: crate::eval::EvalConfig,
+    /// Building one map as tiles (`--tile-size`).
+    pub tiles: crate::tiles::TilesConfig,
     /// Worker threads; 0 = one per core. Results do not depend on it.
     pub threads: usize,
 }
@@ -56,10 +58,16 @@ fn check(key: &str, unit: &str, v: f64, ok: bool, want: &str) -> Result<()> {
 }
 
 impl Config {
+    /// The margin around each tile, metres ([`crate::tiles::TilesConfig::margin_m`]).
+    pub fn tiles_margin_m(&self) -> f64 {
+        self.tiles.margin_m
+    }
+
     /// Checks the settings of every section (the loader, the filter, the per-scan
     /// extractor, the three methods, merge, the error figure): finite numbers in their
     /// ranges, with key, unit and value in the message.
     pub fn validate(&self) -> Result<()> {
+        self.tiles.validate()?;
         if self.threads > MAX_THREADS {
             return Err(Error::Config(format!(
                 "threads must be 0 (one per core) to {MAX_THREADS}, got {}",

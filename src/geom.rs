@@ -183,7 +183,7 @@ pub fn point_segment_distance_sq(p: &Point2, a: &Point2, b: &Point2) -> f64 {
 ///
 /// `weight` is the number of points for unit weights. All sums are centred on the
 /// mean, which keeps them exact to rounding for points far from the origin.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Moments {
     /// Sum of weights (the point count for unit weights).
     pub weight: f64,

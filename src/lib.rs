@@ -42,6 +42,7 @@ pub mod scan_lines;
 pub mod segment;
 pub mod segment_index;
 pub mod synth;
+pub mod tiles;
 
 pub use config::Config;
 pub use error::{Error, Result};

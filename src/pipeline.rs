@@ -28,8 +28,11 @@ pub struct Report {
     /// What registration did, when it ran (`register.method`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub register: Option<crate::register::RegisterStats>,
-    /// What the dynamic-beam filter did, when it ran.
+    /// What the dynamic-beam filter did, when it ran on the whole map.
     pub filter: Option<FilterStats>,
+    /// The tiles, when the map was built in tiles (`tiles`; the filter ran per tile).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tiles: Option<crate::tiles::TileStats>,
     /// Points handed to the method.
     pub points: u64,
     /// The method's own figures.
@@ -104,8 +107,25 @@ pub fn run_observed(path: &Path, cfg: &Config, on_stage: StageObserver) -> Resul
     let (input, load_stats) = crate::io::load(path, &cfg.io)?;
     let load = t0.elapsed().as_secs_f64();
     on_stage("load", load);
-    let mut out =
-        run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?;
+    let tiled = match (&input, cfg.register.method) {
+        (Input::Scans(_), None) => cfg.tiles.size_for(load_stats.valid_points),
+        _ => None,
+    };
+    if cfg.register.method.is_some() && cfg.tiles.size_m.is_some() {
+        return Err(Error::Config(
+            "tiles and registration do not go together: registration needs the whole log \
+             (register first, then build the registered log in tiles)"
+                .into(),
+        ));
+    }
+    let mut out = match (input, tiled) {
+        (Input::Scans(scans), Some(size_m)) => {
+            run_tiled(&scans, load_stats, cfg, size_m, on_stage).map_err(|e| e.in_file(path))?
+        }
+        (input, _) => {
+            run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?
+        }
+    };
     out.report.timings_secs.load = load;
     out.report.timings_secs.total = t0.elapsed().as_secs_f64();
     Ok(out)
@@ -241,6 +261,7 @@ pub fn run_input_observed(
         input: load_stats,
         register,
         filter,
+        tiles: None,
         points: map.points.len() as u64,
         method_stats,
         merge,
@@ -256,6 +277,85 @@ pub fn run_input_observed(
         grid,
         removed,
         registered,
+    })
+}
+
+/// Builds the map of `scans` in tiles of `size_m` ([`crate::tiles`]): every tile in
+/// turn, then the stitch, then the per-point error over all tiles' points. The same
+/// bytes as `linemap plan` + `run-task` + `stitch`.
+pub fn run_tiled(
+    scans: &[crate::scan::Scan],
+    load_stats: LoadStats,
+    cfg: &Config,
+    size_m: f64,
+    on_stage: StageObserver,
+) -> Result<Output> {
+    cfg.validate()?;
+    let t0 = Instant::now();
+    let mut timings = StageTimings::default();
+    let tiles = crate::tiles::plan_tiles(scans, size_m)?;
+    let mut results = Vec::with_capacity(tiles.len());
+    crate::progress::start("tiles built", Some(tiles.len() as u64));
+    for tile in &tiles {
+        results.push(crate::tiles::run_tile(scans, tile, cfg)?);
+        crate::progress::advance(1);
+    }
+    timings.extract = t0.elapsed().as_secs_f64();
+    on_stage("tiles", timings.extract);
+    finish_tiled(&results, load_stats, cfg, size_m, timings, on_stage)
+}
+
+/// The stitch and the report of a tiled build from its tiles' results (in tile order).
+pub fn finish_tiled(
+    results: &[crate::tiles::TileResult],
+    load_stats: LoadStats,
+    cfg: &Config,
+    size_m: f64,
+    mut timings: StageTimings,
+    on_stage: StageObserver,
+) -> Result<Output> {
+    let t = Instant::now();
+    let stitched = crate::tiles::stitch(results, cfg, size_m);
+    timings.merge = t.elapsed().as_secs_f64();
+    on_stage("stitch", timings.merge);
+    if stitched.map.points.is_empty() {
+        return Err(Error::EmptyInput {
+            reason: "no points left after filtering".into(),
+            path: load_stats.path.clone(),
+        });
+    }
+    let t = Instant::now();
+    let error = crate::report::evaluate(&stitched.map.points, &stitched.segments, &cfg.report);
+    timings.evaluate = t.elapsed().as_secs_f64();
+    on_stage("evaluate", timings.evaluate);
+    timings.total = timings.extract + timings.merge + timings.evaluate;
+    let mut method_stats = MethodStats::new();
+    method_stats.insert(
+        "tiles".into(),
+        serde_json::Value::from(stitched.stats.tiles as u64),
+    );
+    let report = Report {
+        tool_version: env!("CARGO_PKG_VERSION"),
+        method: cfg.extract.method,
+        input: load_stats,
+        register: None,
+        filter: None,
+        tiles: Some(stitched.stats),
+        points: stitched.map.points.len() as u64,
+        method_stats,
+        merge: stitched.merge,
+        segments: SegmentStats::of(&stitched.segments),
+        error,
+        timings_secs: timings,
+        config: cfg.clone(),
+    };
+    Ok(Output {
+        segments: stitched.segments,
+        map: stitched.map,
+        report,
+        grid: None,
+        removed: None,
+        registered: None,
     })
 }
 

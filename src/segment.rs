@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::geom::{Line, Moments, Point2, Vector2, point_segment_distance};
 
 /// One wall segment: a piece of a fitted line between two end points.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
     /// First end point, world frame, metres.
     pub start: Point2,

@@ -676,9 +676,12 @@ fn build_grid_with(
     let res = cfg.resolution_m;
     let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
     let b = extent(scans, dirs, cfg).unwrap_or([0.0; 4]);
-    // Half a cell more on the low side puts the lowest point at a cell centre, away from
-    // boundaries, so rounding never moves it out of the grid.
-    let origin_m = [b[0] - (margin + 0.5) * res, b[1] - (margin + 0.5) * res];
+    // The origin lies on the lattice of multiples of the cell side, so the grids of two
+    // logs, or of two tiles of one log ([`crate::tiles`]), share their cells where they
+    // overlap; at least `margin + 1` cells below the lowest point, so rounding never
+    // moves it out of the grid.
+    let lattice = |v: f64| ((v / res).floor() - margin - 1.0) * res;
+    let origin_m = [lattice(b[0]), lattice(b[1])];
     let w = ((b[2] - origin_m[0]) / res).floor() + 1.0 + margin;
     let h = ((b[3] - origin_m[1]) / res).floor() + 1.0 + margin;
     let cells_f = w * h;

@@ -1,0 +1,485 @@
+//! Tiles: one map built as square tiles, each on its own, then stitched.
+//!
+//! A campus is too big to build as one piece on one machine, and its pieces do not need
+//! each other except at their seams. `build --tile-size M` (and `linemap plan`'s tile
+//! tasks, [`crate::cluster`]) cut the map into square tiles of side `M` on a grid aligned
+//! to multiples of `M`, and build each tile alone:
+//!
+//! 1. **Beams.** A tile takes every beam whose ray (sensor to end point, or to the
+//!    no-return clearing range) crosses its *filter box*: the tile grown by the margin
+//!    and by the filter's neighbourhood ([`filter_pad_m`]); the other beams of each scan
+//!    become skipped readings (NaN), so scans, their order and the filter's epochs stay
+//!    those of the whole log. Every beam that touches a cell of the box is there, so the
+//!    hit and miss counts of the box's cells, per epoch too, are those of the whole log,
+//!    and a return ending within the margin is classified exactly as in the whole map.
+//! 2. **Filter, extract, merge** as the pipeline does ([`crate::pipeline`]), on the
+//!    static returns that end within the tile grown by the margin (`tile_margin_m`,
+//!    default 2 m): a wall crossing the tile's edge is extracted whole up to the margin.
+//! 3. **Clip.** Each segment is clipped to the tile's own square (its *core*); what lies
+//!    in the margin belongs to the neighbour. The tile's result is its clipped
+//!    segments, its core's static points (as `f32` offsets from the tile's corner:
+//!    within 4 micrometres for tiles up to 64 m... see [`TileResult::points`]) and counts.
+//! 4. **Stitch** ([`stitch`]): all tiles' segments go through the same merge and extend
+//!    step once more, which joins the two halves of a wall cut at a seam (they meet end
+//!    to end on one line); the per-point error is taken over all cores' points.
+//!
+//! The segments' moments keep the points of the whole tile (margin included), so two
+//! halves joined at a seam count the points of the overlap twice in their fitted line;
+//! the overlap is a margin's width, so this weighs a few per cent of a long wall's points.
+//!
+//! Determinism: tiles are numbered row by row from the lowest corner and built in that
+//! order (each one on the whole thread pool); the stitch merges them in that order. So
+//! `build --tile-size` and `plan` + `run-task` + `stitch` give the same bytes.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::geom::Point2;
+use crate::point_map::{PointMap, ScanSpan};
+use crate::scan::Scan;
+use crate::segment::Segment;
+
+/// Parameters of tiled builds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TilesConfig {
+    /// Tile side, metres (`--tile-size`); `None` = tiles only above
+    /// `auto_above_returns`. Default none.
+    pub size_m: Option<f64>,
+    /// A log with more returns than this is built in tiles of `auto_size_m` when no
+    /// size is given; 0 = never. Default 5,000,000 (three times the largest single
+    /// building of the shared logs, fr079's 1.69 M).
+    pub auto_above_returns: u64,
+    /// Tile side of the automatic tiling, metres. Default 50.
+    pub auto_size_m: f64,
+    /// Each tile is built from the returns within this distance of its square, so a
+    /// wall crossing its edge is extracted whole up to there, metres. Default 2.
+    pub margin_m: f64,
+}
+
+impl Default for TilesConfig {
+    fn default() -> Self {
+        TilesConfig {
+            size_m: None,
+            auto_above_returns: 5_000_000,
+            auto_size_m: 50.0,
+            margin_m: 2.0,
+        }
+    }
+}
+
+impl TilesConfig {
+    pub(crate) fn validate(&self) -> Result<()> {
+        if let Some(s) = self.size_m {
+            check_size(s)?;
+        }
+        check_size(self.auto_size_m)?;
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0 && self.margin_m <= 100.0) {
+            return Err(Error::Config(format!(
+                "tiles.margin_m must be from 0 to 100 (m), got {}",
+                self.margin_m
+            )));
+        }
+        Ok(())
+    }
+
+    /// The tile side for a log of `returns` returns: the size given, else the automatic
+    /// one above `auto_above_returns`, else none (one piece).
+    pub fn size_for(&self, returns: u64) -> Option<f64> {
+        self.size_m.or_else(|| {
+            (self.auto_above_returns > 0 && returns > self.auto_above_returns)
+                .then_some(self.auto_size_m)
+        })
+    }
+}
+
+/// One tile of the grid of tiles: its number and its square.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TileSpec {
+    /// Number of the tile among the map's tiles (row by row from the lowest corner).
+    pub index: usize,
+    /// Column and row of the tile in the grid of multiples of the tile size.
+    pub cell: [i64; 2],
+    /// The tile's own square `[x0, y0, x1, y1]`, metres: `x0 <= x < x1`.
+    pub core: [f64; 4],
+}
+
+impl TileSpec {
+    /// True when `p` lies in the tile's own square.
+    pub fn owns(&self, p: &Point2) -> bool {
+        let c = &self.core;
+        p.x >= c[0] && p.x < c[2] && p.y >= c[1] && p.y < c[3]
+    }
+
+    /// The tile's square grown by `pad` on every side.
+    pub fn grown(&self, pad: f64) -> [f64; 4] {
+        let c = &self.core;
+        [c[0] - pad, c[1] - pad, c[2] + pad, c[3] + pad]
+    }
+}
+
+/// What one tile built: its clipped segments, its core's points and counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TileResult {
+    /// The tile.
+    pub tile: TileSpec,
+    /// Its segments, clipped to its core.
+    pub segments: Vec<Segment>,
+    /// The static points of its core as offsets from the core's lower corner, metres,
+    /// rounded to `f32` (24 bits: within 0.5 um per 16 m of offset, 2 um on a 64 m tile).
+    pub points: Vec<[f32; 2]>,
+    /// Returns ending in the core.
+    pub returns: u64,
+    /// Of those, the ones the filter removed as dynamic.
+    pub dynamic: u64,
+    /// Beams the tile took (those whose ray crosses its filter box).
+    pub beams: u64,
+    /// Segments before clipping.
+    pub segments_extracted: usize,
+    /// Seconds to build the tile.
+    pub time_s: f64,
+}
+
+impl TileResult {
+    /// The core's points in the world frame (from their `f32` offsets).
+    pub fn world_points(&self) -> impl Iterator<Item = Point2> + '_ {
+        let (x0, y0) = (self.tile.core[0], self.tile.core[1]);
+        self.points
+            .iter()
+            .map(move |p| Point2::new(x0 + f64::from(p[0]), y0 + f64::from(p[1])))
+    }
+}
+
+/// The tiles of the map of `scans`: the squares of side `size_m` that hold at least one
+/// return's end point, numbered row by row from the lowest corner.
+pub fn plan_tiles(scans: &[Scan], size_m: f64) -> Result<Vec<TileSpec>> {
+    check_size(size_m)?;
+    let cells: std::collections::BTreeSet<(i64, i64)> = scans
+        .par_iter()
+        .map(|s| {
+            let mut set = std::collections::BTreeSet::new();
+            for i in 0..s.ranges_m.len() {
+                if let Some(p) = s.endpoint_in_world(i) {
+                    let c = ((p.x / size_m).floor() as i64, (p.y / size_m).floor() as i64);
+                    set.insert((c.1, c.0));
+                }
+            }
+            set
+        })
+        .reduce(Default::default, |mut a, b| {
+            a.extend(b);
+            a
+        });
+    Ok(cells
+        .into_iter()
+        .enumerate()
+        .map(|(index, (cy, cx))| TileSpec {
+            index,
+            cell: [cx, cy],
+            core: [
+                cx as f64 * size_m,
+                cy as f64 * size_m,
+                (cx + 1) as f64 * size_m,
+                (cy + 1) as f64 * size_m,
+            ],
+        })
+        .collect())
+}
+
+/// A tile size must be finite and at least 1 m.
+fn check_size(size_m: f64) -> Result<()> {
+    if !(size_m.is_finite() && (1.0..=100_000.0).contains(&size_m)) {
+        return Err(Error::Config(format!(
+            "tiles.size_m (--tile-size) must be from 1 to 100000 (m), got {size_m}"
+        )));
+    }
+    Ok(())
+}
+
+/// How far past the margin the filter box reaches, metres: the classification reads the
+/// cells within `neighbourhood_cells` of a return's cell, and the evidence over time
+/// pools 3 x 3 cells, plus a cell for rounding.
+pub fn filter_pad_m(cfg: &Config) -> f64 {
+    (f64::from(cfg.grid.neighbourhood_cells.max(1)) + 2.0) * cfg.grid.resolution_m
+}
+
+/// True when the segment `a -> b` meets the box `[x0, y0, x1, y1]` (Liang-Barsky).
+fn crosses(a: Point2, b: Point2, bx: &[f64; 4]) -> bool {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d.x, a.x - bx[0]),
+        (d.x, bx[2] - a.x),
+        (-d.y, a.y - bx[1]),
+        (d.y, bx[3] - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The part of the segment from `a` to `b` inside the box, as parameters `[t0, t1]` of
+/// `a + t (b - a)`; `None` when it misses the box or only touches it.
+fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d.x, a.x - bx[0]),
+        (d.x, bx[2] - a.x),
+        (-d.y, a.y - bx[1]),
+        (d.y, bx[3] - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+        }
+    }
+    (t0 < t1).then_some((t0, t1))
+}
+
+/// The scans of `tile`: every beam whose ray crosses the filter box kept, the others
+/// skipped (NaN); scans without such a beam keep no beams. Returns them and the count of
+/// beams kept.
+fn tile_scans(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> (Vec<Scan>, u64) {
+    let pad = cfg.tiles_margin_m() + filter_pad_m(cfg);
+    let bx = tile.grown(pad);
+    let clear = cfg.grid.no_return_clear_m;
+    let out: Vec<(Scan, u64)> = scans
+        .par_iter()
+        .map(|s| {
+            let o = s.world_from_sensor.origin();
+            let mut kept = 0u64;
+            let ranges: Vec<f32> = s
+                .ranges_m
+                .iter()
+                .enumerate()
+                .map(|(i, &r)| {
+                    let reach = if r.is_finite() && r > 0.0 {
+                        f64::from(r)
+                    } else if r == crate::scan::NO_RETURN {
+                        clear
+                    } else {
+                        return f32::NAN;
+                    };
+                    let (sin, cos) = s.beam_angle_in_world(i).sin_cos();
+                    let end = Point2::new(o.x + reach * cos, o.y + reach * sin);
+                    if crosses(o, end, &bx) {
+                        kept += 1;
+                        r
+                    } else {
+                        f32::NAN
+                    }
+                })
+                .collect();
+            let ranges = if kept == 0 { Vec::new() } else { ranges };
+            (
+                Scan {
+                    ranges_m: ranges,
+                    ..s.clone()
+                },
+                kept,
+            )
+        })
+        .collect();
+    let beams = out.iter().map(|(_, k)| k).sum();
+    (out.into_iter().map(|(s, _)| s).collect(), beams)
+}
+
+/// The points of `map` inside the box, scan spans kept (empty spans for scans without
+/// any).
+fn points_in(map: &PointMap, bx: &[f64; 4]) -> PointMap {
+    let inside = |p: &Point2| p.x >= bx[0] && p.x < bx[2] && p.y >= bx[1] && p.y < bx[3];
+    let mut out = PointMap {
+        points: Vec::new(),
+        scans: Vec::with_capacity(map.scans.len()),
+    };
+    if map.scans.is_empty() {
+        out.points = map.points.iter().copied().filter(inside).collect();
+        return out;
+    }
+    for span in &map.scans {
+        let start = out.points.len();
+        out.points
+            .extend(map.points[span.range()].iter().copied().filter(inside));
+        out.scans.push(ScanSpan {
+            start,
+            end: out.points.len(),
+            origin: span.origin,
+        });
+    }
+    out
+}
+
+/// Builds one tile of the map of `scans` (see the module docs).
+pub fn run_tile(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> Result<TileResult> {
+    let t0 = Instant::now();
+    let (tile_scans, beams) = tile_scans(scans, tile, cfg);
+    let margin_box = tile.grown(cfg.tiles_margin_m());
+    let (map, dynamic_in_core) = if cfg.grid.enabled {
+        let f = crate::grid::filter_dynamic(&tile_scans, &cfg.grid)?;
+        let dynamic = f.removed.points.iter().filter(|p| tile.owns(p)).count() as u64;
+        (f.map, dynamic)
+    } else {
+        (PointMap::from_scans(&tile_scans, |_, _| true), 0)
+    };
+    drop(tile_scans);
+    let map = points_in(&map, &margin_box);
+    let core: Vec<[f32; 2]> = map
+        .points
+        .iter()
+        .filter(|p| tile.owns(p))
+        .map(|p| [(p.x - tile.core[0]) as f32, (p.y - tile.core[1]) as f32])
+        .collect();
+    let mut segments = Vec::new();
+    let mut extracted = 0;
+    if !map.points.is_empty() {
+        let mut stats = crate::extract::MethodStats::new();
+        let mut raw = cfg.extract.extractor(&cfg.merge).extract(&map, &mut stats)?;
+        crate::merge::observe(&mut raw, &map, &cfg.merge);
+        let (merged, _) = crate::merge::merge_and_extend(raw, &cfg.merge);
+        extracted = merged.len();
+        segments = merged
+            .into_iter()
+            .filter_map(|s| clip_segment(s, &tile.core))
+            .collect();
+    }
+    Ok(TileResult {
+        tile: *tile,
+        segments,
+        returns: core.len() as u64 + dynamic_in_core,
+        dynamic: dynamic_in_core,
+        points: core,
+        beams,
+        segments_extracted: extracted,
+        time_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// `s` clipped to the box, its line, moments and view kept; `None` when no part of it
+/// lies inside.
+fn clip_segment(mut s: Segment, bx: &[f64; 4]) -> Option<Segment> {
+    let (t0, t1) = clip(s.start, s.end, bx)?;
+    let d = s.end - s.start;
+    let (a, b) = (s.start + d * t0, s.start + d * t1);
+    s.start = a;
+    s.end = b;
+    Some(s)
+}
+
+/// What the stitch made of the tiles.
+#[derive(Debug, Clone)]
+pub struct Stitched {
+    /// The final segments, sorted as the pipeline sorts them.
+    pub segments: Vec<Segment>,
+    /// All cores' points (world frame), tile by tile.
+    pub map: PointMap,
+    /// What the final merge did.
+    pub merge: crate::merge::MergeStats,
+    /// The tiles' figures.
+    pub stats: TileStats,
+}
+
+/// The tiles of a tiled build, for the report.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TileStats {
+    /// Tile side, metres.
+    pub size_m: f64,
+    /// Margin around each tile, metres.
+    pub margin_m: f64,
+    /// Tiles built.
+    pub tiles: usize,
+    /// Returns ending in the tiles.
+    pub returns: u64,
+    /// Of those, the ones the filter removed as dynamic.
+    pub dynamic_beams: u64,
+    /// `dynamic_beams / returns`.
+    pub dynamic_fraction: f64,
+    /// Beams taken by the tiles together (a beam crossing several tiles counts in each).
+    pub beams_taken: u64,
+    /// Segments the tiles kept after clipping, all together.
+    pub segments_clipped: usize,
+    /// Most seconds one tile took.
+    pub slowest_tile_s: f64,
+}
+
+/// Stitches the tiles' results (in tile order) into one map: their segments through the
+/// merge and extend step, their points into one map.
+pub fn stitch(results: &[TileResult], cfg: &Config, size_m: f64) -> Stitched {
+    let segments: Vec<Segment> = results
+        .iter()
+        .flat_map(|r| r.segments.iter().cloned())
+        .collect();
+    let clipped = segments.len();
+    let (segments, merge) = crate::merge::merge_and_extend(segments, &cfg.merge);
+    let map = PointMap {
+        points: results.iter().flat_map(|r| r.world_points()).collect(),
+        scans: Vec::new(),
+    };
+    let returns: u64 = results.iter().map(|r| r.returns).sum();
+    let dynamic: u64 = results.iter().map(|r| r.dynamic).sum();
+    Stitched {
+        segments,
+        map,
+        merge,
+        stats: TileStats {
+            size_m,
+            margin_m: cfg.tiles_margin_m(),
+            tiles: results.len(),
+            returns,
+            dynamic_beams: dynamic,
+            dynamic_fraction: if returns > 0 {
+                dynamic as f64 / returns as f64
+            } else {
+                0.0
+            },
+            beams_taken: results.iter().map(|r| r.beams).sum(),
+            segments_clipped: clipped,
+            slowest_tile_s: results.iter().map(|r| r.time_s).fold(0.0, f64::max),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipping_keeps_the_part_inside() {
+        let bx = [0.0, 0.0, 10.0, 10.0];
+        let (a, b) = (Point2::new(-5.0, 5.0), Point2::new(15.0, 5.0));
+        assert_eq!(clip(a, b, &bx), Some((0.25, 0.75)));
+        assert!(crosses(a, b, &bx));
+        let (c, d) = (Point2::new(-5.0, 11.0), Point2::new(15.0, 11.0));
+        assert_eq!(clip(c, d, &bx), None);
+        assert!(!crosses(c, d, &bx));
+        // Inside whole.
+        let (e, f) = (Point2::new(1.0, 1.0), Point2::new(2.0, 3.0));
+        assert_eq!(clip(e, f, &bx), Some((0.0, 1.0)));
+    }
+}
