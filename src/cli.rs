@@ -395,7 +395,7 @@ pub struct BuildArgs {
     pub lenient: bool,
     /// Build the map in square tiles of this side, metres, each filtered, extracted and
     /// merged alone, then stitched across the seams (`tiles.size_m`). Without it, logs
-    /// of more than `tiles.auto_above_returns` returns (5,000,000) are built in tiles of
+    /// of more than `tiles.auto_above_returns` returns (5 million) are built in tiles of
     /// `tiles.auto_size_m` (50 m).
     #[arg(long, value_name = "M")]
     pub tile_size: Option<f64>,
@@ -1006,7 +1006,32 @@ fn plan(args: BuildArgs) -> Result<()> {
         grid_png: args.grid_png,
         filter_png: args.filter_png,
     };
-    let plan = crate::cluster::Plan::new(&inputs, cfg, outputs)?;
+    // One log with a tile size (given, or automatic for a log that large): its tiles.
+    let tiled = match inputs.as_slice() {
+        [one] if cfg.register.method.is_none() => {
+            let (input, stats) = crate::io::load(one, &cfg.io)?;
+            match (input, cfg.tiles.size_for(stats.valid_points)) {
+                (crate::io::Input::Scans(scans), Some(size)) => {
+                    Some((crate::tiles::plan_tiles(&scans, size, &cfg)?, size))
+                }
+                _ => None,
+            }
+        }
+        _ if cfg.tiles.size_m.is_some() => {
+            return Err(Error::Config(
+                "--tile-size plans the tiles of one log: give one INPUT (a batch of logs is \
+                 planned one task per log, each built whole)"
+                    .into(),
+            ));
+        }
+        _ => None,
+    };
+    let plan = match tiled {
+        Some((tiles, size)) => {
+            crate::cluster::Plan::new_tiled(&inputs[0], cfg, outputs, size, &tiles)?
+        }
+        None => crate::cluster::Plan::new(&inputs, cfg, outputs)?,
+    };
     let path = plan.write(&args.out_dir)?;
     if !args.quiet {
         say!(
@@ -1071,6 +1096,9 @@ fn stitch(args: StitchArgs) -> Result<()> {
             .unwrap_or(Path::new("."))
             .to_path_buf()
     });
+    if plan.is_tiled() {
+        return stitch_tiles(&args, &plan, &out_dir);
+    }
     let done = crate::cluster::stitch(&args.plan, &plan, &out_dir, &OPTIONAL_OUTPUTS)?;
     let failed: Vec<&BatchEntry> = done.entries.iter().filter(|e| !e.ok).collect();
     for e in &failed {
@@ -1093,6 +1121,36 @@ fn stitch(args: StitchArgs) -> Result<()> {
             summary: done.summary,
         });
     }
+    Ok(())
+}
+
+/// `linemap stitch` of a tiled plan: the tiles' results merged into one map, written
+/// as `build --tile-size` writes it.
+fn stitch_tiles(args: &StitchArgs, plan: &crate::cluster::Plan, out_dir: &Path) -> Result<()> {
+    let (results, load, size_m) = crate::cluster::gather_tiles(&args.plan, plan)?;
+    let input = plan.resolve(&load.path);
+    let timings = crate::report::StageTimings {
+        extract: results.iter().map(|r| r.time_s).sum(),
+        ..Default::default()
+    };
+    let out = with_threads(plan.config.threads, || {
+        crate::pipeline::finish_tiled(&results, load, &plan.config, size_m, timings, &|_, _| {})
+    })?;
+    let o = plan.outputs;
+    let b = BuildArgs {
+        out_dir: out_dir.to_path_buf(),
+        png: o.png,
+        svg: o.svg,
+        dxf: o.dxf,
+        geojson: o.geojson,
+        mcap: o.mcap,
+        ros_map: o.ros_map,
+        grid_png: o.grid_png,
+        filter_png: o.filter_png,
+        quiet: args.quiet,
+        ..BuildArgs::default()
+    };
+    write_outputs(&b, &plan.config, &input, out)?;
     Ok(())
 }
 
@@ -1155,10 +1213,21 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
             spinner.set_message(format!("building {shown}: {stage} done ({secs:.2} s)"));
         }
     };
-    let mut out = with_threads(cfg.threads, || {
+    let out = with_threads(cfg.threads, || {
         crate::pipeline::run_observed(input, cfg, &on_stage)
     })?;
     spinner.finish_and_clear();
+    write_outputs(args, cfg, input, out)
+}
+
+/// Writes the output set of a built map (`out`, of `input`) into `args.out_dir` and
+/// prints the summary line; returns the report.
+fn write_outputs(
+    args: &BuildArgs,
+    cfg: &Config,
+    input: &Path,
+    mut out: crate::pipeline::Output,
+) -> Result<crate::pipeline::Report> {
     for w in &out.report.input.warnings {
         eprintln!("linemap: warning: {}: {w}", input.display());
     }
@@ -1250,9 +1319,16 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     if !args.quiet {
         // One summary line.
         let r = &out.report;
-        let dynamic = r.filter.as_ref().map_or(String::new(), |f| {
-            format!(" ({:.2} % of returns dynamic)", f.dynamic_fraction * 100.0)
-        });
+        let dynamic = match (&r.filter, &r.tiles) {
+            (Some(f), _) => format!(" ({:.2} % of returns dynamic)", f.dynamic_fraction * 100.0),
+            (None, Some(t)) if cfg.grid.enabled => format!(
+                " ({:.2} % of returns dynamic; {} tiles of {} m)",
+                t.dynamic_fraction * 100.0,
+                t.tiles,
+                t.size_m
+            ),
+            _ => String::new(),
+        };
         let stale = if stale > 0 {
             format!("; removed {stale} stale temporary files of earlier runs")
         } else {

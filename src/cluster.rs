@@ -56,6 +56,95 @@ pub const TASKS_DIR: &str = "tasks";
 pub const TASK_RESULT: &str = "task.json";
 /// Hex digits of the plan's hash in a task folder's name.
 pub const HASH_PREFIX_LEN: usize = 12;
+/// A tile task's result besides `task.json`: its segments, counts and the log's load
+/// figures.
+pub const TILE_FILE: &str = "tile.json";
+/// A tile task's core points ([`crate::tiles::points_bytes`]).
+pub const TILE_POINTS: &str = "tile.points.bin";
+
+/// What a tile task writes in [`TILE_FILE`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TileFile {
+    /// What loading the log found (the same for every tile).
+    pub load: crate::io::LoadStats,
+    /// The tile's result, its points left out (they are in [`TILE_POINTS`]).
+    pub result: crate::tiles::TileResult,
+}
+
+/// Reads the results of every tile task of a tiled plan, in tile order, with the load
+/// figures of the first. Refuses, naming every task without a result, when one is
+/// missing, and a result of another plan or tile.
+pub fn gather_tiles(
+    plan_path: &Path,
+    plan: &Plan,
+) -> Result<(Vec<crate::tiles::TileResult>, crate::io::LoadStats, f64)> {
+    let plan_error = |reason: String| Error::Plan {
+        reason,
+        path: plan_path.to_path_buf(),
+    };
+    let mut missing = Vec::new();
+    let mut out = Vec::with_capacity(plan.tasks.len());
+    let mut load = None;
+    let mut size = 0.0;
+    for (k, task) in plan.tasks.iter().enumerate() {
+        let Task::Tile { tile, size_m, .. } = task else {
+            return Err(plan_error(format!("task {k} is not a tile of the map")));
+        };
+        size = *size_m;
+        let dir = plan.task_dir(plan_path, k);
+        let done = dir.join(TASK_RESULT);
+        if !done.is_file() {
+            missing.push(format!("{k} ({})", task.describe()));
+            continue;
+        }
+        let read = |name: &str| {
+            let path = dir.join(name);
+            std::fs::read(&path).map_err(|source| Error::Io {
+                action: "reading task output",
+                source,
+                path,
+            })
+        };
+        let r: TaskResult = serde_json::from_slice(&read(TASK_RESULT)?)
+            .map_err(|e| plan_error(format!("task {k}: {e} in {}", done.display())))?;
+        if r.plan_hash != plan.plan_hash || r.task != k {
+            return Err(plan_error(format!(
+                "task {k}: its result {} is of task {} of plan {}, not of this plan {}",
+                done.display(),
+                r.task,
+                r.plan_hash,
+                plan.plan_hash
+            )));
+        }
+        let file: TileFile = serde_json::from_slice(&read(TILE_FILE)?)
+            .map_err(|e| plan_error(format!("task {k}: {e} in its {TILE_FILE}")))?;
+        if file.result.tile != *tile {
+            return Err(plan_error(format!(
+                "task {k}: its {TILE_FILE} is of tile {}, not tile {}",
+                file.result.tile.index, tile.index
+            )));
+        }
+        let points = crate::tiles::points_from_bytes(&read(TILE_POINTS)?)
+            .map_err(|e| plan_error(format!("task {k}: {TILE_POINTS}: {e}")))?;
+        load.get_or_insert(file.load);
+        out.push(crate::tiles::TileResult {
+            points,
+            ..file.result
+        });
+    }
+    if !missing.is_empty() {
+        return Err(plan_error(format!(
+            "{} of {} tasks have no result yet: task {}; run `linemap run-task {} --task K` \
+             for each, then stitch again",
+            missing.len(),
+            plan.tasks.len(),
+            missing.join(", task "),
+            plan_path.display()
+        )));
+    }
+    let load = load.ok_or_else(|| plan_error("the plan has no tasks".into()))?;
+    Ok((out, load, size))
+}
 /// The environment variables a task index is taken from, in order: Slurm job arrays,
 /// then Kubernetes Indexed Jobs.
 pub const TASK_INDEX_VARS: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
@@ -87,7 +176,7 @@ pub struct Outputs {
 }
 
 /// One unit of work of a plan.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Task {
     /// One log of a batch, built whole as `build` builds it.
@@ -97,6 +186,17 @@ pub enum Task {
         /// SHA-256 of the input's bytes, lower-case hex.
         sha256: String,
     },
+    /// One tile of one map built in tiles ([`crate::tiles`]); stitch merges the tiles.
+    Tile {
+        /// The log, as given to `plan` (relative to [`Plan::working_dir`] when relative).
+        input: PathBuf,
+        /// SHA-256 of the input's bytes, lower-case hex.
+        sha256: String,
+        /// Tile side, metres.
+        size_m: f64,
+        /// The tile.
+        tile: crate::tiles::TileSpec,
+    },
 }
 
 impl Task {
@@ -104,6 +204,20 @@ impl Task {
     pub fn describe(&self) -> String {
         match self {
             Task::Log { input, .. } => input.display().to_string(),
+            Task::Tile { input, tile, .. } => format!(
+                "{}, tile {} at [{}, {}] m",
+                input.display(),
+                tile.index,
+                tile.core[0],
+                tile.core[1]
+            ),
+        }
+    }
+
+    /// The task's input and its hash in the plan.
+    fn input(&self) -> (&Path, &str) {
+        match self {
+            Task::Log { input, sha256 } | Task::Tile { input, sha256, .. } => (input, sha256),
         }
     }
 }
@@ -158,6 +272,37 @@ impl Plan {
         };
         plan.plan_hash = plan.content_hash()?;
         Ok(plan)
+    }
+
+    /// A plan of one [`Task::Tile`] per tile of the map of `input`, built in tiles of
+    /// `size_m` ([`crate::tiles::plan_tiles`]).
+    pub fn new_tiled(
+        input: &Path,
+        config: Config,
+        outputs: Outputs,
+        size_m: f64,
+        tiles: &[crate::tiles::TileSpec],
+    ) -> Result<Plan> {
+        let mut plan = Plan::new(&[input.to_path_buf()], config, outputs)?;
+        let sha256 = match &plan.tasks[0] {
+            Task::Log { sha256, .. } | Task::Tile { sha256, .. } => sha256.clone(),
+        };
+        plan.tasks = tiles
+            .iter()
+            .map(|t| Task::Tile {
+                input: input.to_path_buf(),
+                sha256: sha256.clone(),
+                size_m,
+                tile: *t,
+            })
+            .collect();
+        plan.plan_hash = plan.content_hash()?;
+        Ok(plan)
+    }
+
+    /// True when the plan's tasks are the tiles of one map.
+    pub fn is_tiled(&self) -> bool {
+        matches!(self.tasks.first(), Some(Task::Tile { .. }))
     }
 
     /// SHA-256 (hex) of the plan's canonical JSON: compact, fields in declaration order,
@@ -389,35 +534,37 @@ pub fn run_task(plan_path: &Path, plan: &Plan, k: usize, build: BuildLog) -> Res
         });
     };
     let dir = plan.task_dir(plan_path, k);
-    let result = match task {
-        Task::Log { input, sha256 } => {
-            let path = plan.resolve(input);
-            let now = sha256_file(&path).map_err(|e| Error::Plan {
-                reason: format!("task {k} ({}): {e}", input.display()),
-                path: plan_path.to_path_buf(),
-            })?;
-            if &now != sha256 {
-                return Err(Error::Plan {
-                    reason: format!(
-                        "task {k}: the input {} changed since the plan was made (sha256 \
-                         {sha256} in the plan, {now} now): make the plan again",
-                        path.display()
-                    ),
-                    path: plan_path.to_path_buf(),
-                });
-            }
+    let (input, sha256) = task.input();
+    let path = plan.resolve(input);
+    let now = sha256_file(&path).map_err(|e| Error::Plan {
+        reason: format!("task {k} ({}): {e}", input.display()),
+        path: plan_path.to_path_buf(),
+    })?;
+    if now != sha256 {
+        return Err(Error::Plan {
+            reason: format!(
+                "task {k}: the input {} changed since the plan was made (sha256 \
+                 {sha256} in the plan, {now} now): make the plan again",
+                path.display()
+            ),
+            path: plan_path.to_path_buf(),
+        });
+    }
+    let mut result = TaskResult {
+        plan_hash: plan.plan_hash.clone(),
+        task: k,
+        input: input.to_path_buf(),
+        ok: false,
+        error: None,
+        segments: None,
+        error_mean_m: None,
+        time_s: None,
+        files: Vec::new(),
+    };
+    match task {
+        Task::Log { .. } => {
             let built = build(&path, &dir);
-            let mut result = TaskResult {
-                plan_hash: plan.plan_hash.clone(),
-                task: k,
-                input: input.clone(),
-                ok: built.is_ok(),
-                error: None,
-                segments: None,
-                error_mean_m: None,
-                time_s: None,
-                files: Vec::new(),
-            };
+            result.ok = built.is_ok();
             match built {
                 Ok(r) => {
                     result.segments = Some(r.segments.count);
@@ -427,9 +574,35 @@ pub fn run_task(plan_path: &Path, plan: &Plan, k: usize, build: BuildLog) -> Res
                 }
                 Err(e) => result.error = Some(e.to_string()),
             }
-            result
         }
-    };
+        Task::Tile { tile, .. } => {
+            // A tile that fails (a bad log) fails the task: stitch cannot go on without it.
+            let t = std::time::Instant::now();
+            let (loaded, load) = crate::io::load(&path, &plan.config.io)?;
+            let crate::io::Input::Scans(scans) = loaded else {
+                return Err(Error::Plan {
+                    reason: format!("task {k}: {} is not a log of scans", path.display()),
+                    path: plan_path.to_path_buf(),
+                });
+            };
+            let tile_result = crate::tiles::run_tile(&scans, tile, &plan.config)?;
+            let mut set = OutputSet::new(&dir)?;
+            set.stage(TILE_POINTS, &crate::tiles::points_bytes(&tile_result.points))?;
+            let meta = TileFile {
+                load,
+                result: crate::tiles::TileResult {
+                    points: Vec::new(),
+                    ..tile_result.clone()
+                },
+            };
+            set.stage(TILE_FILE, &json_bytes(&meta)?)?;
+            set.commit()?;
+            result.ok = true;
+            result.segments = Some(tile_result.segments.len());
+            result.time_s = Some(t.elapsed().as_secs_f64());
+            result.files = vec![TILE_POINTS.into(), TILE_FILE.into()];
+        }
+    }
     write_json(&dir.join(TASK_RESULT), &result)?;
     Ok(result)
 }
@@ -523,6 +696,12 @@ pub fn stitch(
     let mut entries = Vec::with_capacity(results.len());
     for (k, (task, r)) in plan.tasks.iter().zip(&results).enumerate() {
         match task {
+            Task::Tile { .. } => {
+                return Err(plan_error(format!(
+                    "task {k} is a tile: a tiled plan is stitched into one map \
+                     (gather_tiles), not gathered as a batch"
+                )));
+            }
             Task::Log { input, .. } => {
                 if r.ok {
                     let dir = plan.task_dir(plan_path, k);

@@ -486,6 +486,7 @@ mod every_field {
         "register.fastslam.seed",
         "render.margin_px",
         "grid.neighbourhood_cells",
+        "tiles.auto_above_returns",
     ];
 
     /// Every numeric leaf of the default tree as (dotted key, is float).

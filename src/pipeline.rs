@@ -293,7 +293,7 @@ pub fn run_tiled(
     cfg.validate()?;
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
-    let tiles = crate::tiles::plan_tiles(scans, size_m)?;
+    let tiles = crate::tiles::plan_tiles(scans, size_m, cfg)?;
     let mut results = Vec::with_capacity(tiles.len());
     crate::progress::start("tiles built", Some(tiles.len() as u64));
     for tile in &tiles {

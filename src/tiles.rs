@@ -75,9 +75,9 @@ impl Default for TilesConfig {
 impl TilesConfig {
     pub(crate) fn validate(&self) -> Result<()> {
         if let Some(s) = self.size_m {
-            check_size(s)?;
+            check_size(s, "tiles.size_m (--tile-size)")?;
         }
-        check_size(self.auto_size_m)?;
+        check_size(self.auto_size_m, "tiles.auto_size_m")?;
         if !(self.margin_m.is_finite() && self.margin_m >= 0.0 && self.margin_m <= 100.0) {
             return Err(Error::Config(format!(
                 "tiles.margin_m must be from 0 to 100 (m), got {}",
@@ -106,6 +106,9 @@ pub struct TileSpec {
     pub cell: [i64; 2],
     /// The tile's own square `[x0, y0, x1, y1]`, metres: `x0 <= x < x1`.
     pub core: [f64; 4],
+    /// The whole map's grid origin ([`crate::grid::grid_origin`]): the tile's filter
+    /// grid lies on its cell lattice.
+    pub lattice_m: [f64; 2],
 }
 
 impl TileSpec {
@@ -156,8 +159,9 @@ impl TileResult {
 
 /// The tiles of the map of `scans`: the squares of side `size_m` that hold at least one
 /// return's end point, numbered row by row from the lowest corner.
-pub fn plan_tiles(scans: &[Scan], size_m: f64) -> Result<Vec<TileSpec>> {
-    check_size(size_m)?;
+pub fn plan_tiles(scans: &[Scan], size_m: f64, cfg: &Config) -> Result<Vec<TileSpec>> {
+    check_size(size_m, "tiles.size_m (--tile-size)")?;
+    let lattice_m = crate::grid::grid_origin(scans, &cfg.grid).unwrap_or([0.0; 2]);
     let cells: std::collections::BTreeSet<(i64, i64)> = scans
         .par_iter()
         .map(|s| {
@@ -186,15 +190,16 @@ pub fn plan_tiles(scans: &[Scan], size_m: f64) -> Result<Vec<TileSpec>> {
                 (cx + 1) as f64 * size_m,
                 (cy + 1) as f64 * size_m,
             ],
+            lattice_m,
         })
         .collect())
 }
 
-/// A tile size must be finite and at least 1 m.
-fn check_size(size_m: f64) -> Result<()> {
+/// A tile size (the setting `key`) must be from 1 m to 100 km.
+fn check_size(size_m: f64, key: &str) -> Result<()> {
     if !(size_m.is_finite() && (1.0..=100_000.0).contains(&size_m)) {
         return Err(Error::Config(format!(
-            "tiles.size_m (--tile-size) must be from 1 to 100000 (m), got {size_m}"
+            "{key} must be from 1 to 100000 (m), got {size_m}"
         )));
     }
     Ok(())
@@ -342,7 +347,7 @@ pub fn run_tile(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> Result<TileRes
     let (tile_scans, beams) = tile_scans(scans, tile, cfg);
     let margin_box = tile.grown(cfg.tiles_margin_m());
     let (map, dynamic_in_core) = if cfg.grid.enabled {
-        let f = crate::grid::filter_dynamic(&tile_scans, &cfg.grid)?;
+        let f = crate::grid::filter_dynamic_on(&tile_scans, &cfg.grid, Some(tile.lattice_m))?;
         let dynamic = f.removed.points.iter().filter(|p| tile.owns(p)).count() as u64;
         (f.map, dynamic)
     } else {
@@ -465,8 +470,58 @@ pub fn stitch(results: &[TileResult], cfg: &Config, size_m: f64) -> Stitched {
     }
 }
 
+/// Magic of [`points_bytes`]: the format's name and version.
+const POINTS_MAGIC: &[u8; 8] = b"LMTPTS01";
+
+/// A tile's points as bytes: [`POINTS_MAGIC`], the count (`u64`), then each point's two
+/// `f32` offsets, little-endian.
+pub fn points_bytes(points: &[[f32; 2]]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(16 + points.len() * 8);
+    out.extend_from_slice(POINTS_MAGIC);
+    out.extend_from_slice(&(points.len() as u64).to_le_bytes());
+    for p in points {
+        out.extend_from_slice(&p[0].to_le_bytes());
+        out.extend_from_slice(&p[1].to_le_bytes());
+    }
+    out
+}
+
+/// The points of [`points_bytes`]; an error says what is wrong with the bytes.
+pub fn points_from_bytes(b: &[u8]) -> std::result::Result<Vec<[f32; 2]>, String> {
+    if b.len() < 16 || &b[..8] != POINTS_MAGIC {
+        return Err("not a linemap tile points file (no LMTPTS01 header)".into());
+    }
+    let mut n = [0u8; 8];
+    n.copy_from_slice(&b[8..16]);
+    let n = u64::from_le_bytes(n);
+    let body = &b[16..];
+    if (body.len() as u64) != n.saturating_mul(8) {
+        return Err(format!(
+            "{n} points declared, {} bytes of points present (expected {})",
+            body.len(),
+            n.saturating_mul(8)
+        ));
+    }
+    Ok(body
+        .chunks_exact(8)
+        .map(|c| {
+            let f = |k: usize| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]);
+            [f(0), f(4)]
+        })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn points_round_trip_and_damage_is_an_error() {
+        let p = vec![[1.5f32, -2.25], [f32::MIN_POSITIVE, 3e7]];
+        let b = points_bytes(&p);
+        assert_eq!(points_from_bytes(&b), Ok(p));
+        assert!(points_from_bytes(&b[..b.len() - 1]).is_err());
+        assert!(points_from_bytes(b"LMTPTS00").is_err());
+    }
+
     use super::*;
 
     #[test]

@@ -7,7 +7,7 @@
 //! | 1 | `io`, `output`, `synth`, `grid`, `segment_index` | logs in and files out, the simulator, the occupancy grid, segment look-ups |
 //! | 2 | `extract`, `scan_lines`, `merge` | line extraction, per scan and global, and merging |
 //! | 3 | `report`, `render`, `export`, `register` | figures, pictures and exports of a map; registration (built on the per-scan extractors) |
-//! | 4 | `config`, `pipeline`, `eval` | the whole run: its configuration, the pipeline, truth-based evaluation |
+//! | 4 | `config`, `pipeline`, `eval`, `tiles` | the whole run: its configuration, the pipeline, truth-based evaluation, a map built in tiles |
 //! | 5 | `compare`, `cluster` | the comparison of methods; a batch split into the tasks of a job array |
 //! | 6 | `cli`, `main`, `lib` | the command line and the crate root |
 //!
@@ -46,6 +46,7 @@ const FLOORS: &[(&str, u32)] = &[
     ("config", 4),
     ("pipeline", 4),
     ("eval", 4),
+    ("tiles", 4),
     ("compare", 5),
     ("cluster", 5),
     ("cli", 6),

@@ -21,3 +21,4 @@ mod ros2;
 mod scan_lines;
 mod support;
 mod synth;
+mod tiles;

@@ -663,25 +663,47 @@ fn extent(scans: &[Scan], dirs: &[Vec<(f64, f64)>], cfg: &GridConfig) -> Option<
 /// Builds the occupancy grid of `scans` (steps 1-5); also returns the number of count
 /// grids used.
 pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, usize)> {
-    build_grid_with(scans, &directions(scans), cfg)
+    build_grid_with(scans, &directions(scans), cfg, None)
 }
 
-/// [`build_grid`] with the beams' directions at hand.
+/// The origin (lower-left corner of cell (0, 0)) the grid of `scans` has: half a cell
+/// and the margin below the lowest ray end, so the lowest point lies at a cell centre,
+/// away from boundaries, and rounding never moves it out of the grid. `None` for scans
+/// without a ray. A tile's grid takes its map's origin as its lattice
+/// ([`filter_dynamic_on`]), so both share their cells.
+pub fn grid_origin(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 2]> {
+    let b = extent(scans, &directions(scans), cfg)?;
+    Some(origin_below(b, cfg, None))
+}
+
+/// The grid origin for the ray extent `b`: as [`grid_origin`] says, or with `lattice`
+/// the lattice point (`lattice` plus whole cells) at least as far below.
+fn origin_below(b: [f64; 4], cfg: &GridConfig, lattice: Option<[f64; 2]>) -> [f64; 2] {
+    let res = cfg.resolution_m;
+    let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
+    let own = [b[0] - (margin + 0.5) * res, b[1] - (margin + 0.5) * res];
+    match lattice {
+        None => own,
+        Some(l) => [
+            l[0] + ((own[0] - l[0]) / res).floor() * res,
+            l[1] + ((own[1] - l[1]) / res).floor() * res,
+        ],
+    }
+}
+
+/// [`build_grid`] with the beams' directions at hand, on the cell lattice of `lattice`
+/// when given.
 fn build_grid_with(
     scans: &[Scan],
     dirs: &[Vec<(f64, f64)>],
     cfg: &GridConfig,
+    lattice: Option<[f64; 2]>,
 ) -> Result<(OccupancyGrid, usize)> {
     cfg.validate()?;
     let res = cfg.resolution_m;
     let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
     let b = extent(scans, dirs, cfg).unwrap_or([0.0; 4]);
-    // The origin lies on the lattice of multiples of the cell side, so the grids of two
-    // logs, or of two tiles of one log ([`crate::tiles`]), share their cells where they
-    // overlap; at least `margin + 1` cells below the lowest point, so rounding never
-    // moves it out of the grid.
-    let lattice = |v: f64| ((v / res).floor() - margin - 1.0) * res;
-    let origin_m = [lattice(b[0]), lattice(b[1])];
+    let origin_m = origin_below(b, cfg, lattice);
     let w = ((b[2] - origin_m[0]) / res).floor() + 1.0 + margin;
     let h = ((b[3] - origin_m[1]) / res).floor() + 1.0 + margin;
     let cells_f = w * h;
@@ -1203,9 +1225,20 @@ fn stored_limit(got: u64, limit: u64) -> Error {
 /// `scans` and drops every return whose end cell is free with no occupied cell around it.
 /// Deterministic for any number of threads.
 pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
+    filter_dynamic_on(scans, cfg, None)
+}
+
+/// [`filter_dynamic`] on the cell lattice of the origin `lattice` (a whole map's
+/// [`grid_origin`]): a tile of the map ([`crate::tiles`]) classifies its returns with
+/// the map's own cells.
+pub fn filter_dynamic_on(
+    scans: &[Scan],
+    cfg: &GridConfig,
+    lattice: Option<[f64; 2]>,
+) -> Result<Filtered> {
     let t0 = Instant::now();
     let dirs = directions(scans);
-    let (grid, count_grids) = build_grid_with(scans, &dirs, cfg)?;
+    let (grid, count_grids) = build_grid_with(scans, &dirs, cfg, lattice)?;
 
     // Step 6: classify every return, scans in parallel, collected in order. Cell states
     // first, then which cells have an occupied or a persistent cell within the

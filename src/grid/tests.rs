@@ -237,9 +237,10 @@ fn counts_follow_the_beams() {
     // One scan, one beam along +x from (0, 0): a return at 1.0 m.
     let scan = Scan {
         stamp_s: 0.0,
+        // Off the cell lattice (multiples of 5 cm), so no end lies on a cell boundary.
         world_from_sensor: Pose2 {
-            x_m: 0.0,
-            y_m: 0.0,
+            x_m: 0.013,
+            y_m: 0.013,
             theta_rad: 0.0,
         },
         angle_min_rad: 0.0,
@@ -248,8 +249,8 @@ fn counts_follow_the_beams() {
     };
     let cfg = GridConfig::default();
     let (g, _) = build_grid(std::slice::from_ref(&scan), &cfg).unwrap();
-    let hit = g.cell_of(&Point2::new(1.0, 0.0)).unwrap();
-    let origin = g.cell_of(&Point2::new(0.0, 0.0)).unwrap();
+    let hit = g.cell_of(&Point2::new(1.013, 0.013)).unwrap();
+    let origin = g.cell_of(&Point2::new(0.013, 0.013)).unwrap();
     assert_eq!(g.hits[g.index(hit.0, hit.1)], 1);
     assert_eq!(g.hits.iter().sum::<u32>(), 1);
     // Free marking from the origin cell to 0.90 m: 19 cells, stopping 2 cells short.

@@ -118,7 +118,7 @@ impl Default for IoConfig {
 }
 
 /// Readings dropped while loading, by reason.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct DroppedReadings {
     /// At or above the max range, or at the file's no-return sentinel.
     pub max_range: u64,
@@ -129,7 +129,7 @@ pub struct DroppedReadings {
 }
 
 /// What loading found.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LoadStats {
     /// The input file.
     pub path: PathBuf,

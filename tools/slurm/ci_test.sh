@@ -13,6 +13,9 @@
 #    while it runs; then stitch must refuse, naming task 1; the cancelled index is
 #    submitted again with the stitch after it, and the maps must again be the
 #    reference's bytes.
+# 4. Run 3: one log planned in tiles (--tile-size: one task per tile), the array and the
+#    stitch as real jobs: the stitched map must be byte-identical to
+#    `linemap build --tile-size` in one process.
 #
 # Every wait is bounded; prints one PASS or FAIL line; exits non-zero on failure.
 set -euo pipefail
@@ -130,4 +133,17 @@ timeout 300 sbatch --wait --quiet $SBATCH_FLAGS --dependency="afterok:$again" \
   --kill-on-invalid-dep=yes --export=ALL,PLAN="$plan" tools/slurm/linemap-stitch.sbatch ||
   fail "run 2: the re-submitted task or the stitch failed (or took over 300 s)"
 same_as_reference "$work/run2"
+
+step "run 3: one log in tiles (plan --tile-size: one task per tile, stitch merges them)"
+tiled=data/hall-blur.log.gz
+"$LINEMAP" build "$tiled" --tile-size 10 --svg --out-dir "$work/ref3" --quiet ||
+  fail "run 3: linemap build --tile-size of the reference failed"
+WAIT=1 timeout 300 tools/slurm/submit.sh "$work/run3" "$tiled" --tile-size 10 --svg ||
+  fail "run 3: the tile array or the stitch job failed (or took over 300 s)"
+n3=$(grep -c '"kind": "tile"' "$work/run3/plan.json")
+[ "$n3" -ge 4 ] || fail "run 3: the plan has $n3 tile tasks, expected at least 4"
+for f in "$work"/ref3/*.lines.json "$work"/ref3/*.svg; do
+  cmp -s "$f" "$work/run3/$(basename "$f")" ||
+    fail "run 3: the stitched $(basename "$f") differs from linemap build --tile-size's"
+done
 status=PASS
