@@ -585,9 +585,13 @@ pub fn run_task(plan_path: &Path, plan: &Plan, k: usize, build: BuildLog) -> Res
                     path: plan_path.to_path_buf(),
                 });
             };
-            let tile_result = crate::tiles::run_tile(&scans, tile, &plan.config)?;
+            let reach = crate::tiles::scan_reach(&scans, &plan.config);
+            let tile_result = crate::tiles::run_tile(&scans, &reach, tile, &plan.config)?;
             let mut set = OutputSet::new(&dir)?;
-            set.stage(TILE_POINTS, &crate::tiles::points_bytes(&tile_result.points))?;
+            set.stage(
+                TILE_POINTS,
+                &crate::tiles::points_bytes(&tile_result.points),
+            )?;
             let meta = TileFile {
                 load,
                 result: crate::tiles::TileResult {

@@ -294,10 +294,11 @@ pub fn run_tiled(
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
     let tiles = crate::tiles::plan_tiles(scans, size_m, cfg)?;
+    let reach = crate::tiles::scan_reach(scans, cfg);
     let mut results = Vec::with_capacity(tiles.len());
     crate::progress::start("tiles built", Some(tiles.len() as u64));
     for tile in &tiles {
-        results.push(crate::tiles::run_tile(scans, tile, cfg)?);
+        results.push(crate::tiles::run_tile(scans, &reach, tile, cfg)?);
         crate::progress::advance(1);
     }
     timings.extract = t0.elapsed().as_secs_f64();

@@ -18,7 +18,7 @@
 //! 3. **Clip.** Each segment is clipped to the tile's own square (its *core*); what lies
 //!    in the margin belongs to the neighbour. The tile's result is its clipped
 //!    segments, its core's static points (as `f32` offsets from the tile's corner:
-//!    within 4 micrometres for tiles up to 64 m... see [`TileResult::points`]) and counts.
+//!    within 2 micrometres on tiles up to 64 m, [`TileResult::points`]) and counts.
 //! 4. **Stitch** ([`stitch`]): all tiles' segments go through the same merge and extend
 //!    step once more, which joins the two halves of a wall cut at a seam (they meet end
 //!    to end on one line); the per-point error is taken over all cores' points.
@@ -268,17 +268,52 @@ fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
     (t0 < t1).then_some((t0, t1))
 }
 
+/// How far each scan's rays reach from its sensor, metres: its longest return, or the
+/// no-return clearing range when longer (0 for a scan with neither). A tile looks at the
+/// beams of a scan only when this circle meets it.
+pub fn scan_reach(scans: &[Scan], cfg: &Config) -> Vec<f64> {
+    scans
+        .par_iter()
+        .map(|s| {
+            s.ranges_m.iter().fold(0.0f64, |m, &r| {
+                if r.is_finite() && r > 0.0 {
+                    m.max(f64::from(r))
+                } else if r == crate::scan::NO_RETURN {
+                    m.max(cfg.grid.no_return_clear_m)
+                } else {
+                    m
+                }
+            })
+        })
+        .collect()
+}
+
 /// The scans of `tile`: every beam whose ray crosses the filter box kept, the others
-/// skipped (NaN); scans without such a beam keep no beams. Returns them and the count of
-/// beams kept.
-fn tile_scans(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> (Vec<Scan>, u64) {
+/// skipped (NaN); scans without such a beam keep no beams. `reach` is
+/// [`scan_reach`]. Returns them and the count of beams kept.
+fn tile_scans(scans: &[Scan], reach: &[f64], tile: &TileSpec, cfg: &Config) -> (Vec<Scan>, u64) {
     let pad = cfg.tiles_margin_m() + filter_pad_m(cfg);
     let bx = tile.grown(pad);
     let clear = cfg.grid.no_return_clear_m;
     let out: Vec<(Scan, u64)> = scans
         .par_iter()
-        .map(|s| {
+        .zip(reach)
+        .map(|(s, &reach)| {
             let o = s.world_from_sensor.origin();
+            let empty = || Scan {
+                stamp_s: s.stamp_s,
+                world_from_sensor: s.world_from_sensor,
+                angle_min_rad: s.angle_min_rad,
+                angle_increment_rad: s.angle_increment_rad,
+                ranges_m: Vec::new(),
+            };
+            let near = o.x + reach >= bx[0]
+                && o.x - reach <= bx[2]
+                && o.y + reach >= bx[1]
+                && o.y - reach <= bx[3];
+            if !near {
+                return (empty(), 0);
+            }
             let mut kept = 0u64;
             let ranges: Vec<f32> = s
                 .ranges_m
@@ -302,11 +337,13 @@ fn tile_scans(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> (Vec<Scan>, u64)
                     }
                 })
                 .collect();
-            let ranges = if kept == 0 { Vec::new() } else { ranges };
+            if kept == 0 {
+                return (empty(), 0);
+            }
             (
                 Scan {
                     ranges_m: ranges,
-                    ..s.clone()
+                    ..empty()
                 },
                 kept,
             )
@@ -341,10 +378,16 @@ fn points_in(map: &PointMap, bx: &[f64; 4]) -> PointMap {
     out
 }
 
-/// Builds one tile of the map of `scans` (see the module docs).
-pub fn run_tile(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> Result<TileResult> {
+/// Builds one tile of the map of `scans` (see the module docs); `reach` is
+/// [`scan_reach`] of the scans (computed once for all tiles of a map).
+pub fn run_tile(
+    scans: &[Scan],
+    reach: &[f64],
+    tile: &TileSpec,
+    cfg: &Config,
+) -> Result<TileResult> {
     let t0 = Instant::now();
-    let (tile_scans, beams) = tile_scans(scans, tile, cfg);
+    let (tile_scans, beams) = tile_scans(scans, reach, tile, cfg);
     let margin_box = tile.grown(cfg.tiles_margin_m());
     let (map, dynamic_in_core) = if cfg.grid.enabled {
         let f = crate::grid::filter_dynamic_on(&tile_scans, &cfg.grid, Some(tile.lattice_m))?;
@@ -365,7 +408,10 @@ pub fn run_tile(scans: &[Scan], tile: &TileSpec, cfg: &Config) -> Result<TileRes
     let mut extracted = 0;
     if !map.points.is_empty() {
         let mut stats = crate::extract::MethodStats::new();
-        let mut raw = cfg.extract.extractor(&cfg.merge).extract(&map, &mut stats)?;
+        let mut raw = cfg
+            .extract
+            .extractor(&cfg.merge)
+            .extract(&map, &mut stats)?;
         crate::merge::observe(&mut raw, &map, &cfg.merge);
         let (merged, _) = crate::merge::merge_and_extend(raw, &cfg.merge);
         extracted = merged.len();
@@ -473,7 +519,7 @@ pub fn stitch(results: &[TileResult], cfg: &Config, size_m: f64) -> Stitched {
 /// Magic of [`points_bytes`]: the format's name and version.
 const POINTS_MAGIC: &[u8; 8] = b"LMTPTS01";
 
-/// A tile's points as bytes: [`POINTS_MAGIC`], the count (`u64`), then each point's two
+/// A tile's points as bytes: the magic `LMTPTS01`, the count (`u64`), then each point's two
 /// `f32` offsets, little-endian.
 pub fn points_bytes(points: &[[f32; 2]]) -> Vec<u8> {
     let mut out = Vec::with_capacity(16 + points.len() * 8);

@@ -40,7 +40,11 @@ fn the_tiles_filter_as_the_whole_map_does() {
     let f = whole.report.filter.as_ref().expect("filtered");
     let t = tiled.report.tiles.as_ref().expect("tiled");
     assert!(t.tiles >= 4, "{} tiles", t.tiles);
-    assert!(f.dynamic_beams > 100, "the hall's people: {}", f.dynamic_beams);
+    assert!(
+        f.dynamic_beams > 100,
+        "the hall's people: {}",
+        f.dynamic_beams
+    );
     assert_eq!(t.dynamic_beams, f.dynamic_beams);
     assert_eq!(t.returns, f.returns);
     // The same points: the tiles keep them as f32 offsets from their corner (within a
@@ -88,7 +92,14 @@ fn the_blurred_hall_in_tiles_keeps_coverage_and_precision() {
     let (_, truth) = read_line_map(&repo("data/hall-blur.truth.json"), u64::MAX).expect("truth");
     for method in [Method::Incremental, Method::Offline, Method::Em] {
         let (whole, tiled, v) = versus(&log, method, 10.0);
-        let score = |o: &Output| evaluate_truth(&o.segments, &truth, Some(&o.map.points), &EvalConfig::default());
+        let score = |o: &Output| {
+            evaluate_truth(
+                &o.segments,
+                &truth,
+                Some(&o.map.points),
+                &EvalConfig::default(),
+            )
+        };
         let (a, b) = (score(&whole), score(&tiled));
         assert!(tiled.report.tiles.as_ref().is_some_and(|t| t.tiles >= 4));
         assert!(
@@ -141,7 +152,11 @@ fn fr079_in_20_m_tiles_is_the_whole_map() {
         v.segments
     );
     assert!(rel(v.error_m) <= 0.02, "error {:?}", v.error_m);
-    assert!(v.duplicated.1 <= v.duplicated.0 + 0.5, "duplicated % {:?}", v.duplicated);
+    assert!(
+        v.duplicated.1 <= v.duplicated.0 + 0.5,
+        "duplicated % {:?}",
+        v.duplicated
+    );
 }
 
 /// The figures of docs/tiles.md: fr079 whole and in 20 m tiles, every method.
@@ -153,7 +168,9 @@ fn tile_table() {
     else {
         return;
     };
-    println!("| method | segments whole / tiles | error cm whole / tiles | duplicated % whole / tiles | time s whole / tiles |");
+    println!(
+        "| method | segments whole / tiles | error cm whole / tiles | duplicated % whole / tiles | time s whole / tiles |"
+    );
     println!("|---|---:|---:|---:|---:|");
     for method in [Method::Incremental, Method::Offline, Method::Em] {
         let (w, t, v) = versus(&log, method, 20.0);
@@ -181,10 +198,35 @@ fn a_tiled_plan_stitches_to_the_tiled_build() {
     let log = log.to_str().expect("utf-8 path");
     let one = dir.path().join("one");
     let planned = dir.path().join("planned");
-    let (one_s, planned_s) = (one.to_str().expect("utf-8"), planned.to_str().expect("utf-8"));
-    let built = linemap(&["build", log, "--tile-size", "5", "--svg", "-q", "--out-dir", one_s]);
-    assert!(built.status.success(), "{}", String::from_utf8_lossy(&built.stderr));
-    let p = linemap(&["plan", log, "--tile-size", "5", "--svg", "-q", "--out-dir", planned_s]);
+    let (one_s, planned_s) = (
+        one.to_str().expect("utf-8"),
+        planned.to_str().expect("utf-8"),
+    );
+    let built = linemap(&[
+        "build",
+        log,
+        "--tile-size",
+        "5",
+        "--svg",
+        "-q",
+        "--out-dir",
+        one_s,
+    ]);
+    assert!(
+        built.status.success(),
+        "{}",
+        String::from_utf8_lossy(&built.stderr)
+    );
+    let p = linemap(&[
+        "plan",
+        log,
+        "--tile-size",
+        "5",
+        "--svg",
+        "-q",
+        "--out-dir",
+        planned_s,
+    ]);
     assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
     let plan = planned.join("plan.json");
     let plan_s = plan.to_str().expect("utf-8");
@@ -195,7 +237,11 @@ fn a_tiled_plan_stitches_to_the_tiled_build() {
     assert!(json["tasks"][0]["kind"] == "tile");
     for k in 0..n {
         let r = linemap(&["run-task", plan_s, "--task", &k.to_string(), "-q"]);
-        assert!(r.status.success(), "task {k}: {}", String::from_utf8_lossy(&r.stderr));
+        assert!(
+            r.status.success(),
+            "task {k}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
     }
     // One task's result gone: refused, naming it, nothing written.
     let hash = json["plan_hash"].as_str().expect("hash")[..12].to_string();
@@ -212,6 +258,9 @@ fn a_tiled_plan_stitches_to_the_tiled_build() {
     for name in ["office.incremental.lines.json", "office.incremental.svg"] {
         let a = std::fs::read(one.join(name)).expect("built");
         let b = std::fs::read(planned.join(name)).expect("stitched");
-        assert!(a == b, "{name} differs between build --tile-size and the stitched plan");
+        assert!(
+            a == b,
+            "{name} differs between build --tile-size and the stitched plan"
+        );
     }
 }

@@ -1115,7 +1115,8 @@ impl MissPass<'_> {
     /// epoch's end), in epoch order.
     fn run<G: MissGrid>(&self, grid: &G) -> Result<(MissParts, Vec<[u32; 2]>)> {
         let slots = self.hit_coords.len();
-        let parts: Vec<(Vec<u32>, Vec<[[f64; 2]; 2]>, Vec<[u32; 2]>)> = self
+        type Part = (Vec<u32>, Vec<[[f64; 2]; 2]>, Vec<[u32; 2]>);
+        let parts: Vec<Part> = self
             .chunk_epochs
             .par_iter()
             .map(|es| {

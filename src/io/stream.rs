@@ -4,7 +4,7 @@
 //! (four bytes a reading against six to eight characters). [`open`] opens a file (or
 //! pipe), gunzips it when it starts with the gzip magic `1f 8b`, and [`Batches`] hands out
 //! runs of whole lines of about [`BATCH_BYTES`], which the readers parse in parallel
-//! ([`super::parse_lines_at`]) and drop. Memory is one batch of text plus the records.
+//! (`parse_lines_at` in `io`) and drop. Memory is one batch of text plus the records.
 //!
 //! `io.max_input_bytes` bounds one line: a line longer than that (a file with no line
 //! breaks, `/dev/zero`, a gzip bomb of zeros) is an [`Error::Limit`] naming the line and
