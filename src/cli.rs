@@ -395,7 +395,7 @@ pub struct BuildArgs {
     pub lenient: bool,
     /// Build the map in square tiles of this side, metres, each filtered, extracted and
     /// merged alone, then stitched across the seams (`tiles.size_m`). Without it, logs
-    /// of more than `tiles.auto_above_returns` returns (5 million) are built in tiles of
+    /// of more than `tiles.auto_above_returns` returns (40 million) are built in tiles of
     /// `tiles.auto_size_m` (50 m).
     #[arg(long, value_name = "M")]
     pub tile_size: Option<f64>,

@@ -51,8 +51,10 @@ pub struct TilesConfig {
     /// `auto_above_returns`. Default none.
     pub size_m: Option<f64>,
     /// A log with more returns than this is built in tiles of `auto_size_m` when no
-    /// size is given; 0 = never. Default 5,000,000 (three times the largest single
-    /// building of the shared logs, fr079's 1.69 M).
+    /// size is given; 0 = never. Default 40,000,000: below it one piece is faster and
+    /// fits in a few GB (ten copies of fr079, 16 M returns, the incremental method:
+    /// 0.73x the time of 50 m tiles, docs/runs/2026-12-19-scale.md); above it tiles
+    /// bound the memory.
     pub auto_above_returns: u64,
     /// Tile side of the automatic tiling, metres. Default 50.
     pub auto_size_m: f64,
@@ -65,7 +67,7 @@ impl Default for TilesConfig {
     fn default() -> Self {
         TilesConfig {
             size_m: None,
-            auto_above_returns: 5_000_000,
+            auto_above_returns: 40_000_000,
             auto_size_m: 50.0,
             margin_m: 2.0,
         }

@@ -45,7 +45,8 @@
 //!    ([`raycast::traverse`]); each cell it visits (start and end cell included) gets one
 //!    *miss*; each hit's end cell gets one *hit*. Counts are `u32`, so they are exact.
 //!    The hits come first; then, when the blocks hit cover at least a quarter of the box
-//!    (a building), the misses are counted in a flat dense grid of the box
+//!    (a building) or the box is small (at most 4 M cells, 16 MB a count grid: a tile
+//!    of [`crate::tiles`]), the misses are counted in a flat dense grid of the box
 //!    ([`raycast::count_cells`], the fastest walk), else (a campus, a long corridor) only
 //!    in the blocks a free segment passes, found by a walk at block scale first
 //!    ([`blocks::count_ray`]). Both count exactly the same cells; the choice follows the
@@ -699,6 +700,18 @@ fn build_grid_with(
     cfg: &GridConfig,
     lattice: Option<[f64; 2]>,
 ) -> Result<(OccupancyGrid, usize)> {
+    build_grid_on(scans, dirs, cfg, lattice, None)
+}
+
+/// [`build_grid_with`], with the misses counted densely (`Some(true)`), on the stored
+/// blocks (`Some(false)`) or as step 3b chooses (`None`); the tests compare the two.
+fn build_grid_on(
+    scans: &[Scan],
+    dirs: &[Vec<(f64, f64)>],
+    cfg: &GridConfig,
+    lattice: Option<[f64; 2]>,
+    dense_misses: Option<bool>,
+) -> Result<(OccupancyGrid, usize)> {
     cfg.validate()?;
     let res = cfg.resolution_m;
     let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
@@ -808,8 +821,9 @@ fn build_grid_with(
         hit_rank[hits.layout.index(i, j)] = s as u32;
     }
     let box_cells = width * height;
-    let dense = box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len()
-        && (box_cells * n_chunks) as u64 <= cfg.max_cells;
+    let dense = dense_misses.unwrap_or(
+        box_cells <= DENSE_BOX_CELLS || box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len(),
+    ) && (box_cells * n_chunks) as u64 <= cfg.max_cells;
     let pass = MissPass {
         scans,
         dirs,
@@ -1038,8 +1052,10 @@ fn build_grid_with(
 }
 
 /// A dense count grid (the box, row-major) is used for the misses when the box holds at
-/// most this many cells per stored cell of the blocks hit (see step 3b).
+/// most this many cells per stored cell of the blocks hit (see step 3b)...
 const DENSE_BOX_PER_HIT_CELL: usize = 4;
+/// ... or at most this many cells (16 MB a count grid: a tile, a small building).
+const DENSE_BOX_CELLS: usize = 4_000_000;
 
 /// Where a pass counts the misses of its free segments: a flat dense grid or the
 /// stored blocks.

@@ -391,3 +391,33 @@ fn classification_agrees_with_the_grid_query() {
     }
     assert!(f.stats.dynamic_beams > 0);
 }
+
+/// The misses counted on the stored blocks are those of the dense grid, cell for cell,
+/// and so is everything the filter decides (the hall, with people and a long box).
+#[test]
+fn sparse_and_dense_misses_agree() {
+    let sim = crate::synth::simulate(crate::synth::World::Hall, 1);
+    let cfg = GridConfig::default();
+    let dirs = directions(&sim.scans);
+    let (dense, _) = build_grid_on(&sim.scans, &dirs, &cfg, None, Some(true)).unwrap();
+    let (sparse, _) = build_grid_on(&sim.scans, &dirs, &cfg, None, Some(false)).unwrap();
+    assert!(sparse.misses.iter().map(|m| u64::from(*m)).sum::<u64>() > 1_000_000);
+    assert_eq!((dense.width, dense.height), (sparse.width, sparse.height));
+    for j in 0..dense.height {
+        for i in 0..dense.width {
+            let (a, b) = (dense.index(i, j), sparse.index(i, j));
+            assert_eq!(dense.hits[a], sparse.hits[b], "hits of cell ({i}, {j})");
+            assert_eq!(
+                dense.misses[a], sparse.misses[b],
+                "misses of cell ({i}, {j})"
+            );
+            assert_eq!(
+                dense.cell_state(a),
+                sparse.cell_state(b),
+                "state of ({i}, {j})"
+            );
+        }
+    }
+    // The sparse layout stores no more than the dense one's non-empty blocks.
+    assert!(sparse.stored_cells() <= dense.stored_cells());
+}

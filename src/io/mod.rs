@@ -1,9 +1,11 @@
 //! Input: CARMEN logs (plain or gzipped) and plain point files.
 //!
-//! [`load`] reads the whole file, gunzips it when it starts with the gzip magic bytes
-//! `1f 8b` (whatever its name), then picks the format from the content. At most
-//! [`IoConfig::max_input_bytes`] are read, of the file and after decompression, also
-//! from files whose size is not known beforehand (pipes, devices). Then:
+//! [`load`] opens the file, gunzips it as it reads when it starts with the gzip magic
+//! bytes `1f 8b` (whatever its name), then picks the format from the content. Text is
+//! read as a stream of line batches ([`stream`]): [`IoConfig::max_input_bytes`] bounds
+//! one line, not the file (a 1 GB log loads with the defaults). A bag is read whole, at
+//! most `max_input_bytes` of it, of the file and after decompression, also from files
+//! whose size is not known beforehand (pipes, devices). Then:
 //!
 //! 0. a **ROS 2 bag** (MCAP) when it starts with the MCAP magic; read by [`ros2::read`];
 //! 1. a **CARMEN log** when one of the first [`DETECT_LINES`] data lines (not blank, not a
@@ -80,10 +82,10 @@ pub struct IoConfig {
     /// Largest beam (or remission) count accepted in one message (bounds memory whatever
     /// the file claims). Default 100,000.
     pub max_beams_per_scan: usize,
-    /// Largest input accepted, bytes, after decompression: gzip input is decompressed
-    /// only up to this size, so a small file that inflates to gigabytes is refused before
-    /// it fills memory. Default 268,435,456 (256 MiB; the largest shared log, fr079, is
-    /// 9.5 MB of text).
+    /// Largest line of a text input (CARMEN log, point file), and largest ROS 2 bag,
+    /// bytes, after decompression: a gzip of one endless line, or a bag that inflates to
+    /// gigabytes, is refused before it fills memory. The text file as a whole has no
+    /// bound (it is read in batches of lines). Default 268,435,456 (256 MiB).
     pub max_input_bytes: u64,
     /// ROS 2 bags: the `sensor_msgs/msg/LaserScan` topic to read (`--topic`); `None` =
     /// the only one. Default none.
