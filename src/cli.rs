@@ -1273,6 +1273,15 @@ fn write_outputs(
             crate::export::robotics::to_mcap(&out.segments, &out.map.points, frame, &metadata)?;
         set.stage(&format!("{stem}.mcap"), &bytes)?;
     }
+    if out.report.tiles.is_some() && (args.ros_map || args.grid_png || args.filter_png) {
+        return Err(Error::Unsupported {
+            reason: "--ros-map, --grid-png and --filter-png need the whole map's occupancy \
+                     grid, and a map built in tiles has one grid per tile: build without \
+                     --tile-size (and below tiles.auto_above_returns) for them"
+                .into(),
+            path: input.to_path_buf(),
+        });
+    }
     if args.ros_map {
         let Some(grid) = out.grid.as_ref() else {
             return Err(Error::Unsupported {

@@ -264,3 +264,30 @@ fn a_tiled_plan_stitches_to_the_tiled_build() {
         );
     }
 }
+
+/// A map built in tiles has no whole occupancy grid: asking for the pictures or the
+/// map_server files of it is an error naming why, and nothing is written (they used to
+/// be left out without a word).
+#[test]
+fn grid_outputs_of_a_tiled_map_are_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().to_str().expect("utf-8");
+    let log = repo("data/office.log.gz");
+    for flag in ["--grid-png", "--filter-png", "--ros-map"] {
+        let r = linemap(&[
+            "build",
+            log.to_str().expect("utf-8"),
+            "--tile-size",
+            "5",
+            flag,
+            "--out-dir",
+            out,
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            !r.status.success() && err.contains("in tiles"),
+            "{flag}: {err}"
+        );
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 0);
+}
