@@ -1051,22 +1051,12 @@ fn plan(args: BuildArgs) -> Result<()> {
 fn run_task(args: RunTaskArgs) -> Result<()> {
     let plan = crate::cluster::Plan::load(&args.plan)?;
     let k = crate::cluster::task_index(args.task, |v| std::env::var(v).ok())?;
-    let o = plan.outputs;
     let build = |input: &Path, out_dir: &Path| {
-        let b = BuildArgs {
-            out_dir: out_dir.to_path_buf(),
-            png: o.png,
-            svg: o.svg,
-            dxf: o.dxf,
-            geojson: o.geojson,
-            mcap: o.mcap,
-            ros_map: o.ros_map,
-            grid_png: o.grid_png,
-            filter_png: o.filter_png,
-            quiet: args.quiet,
-            ..BuildArgs::default()
-        };
-        build_one(&b, &plan.config, input)
+        build_one(
+            &outputs_args(plan.outputs, out_dir, args.quiet),
+            &plan.config,
+            input,
+        )
     };
     let result = crate::cluster::run_task(&args.plan, &plan, k, &build)?;
     if let Some(e) = &result.error {
@@ -1136,8 +1126,14 @@ fn stitch_tiles(args: &StitchArgs, plan: &crate::cluster::Plan, out_dir: &Path) 
     let out = with_threads(plan.config.threads, || {
         crate::pipeline::finish_tiled(&results, load, &plan.config, size_m, timings, &|_, _| {})
     })?;
-    let o = plan.outputs;
-    let b = BuildArgs {
+    let b = outputs_args(plan.outputs, out_dir, args.quiet);
+    write_outputs(&b, &plan.config, &input, out)?;
+    Ok(())
+}
+
+/// The `build` arguments that write a plan's outputs into `out_dir`.
+fn outputs_args(o: crate::cluster::Outputs, out_dir: &Path, quiet: bool) -> BuildArgs {
+    BuildArgs {
         out_dir: out_dir.to_path_buf(),
         png: o.png,
         svg: o.svg,
@@ -1147,11 +1143,9 @@ fn stitch_tiles(args: &StitchArgs, plan: &crate::cluster::Plan, out_dir: &Path) 
         ros_map: o.ros_map,
         grid_png: o.grid_png,
         filter_png: o.filter_png,
-        quiet: args.quiet,
+        quiet,
         ..BuildArgs::default()
-    };
-    write_outputs(&b, &plan.config, &input, out)?;
-    Ok(())
+    }
 }
 
 /// The inputs with folders replaced by the logs in them, sorted (not recursive).

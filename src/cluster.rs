@@ -71,6 +71,18 @@ pub struct TileFile {
     pub result: crate::tiles::TileResult,
 }
 
+/// The message for tasks without a result (`missing`: "K (what)" each).
+fn missing_tasks(missing: &[String], plan: &Plan, plan_path: &Path) -> String {
+    format!(
+        "{} of {} tasks have no result yet: task {}; run `linemap run-task {} --task K` for \
+         each, then stitch again",
+        missing.len(),
+        plan.tasks.len(),
+        missing.join(", task "),
+        plan_path.display()
+    )
+}
+
 /// Reads the results of every tile task of a tiled plan, in tile order, with the load
 /// figures of the first. Refuses, naming every task without a result, when one is
 /// missing, and a result of another plan or tile.
@@ -133,14 +145,7 @@ pub fn gather_tiles(
         });
     }
     if !missing.is_empty() {
-        return Err(plan_error(format!(
-            "{} of {} tasks have no result yet: task {}; run `linemap run-task {} --task K` \
-             for each, then stitch again",
-            missing.len(),
-            plan.tasks.len(),
-            missing.join(", task "),
-            plan_path.display()
-        )));
+        return Err(plan_error(missing_tasks(&missing, plan, plan_path)));
     }
     let load = load.ok_or_else(|| plan_error("the plan has no tasks".into()))?;
     Ok((out, load, size))
@@ -687,14 +692,7 @@ pub fn stitch(
         results.push(r);
     }
     if !missing.is_empty() {
-        return Err(plan_error(format!(
-            "{} of {} tasks have no result yet: task {}; run `linemap run-task {} --task K` \
-             for each, then stitch again",
-            missing.len(),
-            plan.tasks.len(),
-            missing.join(", task "),
-            plan_path.display()
-        )));
+        return Err(plan_error(missing_tasks(&missing, plan, plan_path)));
     }
     let mut set = OutputSet::new(out_dir)?;
     let mut entries = Vec::with_capacity(results.len());

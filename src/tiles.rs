@@ -214,38 +214,9 @@ pub fn filter_pad_m(cfg: &Config) -> f64 {
     (f64::from(cfg.grid.neighbourhood_cells.max(1)) + 2.0) * cfg.grid.resolution_m
 }
 
-/// True when the segment `a -> b` meets the box `[x0, y0, x1, y1]` (Liang-Barsky).
-fn crosses(a: Point2, b: Point2, bx: &[f64; 4]) -> bool {
-    let d = b - a;
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [
-        (-d.x, a.x - bx[0]),
-        (d.x, bx[2] - a.x),
-        (-d.y, a.y - bx[1]),
-        (d.y, bx[3] - a.y),
-    ] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return false;
-            }
-        } else {
-            let t = q / p;
-            if p < 0.0 {
-                t0 = t0.max(t);
-            } else {
-                t1 = t1.min(t);
-            }
-            if t0 > t1 {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-/// The part of the segment from `a` to `b` inside the box, as parameters `[t0, t1]` of
-/// `a + t (b - a)`; `None` when it misses the box or only touches it.
-fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
+/// The parameters `[t0, t1]` of the part of the segment `a + t (b - a)`, `0 <= t <= 1`,
+/// inside the box `[x0, y0, x1, y1]` (Liang-Barsky); `None` when it misses the box.
+fn inside(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
     let d = b - a;
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     for (p, q) in [
@@ -265,9 +236,23 @@ fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
             } else {
                 t1 = t1.min(t);
             }
+            if t0 > t1 {
+                return None;
+            }
         }
     }
-    (t0 < t1).then_some((t0, t1))
+    Some((t0, t1))
+}
+
+/// True when the segment `a -> b` meets the box (touching counts).
+fn crosses(a: Point2, b: Point2, bx: &[f64; 4]) -> bool {
+    inside(a, b, bx).is_some()
+}
+
+/// The part of the segment from `a` to `b` inside the box, as parameters `[t0, t1]`;
+/// `None` when it misses the box or only touches it.
+fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
+    inside(a, b, bx).filter(|(t0, t1)| t0 < t1)
 }
 
 /// How far each scan's rays reach from its sensor, metres: its longest return, or the
