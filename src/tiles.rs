@@ -52,9 +52,8 @@ pub struct TilesConfig {
     pub size_m: Option<f64>,
     /// A log with more returns than this is built in tiles of `auto_size_m` when no
     /// size is given; 0 = never. Default 40,000,000: below it one piece is faster and
-    /// fits in a few GB (ten copies of fr079, 16 M returns, the incremental method:
-    /// 0.73x the time of 50 m tiles, docs/runs/2026-12-19-scale.md); above it tiles
-    /// bound the memory.
+    /// fits in a few GB; above it tiles bound the memory (docs/tiles.md says how this
+    /// was chosen).
     pub auto_above_returns: u64,
     /// Tile side of the automatic tiling, metres. Default 50.
     pub auto_size_m: f64,

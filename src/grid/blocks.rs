@@ -239,7 +239,7 @@ pub fn layout_with(base: &BlockLayout, marks: &[bool]) -> BlockLayout {
 /// The flat index moves by `±1` or `±16` within a block; the directory is read only
 /// when the walk enters another block, so the sparse layout costs little more per cell
 /// than a dense grid's flat index. Not inlined: on its own the walk keeps its state in
-/// registers (inlined into the pass it spilled to the stack and ran 1.6x slower).
+/// registers; inlined into the pass, it kept it on the stack (docs/tiles.md).
 #[inline(never)]
 pub fn count_ray(layout: &BlockLayout, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool {
     let sink = layout.slots();
