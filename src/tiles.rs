@@ -274,14 +274,24 @@ pub fn scan_reach(scans: &[Scan], cfg: &Config) -> Vec<f64> {
         .collect()
 }
 
+/// Per scan and beam, the world-frame `(sin, cos)` of the beam.
+type Directions = Vec<Vec<(f64, f64)>>;
+
 /// The scans of `tile`: every beam whose ray crosses the filter box kept, the others
-/// skipped (NaN); scans without such a beam keep no beams. `reach` is
-/// [`scan_reach`]. Returns them and the count of beams kept.
-fn tile_scans(scans: &[Scan], reach: &[f64], tile: &TileSpec, cfg: &Config) -> (Vec<Scan>, u64) {
+/// skipped (NaN); scans without such a beam keep no beams. `reach` is [`scan_reach`].
+/// Returns them, their beams' world-frame `(sin, cos)` (what the filter reads, computed
+/// here once) and the count of beams kept.
+fn tile_scans(
+    scans: &[Scan],
+    reach: &[f64],
+    tile: &TileSpec,
+    cfg: &Config,
+) -> (Vec<Scan>, Directions, u64) {
     let pad = cfg.tiles_margin_m() + filter_pad_m(cfg);
     let bx = tile.grown(pad);
     let clear = cfg.grid.no_return_clear_m;
-    let out: Vec<(Scan, u64)> = scans
+    type Kept = (Scan, Vec<(f64, f64)>, u64);
+    let out: Vec<Kept> = scans
         .par_iter()
         .zip(reach)
         .map(|(s, &reach)| {
@@ -298,14 +308,17 @@ fn tile_scans(scans: &[Scan], reach: &[f64], tile: &TileSpec, cfg: &Config) -> (
                 && o.y + reach >= bx[1]
                 && o.y - reach <= bx[3];
             if !near {
-                return (empty(), 0);
+                return (empty(), Vec::new(), 0);
             }
+            let dirs: Vec<(f64, f64)> = (0..s.ranges_m.len())
+                .map(|i| s.beam_angle_in_world(i).sin_cos())
+                .collect();
             let mut kept = 0u64;
             let ranges: Vec<f32> = s
                 .ranges_m
                 .iter()
-                .enumerate()
-                .map(|(i, &r)| {
+                .zip(&dirs)
+                .map(|(&r, &(sin, cos))| {
                     let reach = if r.is_finite() && r > 0.0 {
                         f64::from(r)
                     } else if r == crate::scan::NO_RETURN {
@@ -313,7 +326,6 @@ fn tile_scans(scans: &[Scan], reach: &[f64], tile: &TileSpec, cfg: &Config) -> (
                     } else {
                         return f32::NAN;
                     };
-                    let (sin, cos) = s.beam_angle_in_world(i).sin_cos();
                     let end = Point2::new(o.x + reach * cos, o.y + reach * sin);
                     if crosses(o, end, &bx) {
                         kept += 1;
@@ -324,19 +336,21 @@ fn tile_scans(scans: &[Scan], reach: &[f64], tile: &TileSpec, cfg: &Config) -> (
                 })
                 .collect();
             if kept == 0 {
-                return (empty(), 0);
+                return (empty(), Vec::new(), 0);
             }
             (
                 Scan {
                     ranges_m: ranges,
                     ..empty()
                 },
+                dirs,
                 kept,
             )
         })
         .collect();
-    let beams = out.iter().map(|(_, k)| k).sum();
-    (out.into_iter().map(|(s, _)| s).collect(), beams)
+    let beams = out.iter().map(|(_, _, k)| k).sum();
+    let (scans, dirs) = out.into_iter().map(|(s, d, _)| (s, d)).unzip();
+    (scans, dirs, beams)
 }
 
 /// The points of `map` inside the box, scan spans kept (empty spans for scans without
@@ -373,16 +387,17 @@ pub fn run_tile(
     cfg: &Config,
 ) -> Result<TileResult> {
     let t0 = Instant::now();
-    let (tile_scans, beams) = tile_scans(scans, reach, tile, cfg);
+    let (tile_scans, dirs, beams) = tile_scans(scans, reach, tile, cfg);
     let margin_box = tile.grown(cfg.tiles_margin_m());
     let (map, dynamic_in_core) = if cfg.grid.enabled {
-        let f = crate::grid::filter_dynamic_on(&tile_scans, &cfg.grid, Some(tile.lattice_m))?;
+        let lattice = Some(tile.lattice_m);
+        let f = crate::grid::filter_dynamic_on(&tile_scans, &dirs, &cfg.grid, lattice, t0)?;
         let dynamic = f.removed.points.iter().filter(|p| tile.owns(p)).count() as u64;
         (f.map, dynamic)
     } else {
         (PointMap::from_scans(&tile_scans, |_, _| true), 0)
     };
-    drop(tile_scans);
+    drop((tile_scans, dirs));
     let map = points_in(&map, &margin_box);
     let core: Vec<[f32; 2]> = map
         .points

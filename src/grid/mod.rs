@@ -671,7 +671,7 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
 /// and the margin below the lowest ray end, so the lowest point lies at a cell centre,
 /// away from boundaries, and rounding never moves it out of the grid. `None` for scans
 /// without a ray. A tile's grid takes its map's origin as its lattice
-/// ([`filter_dynamic_on`]), so both share their cells.
+/// (`filter_dynamic_on`), so both share their cells.
 pub fn grid_origin(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 2]> {
     let b = extent(scans, &directions(scans), cfg)?;
     Some(origin_below(b, cfg, None))
@@ -1242,20 +1242,23 @@ fn stored_limit(got: u64, limit: u64) -> Error {
 /// `scans` and drops every return whose end cell is free with no occupied cell around it.
 /// Deterministic for any number of threads.
 pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
-    filter_dynamic_on(scans, cfg, None)
+    let t0 = Instant::now();
+    filter_dynamic_on(scans, &directions(scans), cfg, None, t0)
 }
 
 /// [`filter_dynamic`] on the cell lattice of the origin `lattice` (a whole map's
 /// [`grid_origin`]): a tile of the map ([`crate::tiles`]) classifies its returns with
-/// the map's own cells.
-pub fn filter_dynamic_on(
+/// the map's own cells. `dirs` are the beams' world-frame `(sin, cos)`, per scan and
+/// beam, as `Scan::beam_angle_in_world(i).sin_cos()` gives them (the tile computed
+/// them already); `t0` is when the stage started, for its time.
+pub(crate) fn filter_dynamic_on(
     scans: &[Scan],
+    dirs: &[Vec<(f64, f64)>],
     cfg: &GridConfig,
     lattice: Option<[f64; 2]>,
+    t0: Instant,
 ) -> Result<Filtered> {
-    let t0 = Instant::now();
-    let dirs = directions(scans);
-    let (grid, count_grids) = build_grid_with(scans, &dirs, cfg, lattice)?;
+    let (grid, count_grids) = build_grid_with(scans, dirs, cfg, lattice)?;
 
     // Step 6: classify every return, scans in parallel, collected in order. Cell states
     // first, then which cells have an occupied or a persistent cell within the
@@ -1277,7 +1280,7 @@ pub fn filter_dynamic_on(
     type PerScan = (Vec<bool>, Vec<Point2>, Vec<Point2>);
     let per_scan: Vec<PerScan> = scans
         .par_iter()
-        .zip(&dirs)
+        .zip(dirs)
         .map(|(scan, dirs)| {
             let mut out: PerScan = (Vec::with_capacity(dirs.len()), Vec::new(), Vec::new());
             for (i, &d) in dirs.iter().enumerate() {
