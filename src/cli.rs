@@ -1124,7 +1124,7 @@ fn stitch_tiles(args: &StitchArgs, plan: &crate::cluster::Plan, out_dir: &Path) 
         ..Default::default()
     };
     let out = with_threads(plan.config.threads, || {
-        crate::pipeline::finish_tiled(&results, load, &plan.config, size_m, timings, &|_, _| {})
+        crate::pipeline::finish_tiled(results, load, &plan.config, size_m, timings, &|_, _| {})
     })?;
     let b = outputs_args(plan.outputs, out_dir, args.quiet);
     write_outputs(&b, &plan.config, &input, out)?;

@@ -179,6 +179,36 @@ pub fn point_segment_distance_sq(p: &Point2, a: &Point2, b: &Point2) -> f64 {
     (ap - ab * t).norm_squared()
 }
 
+/// The parameters `[t0, t1]` of the part of the segment `a + t (b - a)`, `0 <= t <= 1`,
+/// inside the box `[x0, y0, x1, y1]` (Liang-Barsky); `None` when it misses the box.
+pub fn segment_in_box(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d.x, a.x - bx[0]),
+        (d.x, bx[2] - a.x),
+        (-d.y, a.y - bx[1]),
+        (d.y, bx[3] - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+            if t0 > t1 {
+                return None;
+            }
+        }
+    }
+    Some((t0, t1))
+}
+
 /// Weighted first and centred second moments of a 2-D point set.
 ///
 /// `weight` is the number of points for unit weights. All sums are centred on the

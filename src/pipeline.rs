@@ -120,7 +120,7 @@ pub fn run_observed(path: &Path, cfg: &Config, on_stage: StageObserver) -> Resul
     }
     let mut out = match (input, tiled) {
         (Input::Scans(scans), Some(size_m)) => {
-            run_tiled(&scans, load_stats, cfg, size_m, on_stage).map_err(|e| e.in_file(path))?
+            run_tiled(scans, load_stats, cfg, size_m, on_stage).map_err(|e| e.in_file(path))?
         }
         (input, _) => {
             run_input_observed(input, load_stats, cfg, on_stage).map_err(|e| e.in_file(path))?
@@ -280,11 +280,12 @@ pub fn run_input_observed(
     })
 }
 
-/// Builds the map of `scans` in tiles of `size_m` ([`crate::tiles`]): every tile in
-/// turn, then the stitch, then the per-point error over all tiles' points. The same
-/// bytes as `linemap plan` + `run-task` + `stitch`.
+/// Builds the map of `scans` in tiles of `size_m` ([`crate::tiles`]): every tile (as
+/// many at once as there are threads), then the stitch, then the per-point error over
+/// all tiles' points. The same bytes as `linemap plan` + `run-task` + `stitch`. The
+/// scans are dropped once the tiles are built.
 pub fn run_tiled(
-    scans: &[crate::scan::Scan],
+    scans: Vec<crate::scan::Scan>,
     load_stats: LoadStats,
     cfg: &Config,
     size_m: f64,
@@ -293,22 +294,20 @@ pub fn run_tiled(
     cfg.validate()?;
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
-    let tiles = crate::tiles::plan_tiles(scans, size_m, cfg)?;
-    let reach = crate::tiles::scan_reach(scans, cfg);
-    let mut results = Vec::with_capacity(tiles.len());
+    let tiles = crate::tiles::plan_tiles(&scans, size_m, cfg)?;
+    let reach = crate::tiles::scan_reach(&scans, cfg);
     crate::progress::start("tiles built", Some(tiles.len() as u64));
-    for tile in &tiles {
-        results.push(crate::tiles::run_tile(scans, &reach, tile, cfg)?);
-        crate::progress::advance(1);
-    }
+    let done = || crate::progress::advance_outer(1);
+    let results = crate::tiles::run_tiles(&scans, &reach, &tiles, cfg, &done)?;
+    drop((scans, reach));
     timings.extract = t0.elapsed().as_secs_f64();
     on_stage("tiles", timings.extract);
-    finish_tiled(&results, load_stats, cfg, size_m, timings, on_stage)
+    finish_tiled(results, load_stats, cfg, size_m, timings, on_stage)
 }
 
 /// The stitch and the report of a tiled build from its tiles' results (in tile order).
 pub fn finish_tiled(
-    results: &[crate::tiles::TileResult],
+    mut results: Vec<crate::tiles::TileResult>,
     load_stats: LoadStats,
     cfg: &Config,
     size_m: f64,
@@ -316,17 +315,18 @@ pub fn finish_tiled(
     on_stage: StageObserver,
 ) -> Result<Output> {
     let t = Instant::now();
-    let stitched = crate::tiles::stitch(results, cfg, size_m);
+    let stitched = crate::tiles::stitch(&mut results, cfg, size_m);
     timings.merge = t.elapsed().as_secs_f64();
     on_stage("stitch", timings.merge);
-    if stitched.map.points.is_empty() {
+    if results.iter().all(|r| r.points.is_empty()) {
         return Err(Error::EmptyInput {
             reason: "no points left after filtering".into(),
             path: load_stats.path.clone(),
         });
     }
     let t = Instant::now();
-    let error = crate::report::evaluate(&stitched.map.points, &stitched.segments, &cfg.report);
+    let error = crate::tiles::evaluate(&results, &stitched.segments, &cfg.report);
+    let map = crate::tiles::into_map(results);
     timings.evaluate = t.elapsed().as_secs_f64();
     on_stage("evaluate", timings.evaluate);
     timings.total = timings.extract + timings.merge + timings.evaluate;
@@ -342,7 +342,7 @@ pub fn finish_tiled(
         register: None,
         filter: None,
         tiles: Some(stitched.stats),
-        points: stitched.map.points.len() as u64,
+        points: map.points.len() as u64,
         method_stats,
         merge: stitched.merge,
         segments: SegmentStats::of(&stitched.segments),
@@ -352,7 +352,7 @@ pub fn finish_tiled(
     };
     Ok(Output {
         segments: stitched.segments,
-        map: stitched.map,
+        map,
         report,
         grid: None,
         removed: None,

@@ -7,7 +7,7 @@
 //! coarse grain (per epoch of scans, per 64 peaks, per round), from any thread; they
 //! never change a result.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, RwLock};
 
 /// Receives progress; implemented by the CLI's bar.
@@ -20,6 +20,9 @@ pub trait Sink: Send + Sync {
 
 static ACTIVE: AtomicBool = AtomicBool::new(false);
 static SINK: RwLock<Option<Arc<dyn Sink>>> = RwLock::new(None);
+/// How many [`nested`] calls are running: while any is, the stages inside report
+/// nothing (their counts would replace the outer one).
+static NESTED: AtomicUsize = AtomicUsize::new(0);
 
 /// Keeps a sink installed; dropping it removes the sink.
 #[must_use = "the sink is removed when the guard is dropped"]
@@ -57,11 +60,34 @@ fn with(f: impl FnOnce(&dyn Sink)) {
 
 /// A stage starts counting `what` (out of `total` when known).
 pub(crate) fn start(what: &'static str, total: Option<u64>) {
-    with(|s| s.start(what, total));
+    if NESTED.load(Ordering::Relaxed) == 0 {
+        with(|s| s.start(what, total));
+    }
 }
 
 /// `n` more are done.
 pub(crate) fn advance(n: u64) {
+    if NESTED.load(Ordering::Relaxed) == 0 {
+        with(|s| s.advance(n));
+    }
+}
+
+/// Runs `f`, whose stages report nothing: the caller counts the pieces `f` is made of
+/// with [`advance_outer`] (the tiles of a map, each a whole pipeline of stages).
+pub(crate) fn nested<R>(f: impl FnOnce() -> R) -> R {
+    struct Done;
+    impl Drop for Done {
+        fn drop(&mut self) {
+            NESTED.fetch_sub(1, Ordering::Relaxed);
+        }
+    }
+    NESTED.fetch_add(1, Ordering::Relaxed);
+    let _done = Done;
+    f()
+}
+
+/// `n` more of the outer count are done, inside [`nested`] too.
+pub(crate) fn advance_outer(n: u64) {
     with(|s| s.advance(n));
 }
 

@@ -70,16 +70,14 @@ pub fn nearest_segment_distances(
 /// Sack & Burgard's error of `segments` against `points`.
 pub fn evaluate(points: &[Point2], segments: &[Segment], cfg: &ReportConfig) -> ErrorStats {
     let d = nearest_segment_distances(points, segments, cfg.max_distance_m);
-    error_stats(&d, cfg.max_distance_m)
+    error_stats(d, cfg.max_distance_m)
 }
 
-/// Summarises point distances into [`ErrorStats`].
-pub fn error_stats(distances: &[f64], max_distance_m: f64) -> ErrorStats {
-    let mut within: Vec<f64> = distances
-        .iter()
-        .copied()
-        .filter(|d| *d <= max_distance_m)
-        .collect();
+/// Summarises point distances into [`ErrorStats`] (reordering them in place).
+pub fn error_stats(mut distances: Vec<f64>, max_distance_m: f64) -> ErrorStats {
+    let all = distances.len();
+    distances.retain(|d| *d <= max_distance_m);
+    let mut within = distances;
     let n = within.len();
     let mean = if n > 0 {
         within.iter().sum::<f64>() / n as f64
@@ -96,13 +94,9 @@ pub fn error_stats(distances: &[f64], max_distance_m: f64) -> ErrorStats {
     let median = quantile(0.5);
     let p95 = quantile(0.95);
     ErrorStats {
-        points: distances.len() as u64,
+        points: all as u64,
         points_within: n as u64,
-        fraction_within: if distances.is_empty() {
-            0.0
-        } else {
-            n as f64 / distances.len() as f64
-        },
+        fraction_within: if all == 0 { 0.0 } else { n as f64 / all as f64 },
         mean_m: mean,
         median_m: median,
         p95_m: p95,

@@ -5,13 +5,17 @@
 //! tasks, [`crate::cluster`]) cut the map into square tiles of side `M` on a grid aligned
 //! to multiples of `M`, and build each tile alone:
 //!
-//! 1. **Beams.** A tile takes every beam whose ray (sensor to end point, or to the
-//!    no-return clearing range) crosses its *filter box*: the tile grown by the margin
+//! 1. **Beams.** A tile takes every beam that counts in a cell of its *filter box* (its
+//!    free segment crosses the box or its return ends in it): the tile grown by the margin
 //!    and by the filter's neighbourhood ([`filter_pad_m`]); the other beams of each scan
 //!    become skipped readings (NaN), so scans, their order and the filter's epochs stay
 //!    those of the whole log. Every beam that touches a cell of the box is there, so the
 //!    hit and miss counts of the box's cells, per epoch too, are those of the whole log,
-//!    and a return ending within the margin is classified exactly as in the whole map.
+//!    and a return ending within the margin is classified as in the whole map. The rays
+//!    are cut to the box ([`crate::grid`]'s tile window), so a beam that crosses several
+//!    tiles is walked in each only where it lies in that tile's box. (A ray walked from
+//!    where it enters the box may, at a crossing that grazes a cell corner, step through
+//!    the other of the two cells beside that corner: rounding, once in millions of cells.)
 //! 2. **Filter, extract, merge** as the pipeline does ([`crate::pipeline`]), on the
 //!    static returns that end within the tile grown by the margin (`tile_margin_m`,
 //!    default 2 m): a wall crossing the tile's edge is extracted whole up to the margin.
@@ -27,9 +31,12 @@
 //! halves joined at a seam count the points of the overlap twice in their fitted line;
 //! the overlap is a margin's width, so this weighs a few per cent of a long wall's points.
 //!
-//! Determinism: tiles are numbered row by row from the lowest corner and built in that
-//! order (each one on the whole thread pool); the stitch merges them in that order. So
-//! `build --tile-size` and `plan` + `run-task` + `stitch` give the same bytes.
+//! Determinism: tiles are numbered row by row from the lowest corner; [`run_tiles`]
+//! builds as many at once as there are threads (a tile's filter parallelises over its
+//! epochs, and a tile's scans often fall in one or two of them) and keeps their results
+//! in that order; the stitch merges them in that order. Each tile's result does not
+//! depend on the threads, so `build --tile-size` and `plan` + `run-task` + `stitch` give
+//! the same bytes.
 
 use std::time::Instant;
 
@@ -140,7 +147,7 @@ pub struct TileResult {
     pub returns: u64,
     /// Of those, the ones the filter removed as dynamic.
     pub dynamic: u64,
-    /// Beams the tile took (those whose ray crosses its filter box).
+    /// Beams the tile took (those that count in a cell of its filter box).
     pub beams: u64,
     /// Segments before clipping.
     pub segments_extracted: usize,
@@ -208,50 +215,16 @@ fn check_size(size_m: f64, key: &str) -> Result<()> {
 
 /// How far past the margin the filter box reaches, metres: the classification reads the
 /// cells within `neighbourhood_cells` of a return's cell, and the evidence over time
-/// pools 3 x 3 cells, plus a cell for rounding.
+/// pools 3 x 3 cells, plus a cell for rounding and one for the cell a ray cut at the
+/// box's edge starts in.
 pub fn filter_pad_m(cfg: &Config) -> f64 {
-    (f64::from(cfg.grid.neighbourhood_cells.max(1)) + 2.0) * cfg.grid.resolution_m
-}
-
-/// The parameters `[t0, t1]` of the part of the segment `a + t (b - a)`, `0 <= t <= 1`,
-/// inside the box `[x0, y0, x1, y1]` (Liang-Barsky); `None` when it misses the box.
-fn inside(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
-    let d = b - a;
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [
-        (-d.x, a.x - bx[0]),
-        (d.x, bx[2] - a.x),
-        (-d.y, a.y - bx[1]),
-        (d.y, bx[3] - a.y),
-    ] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return None;
-            }
-        } else {
-            let t = q / p;
-            if p < 0.0 {
-                t0 = t0.max(t);
-            } else {
-                t1 = t1.min(t);
-            }
-            if t0 > t1 {
-                return None;
-            }
-        }
-    }
-    Some((t0, t1))
-}
-
-/// True when the segment `a -> b` meets the box (touching counts).
-fn crosses(a: Point2, b: Point2, bx: &[f64; 4]) -> bool {
-    inside(a, b, bx).is_some()
+    (f64::from(cfg.grid.neighbourhood_cells.max(1)) + 3.0) * cfg.grid.resolution_m
 }
 
 /// The part of the segment from `a` to `b` inside the box, as parameters `[t0, t1]`;
 /// `None` when it misses the box or only touches it.
 fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
-    inside(a, b, bx).filter(|(t0, t1)| t0 < t1)
+    crate::geom::segment_in_box(a, b, bx).filter(|(t0, t1)| t0 < t1)
 }
 
 /// How far each scan's rays reach from its sensor, metres: its longest return, or the
@@ -277,7 +250,7 @@ pub fn scan_reach(scans: &[Scan], cfg: &Config) -> Vec<f64> {
 /// Per scan and beam, the world-frame `(sin, cos)` of the beam.
 type Directions = Vec<Vec<(f64, f64)>>;
 
-/// The scans of `tile`: every beam whose ray crosses the filter box kept, the others
+/// The scans of `tile`: every beam that counts in the filter box kept, the others
 /// skipped (NaN); scans without such a beam keep no beams. `reach` is [`scan_reach`].
 /// Returns them, their beams' world-frame `(sin, cos)` (what the filter reads, computed
 /// here once) and the count of beams kept.
@@ -289,7 +262,6 @@ fn tile_scans(
 ) -> (Vec<Scan>, Directions, u64) {
     let pad = cfg.tiles_margin_m() + filter_pad_m(cfg);
     let bx = tile.grown(pad);
-    let clear = cfg.grid.no_return_clear_m;
     type Kept = (Scan, Vec<(f64, f64)>, u64);
     let out: Vec<Kept> = scans
         .par_iter()
@@ -318,16 +290,8 @@ fn tile_scans(
                 .ranges_m
                 .iter()
                 .zip(&dirs)
-                .map(|(&r, &(sin, cos))| {
-                    let reach = if r.is_finite() && r > 0.0 {
-                        f64::from(r)
-                    } else if r == crate::scan::NO_RETURN {
-                        clear
-                    } else {
-                        return f32::NAN;
-                    };
-                    let end = Point2::new(o.x + reach * cos, o.y + reach * sin);
-                    if crosses(o, end, &bx) {
+                .map(|(&r, &dir)| {
+                    if crate::grid::beam_meets([o.x, o.y], r, dir, &cfg.grid, &bx) {
                         kept += 1;
                         r
                     } else {
@@ -378,6 +342,57 @@ fn points_in(map: &PointMap, bx: &[f64; 4]) -> PointMap {
     out
 }
 
+/// Builds every tile of `tiles` ([`run_tile`]), as many at once as the thread pool has
+/// threads, and returns their results in tile order (or the first tile's error, in tile
+/// order). `done` is called as each tile ends. At most one tile per thread is in flight,
+/// so memory holds that many tiles' grids and points.
+pub fn run_tiles(
+    scans: &[Scan],
+    reach: &[f64],
+    tiles: &[TileSpec],
+    cfg: &Config,
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<TileResult>> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<Result<TileResult>>>> =
+        tiles.iter().map(|_| Mutex::new(None)).collect();
+    let lanes = rayon::current_num_threads().clamp(1, tiles.len().max(1));
+    // The tiles' own stages (filter, extraction) report no progress: the count is tiles.
+    crate::progress::nested(|| {
+        rayon::scope(|s| {
+            for _ in 0..lanes {
+                s.spawn(|_| {
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(tile) = tiles.get(k) else { break };
+                        let r = run_tile(scans, reach, tile, cfg);
+                        let failed = r.is_err();
+                        if let Ok(mut slot) = slots[k].lock() {
+                            *slot = Some(r);
+                        }
+                        done();
+                        if failed {
+                            // Later tiles are not needed: the first error in tile order
+                            // is one of those already taken.
+                            next.store(tiles.len(), Ordering::Relaxed);
+                        }
+                    }
+                });
+            }
+        })
+    });
+    let mut out = Vec::with_capacity(tiles.len());
+    for slot in slots {
+        match slot.into_inner().ok().flatten() {
+            Some(r) => out.push(r?),
+            None => unreachable!("a tile before the first failed one was not built"),
+        }
+    }
+    Ok(out)
+}
+
 /// Builds one tile of the map of `scans` (see the module docs); `reach` is
 /// [`scan_reach`] of the scans (computed once for all tiles of a map).
 pub fn run_tile(
@@ -390,8 +405,11 @@ pub fn run_tile(
     let (tile_scans, dirs, beams) = tile_scans(scans, reach, tile, cfg);
     let margin_box = tile.grown(cfg.tiles_margin_m());
     let (map, dynamic_in_core) = if cfg.grid.enabled {
-        let lattice = Some(tile.lattice_m);
-        let f = crate::grid::filter_dynamic_on(&tile_scans, &dirs, &cfg.grid, lattice, t0)?;
+        let window = crate::grid::Window {
+            lattice: tile.lattice_m,
+            clip: tile.grown(cfg.tiles_margin_m() + filter_pad_m(cfg)),
+        };
+        let f = crate::grid::filter_dynamic_on(&tile_scans, &dirs, &cfg.grid, Some(&window), t0)?;
         let dynamic = f.removed.points.iter().filter(|p| tile.owns(p)).count() as u64;
         (f.map, dynamic)
     } else {
@@ -399,6 +417,7 @@ pub fn run_tile(
     };
     drop((tile_scans, dirs));
     let map = points_in(&map, &margin_box);
+
     let core: Vec<[f32; 2]> = map
         .points
         .iter()
@@ -449,8 +468,6 @@ fn clip_segment(mut s: Segment, bx: &[f64; 4]) -> Option<Segment> {
 pub struct Stitched {
     /// The final segments, sorted as the pipeline sorts them.
     pub segments: Vec<Segment>,
-    /// All cores' points (world frame), tile by tile.
-    pub map: PointMap,
     /// What the final merge did.
     pub merge: crate::merge::MergeStats,
     /// The tiles' figures.
@@ -480,24 +497,20 @@ pub struct TileStats {
     pub slowest_tile_s: f64,
 }
 
-/// Stitches the tiles' results (in tile order) into one map: their segments through the
-/// merge and extend step, their points into one map.
-pub fn stitch(results: &[TileResult], cfg: &Config, size_m: f64) -> Stitched {
+/// Stitches the tiles' results (in tile order) into one map's segments: their segments
+/// (taken out of the results) through the merge and extend step. The points stay in
+/// the results, for [`evaluate`] and [`into_map`].
+pub fn stitch(results: &mut [TileResult], cfg: &Config, size_m: f64) -> Stitched {
     let segments: Vec<Segment> = results
-        .iter()
-        .flat_map(|r| r.segments.iter().cloned())
+        .iter_mut()
+        .flat_map(|r| std::mem::take(&mut r.segments))
         .collect();
     let clipped = segments.len();
     let (segments, merge) = crate::merge::merge_and_extend(segments, &cfg.merge);
-    let map = PointMap {
-        points: results.iter().flat_map(|r| r.world_points()).collect(),
-        scans: Vec::new(),
-    };
     let returns: u64 = results.iter().map(|r| r.returns).sum();
     let dynamic: u64 = results.iter().map(|r| r.dynamic).sum();
     Stitched {
         segments,
-        map,
         merge,
         stats: TileStats {
             size_m,
@@ -514,6 +527,39 @@ pub fn stitch(results: &[TileResult], cfg: &Config, size_m: f64) -> Stitched {
             segments_clipped: clipped,
             slowest_tile_s: results.iter().map(|r| r.time_s).fold(0.0, f64::max),
         },
+    }
+}
+
+/// The per-point error ([`crate::report::evaluate`]) of `segments` over all tiles'
+/// core points, read from their `f32` offsets: the same figures as over the map of
+/// [`into_map`], without holding both.
+pub fn evaluate(
+    results: &[TileResult],
+    segments: &[Segment],
+    cfg: &crate::report::ReportConfig,
+) -> crate::report::ErrorStats {
+    let grid = crate::segment_index::SegmentGrid::new(segments, cfg.max_distance_m);
+    let mut d = Vec::with_capacity(results.iter().map(|r| r.points.len()).sum());
+    for r in results {
+        let (x0, y0) = (r.tile.core[0], r.tile.core[1]);
+        d.par_extend(r.points.par_iter().with_min_len(4096).map(|p| {
+            let q = Point2::new(x0 + f64::from(p[0]), y0 + f64::from(p[1]));
+            grid.nearest(&q).map_or(f64::INFINITY, |(_, d)| d)
+        }));
+    }
+    crate::report::error_stats(d, cfg.max_distance_m)
+}
+
+/// All tiles' core points in one map (world frame, tile by tile); each tile's `f32`
+/// points are freed as soon as they are copied.
+pub fn into_map(results: Vec<TileResult>) -> PointMap {
+    let mut points = Vec::with_capacity(results.iter().map(|r| r.points.len()).sum());
+    for r in results {
+        points.extend(r.world_points());
+    }
+    PointMap {
+        points,
+        scans: Vec::new(),
     }
 }
 
@@ -576,10 +622,10 @@ mod tests {
         let bx = [0.0, 0.0, 10.0, 10.0];
         let (a, b) = (Point2::new(-5.0, 5.0), Point2::new(15.0, 5.0));
         assert_eq!(clip(a, b, &bx), Some((0.25, 0.75)));
-        assert!(crosses(a, b, &bx));
+        assert!(crate::geom::segment_in_box(a, b, &bx).is_some());
         let (c, d) = (Point2::new(-5.0, 11.0), Point2::new(15.0, 11.0));
         assert_eq!(clip(c, d, &bx), None);
-        assert!(!crosses(c, d, &bx));
+        assert!(crate::geom::segment_in_box(c, d, &bx).is_none());
         // Inside whole.
         let (e, f) = (Point2::new(1.0, 1.0), Point2::new(2.0, 3.0));
         assert_eq!(clip(e, f, &bx), Some((0.0, 1.0)));

@@ -291,3 +291,34 @@ fn grid_outputs_of_a_tiled_map_are_refused() {
     }
     assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 0);
 }
+
+/// Tiles are built as many at once as there are threads, each filtered with its rays cut
+/// to its box: the map's bytes do not depend on the thread count.
+#[test]
+fn tiles_built_at_once_give_the_bytes_of_one_thread() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let log = repo("data/hall.log.gz");
+    let log = log.to_str().expect("utf-8 path");
+    let mut maps = Vec::new();
+    for threads in ["1", "2", "3"] {
+        let out = dir.path().join(threads);
+        let out_s = out.to_str().expect("utf-8");
+        let r = linemap(&[
+            "build",
+            log,
+            "--tile-size",
+            "6",
+            "--threads",
+            threads,
+            "-q",
+            "--out-dir",
+            out_s,
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        maps.push(std::fs::read(out.join("hall.incremental.lines.json")).expect("map"));
+    }
+    assert!(
+        maps[0] == maps[1] && maps[1] == maps[2],
+        "maps differ by threads"
+    );
+}

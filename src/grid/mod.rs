@@ -588,7 +588,12 @@ fn directions(scans: &[Scan]) -> Vec<Vec<(f64, f64)>> {
 fn ray(scan: &Scan, i: usize, dir: (f64, f64), cfg: &GridConfig) -> Option<Ray> {
     let r = *scan.ranges_m.get(i)?;
     let p = &scan.world_from_sensor;
-    let origin = [p.x_m, p.y_m];
+    ray_from([p.x_m, p.y_m], r, dir, cfg)
+}
+
+/// The ray of a reading `r` taken at `origin` in direction `dir` (see [`ray`]).
+#[inline]
+fn ray_from(origin: [f64; 2], r: f32, dir: (f64, f64), cfg: &GridConfig) -> Option<Ray> {
     let (s, c) = dir;
     if !(origin[0].is_finite() && origin[1].is_finite() && s.is_finite()) {
         return None;
@@ -614,8 +619,85 @@ fn ray(scan: &Scan, i: usize, dir: (f64, f64), cfg: &GridConfig) -> Option<Ray> 
     }
 }
 
+/// True when the reading `r` taken at `origin` in direction `dir` counts in a cell of
+/// the box `bx` (its free segment crosses it or its hit lies in it): the beams a tile's
+/// [`Window`] needs.
+pub(crate) fn beam_meets(
+    origin: [f64; 2],
+    r: f32,
+    dir: (f64, f64),
+    cfg: &GridConfig,
+    bx: &[f64; 4],
+) -> bool {
+    ray_from(origin, r, dir, cfg).is_some_and(|ray| clip_ray(ray, bx).is_some())
+}
+
+/// Where a tile's grid lies ([`filter_dynamic_on`]): on the cell lattice of the whole
+/// map's grid, its rays cut to the tile's filter box. Every cell of the box is counted
+/// as the whole map's grid counts it, and no beam is walked outside it, so a beam
+/// crossing several tiles costs each only its stretch inside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Window {
+    /// The whole map's grid origin ([`grid_origin`]).
+    pub lattice: [f64; 2],
+    /// The box `[x0, y0, x1, y1]` the rays are cut to, metres.
+    pub clip: [f64; 4],
+}
+
+/// `r` cut to the box: the part of its free segment inside (walked from where it
+/// enters), its hit when inside; `None` when nothing of it is inside.
+fn clip_ray(r: Ray, bx: &[f64; 4]) -> Option<Ray> {
+    let inside = |p: &[f64; 2]| p[0] >= bx[0] && p[0] <= bx[2] && p[1] >= bx[1] && p[1] <= bx[3];
+    let hit = r.hit.filter(inside);
+    let free = r.free_end.and_then(|e| {
+        let (a, b) = (
+            Point2::new(r.origin[0], r.origin[1]),
+            Point2::new(e[0], e[1]),
+        );
+        let (t0, t1) = crate::geom::segment_in_box(a, b, bx)?;
+        let at = |t: f64| [a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)];
+        let start = if t0 > 0.0 { at(t0) } else { r.origin };
+        let end = if t1 < 1.0 { at(t1) } else { e };
+        Some((start, end))
+    });
+    match (free, hit) {
+        (Some((a, b)), hit) => Some(Ray {
+            origin: a,
+            free_end: Some(b),
+            hit,
+        }),
+        (None, Some(p)) => Some(Ray {
+            origin: p,
+            free_end: None,
+            hit: Some(p),
+        }),
+        (None, None) => None,
+    }
+}
+
+/// [`ray`], cut to the window's box when there is one.
+#[inline]
+fn ray_in(
+    scan: &Scan,
+    i: usize,
+    dir: (f64, f64),
+    cfg: &GridConfig,
+    window: Option<&Window>,
+) -> Option<Ray> {
+    let r = ray(scan, i, dir, cfg)?;
+    match window {
+        None => Some(r),
+        Some(w) => clip_ray(r, &w.clip),
+    }
+}
+
 /// Bounding box `[min_x, min_y, max_x, max_y]` of all rays (step 2); `None` when empty.
-fn extent(scans: &[Scan], dirs: &[Vec<(f64, f64)>], cfg: &GridConfig) -> Option<[f64; 4]> {
+fn extent(
+    scans: &[Scan],
+    dirs: &[Vec<(f64, f64)>],
+    cfg: &GridConfig,
+    window: Option<&Window>,
+) -> Option<[f64; 4]> {
     let grow = |b: &mut [f64; 4], p: [f64; 2]| {
         b[0] = b[0].min(p[0]);
         b[1] = b[1].min(p[1]);
@@ -635,7 +717,7 @@ fn extent(scans: &[Scan], dirs: &[Vec<(f64, f64)>], cfg: &GridConfig) -> Option<
         .map(|(scan, dirs)| {
             let mut b = empty;
             for (i, &d) in dirs.iter().enumerate() {
-                if let Some(r) = ray(scan, i, d, cfg) {
+                if let Some(r) = ray_in(scan, i, d, cfg, window) {
                     grow(&mut b, r.origin);
                     if let Some(p) = r.free_end {
                         grow(&mut b, p);
@@ -664,7 +746,7 @@ fn extent(scans: &[Scan], dirs: &[Vec<(f64, f64)>], cfg: &GridConfig) -> Option<
 /// Builds the occupancy grid of `scans` (steps 1-5); also returns the number of count
 /// grids used.
 pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, usize)> {
-    build_grid_with(scans, &directions(scans), cfg, None)
+    build_grid_on(scans, &directions(scans), cfg, None, None)
 }
 
 /// The origin (lower-left corner of cell (0, 0)) the grid of `scans` has: half a cell
@@ -673,7 +755,18 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
 /// without a ray. A tile's grid takes its map's origin as its lattice
 /// (`filter_dynamic_on`), so both share their cells.
 pub fn grid_origin(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 2]> {
-    let b = extent(scans, &directions(scans), cfg)?;
+    // Scan by scan, so the directions of a campus's beams are never all held at once.
+    let b = scans
+        .par_chunks(1024)
+        .filter_map(|chunk| extent(chunk, &directions(chunk), cfg, None))
+        .reduce_with(|a, b| {
+            [
+                a[0].min(b[0]),
+                a[1].min(b[1]),
+                a[2].max(b[2]),
+                a[3].max(b[3]),
+            ]
+        })?;
     Some(origin_below(b, cfg, None))
 }
 
@@ -692,31 +785,21 @@ fn origin_below(b: [f64; 4], cfg: &GridConfig, lattice: Option<[f64; 2]>) -> [f6
     }
 }
 
-/// [`build_grid`] with the beams' directions at hand, on the cell lattice of `lattice`
-/// when given.
-fn build_grid_with(
-    scans: &[Scan],
-    dirs: &[Vec<(f64, f64)>],
-    cfg: &GridConfig,
-    lattice: Option<[f64; 2]>,
-) -> Result<(OccupancyGrid, usize)> {
-    build_grid_on(scans, dirs, cfg, lattice, None)
-}
-
-/// [`build_grid_with`], with the misses counted densely (`Some(true)`), on the stored
-/// blocks (`Some(false)`) or as step 3b chooses (`None`); the tests compare the two.
+/// [`build_grid`] with the beams' directions at hand, in a tile's window when given,
+/// with the misses counted densely (`Some(true)`), on the stored blocks (`Some(false)`)
+/// or as step 3b chooses (`None`); the tests compare the two.
 fn build_grid_on(
     scans: &[Scan],
     dirs: &[Vec<(f64, f64)>],
     cfg: &GridConfig,
-    lattice: Option<[f64; 2]>,
+    window: Option<&Window>,
     dense_misses: Option<bool>,
 ) -> Result<(OccupancyGrid, usize)> {
     cfg.validate()?;
     let res = cfg.resolution_m;
     let margin = f64::from(cfg.neighbourhood_cells) + 1.0;
-    let b = extent(scans, dirs, cfg).unwrap_or([0.0; 4]);
-    let origin_m = origin_below(b, cfg, lattice);
+    let b = extent(scans, dirs, cfg, window).unwrap_or([0.0; 4]);
+    let origin_m = origin_below(b, cfg, window.map(|w| w.lattice));
     let w = ((b[2] - origin_m[0]) / res).floor() + 1.0 + margin;
     let h = ((b[3] - origin_m[1]) / res).floor() + 1.0 + margin;
     let cells_f = w * h;
@@ -792,7 +875,7 @@ fn build_grid_on(
                 let range = epoch_start(e)..epoch_start(e + 1);
                 for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range.clone()]) {
                     for (i, &d) in dirs.iter().enumerate() {
-                        if let Some(p) = ray(scan, i, d, cfg).and_then(|r| r.hit) {
+                        if let Some(p) = ray_in(scan, i, d, cfg, window).and_then(|r| r.hit) {
                             let (ci, cj) = hit_cell(p);
                             hits.add(ci, cj);
                         }
@@ -828,6 +911,7 @@ fn build_grid_on(
         scans,
         dirs,
         cfg,
+        window,
         chunk_epochs: &chunk_epochs,
         epoch_start: &epoch_start,
         hit_coords: &hit_coords,
@@ -878,7 +962,7 @@ fn build_grid_on(
                 let range = epoch_start(es.start)..epoch_start(es.end);
                 for (scan, dirs) in scans[range.clone()].iter().zip(&dirs[range]) {
                     for (i, &d) in dirs.iter().enumerate() {
-                        if let Some(r) = ray(scan, i, d, cfg)
+                        if let Some(r) = ray_in(scan, i, d, cfg, window)
                             && let Some(e) = r.free_end
                         {
                             blocks::mark_ray(
@@ -1112,6 +1196,7 @@ struct MissPass<'a> {
     scans: &'a [Scan],
     dirs: &'a [Vec<(f64, f64)>],
     cfg: &'a GridConfig,
+    window: Option<&'a Window>,
     chunk_epochs: &'a [std::ops::Range<usize>],
     epoch_start: &'a (dyn Fn(usize) -> usize + Sync),
     hit_coords: &'a [(usize, usize)],
@@ -1146,7 +1231,7 @@ impl MissPass<'_> {
                     let scans = self.scans[range.clone()].iter();
                     for (scan, dirs) in scans.zip(&self.dirs[range.clone()]) {
                         for (i, &d) in dirs.iter().enumerate() {
-                            let Some(r) = ray(scan, i, d, self.cfg) else {
+                            let Some(r) = ray_in(scan, i, d, self.cfg, self.window) else {
                                 continue;
                             };
                             if let Some(e) = r.free_end {
@@ -1246,19 +1331,20 @@ pub fn filter_dynamic(scans: &[Scan], cfg: &GridConfig) -> Result<Filtered> {
     filter_dynamic_on(scans, &directions(scans), cfg, None, t0)
 }
 
-/// [`filter_dynamic`] on the cell lattice of the origin `lattice` (a whole map's
-/// [`grid_origin`]): a tile of the map ([`crate::tiles`]) classifies its returns with
-/// the map's own cells. `dirs` are the beams' world-frame `(sin, cos)`, per scan and
+/// [`filter_dynamic`] in a tile's [`Window`] when given: a tile of the map
+/// ([`crate::tiles`]) classifies its returns with the map's own cells, counted as the
+/// whole map counts them within the window's box. Returns outside the box are not
+/// judged (kept); the tile keeps only points well inside it. `dirs` are the beams' world-frame `(sin, cos)`, per scan and
 /// beam, as `Scan::beam_angle_in_world(i).sin_cos()` gives them (the tile computed
 /// them already); `t0` is when the stage started, for its time.
 pub(crate) fn filter_dynamic_on(
     scans: &[Scan],
     dirs: &[Vec<(f64, f64)>],
     cfg: &GridConfig,
-    lattice: Option<[f64; 2]>,
+    window: Option<&Window>,
     t0: Instant,
 ) -> Result<Filtered> {
-    let (grid, count_grids) = build_grid_with(scans, dirs, cfg, lattice)?;
+    let (grid, count_grids) = build_grid_on(scans, dirs, cfg, window, None)?;
 
     // Step 6: classify every return, scans in parallel, collected in order. Cell states
     // first, then which cells have an occupied or a persistent cell within the
