@@ -590,8 +590,8 @@ pub fn run_task(plan_path: &Path, plan: &Plan, k: usize, build: BuildLog) -> Res
                     path: plan_path.to_path_buf(),
                 });
             };
-            let reach = crate::tiles::scan_reach(&scans, &plan.config);
-            let tile_result = crate::tiles::run_tile(&scans, &reach, tile, &plan.config)?;
+            let boxes = crate::tiles::scan_boxes(&scans, &plan.config);
+            let tile_result = crate::tiles::run_tile(&scans, &boxes, tile, &plan.config)?;
             let mut set = OutputSet::new(&dir)?;
             set.stage(
                 TILE_POINTS,

@@ -295,11 +295,11 @@ pub fn run_tiled(
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
     let tiles = crate::tiles::plan_tiles(&scans, size_m, cfg)?;
-    let reach = crate::tiles::scan_reach(&scans, cfg);
+    let boxes = crate::tiles::scan_boxes(&scans, cfg);
     crate::progress::start("tiles built", Some(tiles.len() as u64));
     let done = || crate::progress::advance_outer(1);
-    let results = crate::tiles::run_tiles(&scans, &reach, &tiles, cfg, &done)?;
-    drop((scans, reach));
+    let results = crate::tiles::run_tiles(&scans, &boxes, &tiles, cfg, &done)?;
+    drop((scans, boxes));
     timings.extract = t0.elapsed().as_secs_f64();
     on_stage("tiles", timings.extract);
     finish_tiled(results, load_stats, cfg, size_m, timings, on_stage)

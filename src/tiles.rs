@@ -227,23 +227,12 @@ fn clip(a: Point2, b: Point2, bx: &[f64; 4]) -> Option<(f64, f64)> {
     crate::geom::segment_in_box(a, b, bx).filter(|(t0, t1)| t0 < t1)
 }
 
-/// How far each scan's rays reach from its sensor, metres: its longest return, or the
-/// no-return clearing range when longer (0 for a scan with neither). A tile looks at the
-/// beams of a scan only when this circle meets it.
-pub fn scan_reach(scans: &[Scan], cfg: &Config) -> Vec<f64> {
+/// Each scan's ray box ([`crate::grid::ray_box`]): a tile looks at the beams of a scan
+/// only when this box meets the tile's filter box. Computed once for all tiles of a map.
+pub fn scan_boxes(scans: &[Scan], cfg: &Config) -> Vec<Option<[f64; 4]>> {
     scans
         .par_iter()
-        .map(|s| {
-            s.ranges_m.iter().fold(0.0f64, |m, &r| {
-                if r.is_finite() && r > 0.0 {
-                    m.max(f64::from(r))
-                } else if r == crate::scan::NO_RETURN {
-                    m.max(cfg.grid.no_return_clear_m)
-                } else {
-                    m
-                }
-            })
-        })
+        .map(|s| crate::grid::ray_box(s, &cfg.grid))
         .collect()
 }
 
@@ -251,12 +240,12 @@ pub fn scan_reach(scans: &[Scan], cfg: &Config) -> Vec<f64> {
 type Directions = Vec<Vec<(f64, f64)>>;
 
 /// The scans of `tile`: every beam that counts in the filter box kept, the others
-/// skipped (NaN); scans without such a beam keep no beams. `reach` is [`scan_reach`].
+/// skipped (NaN); scans without such a beam keep no beams. `boxes` is [`scan_boxes`].
 /// Returns them, their beams' world-frame `(sin, cos)` (what the filter reads, computed
 /// here once) and the count of beams kept.
 fn tile_scans(
     scans: &[Scan],
-    reach: &[f64],
+    boxes: &[Option<[f64; 4]>],
     tile: &TileSpec,
     cfg: &Config,
 ) -> (Vec<Scan>, Directions, u64) {
@@ -265,8 +254,8 @@ fn tile_scans(
     type Kept = (Scan, Vec<(f64, f64)>, u64);
     let out: Vec<Kept> = scans
         .par_iter()
-        .zip(reach)
-        .map(|(s, &reach)| {
+        .zip(boxes)
+        .map(|(s, sb)| {
             let o = s.world_from_sensor.origin();
             let empty = || Scan {
                 stamp_s: s.stamp_s,
@@ -275,10 +264,8 @@ fn tile_scans(
                 angle_increment_rad: s.angle_increment_rad,
                 ranges_m: Vec::new(),
             };
-            let near = o.x + reach >= bx[0]
-                && o.x - reach <= bx[2]
-                && o.y + reach >= bx[1]
-                && o.y - reach <= bx[3];
+            let near = sb
+                .is_some_and(|b| b[0] <= bx[2] && b[2] >= bx[0] && b[1] <= bx[3] && b[3] >= bx[1]);
             if !near {
                 return (empty(), Vec::new(), 0);
             }
@@ -348,7 +335,7 @@ fn points_in(map: &PointMap, bx: &[f64; 4]) -> PointMap {
 /// so memory holds that many tiles' grids and points.
 pub fn run_tiles(
     scans: &[Scan],
-    reach: &[f64],
+    boxes: &[Option<[f64; 4]>],
     tiles: &[TileSpec],
     cfg: &Config,
     done: &(dyn Fn() + Sync),
@@ -367,7 +354,7 @@ pub fn run_tiles(
                     loop {
                         let k = next.fetch_add(1, Ordering::Relaxed);
                         let Some(tile) = tiles.get(k) else { break };
-                        let r = run_tile(scans, reach, tile, cfg);
+                        let r = run_tile(scans, boxes, tile, cfg);
                         let failed = r.is_err();
                         if let Ok(mut slot) = slots[k].lock() {
                             *slot = Some(r);
@@ -393,16 +380,16 @@ pub fn run_tiles(
     Ok(out)
 }
 
-/// Builds one tile of the map of `scans` (see the module docs); `reach` is
-/// [`scan_reach`] of the scans (computed once for all tiles of a map).
+/// Builds one tile of the map of `scans` (see the module docs); `boxes` is
+/// [`scan_boxes`] of the scans (computed once for all tiles of a map).
 pub fn run_tile(
     scans: &[Scan],
-    reach: &[f64],
+    boxes: &[Option<[f64; 4]>],
     tile: &TileSpec,
     cfg: &Config,
 ) -> Result<TileResult> {
     let t0 = Instant::now();
-    let (tile_scans, dirs, beams) = tile_scans(scans, reach, tile, cfg);
+    let (tile_scans, dirs, beams) = tile_scans(scans, boxes, tile, cfg);
     let margin_box = tile.grown(cfg.tiles_margin_m());
     let (map, dynamic_in_core) = if cfg.grid.enabled {
         let window = crate::grid::Window {

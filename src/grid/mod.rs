@@ -698,48 +698,68 @@ fn extent(
     cfg: &GridConfig,
     window: Option<&Window>,
 ) -> Option<[f64; 4]> {
+    // min/max are exact and order-independent, so the parallel reduction is deterministic.
+    let b = scans
+        .par_iter()
+        .zip(dirs)
+        .map(|(scan, dirs)| scan_box(scan, dirs.iter().copied(), cfg, window))
+        .reduce(|| NO_BOX, box_union);
+    (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
+}
+
+/// The box of no point: the identity of [`box_union`].
+const NO_BOX: [f64; 4] = [
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+];
+
+/// The smallest box holding both boxes `[min_x, min_y, max_x, max_y]`.
+fn box_union(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[2].max(b[2]),
+        a[3].max(b[3]),
+    ]
+}
+
+/// Bounding box of one scan's rays (origin, free segment end and hit of each), its
+/// beams' directions in order; [`NO_BOX`] when it has none.
+fn scan_box(
+    scan: &Scan,
+    dirs: impl Iterator<Item = (f64, f64)>,
+    cfg: &GridConfig,
+    window: Option<&Window>,
+) -> [f64; 4] {
     let grow = |b: &mut [f64; 4], p: [f64; 2]| {
         b[0] = b[0].min(p[0]);
         b[1] = b[1].min(p[1]);
         b[2] = b[2].max(p[0]);
         b[3] = b[3].max(p[1]);
     };
-    let empty = [
-        f64::INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    // min/max are exact and order-independent, so the parallel reduction is deterministic.
-    let b = scans
-        .par_iter()
-        .zip(dirs)
-        .map(|(scan, dirs)| {
-            let mut b = empty;
-            for (i, &d) in dirs.iter().enumerate() {
-                if let Some(r) = ray_in(scan, i, d, cfg, window) {
-                    grow(&mut b, r.origin);
-                    if let Some(p) = r.free_end {
-                        grow(&mut b, p);
-                    }
-                    if let Some(p) = r.hit {
-                        grow(&mut b, p);
-                    }
-                }
+    let mut b = NO_BOX;
+    for (i, d) in dirs.enumerate() {
+        if let Some(r) = ray_in(scan, i, d, cfg, window) {
+            grow(&mut b, r.origin);
+            if let Some(p) = r.free_end {
+                grow(&mut b, p);
             }
-            b
-        })
-        .reduce(
-            || empty,
-            |a, b| {
-                [
-                    a[0].min(b[0]),
-                    a[1].min(b[1]),
-                    a[2].max(b[2]),
-                    a[3].max(b[3]),
-                ]
-            },
-        );
+            if let Some(p) = r.hit {
+                grow(&mut b, p);
+            }
+        }
+    }
+    b
+}
+
+/// The bounding box `[min_x, min_y, max_x, max_y]` of the rays of `scan` as the filter
+/// counts them (sensor, free segment ends, hits); `None` when it has none. Every cell
+/// the scan's beams count in lies in it.
+pub fn ray_box(scan: &Scan, cfg: &GridConfig) -> Option<[f64; 4]> {
+    let dirs = (0..scan.ranges_m.len()).map(|i| scan.beam_angle_in_world(i).sin_cos());
+    let b = scan_box(scan, dirs, cfg, None);
     (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
 }
 
@@ -757,16 +777,9 @@ pub fn build_grid(scans: &[Scan], cfg: &GridConfig) -> Result<(OccupancyGrid, us
 pub fn grid_origin(scans: &[Scan], cfg: &GridConfig) -> Option<[f64; 2]> {
     // Scan by scan, so the directions of a campus's beams are never all held at once.
     let b = scans
-        .par_chunks(1024)
-        .filter_map(|chunk| extent(chunk, &directions(chunk), cfg, None))
-        .reduce_with(|a, b| {
-            [
-                a[0].min(b[0]),
-                a[1].min(b[1]),
-                a[2].max(b[2]),
-                a[3].max(b[3]),
-            ]
-        })?;
+        .par_iter()
+        .filter_map(|s| ray_box(s, cfg))
+        .reduce_with(box_union)?;
     Some(origin_below(b, cfg, None))
 }
 
