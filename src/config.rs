@@ -238,6 +238,13 @@ impl Config {
         )?;
         check("merge.extend_m", "m", m.extend_m, m.extend_m >= 0.0, ">= 0")?;
         check(
+            "merge.max_trim_m",
+            "m",
+            m.max_trim_m,
+            m.max_trim_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
             "merge.min_corner_deg",
             "degrees",
             m.min_corner_deg,

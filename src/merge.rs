@@ -13,6 +13,11 @@
 //!   neighbour's extent.
 //! - `min_corner_deg` (default 30): only lines meeting at this angle or more form a corner
 //!   (nearly parallel lines intersect far away).
+//! - `max_trim_m` (default 0.03): an end point moves inwards (a trim) by at most this
+//!   much. A segment's end points are the extremes of its own points, so a longer trim
+//!   would cut off a stretch of wall its points show: a wall that runs on past a jamb,
+//!   a cupboard side or a pilaster. Within it, the few millimetres by which a wall's
+//!   noisy points overshoot a true corner are trimmed.
 //! - `view_distance_m` (default 0.10): for methods whose segments do not come from one scan
 //!   (offline, EM), each point this close to a segment tells from where it was seen
 //!   ([`observe`]).
@@ -30,7 +35,8 @@
 //! Extend: every end point's move is computed against the merged segments as they are,
 //! then all moves are applied at once, so the result does not depend on order. An end
 //! point only moves along its own line, so lines (and the error figure's fits) are
-//! unchanged; segments grow into corners and overshoots past a corner are trimmed.
+//! unchanged; segments grow into corners, and ends past a corner are trimmed only by
+//! the noise of their points (`max_trim_m`), never below what their points show.
 
 use serde::{Deserialize, Serialize};
 
@@ -57,6 +63,8 @@ pub struct MergeConfig {
     pub extend_m: f64,
     /// Smallest angle between lines that meet in a corner, degrees. Default 30.
     pub min_corner_deg: f64,
+    /// Largest inward move of an end point (a trim at a corner), metres. Default 0.03.
+    pub max_trim_m: f64,
     /// Noise floor of the refitted covariance, metres. Default 0.01.
     pub sigma_floor_m: f64,
     /// Points this close to a segment tell from where it was seen (offline and EM,
@@ -77,6 +85,7 @@ impl Default for MergeConfig {
             extend: true,
             extend_m: 0.30,
             min_corner_deg: 30.0,
+            max_trim_m: 0.03,
             sigma_floor_m: 0.01,
             view_distance_m: 0.10,
         }
@@ -378,9 +387,14 @@ fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
                 if d > cfg.extend_m || o.distance(&x) > cfg.extend_m {
                     continue;
                 }
-                // The move must not flip the segment or eat most of it.
+                // The move must not flip the segment or eat most of it, nor cut off more
+                // than the noise of its own points.
                 let other_end = if at_start { s.end } else { s.start };
                 if (x - other_end).norm() < 0.5 * s.length() {
+                    continue;
+                }
+                let outward = (e - other_end).normalize();
+                if (x - e).dot(&outward) < -cfg.max_trim_m {
                     continue;
                 }
                 if best.is_none_or(|(bd, _)| d < bd) {
@@ -456,6 +470,38 @@ mod tests {
         for (a, b) in once.iter().zip(&twice) {
             assert!((a.start - b.start).norm() < 1e-9 && (a.end - b.end).norm() < 1e-9);
         }
+    }
+
+    /// A wall running 0.2 m past a perpendicular face (a jamb): the face grows down to
+    /// the wall, and the wall keeps the 0.2 m its points show (it used to be cut at the
+    /// face).
+    #[test]
+    fn a_wall_past_a_jamb_is_not_cut_at_it() {
+        let segs = vec![
+            seg((0.0, 0.0), (5.0, 0.0), 500),
+            seg((4.8, 0.1), (4.8, 0.6), 50),
+        ];
+        let (out, _) = merge_and_extend(segs, &MergeConfig::default());
+        let wall = out.iter().find(|s| s.length() > 4.0).expect("the wall");
+        let far = wall.start.x.max(wall.end.x);
+        assert!((far - 5.0).abs() < 1e-9, "{wall:?}");
+        let face = out.iter().find(|s| s.length() < 1.0).expect("the face");
+        let low = face.start.y.min(face.end.y);
+        assert!(low.abs() < 1e-6, "the face meets the wall: {face:?}");
+        // A corner overshot by less than the trim bound is still closed.
+        let segs = vec![
+            seg((0.0, 0.0), (3.02, 0.0), 60),
+            seg((3.0, 0.1), (3.0, 2.0), 60),
+        ];
+        let (out, _) = merge_and_extend(segs, &MergeConfig::default());
+        let wall = out
+            .iter()
+            .find(|s| s.start.y.abs() < 1e-3 && s.end.y.abs() < 1e-3);
+        let wall = wall.expect("the wall");
+        assert!(
+            (wall.start.x.max(wall.end.x) - 3.0).abs() < 1e-6,
+            "{wall:?}"
+        );
     }
 
     #[test]

@@ -141,3 +141,52 @@ fn every_shared_log_builds_an_incremental_map() {
         );
     }
 }
+
+/// Issue 31, the jamb: a wall along y = 0 from x = 0 to 5 m (5 mm noise) and a face
+/// along x = 4.8 m from y = 0.1 to 0.6 m. Every method that reads plain points keeps the
+/// wall to within 3 cm of x = 5 m (the corner step used to cut it at the face, dropping
+/// the 0.2 m past it), and the face reaches down to the wall.
+#[test]
+fn a_wall_running_past_a_jamb_keeps_its_end() {
+    use linemap::PointMap;
+    use linemap::geom::Point2;
+    // A fixed, seeded pattern of noise (no extra crates): a small linear congruential
+    // sequence mapped to about +-5 mm.
+    let mut state = 12345u64;
+    let mut noise = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.01
+    };
+    let mut points: Vec<Point2> = (0..=500)
+        .map(|i| Point2::new(i as f64 * 0.01, noise()))
+        .collect();
+    points.extend((0..=50).map(|i| Point2::new(4.8 + noise(), 0.1 + i as f64 * 0.01)));
+    for method in [Method::Offline, Method::Em] {
+        let map = PointMap {
+            points: points.clone(),
+            scans: Vec::new(),
+        };
+        let out =
+            linemap::pipeline::run_input(Input::Points(map), LoadStats::default(), &config(method))
+                .expect("pipeline runs");
+        let wall = out
+            .segments
+            .iter()
+            .find(|s| s.length() > 4.0)
+            .unwrap_or_else(|| panic!("{method:?}: no wall in {:?}", out.segments));
+        let far = wall.start.x.max(wall.end.x);
+        assert!(
+            (far - 5.0).abs() < 0.03,
+            "{method:?}: the wall ends at x = {far}"
+        );
+        let face = out
+            .segments
+            .iter()
+            .find(|s| (s.start.x - 4.8).abs() < 0.03 && (s.end.x - 4.8).abs() < 0.03)
+            .unwrap_or_else(|| panic!("{method:?}: no face in {:?}", out.segments));
+        let low = face.start.y.min(face.end.y);
+        assert!(low.abs() < 0.03, "{method:?}: the face stops at y = {low}");
+    }
+}
