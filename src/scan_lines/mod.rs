@@ -322,6 +322,101 @@ pub(crate) mod tests {
             .collect()
     }
 
+    /// A scan of a regular polygon room of `sides` walls of `wall` metres seen from its
+    /// centre, 0.5 degree beams over 180 degrees, range noise `sigma` from `seed`; with
+    /// the walls, as end points, that the scan sees whole.
+    pub(crate) fn polygon_room(
+        sides: usize,
+        wall: f64,
+        sigma: f64,
+        seed: u64,
+    ) -> (Vec<Point2>, Vec<(Point2, Point2)>) {
+        let mut rng = SplitMix64::new(seed);
+        let step = std::f64::consts::TAU / sides as f64;
+        let radius = wall / (2.0 * (step / 2.0).sin());
+        let corner = |k: usize| {
+            let a = -std::f64::consts::FRAC_PI_2 + (k as f64 + 0.3) * step;
+            Point2::new(radius * a.cos(), radius * a.sin())
+        };
+        let walls: Vec<(Point2, Point2)> = (0..sides).map(|k| (corner(k), corner(k + 1))).collect();
+        let pts = (0..361)
+            .filter_map(|i| {
+                let a = -std::f64::consts::FRAC_PI_2 + i as f64 * 0.5f64.to_radians();
+                let d = Point2::new(a.cos(), a.sin()).coords;
+                // The nearest wall the ray meets.
+                let t = walls
+                    .iter()
+                    .filter_map(|(p, q)| {
+                        let e = q - p;
+                        let den = d.x * e.y - d.y * e.x;
+                        if den.abs() < 1e-12 {
+                            return None;
+                        }
+                        let t = (p.x * e.y - p.y * e.x) / den;
+                        let u = (p.x * d.y - p.y * d.x) / den;
+                        (t > 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                t.is_finite()
+                    .then(|| Point2::from(d * (t + sigma * rng.normal())))
+            })
+            .collect();
+        // Walls seen whole: both corners in the scan's half plane x >= 0.
+        let seen = walls
+            .into_iter()
+            .filter(|(p, q)| p.x >= 0.0 && q.x >= 0.0)
+            .collect();
+        (pts, seen)
+    }
+
+    /// The walls of `walls` that some segment of `lines` finds: within 3 degrees, both
+    /// of its end points within 5 cm of the wall, covering at least half of it.
+    pub(crate) fn walls_found(lines: &[Segment], walls: &[(Point2, Point2)]) -> usize {
+        walls
+            .iter()
+            .filter(|(p, q)| {
+                let along = (q - p).normalize();
+                let alpha = along.y.atan2(along.x) + std::f64::consts::FRAC_PI_2;
+                lines.iter().any(|l| {
+                    let near = |x: &Point2| crate::geom::point_segment_distance(x, p, q) < 0.05;
+                    let t = |x: &Point2| (x - p).dot(&along);
+                    let (a, b) = (t(&l.start).min(t(&l.end)), t(&l.start).max(t(&l.end)));
+                    let cover = b.min((q - p).norm()) - a.max(0.0);
+                    line_angle_between(l.line.alpha_rad, alpha) < 3f64.to_radians()
+                        && near(&l.start)
+                        && near(&l.end)
+                        && cover >= 0.5 * (q - p).norm()
+                })
+            })
+            .count()
+    }
+
+    /// Shallow bends (issue 31): rooms of 18, 28 and 36 walls of 0.9 m (bends of 20,
+    /// 12.9 and 10 degrees), 5 mm noise. Prints what each extractor finds (a table for
+    /// docs/, not a check: the extractors do not yet find these walls):
+    /// `cargo test --release --lib shallow_bends_table -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a table, run by hand"]
+    fn shallow_bends_table() {
+        for sides in [18usize, 28, 36] {
+            let (pts, walls) = polygon_room(sides, 0.9, 0.005, 1);
+            let common = Common::default();
+            for e in all() {
+                for cluster in [false, true] {
+                    let lines = extract_scan(e.as_ref(), &pts, cluster, &common, &mut Rng::new(1));
+                    eprintln!(
+                        "sides {sides} bend {:.1} {} cluster {cluster}: {} of {} walls, {} lines",
+                        360.0 / sides as f64,
+                        e.name(),
+                        walls_found(&lines, &walls),
+                        walls.len(),
+                        lines.len()
+                    );
+                }
+            }
+        }
+    }
+
     /// Each extractor, with and without clustering, finds the 4 walls of a square room
     /// within 2 cm and 1 degree and nothing else.
     #[test]
