@@ -6,6 +6,7 @@
 mod blur;
 mod cli;
 mod cluster;
+mod damage;
 mod em;
 mod eval;
 mod fuzz;

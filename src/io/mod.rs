@@ -157,7 +157,13 @@ pub struct LoadStats {
     pub skipped_broken_lines: u64,
     /// The first few broken lines skipped under `lenient`, as error messages.
     pub broken_line_examples: Vec<String>,
-    /// What loading could only partly read (a bag cut short, scans without a pose).
+    /// Chunks of a bag found damaged (the decompressor failed, a record's length ran
+    /// past the chunk's end, the CRC did not match) and skipped with their messages;
+    /// each also has a warning.
+    #[serde(default)]
+    pub damaged_chunks: u64,
+    /// What loading could only partly read (a bag cut short, damaged chunks skipped,
+    /// scans without a pose).
     pub warnings: Vec<String>,
 }
 

@@ -53,7 +53,11 @@
 //! past the end is damage, an error naming the record's offset, the length it claims and
 //! the file's length. The chunks' declared
 //! uncompressed sizes are checked against `io.max_input_bytes` before anything is
-//! decompressed.
+//! decompressed. A chunk damaged inside (its decompression fails, its CRC does not
+//! match, or a record in it claims more bytes than the chunk holds) is skipped with its
+//! messages, counted in [`LoadStats::damaged_chunks`] and named in a warning with its
+//! byte offset and what was wrong. The buffers for a chunk are bounded by its declared
+//! uncompressed size (and `io.max_input_bytes`), never by a length read from inside it.
 //!
 //! **Writing** ([`write_bag`], `linemap convert`): a CARMEN log becomes a bag with the
 //! scans on `/scan` (frame `laser`), `map -> base_link` on `/tf` at each scan's stamp and
@@ -62,6 +66,7 @@
 //! whose pose is not finite is an error, not written.
 
 pub mod cdr;
+mod chunk;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::Path;
@@ -70,6 +75,7 @@ use crate::error::{Error, Result};
 use crate::io::{IoConfig, LoadStats};
 use crate::scan::{NO_RETURN, Pose2, Scan};
 use cdr::{LaserScan, Planar, StampedPose};
+use mcap::records::Record;
 
 /// The MCAP magic bytes at the start of every file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -405,6 +411,8 @@ struct Collected {
     /// Where the file is cut short (the offset of the first record that runs past the
     /// end), and the file's length; `None` for a whole file.
     cut: Option<(usize, usize)>,
+    /// Chunks skipped as damaged.
+    damaged_chunks: u64,
 }
 
 impl Collected {
@@ -419,6 +427,27 @@ impl Collected {
     }
 }
 
+/// The top-level records of `buf[..end]` that are whole, in file order, up to the data
+/// end (or the footer): (offset, opcode, the whole record with opcode and length).
+fn top_records(buf: &[u8], end: usize) -> impl Iterator<Item = (usize, u8, &[u8])> {
+    let mut pos = MAGIC.len();
+    std::iter::from_fn(move || {
+        let head = buf.get(pos..pos.checked_add(9)?.min(end))?;
+        let len = u64::from_le_bytes(head.get(1..9)?.try_into().ok()?);
+        let stop = pos
+            .checked_add(9)?
+            .checked_add(usize::try_from(len).ok()?)?;
+        let record = buf.get(pos..stop).filter(|_| stop <= end)?;
+        let op = record[0];
+        if op == mcap::records::op::DATA_END || op == mcap::records::op::FOOTER {
+            return None;
+        }
+        let at = pos;
+        pos = stop;
+        Some((at, op, record))
+    })
+}
+
 fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Result<Collected> {
     let (cut, uncompressed) = walk_records(buf).map_err(|e| bag_error(path, e))?;
     if uncompressed > cfg.max_input_bytes {
@@ -430,40 +459,136 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
         }
         .in_file(path));
     }
-    let stream =
-        mcap::MessageStream::new_with_options(buf, mcap::read::Options::IgnoreEndMagic.into())
-            .map_err(|e| bag_error(path, format!("not a readable MCAP file: {e}")))?;
+    if !is_mcap(buf) {
+        return Err(bag_error(
+            path,
+            "not a readable MCAP file: no MCAP magic".into(),
+        ));
+    }
     let mut c = Collected {
         cut: cut.map(|at| (at, buf.len())),
         ..Collected::default()
     };
-    let mut warned = false;
-    for (index, m) in stream.enumerate() {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => match cut {
-                Some(at) => {
-                    stats.warnings.push(format!(
-                        "the file is cut short at byte {at} of {}: {} bytes lost (the record \
-                         there runs past the end: {e}); {index} complete messages before the \
-                         cut were read",
-                        buf.len(),
-                        buf.len() - at
-                    ));
-                    warned = true;
-                    break;
+    let mut channels = mcap::read::ChannelAccumulator::default();
+    for (at, op, record) in top_records(buf, cut.unwrap_or(buf.len())) {
+        if op != mcap::records::op::CHUNK {
+            let parsed = mcap::parse_record(op, &record[9..]).map_err(|e| {
+                bag_error(
+                    path,
+                    format!("corrupt MCAP file: record at byte {at} (opcode {op:#04x}): {e}"),
+                )
+            })?;
+            c.take(parsed, &mut channels, stats, path)?;
+            continue;
+        }
+        match read_chunk(record, cfg) {
+            Ok(records) => {
+                for r in records {
+                    c.take(r, &mut channels, stats, path)?;
                 }
-                None => {
-                    return Err(bag_error(
-                        path,
-                        format!("corrupt MCAP file after message {index}: {e}"),
-                    ));
-                }
-            },
+            }
+            Err(why) => {
+                c.damaged_chunks += 1;
+                stats.damaged_chunks += 1;
+                stats.warnings.push(format!(
+                    "the chunk at byte {at} is damaged and was skipped with its messages: \
+                     {why}"
+                ));
+            }
+        }
+    }
+    if let Some(at) = cut {
+        c.read_cut_chunk(&buf[at..], cfg, &mut channels, stats, path)?;
+    }
+    if let Some(text) = c.cut_text() {
+        stats.warnings.push(format!(
+            "{text}; {} complete messages before the cut were read",
+            c.messages
+        ));
+    }
+    Ok(c)
+}
+
+/// The records of a chunk (see [`chunk`]), or why it is damaged.
+fn read_chunk(record: &[u8], cfg: &IoConfig) -> std::result::Result<Vec<Record<'static>>, String> {
+    let head = chunk::ChunkHead::parse(&record[9..])
+        .ok_or_else(|| "its header is cut short by its own length".to_string())?;
+    chunk::records(record, &head, cfg.max_input_bytes).map_err(|e| {
+        format!(
+            "{e} ({}, {} bytes compressed, {} bytes declared uncompressed)",
+            head.compression_name(),
+            record.len() - 9,
+            head.uncompressed_size
+        )
+    })
+}
+
+impl Collected {
+    /// Takes the records of the chunk that the end of the file cuts (`rest`, from its
+    /// opcode to the end of the file), if it is one, up to the cut.
+    fn read_cut_chunk(
+        &mut self,
+        rest: &[u8],
+        cfg: &IoConfig,
+        channels: &mut mcap::read::ChannelAccumulator<'static>,
+        stats: &mut LoadStats,
+        path: &Path,
+    ) -> Result<()> {
+        let head = rest.get(9..).and_then(chunk::ChunkHead::parse);
+        let (Some(&mcap::records::op::CHUNK), Some(head)) = (rest.first(), head) else {
+            return Ok(());
         };
-        c.messages += 1;
-        let ch = &m.channel;
-        let info = c.channels.entry(ch.id).or_insert_with(|| ChannelInfo {
+        let (records, _) = chunk::records_before_cut(rest, &head, cfg.max_input_bytes);
+        for r in records {
+            self.take(r, channels, stats, path)?;
+        }
+        Ok(())
+    }
+
+    /// Takes one record of the data section: schemas and channels are linked (as the
+    /// `mcap` crate's message stream does), messages sorted by schema.
+    fn take(
+        &mut self,
+        record: Record<'_>,
+        channels: &mut mcap::read::ChannelAccumulator<'static>,
+        stats: &mut LoadStats,
+        path: &Path,
+    ) -> Result<()> {
+        let corrupt = |e: mcap::McapError, n: usize| {
+            bag_error(path, format!("corrupt MCAP file after message {n}: {e}"))
+        };
+        match record {
+            Record::Schema { header, data } => channels
+                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
+                .map_err(|e| corrupt(e, self.messages)),
+            Record::Channel(ch) => channels
+                .add_channel(ch)
+                .map_err(|e| corrupt(e, self.messages)),
+            Record::Message { header, data } => {
+                let Some(ch) = channels.get(header.channel_id) else {
+                    if stats.damaged_chunks > 0 {
+                        // Its channel was defined in a chunk skipped as damaged.
+                        *stats
+                            .skipped_messages
+                            .entry("messages of a channel in a damaged chunk".into())
+                            .or_default() += 1;
+                        return Ok(());
+                    }
+                    let e = mcap::McapError::UnknownChannel(header.sequence, header.channel_id);
+                    return Err(corrupt(e, self.messages));
+                };
+                self.message(&ch, data.into_owned(), stats);
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Files a message of channel `ch` by its schema.
+    fn message(&mut self, ch: &mcap::Channel<'_>, data: Vec<u8>, stats: &mut LoadStats) {
+        let index = self.messages;
+        self.messages += 1;
+        let info = self.channels.entry(ch.id).or_insert_with(|| ChannelInfo {
             topic: ch.topic.clone(),
             schema: ch
                 .schema
@@ -472,15 +597,14 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
                 .unwrap_or_default(),
             encoding: ch.message_encoding.clone(),
         });
-        let data = m.data.into_owned();
         match info.schema.as_str() {
-            LASER_SCAN => c
+            LASER_SCAN => self
                 .scans
                 .entry(info.topic.clone())
                 .or_default()
                 .push((index, data)),
-            TF_MESSAGE => c.tf.push((info.topic.clone(), index, data)),
-            ODOMETRY | POSE_STAMPED | POSE_COV_STAMPED => c
+            TF_MESSAGE => self.tf.push((info.topic.clone(), index, data)),
+            ODOMETRY | POSE_STAMPED | POSE_COV_STAMPED => self
                 .poses
                 .entry(info.topic.clone())
                 .or_default()
@@ -493,15 +617,6 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
             }
         }
     }
-    // The reader can also stop at the cut without an error (a chunk or a schema record
-    // that runs past the end is never started); the cut is reported all the same.
-    if let (Some(text), false) = (c.cut_text(), warned) {
-        stats.warnings.push(format!(
-            "{text}; {} complete messages before the cut were read",
-            c.messages
-        ));
-    }
-    Ok(c)
 }
 
 fn channel_of<'a>(c: &'a Collected, topic: &str) -> Option<&'a ChannelInfo> {
@@ -555,8 +670,12 @@ fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
                         c.messages
                     ),
                     None => format!(
-                        "no {LASER_SCAN} messages in the bag ({} messages read)",
-                        c.messages
+                        "no {LASER_SCAN} messages in the bag ({} messages read{})",
+                        c.messages,
+                        match c.damaged_chunks {
+                            0 => String::new(),
+                            n => format!(", {n} damaged chunks skipped"),
+                        }
                     ),
                 };
                 return Err(bag_error(path, reason));
