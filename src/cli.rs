@@ -296,9 +296,10 @@ pub struct BuildArgs {
     /// Inputs: CARMEN logs (plain or .gz), `x y` point files, or folders (every
     /// `.log`, `.log.gz`, `.clf`, `.carmen` and `.carmen.log.gz` file in them, sorted).
     /// Default: the bundled simulated office log, data/office.log.gz. With more than one
-    /// input the build is a batch: each is built, a failure is reported and the batch
-    /// goes on, `batch.json` in the output folder lists every input with its outcome,
-    /// and the exit code is 1 when any failed.
+    /// input the build is a batch: each is built, a failure (a panic in linemap
+    /// included) is reported and the batch goes on, `batch.json` in the output folder
+    /// lists every input with its outcome and is rewritten as each input ends, and the
+    /// exit code is 1 when any failed.
     pub inputs: Vec<PathBuf>,
     /// Line-extraction method (overrides the config file).
     #[arg(long, value_enum)]
@@ -911,43 +912,24 @@ fn build(args: BuildArgs) -> Result<()> {
         return build_one(&args, &cfg, one).map(|_| ());
     }
     distinct_stems(&inputs, &args.out_dir)?;
-    // A batch: keep going past failures, say which failed, summarise.
-    let mut entries = Vec::with_capacity(inputs.len());
-    for input in &inputs {
-        let entry = match build_one(&args, &cfg, input) {
-            Ok(r) => BatchEntry {
-                input: input.clone(),
-                ok: true,
-                error: None,
-                segments: Some(r.segments.count),
-                error_mean_m: Some(r.error.mean_m),
-                time_s: Some(r.timings_secs.total),
-            },
-            Err(e) => {
-                eprintln!("linemap: error: {e}");
-                BatchEntry {
-                    input: input.clone(),
-                    ok: false,
-                    error: Some(e.to_string()),
-                    segments: None,
-                    error_mean_m: None,
-                    time_s: None,
-                }
-            }
-        };
-        entries.push(entry);
-    }
-    let failed = entries.iter().filter(|e| !e.ok).count();
+    // A batch: keep going past failures and panics, say which failed, summarise.
     std::fs::create_dir_all(&args.out_dir).map_err(|source| Error::Io {
         action: "creating output folder",
         source,
         path: args.out_dir.clone(),
     })?;
     let summary = args.out_dir.join("batch.json");
-    write_json(
-        &summary,
-        &crate::cluster::batch_json(&entries, cfg.extract.method),
-    )?;
+    let entries = run_batch(&inputs, &summary, cfg.extract.method, |input| {
+        build_one(&args, &cfg, input).map(|r| BatchEntry {
+            input: input.to_path_buf(),
+            ok: true,
+            error: None,
+            segments: Some(r.segments.count),
+            error_mean_m: Some(r.error.mean_m),
+            time_s: Some(r.timings_secs.total),
+        })
+    })?;
+    let failed = entries.iter().filter(|e| !e.ok).count();
     if !args.quiet {
         say!(
             "batch: {} of {} inputs built, {failed} failed; wrote {}",
@@ -964,6 +946,52 @@ fn build(args: BuildArgs) -> Result<()> {
         });
     }
     Ok(())
+}
+
+/// Builds each of `inputs` with `build_input`, in turn. An error or a panic is that
+/// input's failure (reported on stderr as it happens) and the batch goes on. After each
+/// input `summary` (`batch.json`) is rewritten, atomically, with every outcome so far:
+/// a batch stopped at any point leaves a valid summary of what it did.
+fn run_batch(
+    inputs: &[PathBuf],
+    summary: &Path,
+    method: Method,
+    mut build_input: impl FnMut(&Path) -> Result<BatchEntry>,
+) -> Result<Vec<BatchEntry>> {
+    let mut entries = Vec::with_capacity(inputs.len());
+    for input in inputs {
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| build_input(input)))
+            .unwrap_or_else(|panic| Err(panicked(input, panic.as_ref())));
+        entries.push(outcome.unwrap_or_else(|e| {
+            eprintln!("linemap: error: {e}");
+            BatchEntry {
+                input: input.clone(),
+                ok: false,
+                error: Some(e.to_string()),
+                segments: None,
+                error_mean_m: None,
+                time_s: None,
+            }
+        }));
+        write_json(
+            summary,
+            &crate::cluster::batch_json(&entries, inputs.len(), method),
+        )?;
+    }
+    Ok(entries)
+}
+
+/// The error for a build of `input` that panicked, with the panic's message.
+fn panicked(input: &Path, panic: &(dyn std::any::Any + Send)) -> Error {
+    let message = panic
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| panic.downcast_ref::<&str>().copied())
+        .unwrap_or("(no message)");
+    Error::Panicked {
+        message: message.to_string(),
+        path: input.to_path_buf(),
+    }
 }
 
 use crate::cluster::BatchEntry;
@@ -1666,4 +1694,77 @@ fn progress(quiet: bool, msg: &str) -> indicatif::ProgressBar {
     pb.set_message(msg.to_string());
     pb.enable_steady_tick(std::time::Duration::from_millis(120));
     pb
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn built(input: &Path) -> BatchEntry {
+        BatchEntry {
+            input: input.to_path_buf(),
+            ok: true,
+            error: None,
+            segments: Some(4),
+            error_mean_m: Some(0.01),
+            time_s: Some(0.5),
+        }
+    }
+
+    fn read_summary(path: &Path) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+    }
+
+    /// Issue 32: a panic in one input is that input's failure, with its message; the
+    /// batch goes on, and `batch.json` is valid with every outcome so far after each.
+    #[test]
+    fn a_panic_in_one_input_fails_that_input_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let summary = dir.path().join("batch.json");
+        let inputs: Vec<PathBuf> = ["a.log", "b.mcap", "c.log"].map(PathBuf::from).into();
+        let mut seen = Vec::new();
+        let entries = run_batch(&inputs, &summary, Method::Incremental, |input| {
+            // What the summary held when this input started.
+            seen.push(summary.exists().then(|| read_summary(&summary)));
+            if input == Path::new("b.mcap") {
+                panic!("index out of bounds: the len is 3 but the index is 7");
+            }
+            Ok(built(input))
+        })
+        .unwrap();
+        assert_eq!(
+            entries.iter().map(|e| e.ok).collect::<Vec<_>>(),
+            [true, false, true]
+        );
+        let error = entries[1].error.as_deref().unwrap();
+        assert!(
+            error.contains("panicked")
+                && error.contains("the index is 7")
+                && error.contains("b.mcap"),
+            "{error}"
+        );
+        // Before the first input nothing; then one, then two outcomes, each file whole.
+        assert!(seen[0].is_none());
+        assert_eq!(seen[1].as_ref().unwrap()["done"], 1);
+        assert_eq!(seen[2].as_ref().unwrap()["done"], 2);
+        assert_eq!(seen[2].as_ref().unwrap()["failed"], 1);
+        let last = read_summary(&summary);
+        assert_eq!(last["inputs"], 3);
+        assert_eq!(last["done"], 3);
+        assert_eq!(last["failed"], 1);
+        assert_eq!(last["entries"][1]["input"], "b.mcap");
+        assert_eq!(last["entries"][1]["ok"], false);
+        assert_eq!(last["entries"][2]["segments"], 4);
+    }
+
+    /// A panic with a formatted message and one with a fixed text both keep their text.
+    #[test]
+    fn panic_messages_are_kept() {
+        let fixed = std::panic::catch_unwind(|| panic!("fixed text")).unwrap_err();
+        let formatted = std::panic::catch_unwind(|| panic!("{} bytes", 7)).unwrap_err();
+        let e = panicked(Path::new("x.log"), fixed.as_ref()).to_string();
+        assert!(e.contains("fixed text") && e.contains("x.log"), "{e}");
+        let e = panicked(Path::new("x.log"), formatted.as_ref()).to_string();
+        assert!(e.contains("7 bytes"), "{e}");
+    }
 }

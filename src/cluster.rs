@@ -461,11 +461,13 @@ pub struct BatchEntry {
     pub time_s: Option<f64>,
 }
 
-/// The content of `batch.json`: the count of inputs and of failures, the method and
-/// every input's entry.
-pub fn batch_json(entries: &[BatchEntry], method: Method) -> serde_json::Value {
+/// The content of `batch.json`: the count of inputs (`total`), of those done (the
+/// entries) and of failures, the method and every entry. A batch that is still running
+/// (or was stopped) has fewer entries done than inputs.
+pub fn batch_json(entries: &[BatchEntry], total: usize, method: Method) -> serde_json::Value {
     serde_json::json!({
-        "inputs": entries.len(),
+        "inputs": total,
+        "done": entries.len(),
         "failed": entries.iter().filter(|e| !e.ok).count(),
         "method": method,
         "entries": entries,
@@ -735,7 +737,11 @@ pub fn stitch(
     let summary = set.path("batch.json");
     set.stage(
         "batch.json",
-        &json_bytes(&batch_json(&entries, plan.config.extract.method))?,
+        &json_bytes(&batch_json(
+            &entries,
+            entries.len(),
+            plan.config.extract.method,
+        ))?,
     )?;
     let written = set.commit()?;
     Ok(Stitched {

@@ -76,6 +76,14 @@ pub enum Error {
         /// The config key to change.
         setting: &'static str,
     },
+    /// Building an input panicked (a bug): caught, so a batch goes on past it.
+    #[error("the build panicked (a bug in linemap; please report it): {message}: {}", path.display())]
+    Panicked {
+        /// The panic's message.
+        message: String,
+        /// The input being built.
+        path: PathBuf,
+    },
     /// Some inputs of a batch build failed (each was reported as it failed).
     #[error("{failed} of {total} inputs failed (see {})", summary.display())]
     Batch {

@@ -275,3 +275,85 @@ fn issue_32_build_survives_damaged_chunks() {
         }
     }
 }
+
+fn build_batch(inputs: &[&Path], out: &Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_linemap"))
+        .arg("build")
+        .args(inputs)
+        .arg("--out-dir")
+        .arg(out)
+        .arg("--quiet")
+        .output()
+        .unwrap()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// A batch with a damaged bag in the middle builds all three: the bag with its damaged
+/// chunk counted in its report; with a bag that cannot be read in the middle, the other
+/// two are built, `batch.json` lists all three with the middle one failed and naming
+/// it, and the exit code is 1.
+#[test]
+fn issue_32_a_batch_goes_past_a_damaged_or_broken_bag() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
+    let (first, last) = (data.join("circle.log.gz"), data.join("hall.log.gz"));
+    let damaged = dir.path().join("damaged.mcap");
+    let bad = length_damages(mcap::Compression::Zstd, 1, 1).remove(0);
+    std::fs::write(&damaged, bad).unwrap();
+
+    let out = dir.path().join("out");
+    let res = build_batch(&[&first, &damaged, &last], &out);
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert_eq!(res.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("damaged.mcap") && err.contains("is damaged and was skipped"),
+        "{err}"
+    );
+    let batch = json(&out.join("batch.json"));
+    assert_eq!(
+        (batch["inputs"].as_u64(), batch["done"].as_u64()),
+        (Some(3), Some(3))
+    );
+    assert_eq!(batch["failed"], 0, "{batch}");
+    let report = json(&out.join("damaged.incremental.report.json"));
+    assert!(
+        report["input"]["damaged_chunks"].as_u64() >= Some(1),
+        "{}",
+        report["input"]
+    );
+
+    let broken = dir.path().join("broken.mcap");
+    let mut bytes = linemap::io::ros2::MAGIC.to_vec();
+    bytes.extend(std::iter::repeat_n(0xAB, 4000));
+    std::fs::write(&broken, bytes).unwrap();
+    let out = dir.path().join("out2");
+    let res = build_batch(&[&first, &broken, &last], &out);
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert_eq!(res.status.code(), Some(1), "{err}");
+    assert!(err.contains("1 of 3 inputs failed"), "{err}");
+    for built in [
+        "circle.incremental.lines.json",
+        "hall.incremental.lines.json",
+    ] {
+        assert!(out.join(built).is_file(), "{built}");
+    }
+    let batch = json(&out.join("batch.json"));
+    assert_eq!(
+        (batch["inputs"].as_u64(), batch["failed"].as_u64()),
+        (Some(3), Some(1))
+    );
+    let entries = batch["entries"].as_array().unwrap();
+    let oks: Vec<bool> = entries.iter().map(|e| e["ok"] == true).collect();
+    assert_eq!(oks, [true, false, true]);
+    assert!(
+        entries[1]["error"]
+            .as_str()
+            .unwrap()
+            .contains("broken.mcap"),
+        "{}",
+        entries[1]
+    );
+}
