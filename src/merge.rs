@@ -14,10 +14,13 @@
 //! - `min_corner_deg` (default 30): only lines meeting at this angle or more form a corner
 //!   (nearly parallel lines intersect far away).
 //! - `max_trim_m` (default 0.03): an end point moves inwards (a trim) by at most this
-//!   much. A segment's end points are the extremes of its own points, so a longer trim
-//!   would cut off a stretch of wall its points show: a wall that runs on past a jamb,
-//!   a cupboard side or a pilaster. Within it, the few millimetres by which a wall's
-//!   noisy points overshoot a true corner are trimmed.
+//!   much, or by 2.5 times the spread of the neighbour's points about its line when
+//!   that is more. A segment's end points are the extremes of its own points, so a
+//!   longer trim would cut off a stretch of wall its points show: a wall that runs on
+//!   past a jamb, a cupboard side or a pilaster. A wall's points do overshoot a true
+//!   corner, by the noise of the neighbour's surface: by millimetres in a sharp map, by
+//!   the width of the neighbour's band where registration blurs it; that much is
+//!   trimmed.
 //! - `view_distance_m` (default 0.10): for methods whose segments do not come from one scan
 //!   (offline, EM), each point this close to a segment tells from where it was seen
 //!   ([`observe`]).
@@ -63,7 +66,8 @@ pub struct MergeConfig {
     pub extend_m: f64,
     /// Smallest angle between lines that meet in a corner, degrees. Default 30.
     pub min_corner_deg: f64,
-    /// Largest inward move of an end point (a trim at a corner), metres. Default 0.03.
+    /// Largest inward move of an end point (a trim at a corner), metres, unless 2.5
+    /// spreads of the neighbour's points about its line are more. Default 0.03.
     pub max_trim_m: f64,
     /// Noise floor of the refitted covariance, metres. Default 0.01.
     pub sigma_floor_m: f64,
@@ -91,6 +95,10 @@ impl Default for MergeConfig {
         }
     }
 }
+
+/// A trim at a corner may reach this many spreads of the neighbour's surface
+/// ([`MergeConfig::max_trim_m`]).
+const TRIM_SPREADS: f64 = 2.5;
 
 /// Width of a bin of the band-spread histogram, metres.
 const BAND_BIN_M: f64 = 0.005;
@@ -362,6 +370,15 @@ fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
         index.insert(s.clone());
     }
     let min_angle = cfg.min_corner_deg.to_radians();
+    // How far each segment's surface spreads about its line: its points' rms residual,
+    // or the band measured around it when wider.
+    let spread: Vec<f64> = segments
+        .iter()
+        .map(|s| {
+            let rms = s.moments.fit(0.0).map_or(0.0, |f| f.rms_residual_m);
+            rms.max(s.band_m)
+        })
+        .collect();
     let mut moves: Vec<(usize, bool, crate::geom::Point2)> = Vec::new();
     for (i, s) in segments.iter().enumerate() {
         for at_start in [true, false] {
@@ -394,7 +411,8 @@ fn extend_to_corners(segments: &mut [Segment], cfg: &MergeConfig) -> usize {
                     continue;
                 }
                 let outward = (e - other_end).normalize();
-                if (x - e).dot(&outward) < -cfg.max_trim_m {
+                let max_trim = cfg.max_trim_m.max(TRIM_SPREADS * spread[j]);
+                if (x - e).dot(&outward) < -max_trim {
                     continue;
                 }
                 if best.is_none_or(|(bd, _)| d < bd) {
