@@ -522,6 +522,29 @@ mod tests {
         );
     }
 
+    /// A wall whose points run 8 cm past a blurred neighbour's line (the neighbour's
+    /// points spread +-6 cm about it) is trimmed to the corner: 2.5 spreads allow it.
+    /// Past a sharp neighbour the same 8 cm stay (more than `max_trim_m`).
+    #[test]
+    fn a_trim_may_reach_the_neighbours_blur() {
+        let wall = seg((0.0, 0.0), (3.08, 0.0), 80);
+        for (offset, trimmed) in [(0.06, true), (0.0, false)] {
+            let pts: Vec<Point2> = (0..100)
+                .map(|i| {
+                    let side = if i % 2 == 0 { offset } else { -offset };
+                    Point2::new(3.0 + side, 0.1 + i as f64 * 0.02)
+                })
+                .collect();
+            let face = Segment::fit(Moments::of_points(&pts), &pts, 0.01).unwrap();
+            let (out, _) = merge_and_extend(vec![wall.clone(), face], &MergeConfig::default());
+            let w = out.iter().find(|s| s.length() > 2.0).expect("the wall");
+            let far = w.start.x.max(w.end.x);
+            // Trimmed: at the face's fitted line (within a centimetre of x = 3).
+            let (want, tol) = if trimmed { (3.0, 0.01) } else { (3.08, 1e-6) };
+            assert!((far - want).abs() < tol, "offset {offset}: {w:?}");
+        }
+    }
+
     #[test]
     fn extend_closes_a_corner() {
         let segs = vec![

@@ -150,15 +150,9 @@ fn every_shared_log_builds_an_incremental_map() {
 fn a_wall_running_past_a_jamb_keeps_its_end() {
     use linemap::PointMap;
     use linemap::geom::Point2;
-    // A fixed, seeded pattern of noise (no extra crates): a small linear congruential
-    // sequence mapped to about +-5 mm.
-    let mut state = 12345u64;
-    let mut noise = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.01
-    };
+    // Seeded noise of about +-5 mm.
+    let mut rng = linemap::scan_lines::Rng::new(12345);
+    let mut noise = || (rng.unit() - 0.5) * 0.01;
     let mut points: Vec<Point2> = (0..=500)
         .map(|i| Point2::new(i as f64 * 0.01, noise()))
         .collect();
