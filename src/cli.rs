@@ -615,6 +615,10 @@ pub fn build_config(args: &BuildArgs) -> Result<Config> {
     if args.no_filter {
         cfg.grid.enabled = false;
     }
+    if args.ros_map || args.grid_png {
+        // Their pictures show the free space wherever a beam passed.
+        cfg.grid.free_space = crate::grid::FreeSpace::Everywhere;
+    }
     if args.lenient {
         cfg.io.lenient = true;
     }

@@ -766,6 +766,8 @@ fn convert_and_the_robotics_outputs() {
         it.next().unwrap().parse().unwrap(),
     );
     let report = lines(d.join("a/office.incremental.report.json"));
+    // The picture of the free space needs the misses wherever a beam passed.
+    assert_eq!(report["config"]["grid"]["free_space"], "everywhere");
     assert_eq!(
         w as u64,
         report["filter"]["grid_width_cells"].as_u64().unwrap()

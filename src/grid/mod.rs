@@ -24,6 +24,7 @@
 //! - `epochs` (default 16), `absence_p` (0.001), `min_absent_epochs` (2), `min_hit_epochs`
 //!   (5), `max_epoch_hit_share` (0.5), `persistent_ratio` (0.04): the evidence over time
 //!   (step 5 below); `epochs = 1` turns it off.
+//! - `free_space` (default `judged`): where the misses are kept (step 3c).
 //!
 //! # Algorithm
 //!
@@ -51,6 +52,14 @@
 //!    in the blocks a free segment passes, found by a walk at block scale first
 //!    ([`blocks::count_ray`]). Both count exactly the same cells; the choice follows the
 //!    data alone, not the threads.
+//!    (c) *Where the misses are kept.* The classification reads the cells that hold a
+//!    return and their neighbours' hits, never the misses of a cell no return ended in
+//!    (steps 4 to 6). So by default (`free_space = judged`) only the blocks with a hit
+//!    keep their misses; the cells of a free segment outside them are walked and
+//!    dropped. The filter's result is the same as with the misses kept in every block a
+//!    beam passed (`free_space = everywhere`, which `build --ros-map` and `--grid-png`
+//!    choose, as their pictures show the whole free space). A campus's open ground is
+//!    walked by many beams and holds few returns, so most of its blocks keep nothing.
 //! 4. **Occupancy from counts.** With the whole log at hand the counts themselves are the
 //!    evidence: the hit ratio `q(c) = hits / (hits + misses)`. A cell is *occupied* when
 //!    `hits > 0`, `q >= occupied_ratio` and it is not transient (step 5), *free* when
@@ -220,6 +229,23 @@ pub struct GridConfig {
     /// from this hit ratio up, though below `occupied_ratio`: glass and other surfaces that
     /// return a share of the beams all the time. Default 0.04.
     pub persistent_ratio: f64,
+    /// Where the misses are kept (step 3c): `judged`, only in the blocks that hold a
+    /// return, all the classification reads; or `everywhere` a beam passed, which the
+    /// pictures and the map_server grid of the whole free space need (`build
+    /// --ros-map`, `--grid-png` and `--filter-png` choose it). Default `judged`. The
+    /// filter's result is the same either way.
+    pub free_space: FreeSpace,
+}
+
+/// Where the occupancy grid keeps its miss counts ([`GridConfig::free_space`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FreeSpace {
+    /// Only in the blocks that hold a return (the cells the classification reads).
+    #[default]
+    Judged,
+    /// In every block a beam passed (the whole free space).
+    Everywhere,
 }
 
 impl Default for GridConfig {
@@ -241,6 +267,7 @@ impl Default for GridConfig {
             min_hit_epochs: 5,
             max_epoch_hit_share: 0.5,
             persistent_ratio: 0.04,
+            free_space: FreeSpace::Judged,
         }
     }
 }
@@ -400,6 +427,11 @@ pub struct OccupancyGrid {
     slot_of: Vec<u32>,
     /// Per hit cell (same order): its evidence over time, judged and transient flags.
     change: Vec<u8>,
+    /// Where the misses were kept: with [`FreeSpace::Judged`] only the blocks holding a
+    /// hit have storage, and every other cell reads as never seen.
+    pub free_space: FreeSpace,
+    /// Free-space cell visits of all the free segments (wherever their misses were kept).
+    pub cell_visits: u64,
 }
 
 impl OccupancyGrid {
@@ -920,7 +952,9 @@ fn build_grid_on(
     let dense = dense_misses.unwrap_or(
         box_cells <= DENSE_BOX_CELLS || box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len(),
     ) && (box_cells * n_chunks) as u64 <= cfg.max_cells;
+    let judged = cfg.free_space == FreeSpace::Judged;
     let pass = MissPass {
+        keep_sunk: !judged,
         scans,
         dirs,
         cfg,
@@ -933,8 +967,8 @@ fn build_grid_on(
         to_grid: &to_grid,
         epoch_beams: &epoch_beams,
     };
-    let (layout, misses, per_epoch) = if dense {
-        let (parts, per_epoch) = pass.run(&DenseMisses { width, height })?;
+    let (layout, misses, per_epoch, cell_visits) = if dense {
+        let (parts, per_epoch, visits) = pass.run(&DenseMisses { width, height })?;
         let misses = parts
             .into_iter()
             .map(|(m, _)| m)
@@ -945,13 +979,15 @@ fn build_grid_on(
                 a
             })
             .unwrap_or_else(|| vec![0; box_cells]);
-        // Blocks with storage: those hit and those passed.
+        // Blocks with storage: those hit, and (everywhere) those passed.
         let mut marked = vec![false; hits.layout.directory_blocks()];
-        let bx = width.div_ceil(blocks::BLOCK);
-        for (c, &m) in misses.iter().enumerate() {
-            if m > 0 {
-                let (i, j) = (c % width, c / width);
-                marked[(j / blocks::BLOCK) * bx + i / blocks::BLOCK] = true;
+        if !judged {
+            let bx = width.div_ceil(blocks::BLOCK);
+            for (c, &m) in misses.iter().enumerate() {
+                if m > 0 {
+                    let (i, j) = (c % width, c / width);
+                    marked[(j / blocks::BLOCK) * bx + i / blocks::BLOCK] = true;
+                }
             }
         }
         let layout = blocks::layout_with(&hits.layout, &marked);
@@ -960,11 +996,19 @@ fn build_grid_on(
         }
         let mut stored = vec![0u32; layout.len()];
         for (c, &m) in misses.iter().enumerate() {
-            if m > 0 {
-                stored[layout.index(c % width, c / width)] = m;
+            let (i, j) = (c % width, c / width);
+            if m > 0 && layout.is_stored(i, j) {
+                stored[layout.index(i, j)] = m;
             }
         }
-        (layout, stored, per_epoch)
+        (layout, stored, per_epoch, visits)
+    } else if judged {
+        // Step 3c: only the blocks hit keep misses; the cells of a free segment outside
+        // them go to the sink and are dropped.
+        let layout = hits.layout.clone();
+        let (parts, per_epoch, visits) = pass.run(&SparseMisses { layout: &layout })?;
+        let misses = sum_parts(parts, layout.len());
+        (layout, misses, per_epoch, visits)
     } else {
         // The blocks every free segment passes, walked at block scale (1/256 of the
         // cells), and those hit; slots in row-major block order.
@@ -1001,25 +1045,14 @@ fn build_grid_on(
             return Err(stored_limit(layout.len() as u64, cfg.max_cells));
         }
         let sparse = SparseMisses { layout: &layout };
-        let (parts, per_epoch) = pass.run(&sparse)?;
-        let mut overflow = Vec::new();
-        let mut misses: Option<Vec<u32>> = None;
-        for (mut m, o) in parts {
-            overflow.extend(o);
-            m.truncate(layout.len());
-            misses = Some(match misses {
-                None => m,
-                Some(mut a) => {
-                    a.par_iter_mut()
-                        .zip(m.par_iter())
-                        .for_each(|(x, y)| *x += y);
-                    a
-                }
-            });
-        }
-        let misses = misses.unwrap_or_else(|| vec![0; layout.len()]);
+        let (mut parts, per_epoch, visits) = pass.run(&sparse)?;
+        let overflow: Vec<[[f64; 2]; 2]> = parts
+            .iter_mut()
+            .flat_map(|(_, o)| std::mem::take(o))
+            .collect();
+        let misses = sum_parts(parts, layout.len());
         if overflow.is_empty() {
-            (layout, misses, per_epoch)
+            (layout, misses, per_epoch, visits)
         } else {
             // Cells the block walk missed (a segment through a block corner): give
             // their blocks storage, in the canonical order, and add them. Counts are
@@ -1037,21 +1070,27 @@ fn build_grid_on(
                 counts: misses,
             };
             let misses = BlockCounts::sum(wide.clone(), &[old, extra]);
-            (wide, misses.counts, per_epoch)
+            (wide, misses.counts, per_epoch, visits)
         }
     };
     // Hits in the final layout. Its slots follow the blocks in row-major order, as the
-    // hit layout's do, so the hit cells keep their order.
-    let hits = BlockCounts::sum(layout.clone(), std::slice::from_ref(&hits)).counts;
+    // hit layout's do, so the hit cells keep their order (and their ranks).
+    let (hits, slot_of) = if layout == hits.layout {
+        (hits.counts, hit_rank)
+    } else {
+        drop(hit_rank);
+        let hits = BlockCounts::sum(layout.clone(), std::slice::from_ref(&hits)).counts;
+        // Slots fit u32: there are fewer hit cells than beams, and beams < u32::MAX.
+        let mut slot_of = vec![NO_SLOT; layout.len()];
+        for (s, &(i, j)) in hit_coords.iter().enumerate() {
+            slot_of[layout.index(i, j)] = s as u32;
+        }
+        (hits, slot_of)
+    };
     let hit_cells: Vec<usize> = hit_coords
         .iter()
         .map(|&(i, j)| layout.index(i, j))
         .collect();
-    // Slots fit u32: there are fewer hit cells than beams, and beams < u32::MAX.
-    let mut slot_of = vec![NO_SLOT; layout.len()];
-    for (s, &c) in hit_cells.iter().enumerate() {
-        slot_of[c] = s as u32;
-    }
     let slots = hit_cells.len();
 
     // Step 5: the evidence over time of every hit cell.
@@ -1143,6 +1182,8 @@ fn build_grid_on(
             hit_cells,
             slot_of,
             change,
+            free_space: cfg.free_space,
+            cell_visits,
         },
         n_chunks,
     ))
@@ -1204,8 +1245,37 @@ impl MissGrid for SparseMisses<'_> {
     }
 }
 
+/// The cell-wise sum of the workers' miss counts, the first `len` of each (the sink
+/// block dropped). Integer sums: exact and order-free.
+fn sum_parts(parts: MissParts, len: usize) -> Vec<u32> {
+    let mut misses: Option<Vec<u32>> = None;
+    for (mut m, _) in parts {
+        m.truncate(len);
+        misses = Some(match misses {
+            None => m,
+            Some(mut a) => {
+                a.par_iter_mut()
+                    .zip(m.par_iter())
+                    .for_each(|(x, y)| *x += y);
+                a
+            }
+        });
+    }
+    misses.unwrap_or_else(|| vec![0; len])
+}
+
+/// Cells the walk of the segment `a -> b` (cell units) visits: one per cell boundary
+/// crossed, plus the first ([`raycast::traverse`]).
+#[inline]
+fn walk_cells(a: [f64; 2], b: [f64; 2]) -> u64 {
+    let steps = |p: f64, q: f64| (q.floor() - p.floor()).abs() as u64;
+    steps(a[0], b[0]) + steps(a[1], b[1]) + 1
+}
+
 /// What the misses pass (step 3b) reads.
 struct MissPass<'a> {
+    /// Keep the segments that reached the sink (their cells are counted after).
+    keep_sunk: bool,
     scans: &'a [Scan],
     dirs: &'a [Vec<(f64, f64)>],
     cfg: &'a GridConfig,
@@ -1227,16 +1297,27 @@ impl MissPass<'_> {
     /// Counts the misses, one grid per chunk of epochs, and per epoch the hits and
     /// misses of every hit cell (differences of the chunk's running counts at the
     /// epoch's end), in epoch order.
-    fn run<G: MissGrid>(&self, grid: &G) -> Result<(MissParts, Vec<[u32; 2]>)> {
+    fn run<G: MissGrid>(&self, grid: &G) -> Result<(MissParts, Vec<[u32; 2]>, u64)> {
         let slots = self.hit_coords.len();
-        type Part = (Vec<u32>, Vec<[[f64; 2]; 2]>, Vec<[u32; 2]>);
+        // One array for all epochs; each chunk writes its own epochs' rows.
+        let epochs = self.chunk_epochs.last().map_or(0, |es| es.end);
+        let mut per_epoch = vec![[0u32; 2]; epochs * slots];
+        let mut rows: Vec<&mut [[u32; 2]]> = Vec::with_capacity(self.chunk_epochs.len());
+        let mut rest = per_epoch.as_mut_slice();
+        for es in self.chunk_epochs {
+            let (mine, more) = rest.split_at_mut(es.len() * slots);
+            rows.push(mine);
+            rest = more;
+        }
+        type Part = (Vec<u32>, Vec<[[f64; 2]; 2]>, u64);
         let parts: Vec<Part> = self
             .chunk_epochs
             .par_iter()
-            .map(|es| {
+            .zip(rows)
+            .map(|(es, per_epoch)| {
                 let (mut misses, flat) = grid.counts(self.hit_coords);
                 let mut sunk = Vec::new();
-                let mut per_epoch = vec![[0u32; 2]; es.len() * slots];
+                let mut visits = 0u64;
                 let mut seen = vec![0u32; slots];
                 for (k, e) in es.clone().enumerate() {
                     let row = &mut per_epoch[k * slots..(k + 1) * slots];
@@ -1249,7 +1330,8 @@ impl MissPass<'_> {
                             };
                             if let Some(e) = r.free_end {
                                 let (a, b) = ((self.to_grid)(r.origin), (self.to_grid)(e));
-                                if !grid.count(&mut misses, a, b) {
+                                visits += walk_cells(a, b);
+                                if !grid.count(&mut misses, a, b) && self.keep_sunk {
                                     sunk.push([a, b]);
                                 }
                             }
@@ -1267,16 +1349,12 @@ impl MissPass<'_> {
                     }
                     crate::progress::advance((self.epoch_beams)(range));
                 }
-                (misses, sunk, per_epoch)
+                (misses, sunk, visits)
             })
             .collect();
-        let mut per_epoch = Vec::with_capacity(self.chunk_epochs.len() * slots);
-        let mut out = Vec::with_capacity(parts.len());
-        for (m, o, e) in parts {
-            per_epoch.extend(e);
-            out.push((m, o));
-        }
-        Ok((out, per_epoch))
+        let visits = parts.iter().map(|p| p.2).sum();
+        let out = parts.into_iter().map(|(m, o, _)| (m, o)).collect();
+        Ok((out, per_epoch, visits))
     }
 }
 
@@ -1437,7 +1515,7 @@ pub(crate) fn filter_dynamic_on(
         .par_iter()
         .filter(|&&c| grid.is_persistent(c) && !grid.is_occupied(c))
         .count() as u64;
-    let cell_visits = grid.misses.par_iter().map(|m| u64::from(*m)).sum();
+    let cell_visits = grid.cell_visits;
     let stats = FilterStats {
         beams,
         returns,

@@ -247,7 +247,10 @@ fn counts_follow_the_beams() {
         angle_increment_rad: 0.01,
         ranges_m: vec![1.0],
     };
-    let cfg = GridConfig::default();
+    let cfg = GridConfig {
+        free_space: FreeSpace::Everywhere,
+        ..GridConfig::default()
+    };
     let (g, _) = build_grid(std::slice::from_ref(&scan), &cfg).unwrap();
     let hit = g.cell_of(&Point2::new(1.013, 0.013)).unwrap();
     let origin = g.cell_of(&Point2::new(0.013, 0.013)).unwrap();
@@ -259,13 +262,36 @@ fn counts_follow_the_beams() {
         assert_eq!(g.misses[g.index(i, origin.1)], 1, "cell {i}");
     }
     assert_eq!(g.misses[g.index(hit.0 - 1, hit.1)], 0);
+    assert_eq!(g.cell_visits, 19);
+    // Judged, only the block of the hit keeps misses (the walk's cells in that block of
+    // 16 x 16 cells); the visits are counted all the same.
+    let judged = GridConfig::default();
+    let (gj, _) = build_grid(std::slice::from_ref(&scan), &judged).unwrap();
+    assert_eq!(gj.free_space, FreeSpace::Judged);
+    assert_eq!(gj.cell_visits, 19);
+    assert!(gj.stored_cells() < g.stored_cells());
+    for i in origin.0..origin.0 + 19 {
+        let kept = gj.layout.is_stored(i, origin.1);
+        assert_eq!(kept, i / 16 == hit.0 / 16, "cell {i}");
+        assert_eq!(
+            gj.misses[gj.index(i, origin.1)],
+            u32::from(kept),
+            "cell {i}"
+        );
+    }
 
     // A no-return clears up to no_return_clear_m and records no hit.
     let mut nr = scan.clone();
     nr.ranges_m = vec![NO_RETURN, f32::NAN, -1.0];
-    let (g, _) = build_grid(&[nr], &cfg).unwrap();
+    let (g, _) = build_grid(&[nr.clone()], &cfg).unwrap();
     assert_eq!(g.hits.iter().sum::<u32>(), 0);
     assert_eq!(g.misses.iter().sum::<u32>(), 201);
+    let (gj, _) = build_grid(&[nr], &judged).unwrap();
+    assert_eq!(
+        (gj.stored_cells(), gj.cell_visits),
+        (256, 201),
+        "the block of zeros only"
+    );
 }
 
 #[test]
@@ -393,15 +419,26 @@ fn classification_agrees_with_the_grid_query() {
 }
 
 /// The misses counted on the stored blocks are those of the dense grid, cell for cell,
-/// and so is everything the filter decides (the hall, with people and a long box).
+/// and so is everything the filter decides (the hall, with people and a long box), with
+/// the free space kept everywhere and only where judged.
 #[test]
 fn sparse_and_dense_misses_agree() {
+    for free_space in [FreeSpace::Everywhere, FreeSpace::Judged] {
+        sparse_and_dense_agree(free_space);
+    }
+}
+
+fn sparse_and_dense_agree(free_space: FreeSpace) {
     let sim = crate::synth::simulate(crate::synth::World::Hall, 1);
-    let cfg = GridConfig::default();
+    let cfg = GridConfig {
+        free_space,
+        ..GridConfig::default()
+    };
     let dirs = directions(&sim.scans);
     let (dense, _) = build_grid_on(&sim.scans, &dirs, &cfg, None, Some(true)).unwrap();
     let (sparse, _) = build_grid_on(&sim.scans, &dirs, &cfg, None, Some(false)).unwrap();
     assert!(sparse.misses.iter().map(|m| u64::from(*m)).sum::<u64>() > 1_000_000);
+    assert_eq!(dense.cell_visits, sparse.cell_visits);
     assert_eq!((dense.width, dense.height), (sparse.width, sparse.height));
     for j in 0..dense.height {
         for i in 0..dense.width {
@@ -420,4 +457,46 @@ fn sparse_and_dense_misses_agree() {
     }
     // The sparse layout stores no more than the dense one's non-empty blocks.
     assert!(sparse.stored_cells() <= dense.stored_cells());
+}
+
+/// Keeping the misses only in the blocks hit changes nothing the filter decides, on a
+/// building (the hall: the dense walk) and on a campus-like spread of two rooms far
+/// apart (the block walk), while storing fewer cells; the free-space visits are the
+/// same count.
+#[test]
+fn judged_free_space_decides_as_the_whole() {
+    let hall = crate::synth::simulate(crate::synth::World::Hall, 2).scans;
+    let mut apart = hall.clone();
+    for s in &mut apart[hall.len() / 2..] {
+        s.world_from_sensor.x_m += 2000.0;
+    }
+    for (scans, walk_blocks) in [(hall, false), (apart, true)] {
+        let run = |free_space| {
+            let cfg = GridConfig {
+                free_space,
+                ..GridConfig::default()
+            };
+            filter_dynamic(&scans, &cfg).unwrap()
+        };
+        let (whole, judged) = (run(FreeSpace::Everywhere), run(FreeSpace::Judged));
+        assert!(
+            whole.stats.dynamic_beams > 100,
+            "{}",
+            whole.stats.dynamic_beams
+        );
+        assert_eq!(whole.dynamic, judged.dynamic);
+        assert_eq!(whole.map.points, judged.map.points);
+        assert_eq!(whole.stats.cell_visits, judged.stats.cell_visits);
+        assert_eq!(whole.stats.occupied_cells, judged.stats.occupied_cells);
+        assert_eq!(whole.stats.transient_cells, judged.stats.transient_cells);
+        assert_eq!(whole.stats.persistent_cells, judged.stats.persistent_cells);
+        assert!(judged.stats.stored_cells < whole.stats.stored_cells);
+        assert!(judged.stats.free_cells < whole.stats.free_cells);
+        // Which walk ran follows the data (step 3b): the rooms far apart take the
+        // block walk.
+        let box_cells = (whole.stats.grid_width_cells * whole.stats.grid_height_cells) as u64;
+        let sparse = box_cells > DENSE_BOX_CELLS as u64
+            && box_cells > (DENSE_BOX_PER_HIT_CELL * judged.grid.stored_cells()) as u64;
+        assert_eq!(sparse, walk_blocks, "box {box_cells} cells");
+    }
 }
