@@ -1299,3 +1299,68 @@ fn one_beam_scans_round_trip_through_a_bag() {
         .to_string();
     assert!(e.contains("angle_increment = 0"), "{e}");
 }
+
+/// Issue 30: a bag in a file is read record by record, so `io.max_input_bytes` bounds
+/// one record (a chunk), not the file. A bag several times the limit loads from its
+/// file with the scans it gives from memory; a cut copy on disk warns as in memory; a
+/// limit below one chunk is an error naming the setting.
+#[test]
+fn a_bag_file_is_read_record_by_record() {
+    // The office twelve times over, one lap after the other: several chunks.
+    let one = office();
+    let lap = one.last().unwrap().stamp_s - one[0].stamp_s + 1.0;
+    let scans: Vec<Scan> = (0..12)
+        .flat_map(|k| {
+            one.iter().map(move |s| Scan {
+                stamp_s: s.stamp_s + k as f64 * lap,
+                ..s.clone()
+            })
+        })
+        .collect();
+    let bag = write_bag(&scans, &BagOptions { compression: None }).unwrap();
+    let limit = 2u64 << 20;
+    assert!(bag.len() as u64 > 3 * limit, "{} bytes", bag.len());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("office.mcap");
+    std::fs::write(&path, &bag).unwrap();
+    let io = IoConfig {
+        max_input_bytes: limit,
+        ..IoConfig::default()
+    };
+    let (from_file, stats) = match load(&path, &io).unwrap_or_else(|e| panic!("{e}")) {
+        (Input::Scans(s), st) => (s, st),
+        (Input::Points(_), _) => panic!("a bag gives scans"),
+    };
+    assert!(stats.warnings.is_empty(), "{:?}", stats.warnings);
+    let (in_memory, _) = read_bag(&bag, &IoConfig::default()).unwrap();
+    assert_eq!(from_file.len(), scans.len());
+    assert_same_scans(&in_memory, &from_file, "the bag read from its file");
+
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bag[..bag.len() * 3 / 5]).unwrap();
+    let (part, stats) = match load(&cut, &io).unwrap_or_else(|e| panic!("{e}")) {
+        (Input::Scans(s), st) => (s, st),
+        (Input::Points(_), _) => panic!("a bag gives scans"),
+    };
+    assert!(
+        !part.is_empty() && part.len() < scans.len(),
+        "{}",
+        part.len()
+    );
+    assert_same_scans(&from_file[..part.len()], &part, "the scans before the cut");
+    let w = stats.warnings.join("; ");
+    assert!(
+        w.contains("cut short at byte") && w.contains("bytes lost"),
+        "{w}"
+    );
+
+    let small = IoConfig {
+        max_input_bytes: 100_000,
+        ..IoConfig::default()
+    };
+    let e = load(&path, &small).unwrap_err().to_string();
+    assert!(
+        e.contains("io.max_input_bytes") && e.contains("office.mcap") && e.contains("record"),
+        "{e}"
+    );
+}

@@ -3,11 +3,13 @@
 //! [`load`] opens the file, gunzips it as it reads when it starts with the gzip magic
 //! bytes `1f 8b` (whatever its name), then picks the format from the content. Text is
 //! read as a stream of line batches ([`stream`]): [`IoConfig::max_input_bytes`] bounds
-//! one line, not the file (a 1 GB log loads with the defaults). A bag is read whole, at
-//! most `max_input_bytes` of it, of the file and after decompression, also from files
-//! whose size is not known beforehand (pipes, devices). Then:
+//! one line, not the file (a 1 GB log loads with the defaults). A bag in a file is read
+//! record by record: `max_input_bytes` bounds one record (a chunk), not the file. A
+//! gzipped bag, or one from a pipe or device, is read whole, at most `max_input_bytes`
+//! of it, of the file and after decompression. Then:
 //!
-//! 0. a **ROS 2 bag** (MCAP) when it starts with the MCAP magic; read by [`ros2::read`];
+//! 0. a **ROS 2 bag** (MCAP) when it starts with the MCAP magic; read by
+//!    [`ros2::read_file`] (a file) or [`ros2::read`] (bytes in memory);
 //! 1. a **CARMEN log** when one of the first [`DETECT_LINES`] data lines (not blank, not a
 //!    `#` comment) starts with a CARMEN message keyword ([`carmen::KEYWORDS`]: `FLASER`,
 //!    `ROBOTLASER1`, `ODOM`, `PARAM`, `NEFF`, `SYNC`, `RLASER`, ...); read by
@@ -178,8 +180,9 @@ pub enum Input {
 
 /// Loads `path`, detecting the format (see the module docs). Text (CARMEN logs and
 /// point files, plain or gzip) is read as a stream of line batches
-/// ([`stream::Batches`]): `io.max_input_bytes` bounds one line, not the file. A bag is
-/// read whole, within `io.max_input_bytes`.
+/// ([`stream::Batches`]): `io.max_input_bytes` bounds one line, not the file. A bag in
+/// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
+/// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
     let mut opened = stream::open(path)?;
     let head = opened.peek(ros2::MAGIC.len()).map_err(|source| Error::Io {
@@ -192,7 +195,14 @@ pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
         path: path.to_path_buf(),
     })?;
     if ros2::is_mcap(&head) {
+        let gzip = opened.gzip;
         drop(opened);
+        // A bag in a file is read record by record; a gzipped bag or one from a pipe
+        // (no length to tell a cut from damage) whole, within `io.max_input_bytes`.
+        if !gzip && std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+            let (scans, stats) = ros2::read_file(path, cfg)?;
+            return Ok((Input::Scans(scans), stats));
+        }
         let (buf, gzip) = read_input(path, cfg.max_input_bytes)?;
         let mut out = load_bytes(&buf, path, cfg)?;
         out.1.gzip = gzip;

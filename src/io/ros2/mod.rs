@@ -51,9 +51,10 @@
 //! other damage is an error naming the byte offset or the message. A file that ends
 //! with its footer and the end magic is not cut short: there a record whose length runs
 //! past the end is damage, an error naming the record's offset, the length it claims and
-//! the file's length. The chunks' declared
-//! uncompressed sizes are checked against `io.max_input_bytes` before anything is
-//! decompressed. A chunk damaged inside (its decompression fails, its CRC does not
+//! the file's length. The file is read record by record (`records.rs`): a record
+//! longer than `io.max_input_bytes`, or a chunk that declares more uncompressed bytes,
+//! is an error naming the setting, checked before anything is read into memory or
+//! decompressed; the file as a whole has no bound. A chunk damaged inside (its decompression fails, its CRC does not
 //! match, or a record in it claims more bytes than the chunk holds) is skipped with its
 //! messages, counted in [`LoadStats::damaged_chunks`] and named in a warning with its
 //! byte offset and what was wrong. The buffers for a chunk are bounded by its declared
@@ -67,6 +68,7 @@
 
 pub mod cdr;
 mod chunk;
+mod records;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::Path;
@@ -76,6 +78,7 @@ use crate::io::{IoConfig, LoadStats};
 use crate::scan::{NO_RETURN, Pose2, Scan};
 use cdr::{LaserScan, Planar, StampedPose};
 use mcap::records::Record;
+use records::{Top, TopRecords};
 
 /// The MCAP magic bytes at the start of every file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -344,62 +347,6 @@ struct ChannelInfo {
     encoding: String,
 }
 
-/// True when `buf` ends as a whole MCAP file does: a footer record (opcode 0x02, 20
-/// bytes) and the end magic. A file cut short does not (its last bytes are whatever
-/// record the cut fell into).
-fn ends_whole(buf: &[u8]) -> bool {
-    const FOOTER: usize = 1 + 8 + 20;
-    let n = buf.len();
-    n >= 2 * MAGIC.len() + FOOTER
-        && buf[n - MAGIC.len()..] == MAGIC[..]
-        && buf[n - MAGIC.len() - FOOTER] == 0x02
-        && buf[n - MAGIC.len() - FOOTER + 1..n - MAGIC.len() - FOOTER + 9] == 20u64.to_le_bytes()
-}
-
-/// Where the top-level records of `buf` stop being whole: `None` for a complete file,
-/// else the offset of the first record that runs past the end. Also sums the chunks'
-/// declared uncompressed sizes. In a file that ends whole (footer and end magic), a
-/// record running past the end is damage, not a cut: an error text naming it.
-fn walk_records(buf: &[u8]) -> std::result::Result<(Option<usize>, u64), String> {
-    let whole = ends_whole(buf);
-    let mut pos = MAGIC.len();
-    let mut uncompressed = 0u64;
-    while pos < buf.len() {
-        if buf.len() - pos < 9 {
-            // The end magic is 8 bytes; anything else this short is a cut record.
-            return Ok((
-                (buf[pos..] != MAGIC[..buf.len() - pos]).then_some(pos),
-                uncompressed,
-            ));
-        }
-        let op = buf[pos];
-        let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap_or([0; 8]));
-        let body = pos + 9;
-        let end = (body as u64).saturating_add(len);
-        if end > buf.len() as u64 {
-            if whole {
-                return Err(format!(
-                    "record at byte {pos} claims {len} bytes, past the end of the file ({} \
-                     bytes); the file ends with its footer and end magic, so the record \
-                     (opcode {op:#04x}) is damaged, not truncated",
-                    buf.len()
-                ));
-            }
-            return Ok((Some(pos), uncompressed));
-        }
-        if op == 0x06 && len >= 24 {
-            let size = u64::from_le_bytes(buf[body + 16..body + 24].try_into().unwrap_or([0; 8]));
-            uncompressed = uncompressed.saturating_add(size);
-        }
-        if op == 0x02 {
-            // The footer: the end magic follows.
-            return Ok((None, uncompressed));
-        }
-        pos = end as usize;
-    }
-    Ok((None, uncompressed))
-}
-
 /// Messages of the bag sorted into what the reader needs.
 #[derive(Default)]
 struct Collected {
@@ -427,50 +374,25 @@ impl Collected {
     }
 }
 
-/// The top-level records of `buf[..end]` that are whole, in file order, up to the data
-/// end (or the footer): (offset, opcode, the whole record with opcode and length).
-fn top_records(buf: &[u8], end: usize) -> impl Iterator<Item = (usize, u8, &[u8])> {
-    let mut pos = MAGIC.len();
-    std::iter::from_fn(move || {
-        let head = buf.get(pos..pos.checked_add(9)?.min(end))?;
-        let len = u64::from_le_bytes(head.get(1..9)?.try_into().ok()?);
-        let stop = pos
-            .checked_add(9)?
-            .checked_add(usize::try_from(len).ok()?)?;
-        let record = buf.get(pos..stop).filter(|_| stop <= end)?;
-        let op = record[0];
-        if op == mcap::records::op::DATA_END || op == mcap::records::op::FOOTER {
-            return None;
-        }
-        let at = pos;
-        pos = stop;
-        Some((at, op, record))
-    })
-}
-
-fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Result<Collected> {
-    let (cut, uncompressed) = walk_records(buf).map_err(|e| bag_error(path, e))?;
-    if uncompressed > cfg.max_input_bytes {
-        return Err(Error::Limit {
-            what: "decompressed chunk bytes the bag declares",
-            got: uncompressed,
-            limit: cfg.max_input_bytes,
-            setting: "io.max_input_bytes",
-        }
-        .in_file(path));
-    }
-    if !is_mcap(buf) {
-        return Err(bag_error(
-            path,
-            "not a readable MCAP file: no MCAP magic".into(),
-        ));
-    }
-    let mut c = Collected {
-        cut: cut.map(|at| (at, buf.len())),
-        ..Collected::default()
-    };
+/// The records of the data section, read one at a time (`records.rs`), sorted into
+/// what the reader needs; damaged chunks skipped and counted, the cut noted.
+fn collect<R: std::io::Read>(
+    mut top: TopRecords<'_, R>,
+    path: &Path,
+    cfg: &IoConfig,
+    stats: &mut LoadStats,
+) -> Result<Collected> {
+    let mut c = Collected::default();
     let mut channels = mcap::read::ChannelAccumulator::default();
-    for (at, op, record) in top_records(buf, cut.unwrap_or(buf.len())) {
+    while let Some(next) = top.next_record()? {
+        let (at, op, record) = match next {
+            Top::Record(at, op, record) => (at, op, record),
+            Top::Cut(at, rest) => {
+                c.cut = Some((at as usize, at as usize + rest.len()));
+                c.read_cut_chunk(&rest, cfg, &mut channels, stats, path)?;
+                break;
+            }
+        };
         if op != mcap::records::op::CHUNK {
             let parsed = mcap::parse_record(op, &record[9..]).map_err(|e| {
                 bag_error(
@@ -481,7 +403,18 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
             c.take(parsed, &mut channels, stats, path)?;
             continue;
         }
-        match read_chunk(record, cfg) {
+        if let Some(head) = chunk::ChunkHead::parse(&record[9..])
+            && head.uncompressed_size > cfg.max_input_bytes
+        {
+            return Err(Error::Limit {
+                what: "decompressed bytes one chunk declares",
+                got: head.uncompressed_size,
+                limit: cfg.max_input_bytes,
+                setting: "io.max_input_bytes",
+            }
+            .in_file(path));
+        }
+        match read_chunk(&record, cfg) {
             Ok(records) => {
                 for r in records {
                     c.take(r, &mut channels, stats, path)?;
@@ -496,9 +429,6 @@ fn collect(buf: &[u8], path: &Path, cfg: &IoConfig, stats: &mut LoadStats) -> Re
                 ));
             }
         }
-    }
-    if let Some(at) = cut {
-        c.read_cut_chunk(&buf[at..], cfg, &mut channels, stats, path)?;
     }
     if let Some(text) = c.cut_text() {
         stats.warnings.push(format!(
@@ -752,14 +682,57 @@ fn pose_series(
     Ok((parent, base, series))
 }
 
-/// Reads the scans of a ROS 2 bag (see the module docs).
+/// Reads the scans of a ROS 2 bag held in memory (see the module docs).
 pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> {
+    let tail = &buf[buf.len().saturating_sub(records::TAIL_BYTES)..];
+    let top = TopRecords::new(
+        buf,
+        path,
+        Some(buf.len() as u64),
+        records::ends_whole(tail),
+        cfg.max_input_bytes,
+    )?;
+    read_from(top, path, cfg)
+}
+
+/// Reads the scans of the ROS 2 bag at `path`, a file, record by record (see the
+/// module docs): memory is the largest record and the messages kept, not the file.
+pub fn read_file(path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io_error = |source| Error::Io {
+        action: "reading bag",
+        source,
+        path: path.to_path_buf(),
+    };
+    let mut file = std::fs::File::open(path).map_err(io_error)?;
+    let len = file.metadata().map_err(io_error)?.len();
+    let mut tail = vec![0u8; (records::TAIL_BYTES as u64).min(len) as usize];
+    file.seek(SeekFrom::Start(len - tail.len() as u64))
+        .map_err(io_error)?;
+    file.read_exact(&mut tail).map_err(io_error)?;
+    file.seek(SeekFrom::Start(0)).map_err(io_error)?;
+    let reader = std::io::BufReader::with_capacity(1 << 20, file);
+    let top = TopRecords::new(
+        reader,
+        path,
+        Some(len),
+        records::ends_whole(&tail),
+        cfg.max_input_bytes,
+    )?;
+    read_from(top, path, cfg)
+}
+
+fn read_from<R: std::io::Read>(
+    top: TopRecords<'_, R>,
+    path: &Path,
+    cfg: &IoConfig,
+) -> Result<(Vec<Scan>, LoadStats)> {
     let mut stats = LoadStats {
         path: path.to_path_buf(),
         format: "mcap".into(),
         ..LoadStats::default()
     };
-    let c = collect(buf, path, cfg, &mut stats)?;
+    let c = collect(top, path, cfg, &mut stats)?;
     let topic = scan_topic(&c, cfg, path)?;
 
     let mut tree = TfTree::default();
