@@ -1239,6 +1239,14 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
             spinner.set_message(format!("building {shown}: {stage} done ({secs:.2} s)"));
         }
     };
+    // Temporary files of killed runs go first, whether this build then succeeds or not.
+    let stale = crate::output::remove_stale(&args.out_dir, crate::output::STALE_AFTER);
+    if stale > 0 && !args.quiet {
+        eprintln!(
+            "linemap: removed {stale} temporary files of earlier runs that were killed from {}",
+            args.out_dir.display()
+        );
+    }
     let out = with_threads(cfg.threads, || {
         crate::pipeline::run_observed(input, cfg, &on_stage)
     })?;

@@ -20,9 +20,14 @@
 //! files when it succeeds and puts them back when it fails, so no old picture or export
 //! stays beside a new map.
 //!
-//! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each new set
-//! removes those older than [`STALE_AFTER`] from its folder (younger ones may belong to a
-//! run still staging) and counts them.
+//! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each is named
+//! for its owner, `.linemap-<pid>-<start>-<random>` with the process's start time (in
+//! clock ticks since boot, from `/proc/<pid>/stat`), so any later run in that folder can
+//! tell whether its owner is gone: [`remove_stale`] removes the files whose owner no
+//! longer runs (a pid reused by another process has another start time), and files
+//! whose owner it cannot tell (no `/proc`, a name without an owner) once they are older
+//! than [`STALE_AFTER`]. Every build runs it on its output folder before it starts,
+//! whether it then succeeds or fails, and every new set when it opens.
 //!
 //! Also the encoders every writer shares: [`json_bytes`] (pretty JSON), [`write_json`]
 //! (that, written atomically), [`encode_png`].
@@ -36,8 +41,43 @@ use crate::error::{Error, Result};
 /// Prefix of every temporary file linemap writes.
 pub const TEMP_PREFIX: &str = ".linemap-";
 
-/// Temporary files older than this are left over from a killed run and are removed.
+/// Temporary files whose owner cannot be told are taken as left over from a killed run
+/// and removed once older than this.
 pub const STALE_AFTER: Duration = Duration::from_secs(15 * 60);
+
+/// This process's owner tag, `<pid>-<start>` (start 0 where it cannot be read).
+fn owner_tag() -> &'static str {
+    static TAG: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TAG.get_or_init(|| {
+        let pid = std::process::id();
+        format!("{pid}-{}", start_ticks(pid).unwrap_or(0))
+    })
+}
+
+/// The start time of process `pid` in clock ticks since boot (field 22 of
+/// `/proc/<pid>/stat`); `None` when there is no such process or no `/proc`.
+fn start_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces.
+    let after = stat.get(stat.rfind(')')? + 1..)?;
+    after.split_whitespace().nth(19)?.parse().ok()
+}
+
+/// Whether the owner of the temporary file `name` still runs: `Some(false)` when its
+/// name gives a pid and start time and no such process runs, `None` when that cannot
+/// be told (another naming, no `/proc`, a start time of 0).
+fn owner_alive(name: &str) -> Option<bool> {
+    let mut parts = name.strip_prefix(TEMP_PREFIX)?.splitn(3, '-');
+    let pid: u32 = parts.next()?.parse().ok()?;
+    let start: u64 = parts.next()?.parse().ok()?;
+    parts.next()?;
+    // Without a /proc of our own, a missing /proc/<pid> says nothing.
+    start_ticks(std::process::id())?;
+    if start == 0 {
+        return None;
+    }
+    Some(start_ticks(pid) == Some(start))
+}
 
 /// Files staged for one all-or-nothing commit into one folder.
 #[derive(Debug)]
@@ -180,10 +220,12 @@ fn roll_back(done: Vec<(PathBuf, Option<tempfile::TempPath>)>) {
     }
 }
 
-/// A new `.linemap-*` temporary file in `dir`, readable by all (0644 on Unix).
+/// A new `.linemap-<pid>-<start>-*` temporary file in `dir` (see the module docs),
+/// readable by all (0644 on Unix).
 pub(crate) fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let mut b = tempfile::Builder::new();
-    b.prefix(TEMP_PREFIX);
+    let prefix = format!("{TEMP_PREFIX}{}-", owner_tag());
+    b.prefix(&prefix);
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
@@ -192,8 +234,9 @@ pub(crate) fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     b.tempfile_in(dir)
 }
 
-/// Removes the `.linemap-*` files in `dir` last modified more than `age` ago; returns how
-/// many. Errors (a file another run removed first) are ignored.
+/// Removes the `.linemap-*` files in `dir` whose owner no longer runs, and those whose
+/// owner cannot be told that were last modified more than `age` ago (see the module
+/// docs); returns how many. Errors (a file another run removed first) are ignored.
 pub fn remove_stale(dir: &Path, age: Duration) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
@@ -203,10 +246,12 @@ pub fn remove_stale(dir: &Path, age: Duration) -> usize {
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().starts_with(TEMP_PREFIX))
         .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
-        .filter(|e| {
-            e.metadata()
+        .filter(|e| match owner_alive(&e.file_name().to_string_lossy()) {
+            Some(alive) => !alive,
+            None => e
+                .metadata()
                 .and_then(|m| m.modified())
-                .is_ok_and(|t| now.duration_since(t).is_ok_and(|d| d > age))
+                .is_ok_and(|t| now.duration_since(t).is_ok_and(|d| d > age)),
         })
         .filter(|e| std::fs::remove_file(e.path()).is_ok())
         .count()
@@ -372,5 +417,38 @@ mod tests {
         let set = OutputSet::new(dir.path()).unwrap();
         assert_eq!(set.stale_removed(), 1);
         assert_eq!(names(dir.path()), [".linemap-young", "keep.txt"]);
+    }
+
+    #[test]
+    fn temp_files_of_runs_that_are_gone_are_removed_at_once() {
+        if start_ticks(std::process::id()).is_none() {
+            eprintln!("SKIPPED: no /proc here, owners cannot be told (the age rule holds)");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        // A process that ran and ended: its pid, with a start time it never had.
+        let gone = std::process::Command::new("true").spawn().unwrap();
+        let pid = gone.id();
+        let mut gone = gone;
+        gone.wait().unwrap();
+        let mine = temp_in(dir.path()).unwrap().into_temp_path();
+        let own_name = mine.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(own_name.starts_with(&format!("{TEMP_PREFIX}{}-", owner_tag())), "{own_name}");
+        let dead = format!("{TEMP_PREFIX}{pid}-1-abc");
+        let reused = format!("{TEMP_PREFIX}{}-1-abc", std::process::id());
+        let unknown = format!("{TEMP_PREFIX}young");
+        for n in [&dead, &reused, &unknown] {
+            std::fs::write(dir.path().join(n), b"x").unwrap();
+        }
+        assert_eq!(owner_alive(&own_name), Some(true));
+        assert_eq!(owner_alive(&dead), Some(false));
+        assert_eq!(owner_alive(&reused), Some(false), "a pid with another start time");
+        assert_eq!(owner_alive(&unknown), None);
+        assert_eq!(remove_stale(dir.path(), STALE_AFTER), 2);
+        let mut left = names(dir.path());
+        left.sort();
+        let mut want = vec![own_name, unknown];
+        want.sort();
+        assert_eq!(left, want, "the live owner's file and the young unknown one stay");
     }
 }

@@ -636,6 +636,41 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
     );
 }
 
+/// Issue 32: the temporary files of a killed run (named for their owner's pid and start
+/// time) are gone after the next run in that folder, even a young one and even when
+/// that run fails; a file whose owner cannot be told stays until it is old.
+#[test]
+fn a_failing_build_removes_the_temp_files_of_killed_runs() {
+    if !Path::new("/proc/self/stat").exists() {
+        eprintln!("SKIPPED: no /proc on this machine, so owners cannot be told");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let mut gone = std::process::Command::new("true").spawn().unwrap();
+    let pid = gone.id();
+    gone.wait().unwrap();
+    let killed = out.join(format!(".linemap-{pid}-12345-partial"));
+    let unknown = out.join(".linemap-partial");
+    std::fs::write(&killed, b"partial").unwrap();
+    std::fs::write(&unknown, b"partial").unwrap();
+    let bad = dir.path().join("bad.log");
+    std::fs::write(&bad, b"FLASER 3 1.0 1.0\n").unwrap();
+    let st = linemap()
+        .arg("build")
+        .arg(&bad)
+        .arg("--out-dir")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains("removed 1 temporary files"), "{err}");
+    assert!(!killed.exists(), "the killed run's file is gone");
+    assert!(unknown.exists(), "a young file of an unknown owner stays");
+}
+
 /// Issue 11: a batch build goes past a failing input, names it, writes `batch.json` and
 /// exits 1; a folder input builds every log in it.
 #[test]
