@@ -152,7 +152,7 @@ fn hall_incremental_map_has_no_phantom_walls_with_the_filter() {
 }
 
 /// Every CARMEN log under ../shared/data: the filter runs, removes a small fraction,
-/// and the counts are printed for the README table (`cargo test grid::real -- --nocapture`).
+/// and the counts are printed for the table of docs/design/filter.md (`cargo test grid::real -- --nocapture`).
 #[test]
 fn real_logs_filter_counts() {
     let Some(data) = crate::support::shared_data_or_skip("real_logs_filter_counts") else {

@@ -63,7 +63,7 @@ fn build_cfg(scans: Vec<Scan>, threads: usize, set: impl Fn(&mut Config)) -> Out
 }
 
 /// One log: (odometry ATE, ICP ATE, map error from the original poses, from ICP's),
-/// with a README table row printed.
+/// with a table row printed (docs/design/registration.md).
 fn one(name: &str, scans: Vec<Scan>) -> (f64, f64, f64, f64) {
     let (reference, drifted, odo) = drifted(&scans);
     let t = std::time::Instant::now();
@@ -89,12 +89,12 @@ fn repo(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-/// Issue 14 (in part): ICP on the drifted office and shared logs. Printed as the README
-/// table. Asserted: on the simulated office, fr079 and fr101 the ATE is at most 0.3 m and
+/// Issue 14 (in part): ICP on the drifted office and shared logs. Printed as the table
+/// of docs/design/registration.md. Asserted: on the simulated office, fr079 and fr101 the ATE is at most 0.3 m and
 /// 10 % of the drifted odometry's; on every log the map's per-point error is within 1.5x
 /// of the map from the original poses; csail too since the odometry prior's weight
 /// is 0.1. This is plain ICP (`--no-loop-closure`); intel and aces are printed, not
-/// asserted: without loop closure it does not meet the bound there (see README and
+/// asserted: without loop closure it does not meet the bound there (see docs/design/registration.md and
 /// `default_icp_meets_the_bound_on_every_log`).
 #[test]
 fn icp_on_drifted_logs() {
@@ -616,7 +616,7 @@ fn scan_proposal_beats_lines_on_aces() {
 
 /// The scan-matching proposal on drifted fr101, model II, seeds 1-3: the mean within
 /// issue 14's bound (0.3 m and 10 % of the odometry's error), which the lines proposal
-/// misses there (README, registration); the same trajectory on 1 and 2 threads.
+/// misses there (docs/design/registration.md); the same trajectory on 1 and 2 threads.
 #[test]
 fn scan_proposal_meets_the_bound_on_fr101() {
     let Some(path) = shared_file_or_skip(
@@ -653,7 +653,7 @@ fn scan_proposal_meets_the_bound_on_fr101() {
     assert_eq!(path_on(1), path_on(2));
 }
 
-/// FastSLAM's map of the drifted office (model II, the README's best there): within
+/// FastSLAM's map of the drifted office (model II, the best there in docs/design/registration.md): within
 /// issue 14's 1.5x of the map from the true poses with the final polish, and the polish
 /// takes at least a fifth off the map's per-point error (measured 1.15 -> 0.68 cm
 /// against 0.65 cm), so a polish that did nothing would fail here.
@@ -722,7 +722,7 @@ fn icp_motion_meets_the_bound_on_csail() {
     );
 }
 
-/// The README's registration table: odometry, ICP and the four FastSLAM models (mean and
+/// The registration table of docs/design/registration.md: odometry, ICP and the four FastSLAM models (mean and
 /// range over seeds 1-3), with the lines proposal and the scan proposal (the default),
 /// and the IST paper's fifth model (ICP's poses as odometry, RANSAC, NN or ML, the scan
 /// proposal), each with the final polish, on the drifted office and shared logs
@@ -794,7 +794,7 @@ fn one_setting(seed: u64) -> FastSlamConfig {
     }
 }
 
-/// For the README: the one setting ([`one_setting`]) on the drifted office and shared
+/// For docs/design/registration.md: the one setting ([`one_setting`]) on the drifted office and shared
 /// logs: the ATE (mean and range over seeds 1-3, with the mean seconds) and the map
 /// from seed 1's poses against the map from the original poses (`--ignored`: about 12
 /// minutes, most of it fr079).
@@ -951,7 +951,7 @@ fn disagreement_widening_helps_on_intel() {
     );
 }
 
-/// For the README: the map from FastSLAM's poses against the map from the original
+/// For docs/design/registration.md: the map from FastSLAM's poses against the map from the original
 /// poses, per model (drift seed 1, FastSLAM seed 1, the default scan proposal; the four
 /// models on the odometry and the fifth, RANSAC + ML, on ICP's poses): the ATE and the
 /// per-point error of both maps (issue 14 asks for the registered map within 1.5x).
@@ -1024,7 +1024,7 @@ fn final_paths_hold_the_chosen_trajectory() {
     );
 }
 
-/// The logs of the README's registration tables and of the ICP bound test: the
+/// The logs of the registration tables (docs/design/registration.md) and of the ICP bound test: the
 /// simulated office and the five shared logs (each skipped loudly, for `test`, when absent).
 fn table_logs(test: &str) -> Vec<(String, PathBuf)> {
     let mut logs = vec![("office (simulated)".to_string(), repo("data/office.log.gz"))];
@@ -1042,7 +1042,7 @@ fn table_logs(test: &str) -> Vec<(String, PathBuf)> {
     logs
 }
 
-/// For the README: how close FastSLAM's particle set came to the reference, whichever
+/// For docs/design/registration.md: how close FastSLAM's particle set came to the reference, whichever
 /// particle the weights picked. Per model, FastSLAM seeds 1-3 on drift seed 1: the ATE
 /// of the path of largest weight, of the best particle's path in hindsight (chosen with
 /// the reference, which the filter cannot see) and the median particle's, and the

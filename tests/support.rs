@@ -26,7 +26,7 @@ pub fn shared_data_or_skip(test: &str) -> Option<PathBuf> {
         std::io::stderr(),
         "SKIPPED {test}: {} holds no logs. It is the folder of real SLAM-corrected CARMEN \
          logs beside the repository (each subfolder's SOURCE.md names its upstream; see \
-         README.md, Tests); put it there to run this test.",
+         tests/README.md); put it there to run this test.",
         dir.display()
     );
     None
@@ -43,7 +43,7 @@ pub fn shared_file_or_skip(test: &str, rel: &str) -> Option<PathBuf> {
     }
     let _ = writeln!(
         std::io::stderr(),
-        "SKIPPED {test}: {} is missing (the real logs of ../shared/data; see README.md, Tests)",
+        "SKIPPED {test}: {} is missing (the real logs of ../shared/data; see tests/README.md)",
         p.display()
     );
     None
