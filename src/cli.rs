@@ -306,14 +306,12 @@ pub struct BuildArgs {
     pub method: Option<Method>,
     /// Register the scans first (their logged poses become odometry): scan-to-map ICP,
     /// or FastSLAM with line landmarks. Writes `<stem>.<method>.poses.tum` beside the map.
-    /// ICP is the one to use; the FastSLAM setting that met the README's bound on every
-    /// drifted log (mean over seeds 1-3) is `--motion icp --association ml --particles
-    /// 1000`, at ten times the time of the default 100 particles.
+    /// ICP runs scan-to-map ICP, then closes loops with a pose graph; FastSLAM takes its
+    /// settings from the flags below and `register.fastslam` in a config file.
     #[arg(long, value_enum)]
     pub register: Option<crate::register::Register>,
     /// ICP: plain scan-to-map ICP, without the pose graph that closes loops after it
-    /// (faster, and a few centimetres better on logs without long loops; leaves long
-    /// loops open, see the README).
+    /// (`register.loop_closure = false`).
     #[arg(long)]
     pub no_loop_closure: bool,
     /// FastSLAM: the per-scan extractor of its line landmarks: ransac or hough, as in the

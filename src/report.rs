@@ -6,8 +6,7 @@
 //! [`SegmentGrid`]: a uniform grid whose cells list the segments within the cut-off, so
 //! each query looks at a handful of segments. Queries run in parallel; distances are
 //! collected in point order and reduced sequentially, so the figure does not depend on
-//! the number of threads. (An R*-tree over the segments gave the same figure but took
-//! 2.0 s for fr079's 1.69 M points against the grid's 0.1 s, both on 2 cores.)
+//! the number of threads. (Why a grid and not an R*-tree: docs/design/evaluation.md.)
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

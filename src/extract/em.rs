@@ -13,12 +13,9 @@
 //!   many sigmas (density e^-8 of the peak beyond); farther ones count zero.
 //! - `line_margin_m` (0.3): `line` variant only, see above.
 //! - `max_iterations` (30), `tolerance` (1e-3): EM per round stops when the mean
-//!   log-likelihood per point changes by less than `tolerance` nats. Measured on fr079
-//!   (2026-12-15, whole builds): 1e-4 with patience 3 took 231 EM iterations, 62.3 s and
-//!   59.0 s in two runs, 799 segments, 2.92 cm mean / 7.93 cm p95 per-point error (second
-//!   run); 1e-3 with patience 2 took 39 iterations and 17.9 s, 812 segments, 2.92 / 7.72
-//!   cm. The rounds that follow re-fit every
-//!   line anyway, so a tighter convergence inside a round buys nothing.
+//!   log-likelihood per point changes by less than `tolerance` nats. The rounds that
+//!   follow re-fit every line anyway, so a tighter convergence inside a round buys
+//!   nothing (measured on fr079: docs/design/em.md).
 //! - `max_rounds` (12), `patience_rounds` (2): add/remove rounds; stop early after
 //!   `patience_rounds` rounds without a penalised score better by 2e-4 of its magnitude.
 //! - `penalty_scale` (1): multiplies the per-line BIC penalty.
@@ -42,11 +39,8 @@
 //! of whole groups' moments; the log-likelihood, the outlier weight, the utilities, the
 //! proposals' RANSAC scores and gains count every point. Step 7 assigns the map's own
 //! points, so segments' supports, moments and end points are those of their points.
-//! Measured on fr079 (2026-12-17, `linemap build <fr079> --method em`, one run each,
-//! another job on the machine): without groups 812 segments, 2.92 cm mean error, 39 EM
-//! iterations, extraction 8.3 s; with them (258,485 groups of the 1,645,299
-//! points; the report's `point_groups`) 827 segments, 2.94 cm, 38 iterations, 2.0 s. Squares of 0.67 σ
-//! (2 cm): 815 segments, 2.95 cm, 1.7 s; of 1 σ (3 cm): 825, 2.96 cm, 1.1 s.
+//! The report's `point_groups` gives the number of groups. Measurements of the square's
+//! size: docs/design/em.md.
 //!
 //! # The model
 //!
@@ -121,18 +115,12 @@
 //!
 //! # Which variant
 //!
-//! Measured on the simulator's worlds (seeds 1-3, sigma 1 cm, the `explore_sim_worlds`
-//! and circle tests; with the shared merge's fixed 10 cm test that the band rule of
-//! [`crate::segment_index`] has since replaced): on the office both give the same map (47 segments, coverage 0.99,
-//! precision 1.0). On the circle the `line` variant approximates better: with the
-//! shared 10 cm merge it keeps 38-40 segments at 0.94-0.98 cm mean error against the
-//! `segment` variant's 23-25 at 1.5-1.8 cm; with a 3 cm merge, 49 segments at 0.64 cm
-//! against 50-60 at 0.70-0.75 cm (incremental: 47-51 at 0.77-0.83 cm). But the `line`
-//! variant's margins let neighbouring lines overlap, so at the same penalty it ends with
-//! far more segments (87-93 on the circle), and its look-up regions are larger, so it
-//! is slower on large logs. `segment` stays the default for that reason; `line` is the
-//! better choice on curved structures. In the hall (people walking, without the
-//! dynamic-beam filter) both add lines on people's tracks (precision 0.33-0.45).
+//! On straight walls both variants give the same map. On curved walls the `line`
+//! variant approximates better, but its margins let neighbouring lines overlap, so at
+//! the same penalty it ends with far more segments, and its look-up regions are larger,
+//! so it is slower on large logs. `segment` stays the default for that reason; `line` is
+//! the better choice on curved structures. Without the dynamic-beam filter both add
+//! lines on people's tracks. Measurements: docs/design/em.md.
 
 use std::time::Instant;
 
@@ -192,7 +180,7 @@ pub struct EmConfig {
     /// Most EM iterations per round. Default 30.
     pub max_iterations: usize,
     /// Convergence: change of the mean log-likelihood per point, nats. Default 1e-3
-    /// (measured on fr079, see the module docs).
+    /// (measured on fr079: docs/design/em.md).
     pub tolerance: f64,
     /// Most add/remove rounds. Default 12.
     pub max_rounds: usize,

@@ -9,8 +9,7 @@
 //!   its own r (3 bins at 1 cm): the accumulator is box-filtered along r, so sensor noise
 //!   (σ ≈ 1 cm, Nguyen et al.'s SICK) and registration blur do not split a wall's votes over
 //!   neighbouring cells. The 3-bin window (±1.5 cm) holds ~87 % of a wall's points at
-//!   σ = 1 cm; on fr079 a 5-bin window cost 3x the votes for 15 % more (shorter)
-//!   segments and a 0.2 mm lower mean error.
+//!   σ = 1 cm; a wider window was measured (docs/design/offline.md).
 //! - `accu_min` (9): Sack & Burgard's ACCU_MIN, the smallest peak examined. A segment needs
 //!   `min_points` points and nearly all of a wall's points vote in its cell, so a lower
 //!   peak could not yield a segment; a higher one would lose short, sparsely seen walls.
@@ -47,12 +46,9 @@
 //!    nearly every vote of a wall in its own row). Plain point files have no beam
 //!    order: every point votes in every row.
 //!
-//!    Measured (kept because it helps both): on fr079 (1.69 M points, no beam filter) the
-//!    restriction casts 48 M votes instead of 1.8 G, the whole run takes 2.3 s of CPU instead of
-//!    20.9 s, and gives 827 segments instead of 1,242 at a mean point error of 2.60 cm
-//!    instead of 2.47 cm (fewer, longer segments: clutter without a consistent normal no
-//!    longer raises peaks). On the simulated office world coverage (0.995), precision
-//!    (1.0) and segments per wall (1.09) are identical and extraction is 9x faster.
+//!    The restriction casts far fewer votes and gives fewer, longer segments: clutter
+//!    without a consistent normal no longer raises peaks (measurements:
+//!    docs/design/offline.md).
 //!
 //!    *1b. Point groups* (the `groups` module of `extract`). A global map holds each wall many times
 //!    over, and the search's costs (band queries, sorting a band, removing votes) grow
@@ -69,17 +65,9 @@
 //!    weight in the votes and its exact moments in the fit; only its position within a
 //!    3 cm square is lost to the band and run tests.
 //!
-//!    Measured (one session, 2026-12-17, `linemap build <log> --method offline`):
-//!    fr079's 1,645,299 static points form 232,920 groups; extraction took 1.2 s instead
-//!    of 3.3 s, with 586 segments instead of 587 and a mean error of 3.58 cm instead of
-//!    3.60 cm. Segments and mean error on the other logs, without and with groups:
-//!    edmonton 106 / 13.9 cm and 114 / 13.1 cm; acapulco 323 / 13.4 and 324 / 13.3;
-//!    intel 330 / 3.55 and 340 / 3.42; aces 165 / 6.29 and 172 / 5.93; the blurred office
-//!    and hall unchanged (60 / 1.40 and 31 / 1.94). Other settings on fr079 (groups,
-//!    extraction time, segments): 2 cm and 10°: 437,312, 1.7 s, 574; 2 cm and 20°:
-//!    369,116, 1.7 s, 594; 3 cm and 45°: 196,576, 1.0 s, 636; 5 cm and 20°: 125,555,
-//!    1.1 s, 616. Wider sectors put the members of corners in one group and give more,
-//!    shorter segments; larger cells gain little more time.
+//!    Wider sectors put the members of corners in one group and give more, shorter
+//!    segments; larger cells gain little more time (measurements of the cell and sector
+//!    sizes: docs/design/offline.md).
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
 //!    centre of the map's bounding box (the `accumulator` submodule).
 //! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
@@ -97,9 +85,8 @@
 //!    accumulator cell to zero"), and with it its r-neighbours within
 //!    `reject_neighbours` bins that hold no more votes: their lines lie within 2 cm of
 //!    the rejected one, so their 5 cm bands hold nearly the same points and would be
-//!    rejected in turn. On fr079 (grid filter on) this cuts the rejected peaks from
-//!    30,000 to 10,700 and the search from 2.1 s to 1.3 s for the same 683 segments and
-//!    mean error (3.19 cm). Otherwise the segment is the TLS fit of the run with its
+//!    rejected in turn (it cuts the rejected peaks to about a third for the same map:
+//!    docs/design/offline.md). Otherwise the segment is the TLS fit of the run with its
 //!    covariance, end points the extreme projections of its points; its groups are marked
 //!    used and their votes subtracted (cost: the groups × their rows). Go to 3.
 //! 6. Merging and extending (Sack & Burgard: "as in the incremental approach but without
@@ -116,11 +103,8 @@
 //! a fresh one would give; it is used when its peak comes up, else dropped. The
 //! accumulator is only changed in the sequential order, and voting adds integers, so the
 //! output is identical for any number of threads (tested on fr079 and 17 other logs: the
-//! same maps bit for bit). On fr079 10,608 of 10,839 examinations are used; the whole
-//! offline build took 1.75-1.89 s instead of 1.90-1.97 s (five alternating runs, 2
-//! threads, 2026-12-17); four examinations at once paid more than two, three, eight or
-//! sixteen (with eight and sixteen the waste and two threads reading the point grid at
-//! once cancel the gain).
+//! same maps bit for bit). Four examinations at once paid more than two, three, eight or
+//! sixteen (measurements: docs/design/offline.md).
 //!
 //! Choices where Sack & Burgard is vague: the accumulator is box-filtered along r (above); the
 //! "points close to the line" are a fixed band, not a vote-cell membership, so a point
