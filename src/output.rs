@@ -433,7 +433,10 @@ mod tests {
         gone.wait().unwrap();
         let mine = temp_in(dir.path()).unwrap().into_temp_path();
         let own_name = mine.file_name().unwrap().to_string_lossy().into_owned();
-        assert!(own_name.starts_with(&format!("{TEMP_PREFIX}{}-", owner_tag())), "{own_name}");
+        assert!(
+            own_name.starts_with(&format!("{TEMP_PREFIX}{}-", owner_tag())),
+            "{own_name}"
+        );
         let dead = format!("{TEMP_PREFIX}{pid}-1-abc");
         let reused = format!("{TEMP_PREFIX}{}-1-abc", std::process::id());
         let unknown = format!("{TEMP_PREFIX}young");
@@ -442,13 +445,20 @@ mod tests {
         }
         assert_eq!(owner_alive(&own_name), Some(true));
         assert_eq!(owner_alive(&dead), Some(false));
-        assert_eq!(owner_alive(&reused), Some(false), "a pid with another start time");
+        assert_eq!(
+            owner_alive(&reused),
+            Some(false),
+            "a pid with another start time"
+        );
         assert_eq!(owner_alive(&unknown), None);
         assert_eq!(remove_stale(dir.path(), STALE_AFTER), 2);
         let mut left = names(dir.path());
         left.sort();
         let mut want = vec![own_name, unknown];
         want.sort();
-        assert_eq!(left, want, "the live owner's file and the young unknown one stay");
+        assert_eq!(
+            left, want,
+            "the live owner's file and the young unknown one stay"
+        );
     }
 }
