@@ -86,24 +86,15 @@
 //!    (they have no point anyway).
 //!
 //! Sack & Burgard note that the offline methods can "retrospectively identify measurements
-//! as dynamic": step 5 is that. Measured on the hall (people walking) and the changing hall
-//! (`linemap synth --world hall --parked 0.4 --glass 0.1`: a cart that stands for the first
-//! 40 % of the scans, a glass pane that returns one beam in ten), seeds 1 / 2, from
-//! `cargo test --release grid::changing_hall -- --nocapture` and `grid::hall_with`:
-//!
-//! | evidence | people removed (hall) | cart returns removed | glass returns removed | glass in the offline / EM map |
-//! |---|---:|---:|---:|---:|
-//! | whole log only (`epochs = 1`) | 99.2 / 99.8 % | 5.8 % (seed 1) | 74 % (seed 1) | - |
-//! | **16 epochs (default)** | **96.3 / 99.0 %** | **100 / 100 %** | **1.9 / 0.9 %** | **100 / 100 %** |
-//!
-//! The persistence rule costs some people: a walkway crossed again and again all through
-//! the log looks, cell by cell, like a pane that returns a few beams in a hundred; the
-//! pooled neighbourhood and the bunching bound keep most of them out (without them: glass
-//! 9-19 % removed or people 96-98 %; see the issue 10 note). Limits: an object that stays
-//! for the whole log is static (nothing tells it apart from a wall); a door that is open
-//! for part of the log is removed like the cart; glass returning fewer than about 4 % of
-//! the beams is still removed; the per-scan incremental method cannot use glass returns at
-//! all (one in ten beams never gives two neighbouring points on a line).
+//! as dynamic": step 5 is that. The persistence rule costs some people: a walkway crossed
+//! again and again all through the log looks, cell by cell, like a pane that returns a
+//! few beams in a hundred; the pooled neighbourhood and the bunching bound keep most of
+//! them out. Limits: an object that stays for the whole log is static (nothing tells it
+//! apart from a wall); a door that is open for part of the log is removed like the cart;
+//! glass returning fewer than `persistent_ratio` of the beams is still removed; the
+//! per-scan incremental method cannot use glass returns at all (one in ten beams never
+//! gives two neighbouring points on a line). What the evidence over time removes on the
+//! hall and the changing hall: `docs/design/filter.md`.
 //!
 //! # Choices where the paper is vague
 //!
@@ -122,26 +113,16 @@
 //!   5) and removed, unless within `neighbourhood_cells` of an occupied cell.
 //! - *Hit ratio, not summed log-odds.* A summed log-odds `hits l_occ - misses l_free`
 //!   with a fixed "free" bound tends, for cells seen many times, to the ratio bound
-//!   `l_free / (l_occ + l_free)` (32 % with the usual 0.85 / 0.4): on fr079 that removed
-//!   10 % of all returns, mostly chair and table legs hit by a third of the beams that
-//!   pass their cell. A person's trail is hit by a few scans and seen through by hundreds
+//!   `l_free / (l_occ + l_free)` (32 % with the usual 0.85 / 0.4), which removes chair
+//!   and table legs hit by a third of the beams that pass their cell. A person's trail is hit by a few scans and seen through by hundreds
 //!   (q of a few %), so a ratio bound well below the occupied one separates the two.
 //! - *Defaults* were chosen on the hall world (labels) and four real logs (fraction
-//!   removed; no labels, so lower is safer once the hall recall holds):
-//!
-//!   | neighbourhood, occupied_ratio, free_ratio | hall dynamic removed | hall static removed | fr079 | acapulco | intel | fr101 |
-//!   |---|---:|---:|---:|---:|---:|---:|
-//!   | 3x3, 0.25, 0.10 | 99.18 % | 0 | 6.46 % | 7.02 % | 2.42 % | 3.24 % |
-//!   | 5x5, 0.25, 0.10 | 99.18 % | 0 | 3.74 % | 4.15 % | 1.45 % | 2.14 % |
-//!   | 3x3, 0.25, 0.05 | 95.36 % | 0 | 4.62 % | 2.38 % | 1.42 % | 1.76 % |
-//!   | **5x5, 0.15, 0.10** | **99.18 %** | **0** | **2.76 %** | **3.01 %** | **0.96 %** | **1.37 %** |
-//!
-//!   A tighter `free_ratio` (0.05) lowers the real-log figures further but brings the
-//!   hall recall down to the issue's 95 % bound, so it was not taken.
+//!   removed; no labels, so lower is safer once the hall recall holds); the table is in
+//!   `docs/design/filter.md`.
 //! - *No-returns* clear only `no_return_clear_m`: a CARMEN no-return may be glass or a
 //!   black surface close by, so clearing to the sensor's 80 m would wrongly free walls.
-//! - *Free range* is capped (`max_free_range_m`) for cost: 1.7 M beams of fr079 at 5 cm
-//!   already mean about 10^8 cell visits.
+//! - *Free range* is capped (`max_free_range_m`) for cost: every cell a free segment
+//!   crosses is one visit, so the walk's cost grows with the range.
 //!
 //! # Parallelism and determinism
 //!
@@ -177,14 +158,14 @@ pub use render::{render_filter, render_grid};
 pub struct GridConfig {
     /// Run the filter. Default true (Sack & Burgard s2.2 filters before every method).
     pub enabled: bool,
-    /// Cell side, metres. Default 0.05 (issue 3; Sack & Burgard does not give its resolution).
+    /// Cell side, metres. Default 0.05 (Sack & Burgard does not give its resolution).
     pub resolution_m: f64,
     /// Most cells stored (16 x 16-cell blocks beams touched; the box may hold 16 times
     /// as many); each worker's count grid holds at most this many too. Default
     /// 50,000,000 (200 MB per count array).
     pub max_cells: u64,
     /// Free-space marking along a return stops this far from the sensor, metres.
-    /// Default 20.0 (issue 3's cost note; indoor logs rarely see farther).
+    /// Default 20.0 (the walk's cost grows with it; indoor logs rarely see farther).
     pub max_free_range_m: f64,
     /// A no-return beam marks cells free up to this range, metres. Default 10.0 (a
     /// CARMEN no-return can be glass or black close by; chosen short of the 80 m sensor).
@@ -195,17 +176,17 @@ pub struct GridConfig {
     /// A cell is occupied when at least this fraction of the beams reaching it ended in
     /// it. Default 0.15 (well below the ~1/3 of beams a chair leg stops in a 5 cm cell,
     /// above the few per cent of a person's trail; chosen on fr079 and the hall world,
-    /// see the module docs).
+    /// docs/design/filter.md).
     pub occupied_ratio: f64,
     /// A cell is free when at most this fraction of the beams reaching it ended in it.
-    /// Default 0.10 (issue 3: "seen through far more often than hit").
+    /// Default 0.10 ("seen through far more often than hit").
     pub free_ratio: f64,
     /// A cell is judged free only after this many beams reached it (hits + misses).
     /// Default 10 (rarely seen cells are never judged).
     pub min_observations: u32,
     /// Chebyshev radius of the neighbourhood that must hold no occupied cell, cells.
     /// Default 2 (5x5; tolerates the blur of walls over 2-3 cells in registered logs;
-    /// chosen on the hall world and fr079, see the module docs).
+    /// chosen on the hall world and fr079, docs/design/filter.md).
     pub neighbourhood_cells: u32,
     /// The log is cut into this many equal runs of scans (epochs) for the evidence over
     /// time; 1 turns that evidence off (the whole-log counts alone decide). Default 16.
@@ -219,8 +200,8 @@ pub struct GridConfig {
     pub min_absent_epochs: u32,
     /// A cell (not transient) is hit steadily over time when the hits of its 3x3
     /// neighbourhood fall in at least this many epochs, none holding more than
-    /// `max_epoch_hit_share` of them. Default 5 (chosen on the changing hall, see the
-    /// module docs).
+    /// `max_epoch_hit_share` of them. Default 5 (chosen on the changing hall,
+    /// docs/design/filter.md).
     pub min_hit_epochs: u32,
     /// See `min_hit_epochs`: hits that bunch in one epoch (a person who stood there a
     /// while) are not steady. Default 0.5.
