@@ -880,3 +880,36 @@ fn map_files_are_bounded_by_the_input_limit() {
     let (_, segments) = linemap::eval::read_line_map(&ok, 1 << 20).unwrap();
     assert_eq!(segments.len(), 1);
 }
+
+/// Issue 32: coordinates so far from the origin that an `f64` there resolves less than
+/// a millimetre (a log at 1e15 m resolves 0.125 m) are refused with the scan or point,
+/// the coordinate and the resolution; UTM-sized coordinates (5e6 m) load.
+#[test]
+fn far_coordinates_are_refused_not_silently_coarse() {
+    let r = [1.0f32, 1.0, 1.0];
+    let text = format!(
+        "{}{}",
+        flaser(&r, 0.0, 0.0, 0.0, 1.0),
+        flaser(&r, 1e15, 2.0, 0.0, 2.0)
+    );
+    let (res, p) = load_text("far.log", &text, &strict());
+    let e = res.expect_err("a pose at 1e15 m").to_string();
+    assert!(
+        e.contains("scan 2")
+            && e.contains("pose's x")
+            && e.contains("1.250e-1 m")
+            && e.contains(&p.display().to_string()),
+        "{e}"
+    );
+    let utm = format!(
+        "{}{}",
+        flaser(&r, 5e6, 4e6, 0.0, 1.0),
+        flaser(&r, 5e6 + 1.0, 4e6, 0.0, 2.0)
+    );
+    let (res, _) = load_text("utm.log", &utm, &strict());
+    let s = scans(res.unwrap_or_else(|e| panic!("{e}")).0);
+    assert_eq!(s.len(), 2);
+    let (res, _) = load_text("far.xy", "0 0\n1 1\n2 -3e12\n", &strict());
+    let e = res.expect_err("a point at 3e12 m").to_string();
+    assert!(e.contains("point 3") && e.contains("its y"), "{e}");
+}

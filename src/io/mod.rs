@@ -184,6 +184,12 @@ pub enum Input {
 /// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
 /// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    let out = load_any(path, cfg)?;
+    near_origin(&out.0, path)?;
+    Ok(out)
+}
+
+fn load_any(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
     let mut opened = stream::open(path)?;
     let head = opened.peek(ros2::MAGIC.len()).map_err(|source| Error::Io {
         action: if opened.gzip {
@@ -204,7 +210,7 @@ pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
             return Ok((Input::Scans(scans), stats));
         }
         let (buf, gzip) = read_input(path, cfg.max_input_bytes)?;
-        let mut out = load_bytes(&buf, path, cfg)?;
+        let mut out = load_bytes_any(&buf, path, cfg)?;
         out.1.gzip = gzip;
         return Ok(out);
     }
@@ -253,6 +259,61 @@ fn unknown_format(line: usize, path: &Path) -> Error {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    let out = load_bytes_any(buf, path, cfg)?;
+    near_origin(&out.0, path)?;
+    Ok(out)
+}
+
+/// Farthest a pose or point may lie from the origin, metres. An `f64` there resolves
+/// 2^30 / 2^52 m = 0.24 micrometres; the grid's and the fits' arithmetic loses a few
+/// orders of magnitude more and stays far below a millimetre. UTM coordinates (up to
+/// 10^7 m) pass; beyond this a map would be silently coarse (at 10^15 m, 0.125 m).
+pub const MAX_COORDINATE_M: f64 = 1e9;
+
+/// Refuses an input with a pose or point farther than [`MAX_COORDINATE_M`] from the
+/// origin, naming the scan or point, the coordinate and the resolution there.
+fn near_origin(input: &Input, path: &Path) -> Result<()> {
+    let far = |v: f64| v.is_finite() && v.abs() > MAX_COORDINATE_M;
+    let refuse = |what: String, v: f64| {
+        // The spacing of f64 values at |v|.
+        let step = 2f64.powi(v.abs().log2().floor() as i32 - 52);
+        Err(Error::Unsupported {
+            reason: format!(
+                "{what} = {v:e} m lies farther than {MAX_COORDINATE_M:e} m from the origin, \
+                 where coordinates resolve only {step:.3e} m: the map would be silently \
+                 coarse; subtract a local origin from the log's coordinates"
+            ),
+            path: path.to_path_buf(),
+        })
+    };
+    match input {
+        Input::Scans(scans) => {
+            for (k, s) in scans.iter().enumerate() {
+                let p = &s.world_from_sensor;
+                for (axis, v) in [("x", p.x_m), ("y", p.y_m)] {
+                    if far(v) {
+                        return refuse(
+                            format!("scan {} (stamp {} s): the pose's {axis}", k + 1, s.stamp_s),
+                            v,
+                        );
+                    }
+                }
+            }
+        }
+        Input::Points(map) => {
+            for (k, p) in map.points.iter().enumerate() {
+                for (axis, v) in [("x", p.x), ("y", p.y)] {
+                    if far(v) {
+                        return refuse(format!("point {}: its {axis}", k + 1), v);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn load_bytes_any(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
     if ros2::is_mcap(buf) {
         let (scans, stats) = ros2::read(buf, path, cfg)?;
         return Ok((Input::Scans(scans), stats));
