@@ -1257,3 +1257,34 @@ fn drift_refuses_beam_layouts_flaser_cannot_hold() {
         .unwrap();
     assert_success(&out);
 }
+
+/// Issue 32: a log whose file name is not UTF-8 builds (it used to fail with "invalid
+/// configuration: json: path contains invalid UTF-8 characters"); the outputs' stem and
+/// the report name the file with the bad byte replaced by U+FFFD.
+#[cfg(unix)]
+#[test]
+fn a_log_whose_name_is_not_utf8_builds() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let name = std::ffi::OsStr::from_bytes(b"of\xffice.log.gz");
+    let log = dir.path().join(name);
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/office.log.gz"),
+        &log,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let st = linemap()
+        .arg("build")
+        .arg(&log)
+        .arg("--out-dir")
+        .arg(&out)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert_success(&st);
+    // The outputs' stem is the name as text too.
+    let report = out.join("of\u{fffd}ice.incremental.report.json");
+    let text = std::fs::read_to_string(report).unwrap();
+    assert!(text.contains("of\u{fffd}ice.log.gz"), "{text}");
+}

@@ -132,10 +132,17 @@ pub struct DroppedReadings {
     pub non_finite: u64,
 }
 
+/// Serialises a path as text, non-UTF-8 bytes replaced (see [`LoadStats::path`]).
+fn lossy_path<S: serde::Serializer>(path: &Path, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&path.to_string_lossy())
+}
+
 /// What loading found.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LoadStats {
-    /// The input file.
+    /// The input file (written as UTF-8 text, bytes that are not replaced by U+FFFD:
+    /// the report names the file, it is not read back as a path).
+    #[serde(serialize_with = "lossy_path")]
     pub path: PathBuf,
     /// `"carmen"`, `"points"` or `"mcap"`.
     pub format: String,
