@@ -20,7 +20,8 @@
 //!    2.0 adds the pose's `Hx Sigma Hx^T`). *NN*: the landmark of smallest Mahalanobis
 //!    distance, if below the chi-square gate (9.21, 99 %); *ML*: the landmark of largest
 //!    likelihood, if above `new_likelihood` (the paper's p0). Otherwise the line is a new
-//!    landmark. Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
+//!    landmark, its covariance the observation's carried into the world frame by the
+//!    Jacobian of the inverse measurement model (times 4). Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
 //!    the observed segment are candidates (with `one_sided`, only those seen from the
 //!    side the line is seen from).
 //! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
@@ -317,6 +318,14 @@
 //!   runs): aces 0.632 -> 0.266 / 0.257 / 0.237, csail 0.190 -> 0.202 / 0.184 / 0.188,
 //!   intel 0.204 -> 0.191 / 0.197 / 0.183. So it is a setting for logs like aces, at
 //!   the restarts' multiple of the time, and the default stays 1.
+//!
+//! Before issue 34 a new landmark's covariance was the sensor-frame `(r_s, alpha_s)`
+//! covariance times 4 taken as the world-frame one: a line seen 10 m from the world
+//! origin had, from the very pose it was seen from, a predicted sigma r of 0.7 m
+//! instead of the sensor's 3 cm times 2, and the gate took a cupboard front 0.5 m
+//! before a wall for the wall. It is now carried by the Jacobian of the inverse
+//! measurement model (`new_landmark`). The measurements of the bullets above were
+//! taken before that fix; docs/runs/2026-12-20-association.md has figures after it.
 //!
 //! Paths are kept in a shared arena, so resampling copies indices. Particles are updated in parallel, each from its
 //! own seeded stream, so the result does not depend on the number of threads.
@@ -740,11 +749,36 @@ fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
     l.set_angle(a);
 }
 
-/// A new landmark from the line `o` seen from `pose`.
+/// A new landmark's covariance is the observation's carried into the world frame,
+/// times this. Each particle's landmarks are conditioned on its own path, so FastSLAM
+/// needs none in principle (Montemerlo et al. initialise with `J R J^T`); the factor
+/// was part of the filter as every setting of the module docs was measured, and 1 was
+/// measured against it in docs/runs/2026-12-20-association.md.
+const NEW_LANDMARK_INFLATION: f64 = 4.0;
+
+/// A new landmark from the line `o` seen from `pose`: the inverse measurement model
+/// ([`to_world`]), `a = a_s + theta`, `r = r_s + x cos a + y sin a` (negated, with `a`
+/// turned by pi, where that is negative), and its covariance `J cov J^T` times
+/// [`NEW_LANDMARK_INFLATION`], where `J`, the Jacobian of `(r, a)` with respect to
+/// `(r_s, a_s)`, is `[[s, -h], [0, 1]]` with `h = x sin a - y cos a` of the final `a`
+/// and `s = -1` where `r` was negated (the inverse of [`innovation`]'s `H`). Without
+/// `J`, the world-frame `r` of a line seen far from the origin would be as precise as
+/// the sensor's `r_s`, while its angle's error moves it by `h` times as much.
 fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
     let (r, a) = to_world(pose, o.rs, o.as_);
-    // The observation's covariance, widened for the pose's own uncertainty.
-    let mut l = Landmark::new(r, a, o.cov * 4.0, ends_in_world(pose, &o.ends));
+    // to_world negates r (and turns a by pi) where the line's r from the origin comes
+    // out negative: then r_s enters the world-frame r with the sign -1.
+    let (sr, cr) = wrap_angle(o.as_ + pose.theta_rad).sin_cos();
+    let s = if o.rs + pose.x_m * cr + pose.y_m * sr < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let (sin_a, cos_a) = a.sin_cos();
+    let h = pose.x_m * sin_a - pose.y_m * cos_a;
+    let jac = M2::new(s, -h, 0.0, 1.0);
+    let p = jac * o.cov * jac.transpose() * NEW_LANDMARK_INFLATION;
+    let mut l = Landmark::new(r, a, (p + p.transpose()) * 0.5, ends_in_world(pose, &o.ends));
     l.flipped = predict(pose, &l).2;
     l
 }
@@ -1490,6 +1524,85 @@ mod tests {
         assert!(!lm.flipped && !predict(&from, &lm).2, "{lm:?}");
         let cfg = one_sided();
         assert!(associate(&[lm], &from, &M3::zeros(), &ahead(1.05), &cfg, 0.01f64.ln()).is_some());
+    }
+
+    /// Issue 34: a line first seen 10 m from the world origin. Its world-frame `(r,
+    /// alpha)` covariance must carry the sensor's through the inverse measurement model,
+    /// so that from the pose it was seen from it predicts the observation as precisely
+    /// as the sensor saw it (sigma r of centimetres, not the 0.7 m of the sensor-frame
+    /// covariance taken as the world's); and a cupboard front 0.5 m before that wall,
+    /// seen from there, is then a new landmark under the Mahalanobis gate, while the wall
+    /// seen again from nearby still matches.
+    #[test]
+    fn a_landmark_seen_far_from_the_origin_keeps_the_sensor_s_precision() {
+        use crate::register::tests::pose;
+        // 10 m along x, facing +y; the wall y = 2 straight ahead, from x = 9 to 11.
+        let from = pose(10.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let wall = seen(2.0, 0.0, 2.0, (-1.0, 1.0));
+        let lm = new_landmark(&from, &wall);
+        assert!((lm.r - 2.0).abs() < 1e-9 && (lm.a - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        let (jac, _, _) = innovation(&from, &lm, wall.rs, wall.as_);
+        let predicted = jac * lm.p * jac.transpose();
+        let sigma_r = predicted[(0, 0)].sqrt();
+        let sensor = wall.cov[(0, 0)].sqrt();
+        assert!(
+            sigma_r < 3.0 * sensor,
+            "predicted sigma r {sigma_r} m from where it was seen, sensor {sensor} m"
+        );
+        let cfg = FastSlamConfig {
+            association: Association::Nn,
+            ..FastSlamConfig::default()
+        };
+        let ln_p0 = cfg.new_likelihood.ln();
+        let cupboard = seen(1.5, 0.0, 1.5, (-0.5, 0.5));
+        let m = associate(&[lm], &from, &M3::zeros(), &cupboard, &cfg, ln_p0);
+        assert!(
+            m.is_none(),
+            "the cupboard 0.5 m before the wall matched it (S {})",
+            m.map(|m| m.s).unwrap_or_default()
+        );
+        // The wall again, from 30 cm and a degree away: the same landmark.
+        let near = pose(10.3, 0.2, std::f64::consts::FRAC_PI_2 + 1f64.to_radians());
+        let (rs, as_, _) = predict(&near, &lm);
+        let again = seen(rs, as_, rs, (-1.0, 1.0));
+        assert!(associate(&[lm], &near, &M3::zeros(), &again, &cfg, ln_p0).is_some());
+    }
+
+    /// A new landmark's covariance is the observation's (inflated by
+    /// [`NEW_LANDMARK_INFLATION`]) carried by the Jacobian of [`to_world`], taken here by
+    /// central differences, on both sides of the world origin (the flipped case too).
+    #[test]
+    fn new_landmark_covariance_follows_the_inverse_measurement_model() {
+        use crate::register::tests::pose;
+        let cov = M2::new(4e-4, 1e-5, 1e-5, 2e-3);
+        for (from, rs, as_) in [
+            (pose(10.0, 0.0, 1.2), 2.0, 0.3),
+            (pose(-3.0, 7.0, -2.0), 1.4, -0.6),
+            // The line passes between the pose and the origin: r flips sign.
+            (pose(5.0, 0.0, 0.0), 1.0, std::f64::consts::PI),
+        ] {
+            let o = Observed {
+                rs,
+                as_,
+                cov,
+                ends: [Point2::new(rs, -1.0), Point2::new(rs, 1.0)],
+            };
+            let lm = new_landmark(&from, &o);
+            let h = 1e-6;
+            let d = |drs: f64, das: f64| {
+                let (rp, ap) = to_world(&from, rs + drs, as_ + das);
+                let (rm, am) = to_world(&from, rs - drs, as_ - das);
+                V2::new((rp - rm) / (2.0 * h), wrap_angle(ap - am) / (2.0 * h))
+            };
+            let (c0, c1) = (d(h, 0.0), d(0.0, h));
+            let j = M2::new(c0[0], c1[0], c0[1], c1[1]);
+            let want = j * cov * j.transpose() * NEW_LANDMARK_INFLATION;
+            assert!(
+                (lm.p - want).abs().max() < 1e-6 * want.abs().max(),
+                "{from:?}: {} against {want}",
+                lm.p
+            );
+        }
     }
 
     /// Two crossing walls, `x = 2` and `y = 1.5`, known from y -3 to 3 and x -3 to 3, and
