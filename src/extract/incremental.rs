@@ -72,9 +72,10 @@ pub struct IncrementalConfig {
     /// Largest direction difference for giving up overlapped points, degrees. Default 20.
     pub reconcile_angle_deg: f64,
     /// Another per-scan extractor of [`crate::scan_lines`] (`split-merge`, `iepf`,
-    /// `incremental`, `line-regression`, `ransac`, `ransac-ist`, `hough`, `em`) instead of
-    /// the built-in split-and-merge, run on each cluster with Nguyen et al.'s common
-    /// parameters (MinNumPoints, MinLength and the noise floor from `split_merge`);
+    /// `incremental`, `line-regression`, `ransac`, `ransac-ist`, `hough`, `hough-ist`,
+    /// `em`) instead of the built-in split-and-merge, run on each cluster with Nguyen et
+    /// al.'s common parameters (MinNumPoints, MinLength and the noise floor from
+    /// `split_merge`);
     /// randomised ones are seeded by the scan's index. Default none: the built-in one.
     pub scan_extractor: Option<String>,
 }

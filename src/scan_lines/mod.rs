@@ -13,6 +13,7 @@
 //! | `ransac` | [`ransac`] | Algorithm 4 |
 //! | `ransac-ist` | [`ransac`] | the IST paper's Algorithm 1: samples within D degrees, r^2 >= 0.9 |
 //! | `hough` | [`hough`] | Algorithm 5 |
+//! | `hough-ist` | [`hough_ist`] | the IST paper's Algorithm 2: local maxima of one coarse accumulator |
 //! | `em` | [`em`] | Algorithm 6 |
 //!
 //! Shared, as in Nguyen et al. s III-G: the clustering at range jumps ([`clusters`],
@@ -30,6 +31,7 @@
 pub mod bench;
 pub mod em;
 pub mod hough;
+pub mod hough_ist;
 pub mod incremental;
 pub mod line_regression;
 pub mod ransac;
@@ -144,6 +146,7 @@ pub fn all() -> Vec<Box<dyn ScanExtractor>> {
         Box::new(ransac::Ransac::default()),
         Box::new(ransac::RansacIst::default()),
         Box::new(hough::Hough::default()),
+        Box::new(hough_ist::HoughIst::default()),
         Box::new(em::Em::default()),
     ]
 }
