@@ -128,7 +128,7 @@ pub struct ScanLinesArgs {
     /// The log (CARMEN or a ROS 2 bag).
     pub log: PathBuf,
     /// The extractor: split-merge, iepf, incremental, line-regression, ransac,
-    /// ransac-ist, hough, em.
+    /// ransac-ist, hough, hough-ist, em.
     #[arg(long, default_value = "split-merge")]
     pub extractor: String,
     /// Run on the whole scan instead of on each cluster (range-jump segment).
@@ -316,11 +316,16 @@ pub struct BuildArgs {
     /// loops open, see the README).
     #[arg(long)]
     pub no_loop_closure: bool,
-    /// FastSLAM: the per-scan extractor of its line landmarks: ransac or hough, as in the
-    /// landmark paper, or any other of `linemap scanlines` (split-merge, iepf, ...).
+    /// FastSLAM: the per-scan extractor of its line landmarks: ransac (default) or
+    /// hough (Nguyen et al.'s iterative Hough), hough-ist (the landmark paper's Hough
+    /// lines, its Algorithm 2 with its parameters), or any other of `linemap scanlines`
+    /// (split-merge, iepf, ...).
     #[arg(long, value_name = "NAME")]
     pub landmarks: Option<String>,
-    /// FastSLAM: landmark association, nearest neighbour or maximum likelihood.
+    /// FastSLAM: landmark association: mahalanobis (default: the smallest Mahalanobis
+    /// distance within the chi-square gate), nn (the landmark paper's nearest neighbour:
+    /// the particle's projections onto both lines within 0.5 m) or ml (maximum
+    /// likelihood, a new landmark below p0).
     #[arg(long, value_enum)]
     pub association: Option<crate::register::fastslam::Association>,
     /// FastSLAM: where each particle's pose is drawn from: the odometry's motion model
@@ -346,8 +351,8 @@ pub struct BuildArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// The per-scan extractor inside the incremental method (Nguyen et al. 2005):
-    /// split-merge, iepf, incremental, line-regression, ransac, ransac-ist, hough, em.
-    /// Default: the built-in split-and-merge.
+    /// split-merge, iepf, incremental, line-regression, ransac, ransac-ist, hough,
+    /// hough-ist, em. Default: the built-in split-and-merge.
     #[arg(long, value_name = "NAME")]
     pub scan_extractor: Option<String>,
     /// Folder for the map, report and PNG.

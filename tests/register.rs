@@ -469,10 +469,12 @@ fn fastslam_stands_still_with_the_robot() {
     assert!(every_scan > 0.02, "moved {every_scan} m");
 }
 
+/// The paper's four models as this crate has measured them since issue 14: its NN is
+/// the Mahalanobis gate here (named `nn` until issue 34), its Hough Nguyen et al.'s.
 const MODELS: [(&str, Association, &str); 4] = [
-    ("ransac", Association::Nn, "I: RANSAC + NN"),
+    ("ransac", Association::Mahalanobis, "I: RANSAC + NN"),
     ("ransac", Association::Ml, "II: RANSAC + ML"),
-    ("hough", Association::Nn, "III: Hough + NN"),
+    ("hough", Association::Mahalanobis, "III: Hough + NN"),
     ("hough", Association::Ml, "IV: Hough + ML"),
 ];
 
@@ -527,7 +529,7 @@ fn fastslam_2_beats_1_on_intel() {
     let cfg = |proposal| {
         move |seed| FastSlamConfig {
             landmarks: "ransac".into(),
-            association: Association::Nn,
+            association: Association::Mahalanobis,
             proposal,
             seed,
             ..FastSlamConfig::default()
@@ -762,8 +764,8 @@ fn registration_table() {
             format!("{lc:.3} ({lc_s:.1} s)"),
             format!("{wl:.3} ({wl_s:.1} s)"),
         ];
-        let fifth =
-            [Association::Nn, Association::Ml].map(|a| (Proposal::Scan, "ransac", a, Motion::Icp));
+        let fifth = [Association::Mahalanobis, Association::Ml]
+            .map(|a| (Proposal::Scan, "ransac", a, Motion::Icp));
         for (proposal, lm, assoc, motion) in [Proposal::Lines, Proposal::Scan]
             .into_iter()
             .flat_map(|p| MODELS.map(|(lm, a, _)| (p, lm, a, Motion::Odometry)))
@@ -1091,4 +1093,66 @@ fn particle_set_table() {
             );
         }
     }
+}
+
+/// Issue 34, for docs/runs/2026-12-20-association.md: `--register fastslam` as it comes
+/// (100 particles, RANSAC, the scan proposal) with each association rule, on the drifted
+/// office and shared logs (drift seed 1): the ATE as `mean (lo-hi; secs s)` over FastSLAM
+/// seeds 1-3. `LINEMAP_LANDMARKS` (default `ransac`) picks the extractor.
+/// `cargo test --release --test integration register::association_table -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn association_table() {
+    let landmarks = std::env::var("LINEMAP_LANDMARKS").unwrap_or_else(|_| "ransac".into());
+    let rules = [Association::Mahalanobis, Association::Nn, Association::Ml];
+    eprintln!("landmarks {landmarks}");
+    eprintln!("| log | odometry | mahalanobis | nn | ml |");
+    eprintln!("|---|---:|---:|---:|---:|");
+    for (name, path) in table_logs("association_table") {
+        let (reference, drifted, odo) = drifted(&scans_of(&path));
+        let cells: Vec<String> = rules
+            .iter()
+            .map(|&association| {
+                seeds_cell(&drifted, &reference, |seed| FastSlamConfig {
+                    landmarks: landmarks.clone(),
+                    association,
+                    seed,
+                    ..FastSlamConfig::default()
+                })
+            })
+            .collect();
+        eprintln!("| {name} | {odo:.3} | {} |", cells.join(" | "));
+    }
+}
+
+/// Issue 34: resampling is what lets FastSLAM 1.0 (the odometry proposal, which moves
+/// no particle towards the lines) correct the drift: on the drifted office, seeds 1-3,
+/// its mean ATE is under half the odometry's (measured 0.069 m, each seed 0.06-0.08,
+/// odometry 0.355 m). With resampling made a no-op the filter is a hundred noisy copies
+/// of the odometry of which the heaviest is kept: 0.405 m (0.20-0.57), which fails here.
+/// (The default scan proposal corrects each particle itself and resamples once on the
+/// office; without resampling it is as good there, so it cannot show this.)
+#[test]
+fn resampling_is_what_corrects_fastslam_1() {
+    let scans = scans_of(&repo("data/office.log.gz"));
+    let (reference, drifted, odo) = drifted(&scans);
+    let (mut mean, mut resamplings) = (0.0, Vec::new());
+    for seed in 1..=3 {
+        let mut s = drifted.clone();
+        let cfg = FastSlamConfig {
+            proposal: Proposal::Odometry,
+            seed,
+            ..FastSlamConfig::default()
+        };
+        let st = linemap::register::fastslam::fastslam(&mut s, &cfg);
+        let e = ate_rmse(&poses(&s), &reference);
+        eprintln!(
+            "office, FastSLAM 1.0, seed {seed}: {e:.3} m ({} resamplings), odometry {odo:.3} m",
+            st.resamplings
+        );
+        resamplings.push(st.resamplings);
+        mean += e / 3.0;
+    }
+    assert!(mean < 0.5 * odo, "mean {mean} m, odometry {odo} m");
+    assert!(resamplings.iter().all(|&r| r > 0), "{resamplings:?}");
 }

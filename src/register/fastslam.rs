@@ -17,13 +17,16 @@
 //! 3. **Association**, per particle and observed line: the predicted observation of a
 //!    landmark is `alpha_s = alpha - theta`, `r_s = r - (x cos alpha + y sin alpha)`
 //!    (flipped to `r_s >= 0`); with innovation covariance `S = H P H^T + R` (FastSLAM
-//!    2.0 adds the pose's `Hx Sigma Hx^T`). *NN*: the landmark of smallest Mahalanobis
-//!    distance, if below the chi-square gate (9.21, 99 %); *ML*: the landmark of largest
-//!    likelihood, if above `new_likelihood` (the paper's p0). Otherwise the line is a new
-//!    landmark, its covariance the observation's carried into the world frame by the
-//!    Jacobian of the inverse measurement model (times 4). Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps
-//!    the observed segment are candidates (with `one_sided`, only those seen from the
-//!    side the line is seen from).
+//!    2.0 adds the pose's `Hx Sigma Hx^T`). *Mahalanobis* (the default): the landmark of
+//!    smallest Mahalanobis distance, if below the chi-square gate (9.21, 99 %); *NN*
+//!    (the paper's): the landmark nearest by the distance of the particle's projections
+//!    onto its line and onto the observed line, if within `nn_max_m` (0.5 m); *ML*: the
+//!    landmark of largest likelihood, if above `new_likelihood` (the paper's p0).
+//!    Otherwise the line is a new landmark, its covariance the observation's carried
+//!    into the world frame by the Jacobian of the inverse measurement model (times 4).
+//!    Only landmarks whose extent, widened by `extent_margin_m` (1 m), overlaps the
+//!    observed segment are candidates (with `one_sided`, only those seen from the side
+//!    the line is seen from), and only where the innovation is within 1 m and 0.5 rad.
 //! 4. **Update**: the matched landmark's EKF (its extent grows to cover the segment), and
 //!    the particle's weight times the likelihood of each match (a new landmark
 //!    contributes p0), raised to `weight_exponent` (0.1).
@@ -319,13 +322,36 @@
 //!   intel 0.204 -> 0.191 / 0.197 / 0.183. So it is a setting for logs like aces, at
 //!   the restarts' multiple of the time, and the default stays 1.
 //!
+//! *Association* (issue 34). Before it, `nn` was the Mahalanobis gate, which is not
+//! the paper's nearest neighbour; that rule is now `mahalanobis` and `nn` is the
+//! paper's (its s 4.2.1): the particle's position projected onto each known landmark's
+//! line and onto the observed line (both in the world frame, the observed one from the
+//! particle's pose; with FastSLAM 2.0 the proposal's mean), and the same landmark when
+//! the two projections are close. Where it departs from the paper:
+//! - The paper compares the *squared* distance of the projections with a threshold that
+//!   its Table 2 gives as d_max = 0.5 "[m]"; read here as a distance, the projections
+//!   within `nn_max_m` = 0.5 m (squared distance under 0.25 m^2). The other reading,
+//!   squared distance under 0.5 m^2, is `nn_max_m` = 0.707.
+//! - The paper does not say which landmark wins when several are within the threshold;
+//!   here the nearest, as the rule's name says.
+//! - The candidates are those of every rule here: landmarks whose extent overlaps the
+//!   segment (`extent_margin_m`; 0 gives the paper's infinite lines), seen from the
+//!   line's side with `one_sided` (off by default), and within 1 m and 0.5 rad of the
+//!   observation. The paper's NN has no angle test at all: without the 0.5 rad one, a
+//!   particle within 0.35 m of a corner would take one of its walls for the other.
+//! - A match's weight and EKF update are the other rules' (the observation's likelihood
+//!   under the innovation covariance, tempered by `weight_exponent`; a new landmark
+//!   contributes p0): the paper does not give its baseline's weight for an NN match.
+//!
 //! Before issue 34 a new landmark's covariance was the sensor-frame `(r_s, alpha_s)`
 //! covariance times 4 taken as the world-frame one: a line seen 10 m from the world
 //! origin had, from the very pose it was seen from, a predicted sigma r of 0.7 m
 //! instead of the sensor's 3 cm times 2, and the gate took a cupboard front 0.5 m
 //! before a wall for the wall. It is now carried by the Jacobian of the inverse
 //! measurement model (`new_landmark`). The measurements of the bullets above were
-//! taken before that fix; docs/runs/2026-12-20-association.md has figures after it.
+//! taken before that fix; docs/runs/2026-12-20-association.md has the default before
+//! and after it, and the three rules after it. The default stays `mahalanobis`: the
+//! paper's NN was worse on every shared log there.
 //!
 //! Paths are kept in a shared arena, so resampling copies indices. Particles are updated in parallel, each from its
 //! own seeded stream, so the result does not depend on the number of threads.
@@ -344,8 +370,14 @@ use crate::scan::{Pose2, Scan};
 )]
 #[serde(rename_all = "snake_case")]
 pub enum Association {
-    /// Nearest neighbour by Mahalanobis distance within the gate.
+    /// The IST paper's nearest neighbour: the landmark whose foot point from the
+    /// particle's position (its projection onto the landmark's line) lies nearest the
+    /// foot point on the observed line, if within `nn_max_m` (module docs,
+    /// *Association*).
     Nn,
+    /// The landmark of smallest Mahalanobis distance of the innovation, if within the
+    /// chi-square gate `gate`.
+    Mahalanobis,
     /// Maximum likelihood, a new landmark below p0.
     Ml,
 }
@@ -384,9 +416,10 @@ pub enum Motion {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FastSlamConfig {
-    /// Per-scan line extractor: `ransac` or `hough` (any of [`crate::scan_lines`]).
+    /// Per-scan line extractor: `ransac`, `hough` (Nguyen et al.'s), `hough-ist` (the IST
+    /// paper's Algorithm 2) or any other of [`crate::scan_lines`]. Default `ransac`.
     pub landmarks: String,
-    /// Association rule. Default NN.
+    /// Association rule. Default `mahalanobis` (module docs, *Association*).
     pub association: Association,
     /// Proposal distribution. Default `scan` (FastSLAM 2.0 with the scan's points and
     /// lines; module docs).
@@ -421,8 +454,13 @@ pub struct FastSlamConfig {
     /// `motion_floor_deg`), that axis's motion noise grows by this share of the excess
     /// (module docs, *Where ICP and the odometry disagree*). 0: off. Default 1.
     pub icp_disagreement: f64,
-    /// Chi-square gate of NN association. Default 9.21.
+    /// `association: mahalanobis`: the chi-square gate. Default 9.21 (99 % for two
+    /// degrees of freedom).
     pub gate: f64,
+    /// `association: nn`: the largest distance between the particle's projections onto
+    /// the landmark's line and onto the observed line, metres. Default 0.5 (the IST
+    /// paper's d_max).
+    pub nn_max_m: f64,
     /// p0: the likelihood of a new landmark (ML threshold and weight). Default 0.01.
     pub new_likelihood: f64,
     /// A line matches a landmark only where its end points overlap the landmark's
@@ -481,7 +519,7 @@ impl Default for FastSlamConfig {
     fn default() -> Self {
         FastSlamConfig {
             landmarks: "ransac".into(),
-            association: Association::Nn,
+            association: Association::Mahalanobis,
             proposal: Proposal::Scan,
             motion: Motion::Odometry,
             particles: 100,
@@ -495,6 +533,7 @@ impl Default for FastSlamConfig {
             icp_motion_floor_deg: 0.2,
             icp_disagreement: 1.0,
             gate: 9.21,
+            nn_max_m: 0.5,
             new_likelihood: 0.01,
             extent_margin_m: 1.0,
             one_sided: false,
@@ -689,7 +728,16 @@ fn associate(
 ) -> Option<Match> {
     let (rs, as_, rcov) = (o.rs, o.as_, &o.cov);
     let world = ends_in_world(pose, &o.ends);
-    let mut best: Option<(Match, f64)> = None; // (match, d2)
+    // The paper's NN: the particle's position projected onto the observed line (world
+    // frame), `foot`, against its projection onto each landmark's.
+    let (ro, ao) = to_world(pose, rs, as_);
+    let here = Point2::new(pose.x_m, pose.y_m);
+    let foot = |r: f64, (s, c): (f64, f64)| {
+        let e = here.x * c + here.y * s - r;
+        Point2::new(here.x - e * c, here.y - e * s)
+    };
+    let observed_foot = foot(ro, ao.sin_cos());
+    let mut best: Option<(Match, f64)> = None; // (match, its distance: d2 or squared metres)
     for (i, l) in landmarks.iter().enumerate() {
         let (jac, nu, flip) = innovation(pose, l, rs, as_);
         if nu[0].abs() > 1.0
@@ -705,11 +753,12 @@ fn associate(
         let d2 = (nu.transpose() * si * nu)[0];
         let ll =
             -0.5 * d2 - 0.5 * s.determinant().max(1e-300).ln() - (2.0 * std::f64::consts::PI).ln();
-        let better = match cfg.association {
-            Association::Nn => best.as_ref().is_none_or(|(_, bd)| d2 < *bd),
-            Association::Ml => best.as_ref().is_none_or(|(b, _)| ll > b.ll),
+        let dist = match cfg.association {
+            Association::Nn => (foot(l.r, (l.sin_a, l.cos_a)) - observed_foot).norm_squared(),
+            Association::Mahalanobis => d2,
+            Association::Ml => -ll,
         };
-        if better {
+        if best.as_ref().is_none_or(|(_, bd)| dist < *bd) {
             best = Some((
                 Match {
                     index: i,
@@ -717,12 +766,13 @@ fn associate(
                     nu,
                     s,
                 },
-                d2,
+                dist,
             ));
         }
     }
-    best.filter(|(m, d2)| match cfg.association {
-        Association::Nn => *d2 < cfg.gate,
+    best.filter(|(m, dist)| match cfg.association {
+        Association::Nn => *dist < cfg.nn_max_m * cfg.nn_max_m,
+        Association::Mahalanobis => *dist < cfg.gate,
         Association::Ml => m.ll > ln_p0,
     })
     .map(|(m, _)| m)
@@ -752,8 +802,8 @@ fn update_landmark(l: &mut Landmark, pose: &Pose2, o: &Observed) {
 /// A new landmark's covariance is the observation's carried into the world frame,
 /// times this. Each particle's landmarks are conditioned on its own path, so FastSLAM
 /// needs none in principle (Montemerlo et al. initialise with `J R J^T`); the factor
-/// was part of the filter as every setting of the module docs was measured, and 1 was
-/// measured against it in docs/runs/2026-12-20-association.md.
+/// is kept because every setting of the module docs was measured with it (the
+/// Jacobian's fix changes what it multiplies; another factor has not been measured).
 const NEW_LANDMARK_INFLATION: f64 = 4.0;
 
 /// A new landmark from the line `o` seen from `pose`: the inverse measurement model
@@ -778,7 +828,12 @@ fn new_landmark(pose: &Pose2, o: &Observed) -> Landmark {
     let h = pose.x_m * sin_a - pose.y_m * cos_a;
     let jac = M2::new(s, -h, 0.0, 1.0);
     let p = jac * o.cov * jac.transpose() * NEW_LANDMARK_INFLATION;
-    let mut l = Landmark::new(r, a, (p + p.transpose()) * 0.5, ends_in_world(pose, &o.ends));
+    let mut l = Landmark::new(
+        r,
+        a,
+        (p + p.transpose()) * 0.5,
+        ends_in_world(pose, &o.ends),
+    );
     l.flipped = predict(pose, &l).2;
     l
 }
@@ -1550,7 +1605,7 @@ mod tests {
             "predicted sigma r {sigma_r} m from where it was seen, sensor {sensor} m"
         );
         let cfg = FastSlamConfig {
-            association: Association::Nn,
+            association: Association::Mahalanobis,
             ..FastSlamConfig::default()
         };
         let ln_p0 = cfg.new_likelihood.ln();
@@ -1603,6 +1658,90 @@ mod tests {
                 lm.p
             );
         }
+    }
+
+    fn with_association(association: Association) -> FastSlamConfig {
+        FastSlamConfig {
+            association,
+            ..FastSlamConfig::default()
+        }
+    }
+
+    /// The paper's NN matches by the distance of the particle's projections onto the two
+    /// lines, within `nn_max_m` (0.5 m), whatever the covariances; the Mahalanobis gate
+    /// refuses a well-known wall 0.4 m off; and NN takes the nearest of two candidates.
+    #[test]
+    fn nn_is_the_paper_s_projection_distance() {
+        use crate::register::tests::pose;
+        let ln_p0 = 0.01f64.ln();
+        let from = pose(0.0, 0.0, 0.0);
+        let wall = landmark(2.0, 0.0, [(2.0, -1.0), (2.0, 1.0)]);
+        let nn = with_association(Association::Nn);
+        let gate = with_association(Association::Mahalanobis);
+        let at = |x: f64| seen(x, 0.0, x, (-1.0, 1.0));
+        let m = |cfg: &FastSlamConfig, lms: &[Landmark], o: &Observed| {
+            associate(lms, &from, &M3::zeros(), o, cfg, ln_p0).map(|m| m.index)
+        };
+        assert_eq!(m(&nn, &[wall], &at(2.4)), Some(0));
+        assert_eq!(m(&gate, &[wall], &at(2.4)), None, "d2 160 against 9.21");
+        assert_eq!(m(&nn, &[wall], &at(2.6)), None);
+        // A line 0.3 rad off, seen from (1, 1): the projections of (1, 1) onto x = 2, at
+        // (2, 1), and onto the observed line are 0.46 m apart.
+        let tilted = pose(1.0, 1.0, 0.0);
+        let o = seen(1.0 + 0.3 / 0.3f64.cos(), 0.3, 1.3, (-0.5, 0.5));
+        let (r, a) = to_world(&tilted, o.rs, o.as_);
+        let foot = |r: f64, a: f64| {
+            let e = a.cos() + a.sin() - r;
+            Point2::new(1.0 - e * a.cos(), 1.0 - e * a.sin())
+        };
+        let d = (foot(r, a) - foot(2.0, 0.0)).norm();
+        assert!((d - 0.46).abs() < 0.01, "{d}");
+        let tilted_match = |cfg: &FastSlamConfig| {
+            associate(&[wall], &tilted, &M3::zeros(), &o, cfg, ln_p0).map(|m| m.index)
+        };
+        assert_eq!(tilted_match(&nn), Some(0));
+        let tight = FastSlamConfig {
+            nn_max_m: 0.45,
+            ..nn.clone()
+        };
+        assert_eq!(tilted_match(&tight), None);
+        // The nearer of two walls 0.3 m apart, either way round.
+        let behind = landmark(2.3, 0.0, [(2.3, -1.0), (2.3, 1.0)]);
+        assert_eq!(m(&nn, &[wall, behind], &at(2.25)), Some(1));
+        assert_eq!(m(&nn, &[behind, wall], &at(2.05)), Some(1));
+    }
+
+    /// Maximum likelihood weighs a landmark's spread as well as its distance: a wall
+    /// known to a millimetre, seen 6 cm off (2 sigma of the sensor), against a vague
+    /// landmark (sigma r 0.5 m) 1 cm off. ML takes the wall (log-likelihood 3.0 against
+    /// 1.1); both nearest-neighbour rules take the vague one. So a test that ML passes
+    /// fails when ML is replaced by either.
+    #[test]
+    fn ml_weighs_the_spread_where_nn_takes_the_nearest() {
+        use crate::register::tests::pose;
+        let ln_p0 = 0.01f64.ln();
+        let from = pose(0.0, 0.0, 0.0);
+        let mut wall = landmark(2.06, 0.0, [(2.06, -1.0), (2.06, 1.0)]);
+        wall.p = M2::identity() * 1e-6;
+        let mut vague = landmark(2.01, 0.0, [(2.01, -1.0), (2.01, 1.0)]);
+        vague.p = M2::from_diagonal(&V2::new(0.25, 0.01));
+        let o = seen(2.0, 0.0, 2.0, (-1.0, 1.0));
+        let pick = |a: Association| {
+            associate(
+                &[vague, wall],
+                &from,
+                &M3::zeros(),
+                &o,
+                &with_association(a),
+                ln_p0,
+            )
+            .map(|m| (m.index, m.ll))
+        };
+        let (ml, ll) = pick(Association::Ml).unwrap();
+        assert_eq!(ml, 1, "ML took the vague landmark");
+        assert!((ll - 3.0).abs() < 0.1, "{ll}");
+        assert_eq!(pick(Association::Mahalanobis).map(|m| m.0), Some(0));
+        assert_eq!(pick(Association::Nn).map(|m| m.0), Some(0));
     }
 
     /// Two crossing walls, `x = 2` and `y = 1.5`, known from y -3 to 3 and x -3 to 3, and

@@ -198,6 +198,7 @@ impl RegisterConfig {
             ("motion_floor_m", f.motion_floor_m),
             ("motion_floor_deg", f.motion_floor_deg),
             ("gate", f.gate),
+            ("nn_max_m", f.nn_max_m),
             ("new_likelihood", f.new_likelihood),
             ("sigma_r_m", f.sigma_r_m),
             ("sigma_alpha_deg", f.sigma_alpha_deg),

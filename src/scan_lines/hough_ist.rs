@@ -88,7 +88,9 @@ impl HoughIst {
     /// The accumulator's shape: `(phi rows, rho bins)`.
     fn shape(&self) -> (usize, usize) {
         let n_a = (180.0 / self.angle_res_deg).round().max(1.0) as usize;
-        let n_r = ((self.r_max_m - self.r_min_m) / self.r_res_m).ceil().max(1.0) as usize;
+        let n_r = ((self.r_max_m - self.r_min_m) / self.r_res_m)
+            .ceil()
+            .max(1.0) as usize;
         (n_a, n_r)
     }
 
@@ -234,12 +236,16 @@ mod tests {
                 inside.then(|| Point2::new(r * (a + t).cos(), r * (a + t).sin()))
             })
             .collect();
-        (pts, [(2.5, t), (2.0, wrap_angle(std::f64::consts::FRAC_PI_2 + t))])
+        (
+            pts,
+            [(2.5, t), (2.0, wrap_angle(std::f64::consts::FRAC_PI_2 + t))],
+        )
     }
 
     fn found(lines: &[Segment], (r, a): (f64, f64)) -> bool {
         lines.iter().any(|l| {
-            (l.line.r_m - r).abs() < 0.02 && wrap_angle(l.line.alpha_rad - a).abs() < 1f64.to_radians()
+            (l.line.r_m - r).abs() < 0.02
+                && wrap_angle(l.line.alpha_rad - a).abs() < 1f64.to_radians()
         })
     }
 
@@ -259,7 +265,10 @@ mod tests {
             );
             assert_eq!(lines.len(), 2, "cluster {cluster}: {lines:?}");
             for w in walls {
-                assert!(found(&lines, w), "cluster {cluster}: {w:?} not in {lines:?}");
+                assert!(
+                    found(&lines, w),
+                    "cluster {cluster}: {w:?} not in {lines:?}"
+                );
             }
         }
     }
