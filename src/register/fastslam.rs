@@ -329,7 +329,7 @@
 //! particle's pose; with FastSLAM 2.0 the proposal's mean), and the same landmark when
 //! the two projections are close. Where it departs from the paper:
 //! - The paper compares the *squared* distance of the projections with a threshold that
-//!   its Table 2 gives as d_max = 0.5 "[m]"; read here as a distance, the projections
+//!   its Table 2 gives as d_max = 0.5 (unit: metres); read here as a distance, the projections
 //!   within `nn_max_m` = 0.5 m (squared distance under 0.25 m^2). The other reading,
 //!   squared distance under 0.5 m^2, is `nn_max_m` = 0.707.
 //! - The paper does not say which landmark wins when several are within the threshold;
