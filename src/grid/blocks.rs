@@ -28,6 +28,13 @@ pub const BLOCK_CELLS: usize = BLOCK * BLOCK;
 /// Mask of a cell's position within its block along one axis.
 const MASK: usize = BLOCK - 1;
 
+/// Most blocks a directory may hold: 2^28, a directory of 1 GiB (4 bytes a block), a box
+/// of 6.9e10 cells (13 km square at 5 cm). Whatever `grid.max_cells` allows, a larger box
+/// is refused before its directory is made: the directory is walked whole (its union,
+/// its layouts), so its size is memory and time however few blocks hold data. Tiles
+/// ([`crate::tiles`]) have a box each.
+pub const MAX_DIRECTORY_BLOCKS: usize = 1 << 28;
+
 /// Which blocks of a `width` x `height`-cell grid hold storage, and where.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockLayout {
@@ -45,12 +52,12 @@ pub struct BlockLayout {
 
 impl BlockLayout {
     /// A layout with no storage but the block of zeros. `None` when the directory
-    /// would need more than `u32::MAX` blocks.
+    /// would need more than [`MAX_DIRECTORY_BLOCKS`] blocks.
     pub fn empty(width: usize, height: usize) -> Option<BlockLayout> {
         let blocks_x = width.div_ceil(BLOCK).max(1);
         let blocks_y = height.div_ceil(BLOCK).max(1);
         let n = blocks_x.checked_mul(blocks_y)?;
-        if n >= u32::MAX as usize {
+        if n > MAX_DIRECTORY_BLOCKS {
             return None;
         }
         Some(BlockLayout {

@@ -849,10 +849,13 @@ fn build_grid_on(
     let index = CellIndex::from_parts(Point2::new(origin_m[0], origin_m[1]), res, width, height);
     let empty = || {
         BlockCounts::empty(width, height).ok_or(Error::Limit {
-            what: "occupancy grid blocks",
-            got: u64::MAX,
-            limit: u64::from(u32::MAX),
-            setting: "grid.max_cells",
+            what: "occupancy grid blocks (16 x 16 cells each) in the box of the log: \
+                   coarser cells or tiles make fewer",
+            got: (width as u64)
+                .div_ceil(16)
+                .saturating_mul((height as u64).div_ceil(16)),
+            limit: blocks::MAX_DIRECTORY_BLOCKS as u64,
+            setting: "grid.resolution_m",
         })
     };
     // Stored cells of one worker's grid (a subset of the summed grid's, so a worker over
@@ -1378,10 +1381,11 @@ const BOX_CELLS_PER_CELL: u64 = 16;
 fn union_of<'a>(layouts: impl Iterator<Item = &'a BlockLayout>) -> Result<BlockLayout> {
     let layouts: Vec<&BlockLayout> = layouts.collect();
     BlockCounts::union(&layouts).ok_or(Error::Limit {
-        what: "occupancy grid blocks",
+        what: "occupancy grid blocks (16 x 16 cells each) in the box of the log: coarser \
+               cells or tiles make fewer",
         got: u64::MAX,
-        limit: u64::from(u32::MAX),
-        setting: "grid.max_cells",
+        limit: blocks::MAX_DIRECTORY_BLOCKS as u64,
+        setting: "grid.resolution_m",
     })
 }
 

@@ -340,6 +340,31 @@ fn too_many_cells_is_a_limit_error_naming_the_key() {
     assert!(err.to_string().contains("grid.max_cells"), "{err}");
 }
 
+/// Issue 32: with `grid.max_cells` raised to the top, a box of micrometre cells is still
+/// a clear error (its block directory would pass u32), and it names the setting that
+/// helps: coarser cells, not more of them.
+#[test]
+fn a_box_of_too_many_blocks_names_the_resolution() {
+    let world = simulate(false, 10, 1);
+    let cfg = GridConfig {
+        max_cells: u64::MAX,
+        resolution_m: 1e-5,
+        ..GridConfig::default()
+    };
+    let err = filter_dynamic(&world.scans, &cfg).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::Limit {
+                setting: "grid.resolution_m",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("coarser cells"), "{err}");
+}
+
 #[test]
 fn invalid_config_is_an_error() {
     let world = simulate(false, 2, 1);
