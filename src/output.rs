@@ -45,13 +45,16 @@ pub const TEMP_PREFIX: &str = ".linemap-";
 /// and removed once older than this.
 pub const STALE_AFTER: Duration = Duration::from_secs(15 * 60);
 
+/// This process's start time (see [`start_ticks`]), read once.
+fn own_start() -> Option<u64> {
+    static START: std::sync::OnceLock<Option<u64>> = std::sync::OnceLock::new();
+    *START.get_or_init(|| start_ticks(std::process::id()))
+}
+
 /// This process's owner tag, `<pid>-<start>` (start 0 where it cannot be read).
 fn owner_tag() -> &'static str {
     static TAG: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    TAG.get_or_init(|| {
-        let pid = std::process::id();
-        format!("{pid}-{}", start_ticks(pid).unwrap_or(0))
-    })
+    TAG.get_or_init(|| format!("{}-{}", std::process::id(), own_start().unwrap_or(0)))
 }
 
 /// The start time of process `pid` in clock ticks since boot (field 22 of
@@ -72,7 +75,7 @@ fn owner_alive(name: &str) -> Option<bool> {
     let start: u64 = parts.next()?.parse().ok()?;
     parts.next()?;
     // Without a /proc of our own, a missing /proc/<pid> says nothing.
-    start_ticks(std::process::id())?;
+    own_start()?;
     if start == 0 {
         return None;
     }

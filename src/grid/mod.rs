@@ -980,9 +980,11 @@ fn build_grid_on(
         }
         let mut stored = vec![0u32; layout.len()];
         for (c, &m) in misses.iter().enumerate() {
-            let (i, j) = (c % width, c / width);
-            if m > 0 && layout.is_stored(i, j) {
-                stored[layout.index(i, j)] = m;
+            if m > 0 {
+                let (i, j) = (c % width, c / width);
+                if layout.is_stored(i, j) {
+                    stored[layout.index(i, j)] = m;
+                }
             }
         }
         (layout, stored, per_epoch, visits)

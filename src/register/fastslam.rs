@@ -322,8 +322,8 @@
 //!   intel 0.204 -> 0.191 / 0.197 / 0.183. So it is a setting for logs like aces, at
 //!   the restarts' multiple of the time, and the default stays 1.
 //!
-//! *Association* (issue 34). Before it, `nn` was the Mahalanobis gate, which is not
-//! the paper's nearest neighbour; that rule is now `mahalanobis` and `nn` is the
+//! *Association.* `mahalanobis` (the default) is the smallest Mahalanobis distance
+//! within a chi-square gate, which is not the paper's nearest neighbour; `nn` is the
 //! paper's (its s 4.2.1): the particle's position projected onto each known landmark's
 //! line and onto the observed line (both in the world frame, the observed one from the
 //! particle's pose; with FastSLAM 2.0 the proposal's mean), and the same landmark when
@@ -343,15 +343,11 @@
 //!   under the innovation covariance, tempered by `weight_exponent`; a new landmark
 //!   contributes p0): the paper does not give its baseline's weight for an NN match.
 //!
-//! Before issue 34 a new landmark's covariance was the sensor-frame `(r_s, alpha_s)`
-//! covariance times 4 taken as the world-frame one: a line seen 10 m from the world
-//! origin had, from the very pose it was seen from, a predicted sigma r of 0.7 m
-//! instead of the sensor's 3 cm times 2, and the gate took a cupboard front 0.5 m
-//! before a wall for the wall. It is now carried by the Jacobian of the inverse
-//! measurement model (`new_landmark`). The measurements of the bullets above were
-//! taken before that fix; docs/runs/2026-12-20-association.md has the default before
-//! and after it, and the three rules after it. The default stays `mahalanobis`: the
-//! paper's NN was worse on every shared log there.
+//! *A new landmark's covariance* is the observation's `(r_s, alpha_s)` covariance
+//! carried into the world frame by the Jacobian of the inverse measurement model
+//! (`new_landmark`), times `NEW_LANDMARK_INFLATION`: a line seen far from the world
+//! origin keeps the sensor's precision along its normal. The three association rules
+//! compared, before and after this: docs/design/registration.md.
 //!
 //! Paths are kept in a shared arena, so resampling copies indices. Particles are updated in parallel, each from its
 //! own seeded stream, so the result does not depend on the number of threads.
