@@ -362,16 +362,25 @@ pub struct BuildArgs {
     /// Which part of the map the PNG shows, and at what scale.
     #[command(flatten)]
     pub view: ViewArgs,
-    /// Also export the map as SVG (metres, y up).
+    /// Also export the map as SVG (metres, y up, with a scale bar).
     #[arg(long)]
     pub svg: bool,
+    /// Draw the map's points under the segments in the SVG (implies --svg).
+    #[arg(long)]
+    pub svg_points: bool,
     /// Also export the map as DXF (R12 ASCII, LINE entities on layer WALLS, metres).
     #[arg(long)]
     pub dxf: bool,
-    /// Also write `<stem>.<method>.geojson`: a FeatureCollection of LineStrings in the
-    /// map frame (metres), with each segment's support, length and covariance.
+    /// Also write `<stem>.<method>.geojson`: a FeatureCollection of LineStrings with
+    /// lines.json's segment fields; in the map's metres (`"crs": null`), or in WGS 84
+    /// with --geo-origin.
     #[arg(long)]
     pub geojson: bool,
+    /// Place the map on the Earth for --geojson: the map origin's latitude and longitude
+    /// and the compass bearing of its +x axis, degrees (`48.0128,7.8353,90`); the
+    /// GeoJSON is then in WGS 84 longitude and latitude (implies --geojson).
+    #[arg(long, value_name = "LAT,LON,HEADING")]
+    pub geo_origin: Option<crate::export::geo::GeoOrigin>,
     /// Also write `<stem>.<method>.mcap`: the map for Foxglove (foxglove.SceneUpdate) and
     /// RViz (visualization_msgs/MarkerArray), with the static points as a PointCloud2.
     #[arg(long)]
@@ -1034,6 +1043,10 @@ fn plan(args: BuildArgs) -> Result<()> {
     let outputs = crate::cluster::Outputs {
         png: args.png,
         svg: args.svg,
+        svg_points: args.svg_points,
+        geo_origin: args
+            .geo_origin
+            .map(|o| [o.lat_deg, o.lon_deg, o.heading_deg]),
         dxf: args.dxf,
         geojson: args.geojson,
         mcap: args.mcap,
@@ -1172,6 +1185,14 @@ fn outputs_args(o: crate::cluster::Outputs, out_dir: &Path, quiet: bool) -> Buil
         out_dir: out_dir.to_path_buf(),
         png: o.png,
         svg: o.svg,
+        svg_points: o.svg_points,
+        geo_origin: o.geo_origin.map(|[lat_deg, lon_deg, heading_deg]| {
+            crate::export::geo::GeoOrigin {
+                lat_deg,
+                lon_deg,
+                heading_deg,
+            }
+        }),
         dxf: o.dxf,
         geojson: o.geojson,
         mcap: o.mcap,
@@ -1284,18 +1305,27 @@ fn write_outputs(
         out.report.timings_secs.render = t.elapsed().as_secs_f64();
         out.report.timings_secs.total += out.report.timings_secs.render;
     }
-    if args.svg {
-        let svg = crate::export::to_svg(&out.segments);
+    let frame = out.report.input.frame.clone();
+    if args.svg || args.svg_points {
+        let points: &[crate::geom::Point2] = if args.svg_points {
+            &out.map.points
+        } else {
+            &[]
+        };
+        let svg = crate::export::to_svg(&out.segments, points, &frame);
         set.stage(&format!("{stem}.svg"), svg.as_bytes())?;
     }
     if args.dxf {
-        let dxf = crate::export::to_dxf(&out.segments);
+        let dxf = crate::export::to_dxf(&out.segments, &frame);
         set.stage(&format!("{stem}.dxf"), dxf.as_bytes())?;
     }
-    let frame = cfg.io.fixed_frame.trim_start_matches('/');
-    if args.geojson {
-        let g =
-            crate::export::robotics::to_geojson(&out.segments, frame, cfg.extract.method.name());
+    if args.geojson || args.geo_origin.is_some() {
+        let g = crate::export::robotics::to_geojson(
+            &out.segments,
+            &frame,
+            cfg.extract.method.name(),
+            args.geo_origin.as_ref(),
+        );
         set.stage(&format!("{stem}.geojson"), &json_bytes(&g)?)?;
     }
     if args.mcap {
@@ -1306,8 +1336,19 @@ fn write_outputs(
             ("error_mean_m", format!("{:.5}", r.error.mean_m)),
             ("input", input.display().to_string()),
         ];
-        let bytes =
-            crate::export::robotics::to_mcap(&out.segments, &out.map.points, frame, &metadata)?;
+        // At the last scan, to the microsecond and not past it (f64 seconds hold
+        // today's stamps to about 0.2 microseconds).
+        let stamp_ns = r
+            .input
+            .stamps_s
+            .map_or(0, |[_, last]| ((last * 1e6).floor().max(0.0) as u64) * 1000);
+        let bytes = crate::export::robotics::to_mcap(
+            &out.segments,
+            &out.map.points,
+            &frame,
+            stamp_ns,
+            &metadata,
+        )?;
         set.stage(&format!("{stem}.mcap"), &bytes)?;
     }
     if out.report.tiles.is_some() && (args.ros_map || args.grid_png || args.filter_png) {
@@ -1329,7 +1370,7 @@ fn write_outputs(
             });
         };
         let pgm_name = format!("{stem}.map.pgm");
-        let (yaml, pgm) = crate::export::robotics::to_ros_map(grid, &pgm_name);
+        let (yaml, pgm) = crate::export::robotics::to_ros_map(grid, &pgm_name, &frame);
         set.stage(&pgm_name, &pgm)?;
         set.stage(&format!("{stem}.map.yaml"), yaml.as_bytes())?;
     }

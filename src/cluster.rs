@@ -159,13 +159,19 @@ const MAX_PLAN_BYTES: u64 = 64 << 20;
 const HASH_BUF_BYTES: usize = 1 << 20;
 
 /// The optional outputs of `build` a plan's tasks write (the flags of the same names).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Outputs {
     /// `--png`.
     pub png: bool,
     /// `--svg`.
     pub svg: bool,
+    /// `--svg-points`.
+    #[serde(default)]
+    pub svg_points: bool,
+    /// `--geo-origin LAT,LON,HEADING`, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geo_origin: Option<[f64; 3]>,
     /// `--dxf`.
     pub dxf: bool,
     /// `--geojson`.

@@ -70,7 +70,7 @@ impl Output {
     /// The map in its JSON form.
     pub fn line_map(&self) -> LineMapJson {
         LineMapJson {
-            frame: "world".into(),
+            frame: self.report.input.frame.clone(),
             units: "m".into(),
             method: Some(self.report.method.name().into()),
             segments: self.segments.iter().map(Segment::to_json).collect(),

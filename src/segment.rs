@@ -228,10 +228,11 @@ impl SegmentJson {
     }
 }
 
-/// A map of wall segments in metres, world frame.
+/// A map of wall segments in metres, in the frame [`LineMapJson::frame`] names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LineMapJson {
-    /// Frame of all coordinates (always `"world"`).
+    /// Frame of all coordinates: `"world"` for CARMEN logs and point files, the
+    /// bag's fixed frame (or its odometry frame) for bags.
     #[serde(default = "world")]
     pub frame: String,
     /// Unit of all lengths (always `"m"`).

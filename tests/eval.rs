@@ -183,7 +183,7 @@ fn simulated_room_map_covers_the_observed_truth() {
 #[test]
 fn svg_parses_back_to_the_segments() {
     let t = room();
-    let svg = linemap::export::to_svg(&t);
+    let svg = linemap::export::to_svg(&t, &[], "world");
     let lines: Vec<&str> = svg.lines().filter(|l| l.starts_with("<line")).collect();
     assert_eq!(lines.len(), t.len());
     let attr = |l: &str, k: &str| -> f64 {
@@ -215,7 +215,7 @@ fn svg_parses_back_to_the_segments() {
 #[test]
 fn dxf_parses_back_to_the_segments() {
     let t = room();
-    let dxf = linemap::export::to_dxf(&t);
+    let dxf = linemap::export::to_dxf(&t, "world");
     // Group code / value pairs.
     let rows: Vec<&str> = dxf.lines().collect();
     assert_eq!(rows.len() % 2, 0);

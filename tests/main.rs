@@ -9,6 +9,7 @@ mod cluster;
 mod damage;
 mod em;
 mod eval;
+mod exports;
 mod fuzz;
 mod golden;
 mod grid;

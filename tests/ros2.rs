@@ -330,6 +330,7 @@ fn tf_only_bags_in_every_chunk_layout() {
         let bag = tf_only(&scans, compression, chunked);
         let (back, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
         assert_eq!(stats.format, "mcap");
+        assert_eq!(stats.frame, "map");
         assert_same_scans(&scans, &back, name);
         assert_same_map(&reference, &build(back, Method::Incremental), name);
     }
@@ -364,8 +365,10 @@ fn odometry_only_bags() {
         );
     }
     let bag = bag.finish();
-    let (auto, _) = read_bag(&bag, &IoConfig::default()).unwrap();
+    let (auto, stats) = read_bag(&bag, &IoConfig::default()).unwrap();
     assert_same_scans(&scans, &auto, "odometry found automatically");
+    // A map from odometry alone is in the odometry's frame, not the fixed frame.
+    assert_eq!(stats.frame, "odom");
     let io = IoConfig {
         pose_topic: Some("/odom".into()),
         ..IoConfig::default()
@@ -935,6 +938,7 @@ fn the_map_mcap_decodes_with_the_official_library() {
         &out.segments,
         &out.map.points,
         "map",
+        0,
         &[("method", "incremental".into())],
     )
     .unwrap();

@@ -1,9 +1,15 @@
 //! The map for the tools robots are debugged with.
 //!
-//! - **GeoJSON** ([`to_geojson`]): a `FeatureCollection`, one `LineString` per segment
-//!   in the map frame (metres, not longitude and latitude: RFC 7946's WGS 84 does not
-//!   apply, the foreign members `frame` and `units` say so), with the segment's support,
-//!   length, `r`, `alpha` and `(r, alpha)` covariance as properties.
+//! - **GeoJSON** ([`to_geojson`]): a `FeatureCollection`, one `LineString` per segment,
+//!   with the segment's fields of `lines.json` (`r`, `alpha`, `support`, `cov`,
+//!   `length_m`, `seen_from`), by the same names, as properties, and the foreign members
+//!   `frame` (the map's frame) and `method`. Without an origin the coordinates are the
+//!   map's own metres, not longitude and latitude: the document says so with
+//!   `"crs": null` (GeoJSON 2008's "no CRS can be assumed", which GDAL and so QGIS
+//!   honour, where RFC 7946 would have them read as WGS 84) and `"units": "m"`. With
+//!   `build --geo-origin LAT,LON,HEADING` ([`super::geo`]) they are WGS 84 longitude and
+//!   latitude as RFC 7946 wants, `"units": "deg"`, and the origin is kept in
+//!   `geo_origin`.
 //! - **ROS map_server map** ([`to_ros_map`]): the filter's occupancy grid as the YAML
 //!   and PGM pair navigation stacks load (`map_server`, `nav2_map_server`). Trinary: a
 //!   cell the filter calls occupied (or persistent, glass) is black (0), a cell a beam
@@ -12,7 +18,9 @@
 //!   they read back as 100, 0 and -1. The PGM's first row is the grid's top (largest y),
 //!   `origin` is the lower-left corner of cell (0, 0).
 //! - **MCAP for Foxglove and RViz** ([`to_mcap`]): one message on each of three topics,
-//!   at log time 0, in the fixed frame: `/linemap/scene` as `foxglove.SceneUpdate` (JSON
+//!   in the map's frame, stamped (log time, publish time and header stamps) at the
+//!   recording's last scan, so the map sits on the recording's timeline when both are
+//!   opened together (0 for inputs without stamps): `/linemap/scene` as `foxglove.SceneUpdate` (JSON
 //!   encoding; one entity `linemap` with one `LINE_LIST` line primitive, two points per
 //!   segment, and the method, segment count and error as metadata), `/linemap/markers` as
 //!   `visualization_msgs/msg/MarkerArray` in CDR (one `LINE_LIST` marker, the layout of
@@ -22,42 +30,64 @@
 
 use serde_json::json;
 
+use super::geo::GeoOrigin;
 use crate::error::Result;
 use crate::grid::OccupancyGrid;
 use crate::io::ros2::cdr::{self, Header, Planar, Writer};
 use crate::io::ros2::mcap_error;
 use crate::segment::Segment;
 
-/// The GeoJSON `FeatureCollection` of `segments` (see the module docs).
-pub fn to_geojson(segments: &[Segment], frame: &str, method: &str) -> serde_json::Value {
+/// The GeoJSON `FeatureCollection` of `segments` in `frame` (see the module docs):
+/// WGS 84 longitude and latitude when `origin` places the map on the Earth, else the
+/// map's metres with `"crs": null`.
+pub fn to_geojson(
+    segments: &[Segment],
+    frame: &str,
+    method: &str,
+    origin: Option<&GeoOrigin>,
+) -> serde_json::Value {
+    let place = |p: crate::geom::Point2| match origin {
+        Some(o) => o.lon_lat(p),
+        None => [p.x, p.y],
+    };
     let features: Vec<_> = segments
         .iter()
         .enumerate()
         .map(|(i, s)| {
+            // The properties are lines.json's segment fields, by the same names.
+            let mut properties = serde_json::to_value(s.to_json()).unwrap_or_default();
+            if let Some(m) = properties.as_object_mut() {
+                m.remove("start");
+                m.remove("end");
+            }
             json!({
                 "type": "Feature",
                 "id": i,
                 "geometry": {
                     "type": "LineString",
-                    "coordinates": [[s.start.x, s.start.y], [s.end.x, s.end.y]],
+                    "coordinates": [place(s.start), place(s.end)],
                 },
-                "properties": {
-                    "support": s.support,
-                    "length_m": s.length(),
-                    "r_m": s.line.r_m,
-                    "alpha_rad": s.line.alpha_rad,
-                    "cov": s.cov,
-                },
+                "properties": properties,
             })
         })
         .collect();
-    json!({
+    let mut doc = json!({
         "type": "FeatureCollection",
         "frame": frame,
         "units": "m",
         "method": method,
         "features": features,
-    })
+    });
+    match origin {
+        Some(o) => {
+            doc["units"] = json!("deg");
+            doc["geo_origin"] = json!({
+                "lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "heading_deg": o.heading_deg,
+            });
+        }
+        None => doc["crs"] = serde_json::Value::Null,
+    }
+    doc
 }
 
 /// Occupied, free and unknown grey levels of the map_server PGM.
@@ -68,7 +98,7 @@ pub const PGM_FREE: u8 = 254;
 pub const PGM_UNKNOWN: u8 = 205;
 
 /// The map_server YAML (naming `image`) and PGM of `grid` (see the module docs).
-pub fn to_ros_map(grid: &OccupancyGrid, image: &str) -> (String, Vec<u8>) {
+pub fn to_ros_map(grid: &OccupancyGrid, image: &str, frame: &str) -> (String, Vec<u8>) {
     let (w, h) = (grid.width, grid.height);
     let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
     pgm.reserve(w * h);
@@ -87,8 +117,10 @@ pub fn to_ros_map(grid: &OccupancyGrid, image: &str) -> (String, Vec<u8>) {
             );
         }
     }
+    // map_server takes the frame as a parameter, not from the file: a comment names it.
+    let frame: String = frame.chars().filter(|c| !c.is_control()).collect();
     let yaml = format!(
-        "image: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\n\
+        "# frame: {frame}\nimage: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\n\
          occupied_thresh: 0.65\nfree_thresh: 0.196\n",
         grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
     );
@@ -196,15 +228,20 @@ fn point_cloud2_schema() -> String {
 /// The map colour: a dark blue, RGBA in 0..1.
 const COLOR: [f32; 4] = [0.12, 0.31, 0.71, 1.0];
 
-fn marker_array(segments: &[Segment], frame: &str) -> Vec<u8> {
+/// A message header in `frame` at `stamp_ns`.
+fn header_at(frame: &str, stamp_ns: u64) -> Header {
+    Header {
+        stamp_s: stamp_ns as f64 * 1e-9,
+        frame_id: frame.into(),
+        stamp_ns: stamp_ns as i64,
+    }
+}
+
+fn marker_array(segments: &[Segment], frame: &str, stamp_ns: u64) -> Vec<u8> {
     let mut w = Writer::new();
     w.reserve(200 + segments.len() * 48);
     w.u32(1);
-    let header = Header {
-        stamp_s: 0.0,
-        frame_id: frame.into(),
-        stamp_ns: 0,
-    };
+    let header = header_at(frame, stamp_ns);
     cdr::write_header(&mut w, &header);
     w.string("linemap");
     w.i32(0); // id
@@ -249,7 +286,7 @@ fn marker_array(segments: &[Segment], frame: &str) -> Vec<u8> {
     w.finish()
 }
 
-fn point_cloud(points: &[crate::geom::Point2], frame: &str) -> Vec<u8> {
+fn point_cloud(points: &[crate::geom::Point2], frame: &str, stamp_ns: u64) -> Vec<u8> {
     let mut data = Vec::with_capacity(points.len() * 12);
     for p in points {
         for v in [p.x as f32, p.y as f32, 0.0] {
@@ -258,14 +295,7 @@ fn point_cloud(points: &[crate::geom::Point2], frame: &str) -> Vec<u8> {
     }
     let mut w = Writer::new();
     w.reserve(data.len() + 200);
-    cdr::write_header(
-        &mut w,
-        &Header {
-            stamp_s: 0.0,
-            frame_id: frame.into(),
-            stamp_ns: 0,
-        },
-    );
+    cdr::write_header(&mut w, &header_at(frame, stamp_ns));
     w.u32(1); // height
     w.u32(points.len() as u32); // width
     w.u32(3);
@@ -283,7 +313,12 @@ fn point_cloud(points: &[crate::geom::Point2], frame: &str) -> Vec<u8> {
     w.finish()
 }
 
-fn scene_update(segments: &[Segment], frame: &str, metadata: &[(&str, String)]) -> Vec<u8> {
+fn scene_update(
+    segments: &[Segment],
+    frame: &str,
+    stamp_ns: u64,
+    metadata: &[(&str, String)],
+) -> Vec<u8> {
     let points: Vec<_> = segments
         .iter()
         .flat_map(|s| [s.start, s.end])
@@ -291,10 +326,11 @@ fn scene_update(segments: &[Segment], frame: &str, metadata: &[(&str, String)]) 
         .collect();
     let [r, g, b, a] = COLOR;
     let zero = json!({"sec": 0, "nsec": 0});
+    let time = json!({"sec": stamp_ns / 1_000_000_000, "nsec": stamp_ns % 1_000_000_000});
     let msg = json!({
         "deletions": [],
         "entities": [{
-            "timestamp": zero, "frame_id": frame, "id": "linemap", "lifetime": zero,
+            "timestamp": time, "frame_id": frame, "id": "linemap", "lifetime": zero,
             "frame_locked": false,
             "metadata": metadata.iter().map(|(k, v)| json!({"key": k, "value": v})).collect::<Vec<_>>(),
             "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
@@ -313,11 +349,13 @@ fn scene_update(segments: &[Segment], frame: &str, metadata: &[(&str, String)]) 
 }
 
 /// The map as an MCAP file (see the module docs): `segments` and the static `points` in
-/// `frame`, with `metadata` (method, segments, error) on the scene entity.
+/// `frame`, stamped `stamp_ns`, with `metadata` (method, segments, error) on the scene
+/// entity.
 pub fn to_mcap(
     segments: &[Segment],
     points: &[crate::geom::Point2],
     frame: &str,
+    stamp_ns: u64,
     metadata: &[(&str, String)],
 ) -> Result<Vec<u8>> {
     let mut w = mcap::WriteOptions::new()
@@ -341,15 +379,20 @@ pub fn to_mcap(
             scene,
             "/linemap/scene",
             "json",
-            scene_update(segments, frame, metadata),
+            scene_update(segments, frame, stamp_ns, metadata),
         ),
         (
             markers,
             "/linemap/markers",
             "cdr",
-            marker_array(segments, frame),
+            marker_array(segments, frame, stamp_ns),
         ),
-        (cloud, "/linemap/points", "cdr", point_cloud(points, frame)),
+        (
+            cloud,
+            "/linemap/points",
+            "cdr",
+            point_cloud(points, frame, stamp_ns),
+        ),
     ];
     for (seq, (schema, topic, encoding, data)) in channels.into_iter().enumerate() {
         let ch = w
@@ -359,8 +402,8 @@ pub fn to_mcap(
             &mcap::records::MessageHeader {
                 channel_id: ch,
                 sequence: seq as u32 + 1,
-                log_time: 0,
-                publish_time: 0,
+                log_time: stamp_ns,
+                publish_time: stamp_ns,
             },
             &data,
         )

@@ -137,8 +137,15 @@ fn lossy_path<S: serde::Serializer>(path: &Path, s: S) -> std::result::Result<S:
     s.serialize_str(&path.to_string_lossy())
 }
 
+/// The frame of inputs that name none (CARMEN logs, point files).
+pub const WORLD_FRAME: &str = "world";
+
+fn world_frame() -> String {
+    WORLD_FRAME.into()
+}
+
 /// What loading found.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoadStats {
     /// The input file (written as UTF-8 text, bytes that are not replaced by U+FFFD:
     /// the report names the file, it is not read back as a path).
@@ -146,6 +153,16 @@ pub struct LoadStats {
     pub path: PathBuf,
     /// `"carmen"`, `"points"` or `"mcap"`.
     pub format: String,
+    /// The frame the scans' poses (and so the map) are in: [`WORLD_FRAME`] for CARMEN
+    /// logs and point files; for a bag, the fixed frame the transforms were looked up
+    /// in, or the frame of the pose topic's poses (an Odometry's `odom`) when the poses
+    /// came from it. Every output names this frame.
+    #[serde(default = "world_frame")]
+    pub frame: String,
+    /// The first and last scan stamps, seconds (`None` for point files and logs
+    /// without stamps).
+    #[serde(default)]
+    pub stamps_s: Option<[f64; 2]>,
     /// Whether the file was gzipped.
     pub gzip: bool,
     /// Lines read.
@@ -176,6 +193,29 @@ pub struct LoadStats {
     pub warnings: Vec<String>,
 }
 
+impl Default for LoadStats {
+    fn default() -> Self {
+        LoadStats {
+            path: PathBuf::new(),
+            format: String::new(),
+            frame: world_frame(),
+            stamps_s: None,
+            gzip: false,
+            lines: 0,
+            scans: 0,
+            beams: 0,
+            valid_points: 0,
+            dropped: DroppedReadings::default(),
+            sentinel_m: None,
+            skipped_messages: BTreeMap::new(),
+            skipped_broken_lines: 0,
+            broken_line_examples: Vec::new(),
+            damaged_chunks: 0,
+            warnings: Vec::new(),
+        }
+    }
+}
+
 /// A loaded input.
 #[derive(Debug, Clone)]
 pub enum Input {
@@ -191,9 +231,21 @@ pub enum Input {
 /// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
 /// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let out = load_any(path, cfg)?;
+    let mut out = load_any(path, cfg)?;
     near_origin(&out.0, path)?;
+    out.1.stamps_s = stamp_range(&out.0);
     Ok(out)
+}
+
+/// The first and last scan stamps of `input` (see [`LoadStats::stamps_s`]).
+fn stamp_range(input: &Input) -> Option<[f64; 2]> {
+    let Input::Scans(scans) = input else {
+        return None;
+    };
+    let mut stamps = scans.iter().map(|s| s.stamp_s).filter(|t| t.is_finite());
+    let first = stamps.next()?;
+    let range = stamps.fold([first, first], |[lo, hi], t| [lo.min(t), hi.max(t)]);
+    (range[1] > 0.0).then_some(range)
 }
 
 fn load_any(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
@@ -266,8 +318,9 @@ fn unknown_format(line: usize, path: &Path) -> Error {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let out = load_bytes_any(buf, path, cfg)?;
+    let mut out = load_bytes_any(buf, path, cfg)?;
     near_origin(&out.0, path)?;
+    out.1.stamps_s = stamp_range(&out.0);
     Ok(out)
 }
 

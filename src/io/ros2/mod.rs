@@ -20,6 +20,11 @@
 //!   mounted on a static offset both work); when they never reach the scan's frame and
 //!   the bag has exactly one Odometry topic, that topic is used as above.
 //!
+//! The map is in the frame the poses are in ([`LoadStats::frame`], named by every
+//! output): the fixed frame with the transforms, the pose messages' `header.frame_id`
+//! with a pose topic (an Odometry's `odom`: a map from odometry alone is an odometry
+//! map, not a `map`-frame one).
+//!
 //! A cycle in the transforms (`/tf` holding both `map -> laser` and `laser -> map`)
 //! above the fixed frame, a scan's frame or the pose topic's base frame is an error
 //! naming the frames of the cycle and the topics of its transforms.
@@ -629,6 +634,8 @@ enum Poses {
     Tf,
     Topic {
         topic: String,
+        /// The frame the poses are in (the messages' `header.frame_id`).
+        parent: String,
         base: String,
         series: Series,
     },
@@ -776,9 +783,10 @@ fn read_from<R: std::io::Read>(
 
     let poses = match &cfg.pose_topic {
         Some(t) => {
-            let (_, base, series) = pose_series(&c, t, cfg, path)?;
+            let (parent, base, series) = pose_series(&c, t, cfg, path)?;
             Poses::Topic {
                 topic: t.clone(),
+                parent,
                 base,
                 series,
             }
@@ -792,9 +800,10 @@ fn read_from<R: std::io::Read>(
                 .collect();
             match odom.as_slice() {
                 [one] => {
-                    let (_, base, series) = pose_series(&c, one, cfg, path)?;
+                    let (parent, base, series) = pose_series(&c, one, cfg, path)?;
                     Poses::Topic {
                         topic: (*one).clone(),
+                        parent,
                         base,
                         series,
                     }
@@ -817,6 +826,10 @@ fn read_from<R: std::io::Read>(
     if let Poses::Topic { base, .. } = &poses {
         no_cycle(&tree, base)?;
     }
+    stats.frame = match &poses {
+        Poses::Tf => fixed.clone(),
+        Poses::Topic { parent, .. } => parent.clone(),
+    };
     if let Poses::Topic {
         topic: pt, base, ..
     } = &poses
