@@ -1577,9 +1577,26 @@ fn compare(args: CompareArgs) -> Result<()> {
                 .collect()
         },
     };
-    let report = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
+    let outcome = with_threads(cfg.threads, || crate::compare::run_compare(&opts))?;
+    let datasets = &outcome.comparison.datasets;
+    // Failures go to stderr whatever -q says: the exit code alone does not say which.
+    for d in datasets {
+        for f in d.failures() {
+            eprintln!("compare: failed: {f}");
+        }
+    }
     if !args.quiet {
-        say!("wrote {}", report.display());
+        for p in &outcome.written {
+            say!("wrote {}", p.display());
+        }
+    }
+    let failed = outcome.failed_datasets();
+    if failed > 0 {
+        return Err(Error::Batch {
+            failed,
+            total: datasets.len(),
+            summary: outcome.written[0].clone(),
+        });
     }
     Ok(())
 }

@@ -149,7 +149,8 @@ fn an_endless_map_is_refused_at_the_input_limit() {
 
 #[test]
 fn compare_reports_failures_without_crashing() {
-    // A folder without logs is an error; a broken log is reported as failed.
+    // A folder without logs is an error; a broken log is reported as failed, on stderr
+    // (even with --quiet) and by the exit code, and the report is still written.
     let dir = tempfile::tempdir().unwrap();
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
@@ -168,7 +169,12 @@ fn compare_reports_failures_without_crashing() {
         .arg("--quiet")
         .output()
         .unwrap();
-    assert_success(&out);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("compare: failed: broken: load:") && err.contains("1 of 1 inputs failed"),
+        "{err}"
+    );
     let md = std::fs::read_to_string(out_dir.join("README.md")).unwrap();
     assert!(
         md.contains("| broken |") && md.contains("failed: load"),
@@ -179,6 +185,67 @@ fn compare_reports_failures_without_crashing() {
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("compare.json")).unwrap())
             .unwrap();
     assert_eq!(json["datasets"].as_array().map(Vec::len), Some(1));
+}
+
+/// `compare` of a good and a broken log: progress with counts on a pipe (datasets n/N,
+/// runs n/N on each, sweep points named), every file it wrote named on stdout, the
+/// failure named on stderr and exit code 1; the good log's runs are all there.
+#[test]
+fn compare_counts_its_progress_and_names_what_it_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let broken = dir.path().join("broken.log");
+    write(&broken, "FLASER 3 1.0 x 3.0 0 0 0 0 0 0\n");
+    let out_dir = dir.path().join("report");
+    let out = linemap()
+        .arg("compare")
+        .arg(repo.join("data/office.log.gz"))
+        .arg(&broken)
+        .args(["--methods", "incremental,offline", "--no-scan-extractors"])
+        .args([
+            "--sweep",
+            "incremental:extract.incremental.split_merge.split_threshold_m=0.05",
+            "--sweep",
+            "offline:extract.offline.accu_min=12,20",
+            "--out-dir",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    for line in [
+        "compare: [1/2] office: load and filter",
+        "compare: office: run 1/5: incremental",
+        "compare: office: run 2/5: offline",
+        "compare: office: run 5/5: sweep offline extract.offline.accu_min=20",
+        "compare: [1/2] office: done\n",
+        "compare: [2/2] broken: load and filter",
+        "compare: failed: broken: load:",
+        "1 of 2 inputs failed",
+    ] {
+        assert!(err.contains(line), "{line}: {err}");
+    }
+    let said = String::from_utf8_lossy(&out.stdout);
+    let wrote: Vec<&str> = said
+        .lines()
+        .filter_map(|l| l.strip_prefix("wrote "))
+        .collect();
+    for f in [
+        "README.md",
+        "index.html",
+        "compare.json",
+        "figures.png",
+        "office.maps.png",
+    ] {
+        assert!(
+            wrote.iter().any(|w| w.ends_with(f)),
+            "{f} not named: {said}"
+        );
+    }
+    for w in &wrote {
+        assert!(Path::new(w).is_file(), "{w}");
+    }
 }
 
 /// `linemap build <file> --out-dir <dir>` on a broken file: non-zero exit, a message

@@ -16,7 +16,7 @@
 //!   100 kB), lines kept thin at any zoom.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use image::RgbImage;
@@ -109,9 +109,14 @@ pub struct Figure {
 
 impl Figure {
     /// Writes `<stem>.svg` and `<stem>.png` into `dir`, each atomically.
-    pub fn write(&self, dir: &Path, stem: &str) -> Result<()> {
-        crate::output::write_atomic(&dir.join(format!("{stem}.svg")), self.svg.as_bytes())?;
-        crate::output::write_atomic(&dir.join(format!("{stem}.png")), &self.png)
+    pub fn write(&self, dir: &Path, stem: &str) -> Result<[PathBuf; 2]> {
+        let (svg, png) = (
+            dir.join(format!("{stem}.svg")),
+            dir.join(format!("{stem}.png")),
+        );
+        crate::output::write_atomic(&svg, self.svg.as_bytes())?;
+        crate::output::write_atomic(&png, &self.png)?;
+        Ok([svg, png])
     }
 }
 

@@ -318,6 +318,56 @@ pub struct Comparison {
     pub datasets: Vec<DatasetResult>,
 }
 
+impl DatasetResult {
+    /// What failed on this dataset, one line each (empty when everything ran): the load,
+    /// the filter or the truth, each method, each sweep point, each per-scan extractor.
+    pub fn failures(&self) -> Vec<String> {
+        let name = &self.name;
+        let mut out: Vec<String> = self.failed.iter().map(|e| format!("{name}: {e}")).collect();
+        for r in &self.runs {
+            if let Some(e) = &r.failed {
+                out.push(format!("{name}: {}: {e}", r.method));
+            }
+        }
+        for sw in &self.sweeps {
+            for p in &sw.points {
+                if let Some(e) = &p.failed {
+                    out.push(format!(
+                        "{name}: sweep {} {}={}: {e}",
+                        sw.method, sw.path, p.value
+                    ));
+                }
+            }
+        }
+        for x in &self.scan_extractors {
+            if let Some(e) = &x.failed {
+                out.push(format!("{name}: incremental with {}: {e}", x.extractor));
+            }
+        }
+        out
+    }
+}
+
+/// What a comparison wrote and what failed in it.
+#[derive(Debug, Clone)]
+pub struct CompareOutcome {
+    /// The figures.
+    pub comparison: Comparison,
+    /// Every file written, the Markdown report first.
+    pub written: Vec<PathBuf>,
+}
+
+impl CompareOutcome {
+    /// The datasets on which anything failed.
+    pub fn failed_datasets(&self) -> usize {
+        self.comparison
+            .datasets
+            .iter()
+            .filter(|d| !d.failures().is_empty())
+            .count()
+    }
+}
+
 /// File names that count as logs when a folder is searched.
 pub(crate) fn is_log_name(name: &str) -> bool {
     [
@@ -411,14 +461,21 @@ fn run_method(
     })
 }
 
-/// Compares the methods on one input.
+/// Compares the methods on one input, the `n`-th of `total` (for progress).
 fn compare_one(
     input: &Path,
     name: &str,
+    (n, total): (usize, usize),
     opts: &CompareOptions,
 ) -> (DatasetResult, MethodMaps, PointMap) {
     let cfg = &opts.config;
     let mut ds = DatasetResult::new(name, input);
+    if !opts.quiet {
+        eprintln!(
+            "compare: [{n}/{total}] {name}: load and filter {}",
+            input.display()
+        );
+    }
     let t = Instant::now();
     let loaded = guarded(|| crate::io::load(input, &cfg.io));
     ds.load_s = t.elapsed().as_secs_f64();
@@ -457,6 +514,17 @@ fn compare_one(
     };
 
     let maps = compare_map(&mut ds, &map, truth.as_deref(), opts);
+    if !opts.quiet {
+        let failed = ds.failures().len();
+        eprintln!(
+            "compare: [{n}/{total}] {name}: done{}",
+            if failed > 0 {
+                format!(", {failed} runs failed")
+            } else {
+                String::new()
+            }
+        );
+    }
     (ds, maps, map)
 }
 
@@ -471,12 +539,30 @@ pub fn compare_map(
     let cfg = &opts.config;
     let name = ds.name.clone();
     let mut maps = Vec::new();
+    let sweeps: Vec<&Sweep> = opts
+        .sweeps
+        .iter()
+        .filter(|s| opts.methods.contains(&s.method))
+        .collect();
+    let extractors = if map.has_scans() {
+        opts.scan_extractors.len()
+    } else {
+        0
+    };
+    // Every run on this dataset, for the progress count.
+    let runs =
+        opts.methods.len() + sweeps.iter().map(|s| s.values.len()).sum::<usize>() + extractors;
+    let mut run = 0;
+    let mut progress = |what: &str| {
+        run += 1;
+        if !opts.quiet {
+            eprintln!("compare: {name}: run {run}/{runs}: {what}");
+        }
+    };
     for &method in &opts.methods {
         let mut c = cfg.clone();
         c.extract.method = method;
-        if !opts.quiet {
-            eprintln!("compare: {name}: {method}");
-        }
+        progress(&method.to_string());
         match run_method(map, &c) {
             Ok(out) => {
                 let te = truth.map(|t| {
@@ -530,13 +616,10 @@ pub fn compare_map(
         }
     }
 
-    for sweep in opts
-        .sweeps
-        .iter()
-        .filter(|s| opts.methods.contains(&s.method))
-    {
+    for sweep in sweeps {
         let mut points = Vec::new();
         for &value in &sweep.values {
+            progress(&format!("sweep {} {}={value}", sweep.method, sweep.path));
             let mut c = cfg.clone();
             c.extract.method = sweep.method;
             let r = with_setting(&c, &sweep.path, value)
@@ -569,9 +652,7 @@ pub fn compare_map(
             let mut c = cfg.clone();
             c.extract.method = Method::Incremental;
             c.extract.incremental.scan_extractor = Some(name.clone());
-            if !opts.quiet {
-                eprintln!("compare: {}: incremental with {name}", ds.name);
-            }
+            progress(&format!("incremental with {name}"));
             ds.scan_extractors.push(match run_method(map, &c) {
                 Ok(out) => ScanExtractorRun {
                     extractor: name.clone(),
@@ -595,8 +676,9 @@ pub fn compare_map(
     maps
 }
 
-/// Runs the comparison and writes the report; returns the Markdown file's path.
-pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
+/// Runs the comparison and writes the report; returns what it wrote and the figures
+/// (whose [`DatasetResult::failures`] say what failed).
+pub fn run_compare(opts: &CompareOptions) -> Result<CompareOutcome> {
     let inputs = expand_inputs(&opts.inputs)?;
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| Error::Io {
         action: "creating output folder",
@@ -605,47 +687,61 @@ pub fn run_compare(opts: &CompareOptions) -> Result<PathBuf> {
     })?;
     let mut names: Vec<String> = Vec::new();
     let mut datasets = Vec::new();
-    for input in &inputs {
+    let mut maps_written = Vec::new();
+    for (i, input) in inputs.iter().enumerate() {
         let mut name = crate::pipeline::output_stem(input);
         if names.contains(&name) {
             name = format!("{name}-{}", names.len() + 1);
         }
         names.push(name.clone());
-        let (mut ds, maps, map) = compare_one(input, &name, opts);
+        let (mut ds, maps, map) = compare_one(input, &name, (i + 1, inputs.len()), opts);
         if ds.points > 0 {
             let img = figures::side_by_side(&map, &maps, opts)?;
             let file = format!("{name}.maps.png");
             let png = crate::output::encode_png(&img)?;
             crate::output::write_atomic(&opts.out_dir.join(&file), &png)?;
+            maps_written.push(opts.out_dir.join(&file));
             ds.maps_png = Some(file);
             ds.map_svgs = figures::write_map_svgs(&name, &map, &maps, &opts.out_dir)?;
+            maps_written.extend(ds.map_svgs.iter().map(|m| opts.out_dir.join(&m.file)));
         }
         datasets.push(ds);
     }
-    let cmp = Comparison {
+    let comparison = Comparison {
         tool_version: env!("CARGO_PKG_VERSION"),
         command: opts.command.clone(),
         methods: opts.methods.clone(),
         datasets,
     };
-    write_report(&cmp, &opts.out_dir)
+    if !opts.quiet {
+        eprintln!("compare: writing the report and its figures");
+    }
+    let mut written = write_report(&comparison, &opts.out_dir)?;
+    written.extend(maps_written);
+    Ok(CompareOutcome {
+        comparison,
+        written,
+    })
 }
 
 /// Writes the report into `out_dir`: `compare.json`, `README.md`, `figures.svg` and
 /// `.png`, `sweep.svg` and `.png` (when there are sweeps) and `index.html`; returns the
-/// Markdown file's path. The maps (`<dataset>.maps.png`, `<dataset>.<method>.svg`) are
-/// written by [`run_compare`] as each dataset finishes.
-pub fn write_report(cmp: &Comparison, out_dir: &Path) -> Result<PathBuf> {
+/// files written, the Markdown file first. The maps (`<dataset>.maps.png`,
+/// `<dataset>.<method>.svg`) are written by [`run_compare`] as each dataset finishes.
+pub fn write_report(cmp: &Comparison, out_dir: &Path) -> Result<Vec<PathBuf>> {
     let has_sweep = cmp.datasets.iter().any(|d| !d.sweeps.is_empty());
-    figures::figures_plot(cmp)?.write(out_dir, "figures")?;
+    let mut written = Vec::new();
+    written.extend(figures::figures_plot(cmp)?.write(out_dir, "figures")?);
     if has_sweep {
-        figures::sweep_plot(cmp)?.write(out_dir, "sweep")?;
+        written.extend(figures::sweep_plot(cmp)?.write(out_dir, "sweep")?);
     }
-    crate::output::write_atomic(
-        &out_dir.join("index.html"),
-        html::index_html(cmp, has_sweep).as_bytes(),
-    )?;
-    tables::write_tables(cmp, out_dir, has_sweep)
+    let html = out_dir.join("index.html");
+    crate::output::write_atomic(&html, html::index_html(cmp, has_sweep).as_bytes())?;
+    written.push(html);
+    let (md, json) = tables::write_tables(cmp, out_dir, has_sweep)?;
+    written.insert(0, md);
+    written.push(json);
+    Ok(written)
 }
 
 #[cfg(test)]
@@ -798,8 +894,10 @@ mod tests {
             methods: opts.methods.clone(),
             datasets: vec![ds],
         };
-        let md_path = write_report(&cmp, &out).unwrap();
-        let md = std::fs::read_to_string(md_path).unwrap();
+        let written = write_report(&cmp, &out).unwrap();
+        assert_eq!(written.len(), 7, "{written:?}");
+        assert!(written.iter().all(|p| p.is_file()), "{written:?}");
+        let md = std::fs::read_to_string(&written[0]).unwrap();
         assert!(md.contains("| room | "), "{md}");
         // Three method rows, one row of per-scan extractor runs, then one row per sweep
         // value (3 + 6 + 6).

@@ -309,12 +309,17 @@ pub fn markdown(cmp: &Comparison, has_sweep: bool) -> String {
 }
 
 /// Writes `compare.json` (every figure) and `README.md` (the Markdown report) into
-/// `out_dir`; returns the Markdown file's path.
-pub fn write_tables(cmp: &Comparison, out_dir: &Path, has_sweep: bool) -> Result<PathBuf> {
-    crate::output::write_json(&out_dir.join("compare.json"), cmp)?;
+/// `out_dir`; returns their paths (Markdown, JSON).
+pub fn write_tables(
+    cmp: &Comparison,
+    out_dir: &Path,
+    has_sweep: bool,
+) -> Result<(PathBuf, PathBuf)> {
+    let json = out_dir.join("compare.json");
+    crate::output::write_json(&json, cmp)?;
     let path = out_dir.join("README.md");
     crate::output::write_atomic(&path, markdown(cmp, has_sweep).as_bytes())?;
-    Ok(path)
+    Ok((path, json))
 }
 
 /// A value times `scale` with `digits` decimals, `-` when missing.
