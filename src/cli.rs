@@ -1247,17 +1247,11 @@ fn build_one(args: &BuildArgs, cfg: &Config, input: &Path) -> Result<crate::pipe
     let spinner = progress(args.quiet, &format!("building {}", input.display()));
     let lines = !args.quiet && !std::io::stderr().is_terminal();
     let shown = input.display().to_string();
-    let bar = std::sync::Arc::new(StageBar {
-        bar: spinner.clone(),
-        counted: std::sync::Mutex::new(None),
-    });
+    let bar = std::sync::Arc::new(StageBar::new(spinner.clone(), lines.then(|| shown.clone())));
     let _guard = (!args.quiet).then(|| crate::progress::install(bar.clone()));
     let on_stage = |stage: &str, secs: f64| {
         let counted = bar.take();
         if lines {
-            let counted = counted
-                .map(|(what, n)| format!(" ({n} {what})"))
-                .unwrap_or_default();
             eprintln!("linemap: {shown}: {stage} {secs:.3} s{counted}");
         } else {
             spinner.set_message(format!("building {shown}: {stage} done ({secs:.2} s)"));
@@ -1702,25 +1696,56 @@ fn synth(args: SynthArgs) -> Result<()> {
     Ok(())
 }
 
-/// The build's progress sink: draws the running stage's count on the terminal bar and
-/// keeps it for the stage's line.
+/// The build's progress sink: draws the running count on the terminal bar and keeps
+/// the stage's counts for its line. Off a terminal (`lines`) a long count also prints
+/// a line every [`PROGRESS_LINE_EVERY`], so a two-minute registration is not silent.
 struct StageBar {
     bar: indicatif::ProgressBar,
-    /// What the running stage counts and how many so far.
-    counted: std::sync::Mutex<Option<(&'static str, u64)>>,
+    /// The counts of the running stage (a stage may count several things: registration
+    /// counts scans, then loop closures), each with its total when known.
+    counted: std::sync::Mutex<Vec<(&'static str, Option<u64>, u64)>>,
+    /// Print progress lines (stderr is not a terminal), naming this input.
+    lines: Option<String>,
+    /// When the last progress line was printed (or the count started).
+    last_line: std::sync::Mutex<std::time::Instant>,
 }
 
+/// How often a running count prints a line off a terminal.
+const PROGRESS_LINE_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
+
 impl StageBar {
-    /// The count of the stage that just ended, cleared for the next.
-    fn take(&self) -> Option<(&'static str, u64)> {
-        self.counted.lock().ok().and_then(|mut c| c.take())
+    fn new(bar: indicatif::ProgressBar, lines: Option<String>) -> StageBar {
+        StageBar {
+            bar,
+            counted: std::sync::Mutex::new(Vec::new()),
+            lines,
+            last_line: std::sync::Mutex::new(std::time::Instant::now()),
+        }
+    }
+
+    /// The counts of the stage that just ended, as " (n what, m other)", cleared for
+    /// the next stage; empty when it counted nothing.
+    fn take(&self) -> String {
+        let counts = self
+            .counted
+            .lock()
+            .map(|mut c| std::mem::take(&mut *c))
+            .unwrap_or_default();
+        if counts.is_empty() {
+            return String::new();
+        }
+        let parts: Vec<String> = counts.iter().map(|(w, _, n)| format!("{n} {w}")).collect();
+        format!(" ({})", parts.join(", "))
     }
 }
 
 impl crate::progress::Sink for StageBar {
     fn start(&self, what: &'static str, total: Option<u64>) {
         if let Ok(mut c) = self.counted.lock() {
-            *c = Some((what, 0));
+            c.push((what, total, 0));
+        }
+        if let Ok(mut t) = self.last_line.lock() {
+            *t = std::time::Instant::now();
         }
         self.bar.set_position(0);
         match total {
@@ -1748,12 +1773,24 @@ impl crate::progress::Sink for StageBar {
     }
 
     fn advance(&self, n: u64) {
-        if let Ok(mut c) = self.counted.lock()
-            && let Some((_, k)) = c.as_mut()
-        {
-            *k += n;
-        }
+        let Ok(mut c) = self.counted.lock() else {
+            return;
+        };
+        let Some((what, total, k)) = c.last_mut() else {
+            return;
+        };
+        *k += n;
         self.bar.inc(n);
+        let Some(shown) = &self.lines else { return };
+        if let Ok(mut t) = self.last_line.lock()
+            && t.elapsed() >= PROGRESS_LINE_EVERY
+        {
+            *t = std::time::Instant::now();
+            match total {
+                Some(total) => eprintln!("linemap: {shown}: {k}/{total} {what}"),
+                None => eprintln!("linemap: {shown}: {k} {what}"),
+            }
+        }
     }
 }
 

@@ -1173,8 +1173,11 @@ fn build_names_each_stage_on_a_plain_stderr() {
     .unwrap();
     let beams = report["input"]["beams"].as_u64().unwrap();
     let scans = report["input"]["scans"].as_u64().unwrap();
+    // Each count is report.json's: the beams, once per pass.
     assert!(
-        err.contains(&format!("({} beams traversed)", 2 * beams)),
+        err.contains(&format!(
+            "({beams} beams traversed for hits, {beams} beams traversed for misses)"
+        )),
         "{err}"
     );
     assert!(
@@ -1196,9 +1199,14 @@ fn build_names_each_stage_on_a_plain_stderr() {
             .lines()
             .find(|l| l.contains(&format!(": {method} ")))
             .unwrap_or_else(|| panic!("no {method} line in:\n{err}"));
+        // The stage's counts, "(n what, m other)": EM's seed counts its scans too.
         let n: u64 = line
             .rsplit_once(" (")
-            .and_then(|(_, r)| r.strip_suffix(&format!(" {what})")))
+            .and_then(|(_, r)| r.strip_suffix(')'))
+            .and_then(|r| {
+                r.split(", ")
+                    .find_map(|c| c.strip_suffix(&format!(" {what}")))
+            })
             .and_then(|n| n.parse().ok())
             .unwrap_or_else(|| panic!("no count of {what} in {line:?}"));
         assert!(n >= 1, "{line}");

@@ -281,11 +281,22 @@ fn register_cli_writes_a_tum_trajectory() {
     let lc = dir.path().join("lc");
     let st = std::process::Command::new(bin)
         .args(["build", drifted.to_str().unwrap(), "--register", "icp"])
-        .args(["-q", "--out-dir"])
+        .args(["--out-dir"])
         .arg(&lc)
         .output()
         .unwrap();
     assert_success(&st);
+    // On a pipe the register stage's line counts what it did: every scan matched, the
+    // loop-closure candidates checked.
+    let err = String::from_utf8_lossy(&st.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.contains(": register "))
+        .unwrap_or_else(|| panic!("no register line: {err}"));
+    assert!(
+        line.contains("(439 scans matched, ") && line.contains(" loop closures checked"),
+        "{line}"
+    );
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(lc.join("office-drift.incremental.report.json")).unwrap(),
     )
@@ -311,13 +322,18 @@ fn register_cli_writes_a_tum_trajectory() {
             "20",
             "--motion",
             "icp",
-            "-q",
             "--out-dir",
         ])
         .arg(&out)
         .output()
         .unwrap();
     assert_success(&st);
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.contains(": register ") && l.contains("439 scans filtered)")),
+        "{err}"
+    );
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(out.join("office-drift.incremental.report.json")).unwrap(),
     )

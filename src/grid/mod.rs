@@ -890,7 +890,7 @@ fn build_grid_on(
         (g[0] as usize, g[1] as usize)
     };
 
-    crate::progress::start("beams traversed", Some(2 * beams));
+    crate::progress::start("beams traversed for hits", Some(beams));
     let epoch_beams = |range: std::ops::Range<usize>| -> u64 {
         scans[range].iter().map(|s| s.ranges_m.len() as u64).sum()
     };
@@ -937,6 +937,7 @@ fn build_grid_on(
         box_cells <= DENSE_BOX_CELLS || box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len(),
     ) && (box_cells * n_chunks) as u64 <= cfg.max_cells;
     let judged = cfg.free_space == FreeSpace::Judged;
+    crate::progress::start("beams traversed for misses", Some(beams));
     let pass = MissPass {
         keep_sunk: !judged,
         scans,

@@ -1079,7 +1079,9 @@ fn filter(scans: &[Scan], cfg: &FastSlamConfig, odometry: Option<&[Pose2]>) -> O
     );
     let ln_p0 = cfg.new_likelihood.max(1e-300).ln();
     let mut last = 0;
+    crate::progress::start("scans filtered", Some(scans.len() as u64));
     for k in 0..scans.len() {
+        crate::progress::advance(1);
         let inc = if k == 0 {
             Pose2::default()
         } else {

@@ -555,7 +555,11 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
     ];
     let (mut matched, mut used, mut resid_sum, mut iters) = (0u64, 0u64, 0.0, 0u64);
     let (mut fine_only, mut kept) = (0u64, 0u64);
+    crate::progress::start("scans matched", Some(scans.len() as u64));
     for k in 0..scans.len() {
+        if k % 64 == 63 {
+            crate::progress::advance(64);
+        }
         let local = points_with_normals(&scans[k], 2);
         let pred = if k == 0 {
             odom[0]
@@ -607,6 +611,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
             }
         }
     }
+    crate::progress::advance(scans.len() as u64 % 64);
     let loops = if cfg.loop_closure {
         close_loops(scans, cfg, &mut iters)
     } else {
@@ -979,9 +984,18 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
                 best.map(|(j, _)| (j, k))
             })
             .collect();
+        crate::progress::start(
+            if round == 0 {
+                "loop closures checked"
+            } else {
+                "loop closures checked again"
+            },
+            Some(candidates.len() as u64),
+        );
         closures = candidates
             .par_iter()
             .filter_map(|&(j, k)| {
+                crate::progress::advance(1);
                 let range = j.saturating_sub(SUBMAP_REACH)..(j + SUBMAP_REACH + 1).min(n);
                 let wide_m = cfg.loop_wide_m;
                 let wide = (wide_m > 0.0 && round == 0).then_some((wide_m, WIDE_TURN_DEG));
