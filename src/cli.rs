@@ -1439,8 +1439,8 @@ fn error_summary(e: &crate::report::ErrorStats) -> String {
     }
     let share = if e.points_within < e.points {
         format!(
-            " of the {:.1} % of points within {} m",
-            e.fraction_within * 100.0,
+            " of the {} of points within {} m",
+            crate::report::percent(e.fraction_within),
             e.max_distance_m
         )
     } else {

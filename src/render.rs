@@ -548,10 +548,11 @@ impl Legend {
             self.segments, self.total_length_m
         ));
         if let Some(e) = self.error.as_ref().filter(|e| e.points > 0) {
+            // In centimetres, as the summary line says it.
             lines.push(format!(
-                "error: mean {:.3} m, {:.1} % within {}",
-                e.mean_m,
-                100.0 * e.fraction_within,
+                "error: mean {:.2} cm, {} within {}",
+                e.mean_m * 100.0,
+                crate::report::percent(e.fraction_within),
                 length_label(e.max_distance_m)
             ));
         }
@@ -822,7 +823,7 @@ mod tests {
             [
                 "method: em",
                 "segments: 3 (12.3 m)",
-                "error: mean 0.012 m, 97.0 % within 1 m",
+                "error: mean 1.23 cm, 97.0 % within 1 m",
                 "scale bar: 5 m",
             ]
         );

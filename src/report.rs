@@ -51,6 +51,27 @@ pub struct ErrorStats {
     pub max_distance_m: f64,
 }
 
+/// `fraction` (0 to 1) as a percentage that rounds honestly: one decimal, or as many
+/// more (up to four) as it takes not to show 100.0 % for a fraction below one or 0.0 %
+/// for one above zero ("99.97 %", not "100.0 %").
+pub fn percent(fraction: f64) -> String {
+    let p = 100.0 * fraction;
+    let mut decimals = 1;
+    while decimals < 4 {
+        let shown = format!("{p:.decimals$}");
+        let honest = match shown.parse::<f64>() {
+            Ok(v) if v == 100.0 => p >= 100.0,
+            Ok(v) if v == 0.0 => p <= 0.0,
+            _ => true,
+        };
+        if honest {
+            break;
+        }
+        decimals += 1;
+    }
+    format!("{p:.decimals$} %")
+}
+
 /// Distance from each point to its nearest segment when that is within
 /// `max_distance_m`, `f64::INFINITY` otherwise. In point order.
 pub fn nearest_segment_distances(
@@ -152,6 +173,17 @@ pub struct StageTimings {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn percentages_round_honestly() {
+        assert_eq!(percent(0.97), "97.0 %");
+        assert_eq!(percent(1.0), "100.0 %");
+        assert_eq!(percent(0.0), "0.0 %");
+        assert_eq!(percent(0.99967), "99.97 %");
+        assert_eq!(percent(0.999_996), "99.9996 %");
+        assert_eq!(percent(0.000_3), "0.03 %");
+        assert_eq!(percent(0.5), "50.0 %");
+    }
     use crate::geom::Moments;
 
     /// The grid's answer equals a brute-force scan over all segments.
