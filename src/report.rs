@@ -59,11 +59,8 @@ pub fn percent(fraction: f64) -> String {
     let mut decimals = 1;
     while decimals < 4 {
         let shown = format!("{p:.decimals$}");
-        let honest = match shown.parse::<f64>() {
-            Ok(v) if v == 100.0 => p >= 100.0,
-            Ok(v) if v == 0.0 => p <= 0.0,
-            _ => true,
-        };
+        let v: f64 = shown.parse().unwrap_or(p);
+        let honest = (v != 100.0 || p >= 100.0) && (v != 0.0 || p <= 0.0);
         if honest {
             break;
         }
