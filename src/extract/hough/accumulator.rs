@@ -11,6 +11,17 @@
 //! Voting runs in parallel over blocks of angle rows; every block sees all points (bucketed
 //! by their window's centre row) and adds integers, so the counts do not depend on the
 //! number of threads.
+//!
+//! *Storage follows the votes.* Each row is cut into blocks of [`BLOCK`] r-bins, and a
+//! block's counts are allocated when a vote first falls in it; a block no vote reached
+//! reads as zero. A row's directory costs 4 bytes a block (1/64 of the dense row), so the
+//! memory is the cells the points vote into (each point's few rows and 3 bins, rounded up
+//! to whole blocks) rather than the whole `(α, r)` range of the map's bounding box. Why:
+//! with the normal window a row holds votes only where walls of its orientation lie, and
+//! on the Freiburg campus (a 300 m box, 42,706 r-bins a row) the dense accumulator was
+//! 61.5 MB of mostly zeros. The counts, the maxima and their tie-breaking (lowest cell
+//! index) are those of the dense array, cell for cell (unit test
+//! `sparse_counts_and_peaks_are_the_dense_ones`).
 
 use rayon::prelude::*;
 
@@ -33,10 +44,82 @@ pub(crate) struct Saved {
     counts: Vec<u32>,
 }
 
+/// Marks a block of a [`Row`] that holds no counts (all zero).
+const ABSENT: u32 = u32::MAX;
+
+/// One angle row's counts, block by block.
+#[derive(Default)]
+struct Row {
+    /// Per block of [`BLOCK`] r-bins, its index in `blocks`, or [`ABSENT`].
+    slot: Vec<u32>,
+    /// The allocated blocks' counts, `BLOCK` each, in the order they were first voted in.
+    blocks: Vec<u32>,
+}
+
+impl Row {
+    fn new(n_blocks: usize) -> Row {
+        Row {
+            slot: vec![ABSENT; n_blocks],
+            blocks: Vec::new(),
+        }
+    }
+
+    /// The counts of block `j`, `None` when no vote reached it.
+    #[inline]
+    fn block(&self, j: usize) -> Option<&[u32]> {
+        match self.slot[j] {
+            ABSENT => None,
+            s => Some(&self.blocks[s as usize * BLOCK..(s as usize + 1) * BLOCK]),
+        }
+    }
+
+    /// The counts of block `j`, allocated (zero) when absent.
+    #[inline]
+    fn block_or_new(&mut self, j: usize) -> &mut [u32] {
+        if self.slot[j] == ABSENT {
+            self.slot[j] = (self.blocks.len() / BLOCK) as u32;
+            self.blocks.resize(self.blocks.len() + BLOCK, 0);
+        }
+        let s = self.slot[j] as usize;
+        &mut self.blocks[s * BLOCK..(s + 1) * BLOCK]
+    }
+
+    /// The count of r-bin `b`.
+    #[inline]
+    fn get(&self, b: usize) -> u32 {
+        self.block(b / BLOCK).map_or(0, |blk| blk[b % BLOCK])
+    }
+
+    /// Applies `f` to the counts of r-bins `lo..hi` held in allocated blocks (the
+    /// others are zero); with `alloc`, absent blocks are allocated first.
+    #[inline]
+    fn update(&mut self, lo: usize, hi: usize, alloc: bool, mut f: impl FnMut(&mut u32)) {
+        let mut b = lo;
+        while b < hi {
+            let j = b / BLOCK;
+            let end = ((j + 1) * BLOCK).min(hi);
+            let blk = if alloc {
+                Some(self.block_or_new(j))
+            } else {
+                match self.slot[j] {
+                    ABSENT => None,
+                    s => Some(&mut self.blocks[s as usize * BLOCK..(s as usize + 1) * BLOCK]),
+                }
+            };
+            if let Some(blk) = blk {
+                blk[b - j * BLOCK..end - j * BLOCK]
+                    .iter_mut()
+                    .for_each(&mut f);
+            }
+            b = end;
+        }
+    }
+}
+
 /// The accumulator and its geometry.
 pub(crate) struct Accumulator {
-    /// Counts, row-major: `cells[a * n_r + b]`.
-    pub cells: Vec<u32>,
+    /// Counts, row by row; cell `a * n_r + b` is r-bin `b` of row `a`.
+    rows: Vec<Row>,
     /// Angle rows.
     pub n_a: usize,
     /// r columns.
@@ -82,7 +165,7 @@ impl Accumulator {
             })
             .unzip();
         Accumulator {
-            cells: vec![0; n_a * n_r],
+            rows: (0..n_a).map(|_| Row::new(n_r.div_ceil(BLOCK))).collect(),
             n_a,
             n_r,
             w: w.min(n_a.saturating_sub(1) / 2),
@@ -101,16 +184,27 @@ impl Accumulator {
         }
     }
 
+    /// The count of cell `cell` (`a * n_r + b`).
+    pub fn get(&self, cell: usize) -> u32 {
+        self.rows[cell / self.n_r].get(cell % self.n_r)
+    }
+
+    /// Cells allocated: the blocks votes reached, [`BLOCK`] cells each.
+    pub fn allocated_cells(&self) -> usize {
+        self.rows.iter().map(|r| r.blocks.len()).sum()
+    }
+
     /// Recomputes every maximum from scratch (after voting).
     fn init_maxima(&mut self) {
         let nb = self.n_blocks;
         self.block_max = vec![0; self.n_a * nb];
         self.block_dirty = vec![false; self.n_a * nb];
         self.dirty_blocks.clear();
-        for a in 0..self.n_a {
-            let row = &self.cells[a * self.n_r..(a + 1) * self.n_r];
-            for (j, chunk) in row.chunks(BLOCK).enumerate() {
-                self.block_max[a * nb + j] = chunk.iter().copied().max().unwrap_or(0);
+        for (a, row) in self.rows.iter().enumerate() {
+            for j in 0..nb {
+                if let Some(blk) = row.block(j) {
+                    self.block_max[a * nb + j] = blk.iter().copied().max().unwrap_or(0);
+                }
             }
             self.row_dirty[a] = true;
         }
@@ -198,23 +292,19 @@ impl Accumulator {
             .iter()
             .map(|p| Point2::from(p - self.centre))
             .collect();
-        const BLOCK: usize = 8;
-        let n_r = self.n_r;
-        let mut cells = std::mem::take(&mut self.cells);
+        const ROWS: usize = 8;
+        let mut rows = std::mem::take(&mut self.rows);
         let this = &*self;
-        let votes: u64 = cells
-            .par_chunks_mut(BLOCK * n_r)
+        let votes: u64 = rows
+            .par_chunks_mut(ROWS)
             .enumerate()
             .map(|(blk, chunk)| {
-                let a0 = blk * BLOCK;
-                let a1 = (a0 + BLOCK).min(this.n_a);
+                let a0 = blk * ROWS;
+                let a1 = (a0 + ROWS).min(this.n_a);
                 let mut votes = 0u64;
                 let mut vote_row = |a: usize, q: &Point2, weight: u32| {
                     let (lo, hi) = this.bins(a, q);
-                    let row = &mut chunk[(a - a0) * n_r..(a - a0 + 1) * n_r];
-                    for c in &mut row[lo..hi] {
-                        *c += weight;
-                    }
+                    chunk[a - a0].update(lo, hi, true, |c| *c += weight);
                     votes += (hi - lo) as u64 * u64::from(weight);
                 };
                 // Windowed points whose centre row lies within w of the block.
@@ -257,7 +347,7 @@ impl Accumulator {
                 votes
             })
             .sum();
-        self.cells = cells;
+        self.rows = rows;
         votes
     }
 
@@ -265,7 +355,6 @@ impl Accumulator {
     /// already zeroed (rejected peaks) stay at zero.
     pub fn unvote(&mut self, p: &Point2, win: Window, weight: u32) {
         let q = Point2::from(p - self.centre);
-        let n_r = self.n_r;
         let (n, w) = (self.n_a as isize, self.w as isize);
         let (first, count) = match win {
             Window::None => return,
@@ -282,9 +371,7 @@ impl Accumulator {
             }
             let a = a as usize;
             let (lo, hi) = self.bins(a, &q);
-            for c in &mut self.cells[a * n_r + lo..a * n_r + hi] {
-                *c = c.saturating_sub(weight);
-            }
+            self.rows[a].update(lo, hi, false, |c| *c = c.saturating_sub(weight));
             self.touch(a, lo, hi);
         }
     }
@@ -296,11 +383,11 @@ impl Accumulator {
         let (a, b) = (cell / self.n_r, cell % self.n_r);
         let lo = b.saturating_sub(k);
         let hi = (b + k + 1).min(self.n_r);
-        for c in &mut self.cells[a * self.n_r + lo..a * self.n_r + hi] {
+        self.rows[a].update(lo, hi, false, |c| {
             if *c <= count {
                 *c = 0;
             }
-        }
+        });
         self.touch(a, lo, hi);
     }
 
@@ -308,11 +395,10 @@ impl Accumulator {
     /// (a tentative rejection, to look ahead at the peaks that would follow).
     pub fn zero_around_saved(&mut self, cell: usize, k: usize, count: u32) -> Saved {
         let (a, b) = (cell / self.n_r, cell % self.n_r);
-        let lo = a * self.n_r + b.saturating_sub(k);
-        let hi = a * self.n_r + (b + k + 1).min(self.n_r);
+        let (lo, hi) = (b.saturating_sub(k), (b + k + 1).min(self.n_r));
         let saved = Saved {
-            first: lo,
-            counts: self.cells[lo..hi].to_vec(),
+            first: a * self.n_r + lo,
+            counts: (lo..hi).map(|b| self.rows[a].get(b)).collect(),
         };
         self.zero_around(cell, k, count);
         saved
@@ -323,14 +409,18 @@ impl Accumulator {
     pub fn restore(&mut self, saved: Saved) {
         let (a, lo) = (saved.first / self.n_r, saved.first % self.n_r);
         let hi = lo + saved.counts.len();
-        self.cells[saved.first..saved.first + saved.counts.len()].copy_from_slice(&saved.counts);
+        // The saved bins of absent blocks were zero and still are (only voting
+        // allocates).
+        for (b, &c) in (lo..hi).zip(&saved.counts) {
+            self.rows[a].update(b, b + 1, false, |x| *x = c);
+        }
         self.touch(a, lo, hi);
     }
 
     /// Sets cell `cell` to zero (a rejected peak).
     pub fn zero(&mut self, cell: usize) {
-        self.cells[cell] = 0;
         let (a, b) = (cell / self.n_r, cell % self.n_r);
+        self.rows[a].update(b, b + 1, false, |c| *c = 0);
         self.touch(a, b, b + 1);
     }
 
@@ -345,9 +435,10 @@ impl Accumulator {
         for id in std::mem::take(&mut self.dirty_blocks) {
             let id = id as usize;
             let (a, j) = (id / nb, id % nb);
-            let lo = a * n_r + j * BLOCK;
-            let hi = a * n_r + ((j + 1) * BLOCK).min(n_r);
-            self.block_max[id] = self.cells[lo..hi].iter().copied().max().unwrap_or(0);
+            // A block no vote reached is absent and reads as zero.
+            self.block_max[id] = self.rows[a]
+                .block(j)
+                .map_or(0, |blk| blk.iter().copied().max().unwrap_or(0));
             self.block_dirty[id] = false;
             self.row_dirty[a] = true;
         }
@@ -362,13 +453,11 @@ impl Accumulator {
                         (bj, bc) = (j, c);
                     }
                 }
-                if bc > 0 {
-                    let lo = bj * BLOCK;
-                    let row = &self.cells[a * n_r..(a + 1) * n_r];
-                    let hi = (lo + BLOCK).min(n_r);
-                    if let Some(off) = row[lo..hi].iter().position(|&c| c == bc) {
-                        best = (bc, (lo + off) as u32);
-                    }
+                if bc > 0
+                    && let Some(blk) = self.rows[a].block(bj)
+                    && let Some(off) = blk.iter().position(|&c| c == bc)
+                {
+                    best = (bc, (bj * BLOCK + off) as u32);
                 }
                 self.row_max[a] = best;
                 self.row_dirty[a] = false;
@@ -408,6 +497,124 @@ mod tests {
             self.vote_all(points, &vec![1; points.len()], windows);
             self
         }
+
+        /// Every cell's count, row-major, as the dense array held them.
+        fn dense(&self) -> Vec<u32> {
+            (0..self.n_a * self.n_r).map(|c| self.get(c)).collect()
+        }
+
+        /// Sets cell `cell` to `v`, allocating its block.
+        fn set(&mut self, cell: usize, v: u32) {
+            let (a, b) = (cell / self.n_r, cell % self.n_r);
+            self.rows[a].update(b, b + 1, true, |c| *c = v);
+        }
+    }
+
+    /// The rows of window `win` in an accumulator of `n` rows with half-width `w`.
+    fn window_rows(win: Window, n: usize, w: usize) -> Vec<usize> {
+        match win {
+            Window::None => Vec::new(),
+            Window::All => (0..n).collect(),
+            Window::Around(c) => (0..2 * w + 1)
+                .map(|d| (c as usize + n + d - w) % n)
+                .collect(),
+        }
+    }
+
+    /// The dense array's maximum: the largest count at least `min`, ties to the lowest
+    /// cell.
+    fn dense_max(cells: &[u32], min: u32) -> Option<(u32, usize)> {
+        let mut best: Option<(u32, usize)> = None;
+        for (i, &c) in cells.iter().enumerate() {
+            if c >= min && best.is_none_or(|(bc, _)| c > bc) {
+                best = Some((c, i));
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn sparse_counts_and_peaks_are_the_dense_ones() {
+        // Random walls and clutter over a 30 m box, seeded: a dense reference array
+        // voted by the same rule must hold the same counts and give the same chain of
+        // maxima while peaks are zeroed and points unvoted.
+        let mut rng = crate::rng::SplitMix64::new(30);
+        let (n_a, k, w) = (360, 1, 6);
+        let mut pts = Vec::new();
+        let mut windows = Vec::new();
+        for _ in 0..40 {
+            let (x0, y0) = (rng.next_f64() * 30.0, rng.next_f64() * 30.0);
+            let t = rng.next_f64() * std::f64::consts::PI;
+            let row = (rng.below(n_a)) as u16;
+            for i in 0..rng.below(300) + 10 {
+                let f = i as f64 * 0.02;
+                pts.push(Point2::new(x0 + f * t.cos(), y0 + f * t.sin()));
+                windows.push(Window::Around(row));
+            }
+        }
+        for i in 0..500 {
+            pts.push(Point2::new(rng.next_f64() * 30.0, rng.next_f64() * 30.0));
+            windows.push(match i % 25 {
+                0 => Window::All,
+                1..5 => Window::None,
+                5..10 => Window::Around(359),
+                _ => Window::Around(rng.below(n_a) as u16),
+            });
+        }
+        let weights: Vec<u32> = (0..pts.len()).map(|_| 1 + rng.below(3) as u32).collect();
+        let centre = Point2::new(15.0, 15.0);
+        let mut acc = Accumulator::new(centre, 21.5, 0.01, n_a, k, w);
+        let votes = acc.vote_all(&pts, &weights, &windows);
+        let mut dense = vec![0u32; acc.n_a * acc.n_r];
+        for ((p, &win), &weight) in pts.iter().zip(&windows).zip(&weights) {
+            let q = Point2::from(p - centre);
+            for a in window_rows(win, acc.n_a, acc.w) {
+                let (lo, hi) = acc.bins(a, &q);
+                for c in &mut dense[a * acc.n_r + lo..a * acc.n_r + hi] {
+                    *c += weight;
+                }
+            }
+        }
+        assert_eq!(votes, dense.iter().map(|&c| u64::from(c)).sum::<u64>());
+        assert_eq!(acc.dense(), dense);
+        // Only the blocks votes reached are held.
+        let held = acc.allocated_cells();
+        assert!(held < dense.len() / 2, "{held} of {} cells", dense.len());
+        let mut peaks = 0;
+        for round in 0..150 {
+            let want = dense_max(&dense, 9);
+            assert_eq!(acc.max(9), want, "round {round}");
+            let Some((count, cell)) = want else { break };
+            peaks += 1;
+            if round % 2 == 0 {
+                // Rejected: zero the peak and its r-neighbours holding no more.
+                acc.zero_around(cell, 2, count);
+                let (a, b) = (cell / acc.n_r, cell % acc.n_r);
+                let row = &mut dense[a * acc.n_r..(a + 1) * acc.n_r];
+                for c in &mut row[b.saturating_sub(2)..(b + 3).min(acc.n_r)] {
+                    if *c <= count {
+                        *c = 0;
+                    }
+                }
+            } else {
+                // Taken: unvote a few points, then zero the cell.
+                for _ in 0..20 {
+                    let i = rng.below(pts.len());
+                    acc.unvote(&pts[i], windows[i], weights[i]);
+                    let q = Point2::from(pts[i] - centre);
+                    for a in window_rows(windows[i], acc.n_a, acc.w) {
+                        let (lo, hi) = acc.bins(a, &q);
+                        for c in &mut dense[a * acc.n_r + lo..a * acc.n_r + hi] {
+                            *c = c.saturating_sub(weights[i]);
+                        }
+                    }
+                }
+                acc.zero(cell);
+                dense[cell] = 0;
+            }
+        }
+        assert!(peaks > 100, "{peaks}");
+        assert_eq!(acc.dense(), dense);
     }
 
     #[test]
@@ -442,11 +649,11 @@ mod tests {
             .collect();
         let weights: Vec<u32> = (0..pts.len() as u32).map(|i| 1 + i % 4).collect();
         let votes = acc.vote_all(&pts, &weights, &windows);
-        assert_eq!(votes, acc.cells.iter().map(|&c| c as u64).sum::<u64>());
+        assert_eq!(votes, acc.dense().iter().map(|&c| c as u64).sum::<u64>());
         for ((p, w), &weight) in pts.iter().zip(&windows).zip(&weights) {
             acc.unvote(p, *w, weight);
         }
-        assert!(acc.cells.iter().all(|&c| c == 0));
+        assert!(acc.dense().iter().all(|&c| c == 0));
     }
 
     #[test]
@@ -455,7 +662,7 @@ mod tests {
             .map(|i| Point2::new((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.37))
             .collect();
         let mut acc = acc_for(&pts, 0);
-        let before = acc.cells.clone();
+        let before = acc.dense();
         let first = acc.max(1).unwrap();
         let mut chain = vec![first];
         let mut undo = vec![acc.zero_around_saved(first.1, 2, first.0)];
@@ -468,7 +675,7 @@ mod tests {
         for saved in undo.into_iter().rev() {
             acc.restore(saved);
         }
-        assert_eq!(acc.cells, before);
+        assert_eq!(acc.dense(), before);
         // The cached maxima follow: the same chain again.
         for &(count, cell) in &chain {
             assert_eq!(acc.max(1), Some((count, cell)));
@@ -480,11 +687,10 @@ mod tests {
     fn row_maxima_track_falling_counts() {
         let mut acc = Accumulator::new(Point2::new(0.0, 0.0), 0.05, 0.01, 4, 0, 0);
         let n_r = acc.n_r;
-        acc.cells.fill(0);
-        acc.cells[2] = 5;
-        acc.cells[n_r + 1] = 9;
-        acc.cells[3 * n_r + 4] = 9;
-        acc.cells[2 * n_r] = 7;
+        acc.set(2, 5);
+        acc.set(n_r + 1, 9);
+        acc.set(3 * n_r + 4, 9);
+        acc.set(2 * n_r, 7);
         assert_eq!(acc.max(4), Some((9, n_r + 1)));
         acc.zero(n_r + 1);
         assert_eq!(acc.max(4), Some((9, 3 * n_r + 4)));

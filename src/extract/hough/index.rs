@@ -5,8 +5,24 @@
 //! the grid along the line's steeper axis: for each row (or column) it computes the
 //! interval of cells the band `|signed distance| <= h` crosses inside that row, so it
 //! visits only the cells the band touches, O(cells on the line + points in them).
+//!
+//! The cells' offsets are kept only for the blocks of [`B`] x [`B`] cells that hold a
+//! point: a directory of 4 bytes a block says where a block's offsets are, or that it is
+//! empty. So the grid costs its points plus `(B² + 1) × 4` bytes an occupied block, not
+//! 4 bytes a cell of the box: on the Freiburg campus (4 M cells of 15 cm for 325 k point
+//! groups) the offsets took 16 MB. The cells and the order a query visits them in are
+//! those of a flat grid; only where their offsets are stored differs.
 
 use crate::geom::{Line, Point2};
+
+/// Cells per side of a block of the directory.
+const B: usize = 8;
+
+/// Offsets per stored block: one per cell and the block's end.
+const BLOCK_LEN: usize = B * B + 1;
+
+/// Directory entry of a block holding no point.
+const EMPTY: u32 = u32::MAX;
 
 /// Uniform grid over a point set.
 pub(crate) struct PointGrid {
@@ -14,7 +30,13 @@ pub(crate) struct PointGrid {
     cell_m: f64,
     nx: usize,
     ny: usize,
-    /// `start[c]..start[c + 1]` indexes `items` for cell `c = iy * nx + ix`.
+    /// Blocks along x.
+    nbx: usize,
+    /// Per block `(iy / B) * nbx + ix / B`, the first of its [`BLOCK_LEN`] entries in
+    /// `start`, or [`EMPTY`].
+    dir: Vec<u32>,
+    /// Per stored block, `start[base + k]..start[base + k + 1]` indexes `items` for its
+    /// cell `k = (iy % B) * B + ix % B`.
     start: Vec<u32>,
     /// Point indices, cell by cell, ascending within a cell.
     items: Vec<u32>,
@@ -51,32 +73,56 @@ impl PointGrid {
         let cell_m = cell_m.max(((w * h) / MAX_CELLS).sqrt()).max(1e-3);
         let nx = ((w / cell_m).floor() as usize + 1).max(1);
         let ny = ((h / cell_m).floor() as usize + 1).max(1);
+        let nbx = nx.div_ceil(B);
         let mut grid = PointGrid {
             origin: lo,
             cell_m,
             nx,
             ny,
-            start: vec![0; nx * ny + 1],
+            nbx,
+            dir: vec![EMPTY; nbx * ny.div_ceil(B)],
+            start: Vec::new(),
             items: Vec::new(),
             coords: Vec::new(),
             removed: Vec::new(),
             slot_of: vec![u32::MAX; points.len()],
         };
-        let kept: Vec<(u32, u32)> = (0..points.len())
+        // Each kept point with its block and its cell within the block.
+        let kept: Vec<(u32, u32, u32)> = (0..points.len())
             .filter(|&i| keep(i))
-            .map(|i| (i as u32, grid.cell_of(&points[i]) as u32))
+            .map(|i| {
+                let (blk, k) = grid.block_of(&points[i]);
+                (i as u32, blk as u32, k as u32)
+            })
             .collect();
-        for &(_, c) in &kept {
-            grid.start[c as usize + 1] += 1;
+        // Stored blocks in directory order, then the counts of their cells.
+        for &(_, blk, _) in &kept {
+            grid.dir[blk as usize] = 0;
         }
-        for c in 0..nx * ny {
-            grid.start[c + 1] += grid.start[c];
+        let mut stored = 0u32;
+        for d in &mut grid.dir {
+            if *d != EMPTY {
+                *d = stored * BLOCK_LEN as u32;
+                stored += 1;
+            }
+        }
+        grid.start = vec![0; stored as usize * BLOCK_LEN];
+        for &(_, blk, k) in &kept {
+            grid.start[(grid.dir[blk as usize] + k + 1) as usize] += 1;
+        }
+        let mut first = 0u32;
+        for block in grid.start.chunks_exact_mut(BLOCK_LEN) {
+            block[0] = first;
+            for k in 0..B * B {
+                block[k + 1] += block[k];
+            }
+            first = block[B * B];
         }
         let mut fill = grid.start.clone();
         grid.items = vec![0; kept.len()];
         grid.coords = vec![[0.0; 2]; kept.len()];
-        for &(i, c) in &kept {
-            let slot = &mut fill[c as usize];
+        for &(i, blk, k) in &kept {
+            let slot = &mut fill[(grid.dir[blk as usize] + k) as usize];
             grid.items[*slot as usize] = i;
             grid.slot_of[i as usize] = *slot;
             let p = &points[i as usize];
@@ -85,6 +131,44 @@ impl PointGrid {
         }
         grid.removed = vec![false; kept.len()];
         grid
+    }
+
+    /// Drops the removed points, in place: a query then visits what it would in
+    /// [`PointGrid::with_filter`]'s grid over the points held and not removed (same
+    /// cells, same order within a cell), without building a second grid.
+    pub fn compact(&mut self) {
+        let PointGrid {
+            start,
+            items,
+            coords,
+            removed,
+            slot_of,
+            ..
+        } = self;
+        let mut out = 0usize;
+        for block in start.chunks_exact_mut(BLOCK_LEN) {
+            let mut s0 = block[0] as usize;
+            block[0] = out as u32;
+            for k in 0..B * B {
+                let s1 = block[k + 1] as usize;
+                for slot in s0..s1 {
+                    let i = items[slot] as usize;
+                    if removed[slot] {
+                        slot_of[i] = u32::MAX;
+                    } else {
+                        items[out] = i as u32;
+                        coords[out] = coords[slot];
+                        slot_of[i] = out as u32;
+                        out += 1;
+                    }
+                }
+                block[k + 1] = out as u32;
+                s0 = s1;
+            }
+        }
+        items.truncate(out);
+        coords.truncate(out);
+        *removed = vec![false; out];
     }
 
     /// Points held, removed ones included.
@@ -101,10 +185,29 @@ impl PointGrid {
         }
     }
 
-    fn cell_of(&self, p: &Point2) -> usize {
+    /// The cell `(ix, iy)` of `p` (clamped to the grid).
+    fn cell_of(&self, p: &Point2) -> (usize, usize) {
         let ix = (((p.x - self.origin.x) / self.cell_m).floor().max(0.0) as usize).min(self.nx - 1);
         let iy = (((p.y - self.origin.y) / self.cell_m).floor().max(0.0) as usize).min(self.ny - 1);
-        iy * self.nx + ix
+        (ix, iy)
+    }
+
+    /// The block of `p` and its cell within the block.
+    fn block_of(&self, p: &Point2) -> (usize, usize) {
+        let (ix, iy) = self.cell_of(p);
+        ((iy / B) * self.nbx + ix / B, (iy % B) * B + ix % B)
+    }
+
+    /// The slots `s0..s1` in `items` of cell `(ix, iy)`.
+    #[inline]
+    fn cell_range(&self, ix: usize, iy: usize) -> (usize, usize) {
+        match self.dir[(iy / B) * self.nbx + ix / B] {
+            EMPTY => (0, 0),
+            base => {
+                let c = base as usize + (iy % B) * B + ix % B;
+                (self.start[c] as usize, self.start[c + 1] as usize)
+            }
+        }
     }
 
     /// Calls `f(index, [x, y])` for every point not removed in a cell the band of
@@ -173,12 +276,11 @@ impl PointGrid {
             let c0 = c0.max(0.0) as usize;
             let c1 = (c1 as usize).min(n_cols - 1);
             for col in c0..=c1 {
-                let idx = if steep {
-                    row * self.nx + col
+                let (s0, s1) = if steep {
+                    self.cell_range(col, row)
                 } else {
-                    col * self.nx + row
+                    self.cell_range(row, col)
                 };
-                let (s0, s1) = (self.start[idx] as usize, self.start[idx + 1] as usize);
                 let cell_items = self.items[s0..s1].iter().zip(&self.coords[s0..s1]);
                 for ((&i, &q), &gone) in cell_items.zip(&self.removed[s0..s1]) {
                     if !gone {
@@ -228,6 +330,62 @@ mod tests {
                 .collect();
             assert_eq!(got, want, "line {line:?}");
         }
+    }
+
+    impl PointGrid {
+        /// Per cell (row-major), the points held and not removed, in slot order.
+        fn cells(&self) -> Vec<Vec<(u32, [f64; 2])>> {
+            let mut out = Vec::new();
+            for iy in 0..self.ny {
+                for ix in 0..self.nx {
+                    let (s0, s1) = self.cell_range(ix, iy);
+                    out.push(
+                        (s0..s1)
+                            .filter(|&s| !self.removed[s])
+                            .map(|s| (self.items[s], self.coords[s]))
+                            .collect(),
+                    );
+                }
+            }
+            out
+        }
+    }
+
+    #[test]
+    fn compacting_gives_the_grid_of_the_points_left() {
+        let mut seed = 11;
+        let pts: Vec<Point2> = (0..3000)
+            .map(|_| Point2::new(rng(&mut seed) * 8.0, rng(&mut seed) * 5.0))
+            .collect();
+        let (lo, hi) = (Point2::new(0.0, 0.0), Point2::new(8.0, 5.0));
+        let mut grid = PointGrid::new(&pts, lo, hi, 0.3);
+        let gone = |i: usize| i % 3 == 0 || i % 7 == 2;
+        for i in (0..pts.len()).filter(|&i| gone(i)) {
+            grid.remove(i);
+        }
+        grid.compact();
+        let want = PointGrid::with_filter(&pts, lo, hi, 0.3, |i| !gone(i));
+        assert_eq!(grid.cells(), want.cells());
+        assert_eq!(grid.slot_of, want.slot_of);
+        assert!(grid.removed.iter().all(|&r| !r));
+        // Every point is in its own cell, its slot pointing back at it.
+        let cells = grid.cells();
+        for iy in 0..grid.ny {
+            for ix in 0..grid.nx {
+                for &(i, q) in &cells[iy * grid.nx + ix] {
+                    assert_eq!(grid.cell_of(&pts[i as usize]), (ix, iy));
+                    assert_eq!(q, [pts[i as usize].x, pts[i as usize].y]);
+                    assert_eq!(grid.items[grid.slot_of[i as usize] as usize], i);
+                }
+            }
+        }
+        // Only blocks holding a point store offsets: two of a 1000 x 500-cell box.
+        let far = [(0.1, 0.1), (0.2, 0.15), (99.9, 49.9)].map(|(x, y)| Point2::new(x, y));
+        let sparse = PointGrid::new(&far, lo, Point2::new(100.0, 50.0), 0.1);
+        assert_eq!((sparse.nx, sparse.ny), (1001, 501));
+        assert_eq!(sparse.start.len(), 2 * BLOCK_LEN);
+        assert_eq!(sparse.cells().iter().map(Vec::len).sum::<usize>(), 3);
+        assert_eq!(grid.len(), (0..pts.len()).filter(|&i| !gone(i)).count());
     }
 
     #[test]

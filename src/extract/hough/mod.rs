@@ -33,7 +33,9 @@
 //!   width: a query visits ~2 cells a row).
 //! - `group_cell_m` (0.03), `group_sector_deg` (20): point groups (step 1b).
 //! - `sigma_floor_m` (0.01): noise floor of the (r, α) covariance (Nguyen et al.'s σ_sensor).
-//! - `max_accumulator_cells` (200 M): memory limit (4 bytes a cell).
+//! - `max_accumulator_cells` (200 M): largest `(α, r)` range, cells. Only the blocks of
+//!   64 r-bins that votes reach are stored (4 bytes a cell); the range itself costs 9
+//!   bytes a block (directory and maxima), so the limit bounds those.
 //!
 //! Algorithm (Sack & Burgard Fig. 1):
 //! 1. *Normals (optional).* With `use_normals` and per-scan beam order, each point's
@@ -69,7 +71,10 @@
 //!    segments; larger cells gain little more time (measurements of the cell and sector
 //!    sizes: docs/design/offline.md).
 //! 2. *Accumulator.* All votes are cast in `(α, r)`, `α ∈ [0°, 180°)`, signed `r` about the
-//!    centre of the map's bounding box (the `accumulator` submodule).
+//!    centre of the map's bounding box (the `accumulator` submodule). Counts are stored
+//!    only in the blocks of r-bins that votes reach, so the memory follows the points,
+//!    not the box (a campus's box is mostly empty); the counts and peaks are the dense
+//!    array's.
 //! 3. *Maximum.* The next maximum comes from per-row maxima: only the rows whose counts
 //!    changed since the last round (the rows the removed points voted in, the row of a
 //!    zeroed cell) are rescanned. Stop when the maximum is below `accu_min`.
@@ -180,7 +185,8 @@ pub struct HoughConfig {
     pub group_sector_deg: f64,
     /// Noise floor of the (r, α) covariance, metres (Nguyen et al.'s σ_sensor). Default 0.01.
     pub sigma_floor_m: f64,
-    /// Largest accumulator, cells (4 bytes each). Default 200,000,000.
+    /// Largest accumulator range, cells: only the cells votes reach are stored (4 bytes
+    /// each), the range costs 9 bytes per 64 cells. Default 200,000,000.
     pub max_accumulator_cells: u64,
 }
 
@@ -656,6 +662,7 @@ impl LineExtractor for HoughConfig {
         let t = Instant::now();
         let centroids = &groups.points;
         let votes = acc.vote_all(centroids, &groups.weights, &windows);
+        let cells_held = acc.allocated_cells();
         let mut grid = PointGrid::with_filter(centroids, lo, hi, self.index_cell_m, |_| true);
         let t_vote = t.elapsed().as_secs_f64();
 
@@ -708,7 +715,7 @@ impl LineExtractor for HoughConfig {
                     live -= run.len();
                     // The run's points may not have voted in this cell; never examine
                     // the same count twice.
-                    if acc.cells[cell] == count {
+                    if acc.get(cell) == count {
                         acc.zero(cell);
                     }
                     segments.push(seg);
@@ -716,9 +723,7 @@ impl LineExtractor for HoughConfig {
                     // Drop used points from the grid once they are half of it, so band
                     // queries do not wade through them (O(N) each time, O(N log N) in all).
                     if 2 * live < grid.len() {
-                        grid = PointGrid::with_filter(centroids, lo, hi, self.index_cell_m, |g| {
-                            !used[g]
-                        });
+                        grid.compact();
                         counters.grid_rebuilds += 1;
                     }
                 }
@@ -742,6 +747,7 @@ impl LineExtractor for HoughConfig {
             ("votes", votes),
             ("accumulator_angle_bins", acc.n_a as u64),
             ("accumulator_r_bins", acc.n_r as u64),
+            ("accumulator_cells_held", cells_held as u64),
             ("peaks_taken", counters.peaks_taken),
             ("peaks_rejected", counters.peaks_rejected),
             ("band_queries", counters.band_queries),
