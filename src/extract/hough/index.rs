@@ -359,7 +359,7 @@ mod tests {
             .collect();
         let (lo, hi) = (Point2::new(0.0, 0.0), Point2::new(8.0, 5.0));
         let mut grid = PointGrid::new(&pts, lo, hi, 0.3);
-        let gone = |i: usize| i % 3 == 0 || i % 7 == 2;
+        let gone = |i: usize| i.is_multiple_of(3) || i % 7 == 2;
         for i in (0..pts.len()).filter(|&i| gone(i)) {
             grid.remove(i);
         }
