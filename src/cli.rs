@@ -73,6 +73,9 @@ pub enum Command {
     /// Gather a plan's tasks into the output folder: the maps and `batch.json`, as
     /// `build` of the same inputs writes them (exit code 1 when an input failed).
     Stitch(StitchArgs),
+    /// What an input holds (format, time range, topics, transforms) and what `build`
+    /// would read from it.
+    Info(crate::info::InfoArgs),
 }
 
 /// Arguments of `linemap run-task`.
@@ -542,6 +545,11 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plan(args) => plan(args),
         Command::RunTask(args) => run_task(args),
         Command::Stitch(args) => stitch(args),
+        Command::Info(args) => {
+            let text = crate::info::run(&args)?;
+            say!("{}", text.trim_end());
+            Ok(())
+        }
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -1191,7 +1199,8 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     };
     let mut out = Vec::new();
     for input in inputs {
-        if !input.is_dir() {
+        // A rosbag2 folder (with metadata.yaml) is one recording, not a batch.
+        if !input.is_dir() || crate::io::rosbag2::bag_yaml(input).is_some() {
             out.push(input.clone());
             continue;
         }

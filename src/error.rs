@@ -44,8 +44,8 @@ pub enum Error {
         /// The file.
         path: PathBuf,
     },
-    /// A ROS 2 bag cannot be read as asked (topic, schema, encoding, transforms, damage).
-    #[error("ROS 2 bag: {reason}: {}", path.display())]
+    /// A bag (ROS 2 or ROS 1) cannot be read as asked (topic, schema, encoding, transforms, damage).
+    #[error("bag: {reason}: {}", path.display())]
     Bag {
         /// What was expected and what was found, with the topic and message index or
         /// byte offset.

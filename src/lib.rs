@@ -27,6 +27,7 @@ pub mod export;
 pub mod extract;
 pub mod geom;
 pub mod grid;
+pub mod info;
 pub mod io;
 pub mod merge;
 pub mod output;

@@ -32,7 +32,9 @@
 
 pub mod carmen;
 pub mod points;
+pub mod ros1;
 pub mod ros2;
+pub mod rosbag2;
 pub mod stream;
 
 use std::collections::BTreeMap;
@@ -171,6 +173,10 @@ pub struct LoadStats {
     /// each also has a warning.
     #[serde(default)]
     pub damaged_chunks: u64,
+    /// A bag's earliest and latest log time, nanoseconds (the recording's start for
+    /// `--start`/`--end`); not in the report.
+    #[serde(skip)]
+    pub log_range_ns: Option<(u64, u64)>,
     /// What loading could only partly read (a bag cut short, damaged chunks skipped,
     /// scans without a pose).
     pub warnings: Vec<String>,
@@ -197,16 +203,39 @@ pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
 }
 
 fn load_any(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    if let Some(yaml) = rosbag2::bag_yaml(path) {
+        let (scans, stats) = rosbag2::read_folder(&yaml, path, cfg)?;
+        return Ok((Input::Scans(scans), stats));
+    }
     let mut opened = stream::open(path)?;
-    let head = opened.peek(ros2::MAGIC.len()).map_err(|source| Error::Io {
-        action: if opened.gzip {
-            "decompressing gzip input (corrupt or truncated?)"
+    let head = opened
+        .peek(rosbag2::SQLITE_MAGIC.len())
+        .map_err(|source| Error::Io {
+            action: if opened.gzip {
+                "decompressing gzip input (corrupt or truncated?)"
+            } else {
+                "reading input"
+            },
+            source,
+            path: path.to_path_buf(),
+        })?;
+    let file = !opened.gzip && std::fs::metadata(path).is_ok_and(|m| m.is_file());
+    if file && rosbag2::is_sqlite(&head) {
+        let (scans, stats) = rosbag2::read_db3(path, cfg)?;
+        return Ok((Input::Scans(scans), stats));
+    }
+    if ros1::is_ros1(&head) {
+        let gzip = opened.gzip;
+        drop(opened);
+        let (scans, mut stats) = if file {
+            ros1::read_file(path, cfg)?
         } else {
-            "reading input"
-        },
-        source,
-        path: path.to_path_buf(),
-    })?;
+            let (buf, _) = read_input(path, cfg.max_input_bytes)?;
+            ros1::read(&buf, path, cfg)?
+        };
+        stats.gzip = gzip;
+        return Ok((Input::Scans(scans), stats));
+    }
     if ros2::is_mcap(&head) {
         let gzip = opened.gzip;
         drop(opened);

@@ -31,6 +31,21 @@ pub struct Reader<'a> {
     buf: &'a [u8],
     pos: usize,
     little: bool,
+    /// ROS 1 serialisation (see [`Wire::Ros1`]): no header, no alignment.
+    ros1: bool,
+}
+
+/// How a message is serialised: ROS 2's CDR, or ROS 1's own format (the fields in
+/// declaration order, little endian, packed without alignment or encapsulation header,
+/// strings a `u32` length and the bytes without a NUL, `std_msgs/Header` with a `u32 seq`
+/// before the stamp, and the stamp's seconds unsigned). The message layouts linemap
+/// reads are otherwise the same in both (`tf/tfMessage` is `tf2_msgs/TFMessage`'s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wire {
+    /// CDR (ROS 2, MCAP message encoding `cdr`).
+    Cdr,
+    /// ROS 1 (a ROS 1 bag, MCAP message encoding `ros1`).
+    Ros1,
 }
 
 /// Offset of the first field: the 4-byte encapsulation header.
@@ -61,12 +76,30 @@ impl<'a> Reader<'a> {
             buf,
             pos: ORIGIN,
             little,
+            ros1: false,
         })
+    }
+
+    /// A reader of `buf` serialised as `wire` says (CDR checks its header).
+    pub fn with(buf: &'a [u8], wire: Wire) -> CdrResult<Self> {
+        match wire {
+            Wire::Cdr => Self::new(buf),
+            Wire::Ros1 => Ok(Reader {
+                buf,
+                pos: 0,
+                little: true,
+                ros1: true,
+            }),
+        }
     }
 
     fn take(&mut self, n: usize, what: &str) -> CdrResult<&'a [u8]> {
         let align = n.min(8);
-        let pad = (align - (self.pos - ORIGIN) % align) % align;
+        let pad = if self.ros1 {
+            0
+        } else {
+            (align - (self.pos - ORIGIN) % align) % align
+        };
         let start = self.pos + pad;
         let end = start.checked_add(n).filter(|&e| e <= self.buf.len());
         match end {
@@ -304,6 +337,17 @@ pub struct Header {
 }
 
 fn header(r: &mut Reader) -> CdrResult<Header> {
+    if r.ros1 {
+        let _seq = r.u32("header.seq")?;
+        let sec = r.u32("header.stamp.secs")?;
+        let nanosec = r.u32("header.stamp.nsecs")?;
+        let frame_id = r.string("header.frame_id")?;
+        return Ok(Header {
+            stamp_s: sec as f64 + f64::from(nanosec) * 1e-9,
+            frame_id,
+            stamp_ns: i64::from(sec) * 1_000_000_000 + i64::from(nanosec),
+        });
+    }
     let sec = r.i32("header.stamp.sec")?;
     let nanosec = r.u32("header.stamp.nanosec")?;
     let frame_id = r.string("header.frame_id")?;
@@ -346,7 +390,12 @@ pub struct LaserScan {
 impl LaserScan {
     /// Decodes one message.
     pub fn decode(buf: &[u8]) -> CdrResult<LaserScan> {
-        let mut r = Reader::new(buf)?;
+        Self::decode_with(buf, Wire::Cdr)
+    }
+
+    /// Decodes one message serialised as `wire` says.
+    pub fn decode_with(buf: &[u8], wire: Wire) -> CdrResult<LaserScan> {
+        let mut r = Reader::with(buf, wire)?;
         let header = header(&mut r)?;
         let angle_min = r.f32("angle_min")?;
         let angle_max = r.f32("angle_max")?;
@@ -479,7 +528,13 @@ pub struct TransformStamped {
 
 /// Decodes a `tf2_msgs/msg/TFMessage`.
 pub fn decode_tf(buf: &[u8]) -> CdrResult<Vec<TransformStamped>> {
-    let mut r = Reader::new(buf)?;
+    decode_tf_with(buf, Wire::Cdr)
+}
+
+/// Decodes a `tf2_msgs/msg/TFMessage` (or ROS 1's `tf/tfMessage`) serialised as `wire`
+/// says.
+pub fn decode_tf_with(buf: &[u8], wire: Wire) -> CdrResult<Vec<TransformStamped>> {
+    let mut r = Reader::with(buf, wire)?;
     // Each transform takes at least 8 (stamp) + 4 + 4 (two strings) + 56 bytes.
     let n = r.count("transforms", 72)?;
     let mut out = Vec::with_capacity(n);
@@ -523,7 +578,12 @@ pub struct StampedPose {
 
 /// Decodes `nav_msgs/msg/Odometry` (the twist is not read).
 pub fn decode_odometry(buf: &[u8]) -> CdrResult<StampedPose> {
-    let mut r = Reader::new(buf)?;
+    decode_odometry_with(buf, Wire::Cdr)
+}
+
+/// Decodes `nav_msgs/msg/Odometry` serialised as `wire` says.
+pub fn decode_odometry_with(buf: &[u8], wire: Wire) -> CdrResult<StampedPose> {
+    let mut r = Reader::with(buf, wire)?;
     let header = header(&mut r)?;
     let child = r.string("child_frame_id")?;
     let pose = pose(&mut r, "pose.pose.position", "pose.pose.orientation")?;
@@ -537,7 +597,12 @@ pub fn decode_odometry(buf: &[u8]) -> CdrResult<StampedPose> {
 /// Decodes `geometry_msgs/msg/PoseStamped` or, as the covariance follows the pose,
 /// `PoseWithCovarianceStamped`.
 pub fn decode_pose_stamped(buf: &[u8]) -> CdrResult<StampedPose> {
-    let mut r = Reader::new(buf)?;
+    decode_pose_stamped_with(buf, Wire::Cdr)
+}
+
+/// Decodes `PoseStamped` or `PoseWithCovarianceStamped` serialised as `wire` says.
+pub fn decode_pose_stamped_with(buf: &[u8], wire: Wire) -> CdrResult<StampedPose> {
+    let mut r = Reader::with(buf, wire)?;
     let header = header(&mut r)?;
     let pose = pose(&mut r, "pose.position", "pose.orientation")?;
     Ok(StampedPose {

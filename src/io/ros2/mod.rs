@@ -68,6 +68,7 @@
 
 pub mod cdr;
 mod chunk;
+pub(crate) mod messages;
 mod records;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -78,6 +79,8 @@ use crate::io::{IoConfig, LoadStats};
 use crate::scan::{NO_RETURN, Pose2, Scan};
 use cdr::{LaserScan, Planar, StampedPose};
 use mcap::records::Record;
+use messages::{ChannelInfo, Collected, wire_of};
+pub(crate) use records::read_full;
 use records::{Top, TopRecords};
 
 /// The MCAP magic bytes at the start of every file.
@@ -99,7 +102,7 @@ pub fn is_mcap(buf: &[u8]) -> bool {
     buf.starts_with(MAGIC)
 }
 
-fn bag_error(path: &Path, reason: String) -> Error {
+pub(crate) fn bag_error(path: &Path, reason: String) -> Error {
     Error::Bag {
         reason,
         path: path.to_path_buf(),
@@ -339,41 +342,6 @@ impl TfTree {
 // ---------------------------------------------------------------------------------
 // Reading
 
-/// A channel as the reader sees it.
-#[derive(Debug, Clone)]
-struct ChannelInfo {
-    topic: String,
-    schema: String,
-    encoding: String,
-}
-
-/// Messages of the bag sorted into what the reader needs.
-#[derive(Default)]
-struct Collected {
-    channels: BTreeMap<u16, ChannelInfo>,
-    scans: BTreeMap<String, Vec<(usize, Vec<u8>)>>,
-    poses: BTreeMap<String, Vec<(usize, Vec<u8>)>>,
-    tf: Vec<(String, usize, Vec<u8>)>,
-    messages: usize,
-    /// Where the file is cut short (the offset of the first record that runs past the
-    /// end), and the file's length; `None` for a whole file.
-    cut: Option<(usize, usize)>,
-    /// Chunks skipped as damaged.
-    damaged_chunks: u64,
-}
-
-impl Collected {
-    /// "the file is cut short at byte N of M (K bytes lost)", when it is.
-    fn cut_text(&self) -> Option<String> {
-        self.cut.map(|(at, len)| {
-            format!(
-                "the file is cut short at byte {at} of {len} ({} bytes lost)",
-                len - at
-            )
-        })
-    }
-}
-
 /// The records of the data section, read one at a time (`records.rs`), sorted into
 /// what the reader needs; damaged chunks skipped and counted, the cut noted.
 fn collect<R: std::io::Read>(
@@ -381,8 +349,8 @@ fn collect<R: std::io::Read>(
     path: &Path,
     cfg: &IoConfig,
     stats: &mut LoadStats,
-) -> Result<Collected> {
-    let mut c = Collected::default();
+    c: &mut Collected,
+) -> Result<()> {
     let mut channels = mcap::read::ChannelAccumulator::default();
     while let Some(next) = top.next_record()? {
         let (at, op, record) = match next {
@@ -436,7 +404,7 @@ fn collect<R: std::io::Read>(
             c.messages
         ));
     }
-    Ok(c)
+    Ok(())
 }
 
 /// The records of a chunk (see [`chunk`]), or why it is damaged.
@@ -507,91 +475,51 @@ impl Collected {
                     let e = mcap::McapError::UnknownChannel(header.sequence, header.channel_id);
                     return Err(corrupt(e, self.messages));
                 };
-                self.message(&ch, data.into_owned(), stats);
-                Ok(())
+                let id = u64::from(ch.id);
+                if !self.has_channel(id) {
+                    let schema = ch.schema.as_ref().map(|s| s.name.clone());
+                    let info = ChannelInfo::new(
+                        &ch.topic,
+                        &schema.unwrap_or_default(),
+                        &ch.message_encoding,
+                    );
+                    self.channel(id, info);
+                }
+                self.add(id, header.log_time, data.into_owned(), stats, path)
             }
             _ => Ok(()),
         }
     }
-
-    /// Files a message of channel `ch` by its schema.
-    fn message(&mut self, ch: &mcap::Channel<'_>, data: Vec<u8>, stats: &mut LoadStats) {
-        let index = self.messages;
-        self.messages += 1;
-        let info = self.channels.entry(ch.id).or_insert_with(|| ChannelInfo {
-            topic: ch.topic.clone(),
-            schema: ch
-                .schema
-                .as_ref()
-                .map(|s| s.name.clone())
-                .unwrap_or_default(),
-            encoding: ch.message_encoding.clone(),
-        });
-        match info.schema.as_str() {
-            LASER_SCAN => self
-                .scans
-                .entry(info.topic.clone())
-                .or_default()
-                .push((index, data)),
-            TF_MESSAGE => self.tf.push((info.topic.clone(), index, data)),
-            ODOMETRY | POSE_STAMPED | POSE_COV_STAMPED => self
-                .poses
-                .entry(info.topic.clone())
-                .or_default()
-                .push((index, data)),
-            _ => {
-                *stats
-                    .skipped_messages
-                    .entry(info.topic.clone())
-                    .or_default() += 1
-            }
-        }
-    }
 }
 
-fn channel_of<'a>(c: &'a Collected, topic: &str) -> Option<&'a ChannelInfo> {
-    c.channels.values().find(|i| i.topic == topic)
-}
-
-fn check_encoding(info: &ChannelInfo, path: &Path) -> Result<()> {
-    if info.encoding != "cdr" {
-        return Err(bag_error(
-            path,
-            format!(
-                "topic {}: message encoding '{}' is not supported (expected 'cdr', ROS 2's)",
-                info.topic, info.encoding
-            ),
-        ));
-    }
-    Ok(())
-}
-
-/// The scan topic: the configured one, or the only LaserScan topic.
-fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
+/// The scan topic `build` reads and why: `io.scan_topic` resolved as ROS resolves
+/// names, else the only LaserScan topic.
+pub(crate) fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<(String, String)> {
     let laser: Vec<&String> = c.scans.keys().collect();
-    let topic = match &cfg.scan_topic {
+    let (topic, why) = match &cfg.scan_topic {
         Some(t) => {
-            let Some(info) = channel_of(c, t) else {
-                let all: BTreeSet<&str> = c.channels.values().map(|i| i.topic.as_str()).collect();
+            let Some(info) = c.channel_of(t) else {
                 let cut = c.cut_text().map(|t| format!("; {t}")).unwrap_or_default();
                 return Err(bag_error(
                     path,
-                    format!("no messages on topic {t} (topics with messages: {all:?}){cut}"),
+                    format!("no messages on topic {t} ({}){cut}", c.holdings()),
                 ));
             };
             if info.schema != LASER_SCAN {
                 return Err(bag_error(
                     path,
                     format!(
-                        "topic {t} has schema '{}', expected '{LASER_SCAN}'",
-                        info.schema
+                        "topic {} has schema '{}', expected '{LASER_SCAN}' ({})",
+                        info.topic,
+                        info.type_name,
+                        c.holdings()
                     ),
                 ));
             }
-            t.clone()
+            (info.topic.clone(), format!("named by --topic {t}"))
         }
         None => match laser.as_slice() {
-            [one] => (*one).clone(),
+            [one] => ((*one).clone(), format!("the only {LASER_SCAN} topic")),
             [] => {
                 let reason = match c.cut_text() {
                     Some(cut) => format!(
@@ -600,12 +528,13 @@ fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
                         c.messages
                     ),
                     None => format!(
-                        "no {LASER_SCAN} messages in the bag ({} messages read{})",
+                        "no {LASER_SCAN} messages in the bag ({} messages read{}; {})",
                         c.messages,
                         match c.damaged_chunks {
                             0 => String::new(),
                             n => format!(", {n} damaged chunks skipped"),
-                        }
+                        },
+                        c.holdings()
                     ),
                 };
                 return Err(bag_error(path, reason));
@@ -618,10 +547,10 @@ fn scan_topic(c: &Collected, cfg: &IoConfig, path: &Path) -> Result<String> {
             }
         },
     };
-    if let Some(info) = channel_of(c, &topic) {
-        check_encoding(info, path)?;
+    if let Some(info) = c.channel_of(&topic) {
+        wire_of(info, path)?;
     }
-    Ok(topic)
+    Ok((topic, why))
 }
 
 /// Where the poses come from.
@@ -640,15 +569,17 @@ fn pose_series(
     cfg: &IoConfig,
     path: &Path,
 ) -> Result<(String, String, Series)> {
-    let info = channel_of(c, topic).ok_or_else(|| {
+    let info = c.channel_of(topic).ok_or_else(|| {
         bag_error(
             path,
             format!(
-                "no pose messages on topic {topic} (pose topics: {:?})",
-                c.poses.keys().collect::<Vec<_>>()
+                "no pose messages on topic {topic} (pose topics: {:?}; {})",
+                c.poses.keys().collect::<Vec<_>>(),
+                c.holdings()
             ),
         )
     })?;
+    let topic = info.topic.as_str();
     if ![ODOMETRY, POSE_STAMPED, POSE_COV_STAMPED].contains(&info.schema.as_str()) {
         return Err(bag_error(
             path,
@@ -658,14 +589,14 @@ fn pose_series(
             ),
         ));
     }
-    check_encoding(info, path)?;
+    let wire = wire_of(info, path)?;
     let mut series = Series::default();
     let mut frames: Option<(String, String)> = None;
     for (index, data) in c.poses.get(topic).map(Vec::as_slice).unwrap_or_default() {
         let decoded = if info.schema == ODOMETRY {
-            cdr::decode_odometry(data)
+            cdr::decode_odometry_with(data, wire)
         } else {
-            cdr::decode_pose_stamped(data)
+            cdr::decode_pose_stamped_with(data, wire)
         };
         let p: StampedPose =
             decoded.map_err(|e| bag_error(path, format!("topic {topic}, message {index}: {e}")))?;
@@ -698,6 +629,30 @@ pub fn read(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadS
 /// Reads the scans of the ROS 2 bag at `path`, a file, record by record (see the
 /// module docs): memory is the largest record and the messages kept, not the file.
 pub fn read_file(path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> {
+    let (c, stats) = collect_alone(path, cfg)?;
+    scans_from(&c, path, cfg, stats)
+}
+
+/// The messages of the MCAP file at `path` given alone.
+pub(crate) fn collect_alone(path: &Path, cfg: &IoConfig) -> Result<(Collected, LoadStats)> {
+    let mut stats = LoadStats {
+        path: path.to_path_buf(),
+        format: "mcap".into(),
+        ..LoadStats::default()
+    };
+    let mut c = Collected::new(cfg.max_input_bytes);
+    collect_file(path, cfg, &mut stats, &mut c)?;
+    Ok((c, stats))
+}
+
+/// The MCAP file at `path` read record by record into `c`: its length and whether it
+/// ends whole read from its end first (see `records.rs`).
+pub(crate) fn collect_file(
+    path: &Path,
+    cfg: &IoConfig,
+    stats: &mut LoadStats,
+    c: &mut Collected,
+) -> Result<()> {
     use std::io::{Read, Seek, SeekFrom};
     let io_error = |source| Error::Io {
         action: "reading bag",
@@ -712,14 +667,8 @@ pub fn read_file(path: &Path, cfg: &IoConfig) -> Result<(Vec<Scan>, LoadStats)> 
     file.read_exact(&mut tail).map_err(io_error)?;
     file.seek(SeekFrom::Start(0)).map_err(io_error)?;
     let reader = std::io::BufReader::with_capacity(1 << 20, file);
-    let top = TopRecords::new(
-        reader,
-        path,
-        Some(len),
-        records::ends_whole(&tail),
-        cfg.max_input_bytes,
-    )?;
-    read_from(top, path, cfg)
+    let whole = records::ends_whole(&tail);
+    collect_stream(reader, Some(len), whole, path, cfg, stats, c)
 }
 
 fn read_from<R: std::io::Read>(
@@ -732,15 +681,104 @@ fn read_from<R: std::io::Read>(
         format: "mcap".into(),
         ..LoadStats::default()
     };
-    let c = collect(top, path, cfg, &mut stats)?;
-    let topic = scan_topic(&c, cfg, path)?;
+    let mut c = Collected::new(cfg.max_input_bytes);
+    collect(top, path, cfg, &mut stats, &mut c)?;
+    scans_from(&c, path, cfg, stats)
+}
 
+/// The MCAP file at `path` read into `c` (one file of a split bag, or a bag whose
+/// messages are compressed); `reader` is the file's bytes from its start, `len` its
+/// length when known (a stream decompressed on the fly has none).
+pub(crate) fn collect_stream<R: std::io::Read>(
+    reader: R,
+    len: Option<u64>,
+    whole: bool,
+    path: &Path,
+    cfg: &IoConfig,
+    stats: &mut LoadStats,
+    c: &mut Collected,
+) -> Result<()> {
+    let top = TopRecords::new(reader, path, len, whole, cfg.max_input_bytes)?;
+    collect(top, path, cfg, stats, c)
+}
+
+/// What a build reads from a recording, and why (`linemap info` prints it).
+pub(crate) struct Plan {
+    /// The scan topic.
+    pub topic: String,
+    /// Why that topic.
+    pub topic_why: String,
+    /// The transforms.
+    tree: TfTree,
+    /// The scans decoded, with their message index.
+    decoded: Vec<(usize, LaserScan)>,
+    /// The fixed frame.
+    pub fixed: String,
+    /// The first scan's frame.
+    pub sensor_frame: String,
+    /// Where the poses come from.
+    poses: Poses,
+    /// Frames already checked for cycles.
+    checked: BTreeSet<String>,
+}
+
+impl Plan {
+    /// Where the poses come from, in words.
+    pub fn poses_text(&self, cfg: &IoConfig) -> String {
+        match &self.poses {
+            Poses::Tf => format!(
+                "/tf and /tf_static: '{}' -> '{}' through the transform tree",
+                self.fixed, self.sensor_frame
+            ),
+            Poses::Topic { topic, base, .. } => {
+                let why = if cfg.pose_topic.is_some() {
+                    "named by --pose-topic"
+                } else {
+                    "the only nav_msgs Odometry topic, as the transforms do not reach the scans' frame"
+                };
+                format!(
+                    "pose topic {topic} ({why}) gives '{base}', the transforms '{base}' -> '{}'",
+                    self.sensor_frame
+                )
+            }
+        }
+    }
+
+    /// Every transform edge: parent, child, static, topics.
+    pub fn edges(&self) -> Vec<(String, String, bool, Vec<String>)> {
+        let mut out: Vec<_> = self
+            .tree
+            .edges
+            .iter()
+            .map(|(child, e)| {
+                let topics = e.topics.iter().cloned().collect();
+                (e.parent.clone(), child.clone(), e.fixed.is_some(), topics)
+            })
+            .collect();
+        out.sort();
+        out
+    }
+
+    fn no_cycle(&mut self, frame: &str, path: &Path) -> Result<()> {
+        if self.checked.insert(frame.to_string()) {
+            self.tree
+                .check_cycles(&[frame], &self.fixed)
+                .map_err(|e| bag_error(path, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// The transforms of a recording.
+fn tf_tree(c: &Collected, path: &Path) -> Result<TfTree> {
     let mut tree = TfTree::default();
     for (t, index, data) in &c.tf {
-        let info = channel_of(&c, t).ok_or_else(|| bag_error(path, format!("topic {t}")))?;
-        check_encoding(info, path)?;
+        let info = c
+            .channel_of(t)
+            .ok_or_else(|| bag_error(path, format!("topic {t}")))?;
+        let wire = wire_of(info, path)?;
         let is_static = t.trim_start_matches('/').ends_with("tf_static");
-        let transforms = cdr::decode_tf(data)
+        let transforms = cdr::decode_tf_with(data, wire)
             .map_err(|e| bag_error(path, format!("topic {t}, message {index}: {e}")))?;
         for tr in &transforms {
             tree.add(tr, t, is_static)
@@ -748,11 +786,21 @@ fn read_from<R: std::io::Read>(
         }
     }
     tree.finish();
+    Ok(tree)
+}
 
+/// Picks the scan topic, decodes its scans and the transforms, and picks the poses
+/// (see the module docs).
+pub(crate) fn plan(c: &Collected, path: &Path, cfg: &IoConfig) -> Result<Plan> {
+    let (topic, topic_why) = scan_topic(c, cfg, path)?;
+    let tree = tf_tree(c, path)?;
+    let wire = c
+        .channel_of(&topic)
+        .map_or(Ok(cdr::Wire::Cdr), |i| wire_of(i, path))?;
     let raw = c.scans.get(&topic).map(Vec::as_slice).unwrap_or_default();
     let mut decoded = Vec::with_capacity(raw.len());
     for (index, data) in raw {
-        let s = LaserScan::decode(data)
+        let s = LaserScan::decode_with(data, wire)
             .map_err(|e| bag_error(path, format!("topic {topic}, message {index}: {e}")))?;
         check_beams(&s, &topic, *index, cfg, path)?;
         decoded.push((*index, s));
@@ -762,37 +810,56 @@ fn read_from<R: std::io::Read>(
         .first()
         .map(|(_, s)| trim(&s.header.frame_id).to_string())
         .unwrap_or_default();
-    // A cycle makes the chains ambiguous (`up` stops where it closes): refused.
-    let mut cycles_checked: BTreeSet<String> = BTreeSet::new();
-    let mut no_cycle = |tree: &TfTree, frame: &str| -> Result<()> {
-        if cycles_checked.insert(frame.to_string()) {
-            tree.check_cycles(&[frame], &fixed)
-                .map_err(|e| bag_error(path, e))?;
-        }
-        Ok(())
+    let mut plan = Plan {
+        topic,
+        topic_why,
+        tree,
+        decoded,
+        fixed: fixed.clone(),
+        sensor_frame: sensor_frame.clone(),
+        poses: Poses::Tf,
+        checked: BTreeSet::new(),
     };
-    no_cycle(&tree, &fixed)?;
-    no_cycle(&tree, &sensor_frame)?;
+    // A cycle makes the chains ambiguous (`up` stops where it closes): refused.
+    plan.no_cycle(&fixed, path)?;
+    plan.no_cycle(&sensor_frame, path)?;
+    plan.poses = choose_poses(c, &plan.tree, &fixed, &sensor_frame, cfg, path)?;
+    if let Poses::Topic { base, .. } = &plan.poses {
+        let base = base.clone();
+        plan.no_cycle(&base, path)?;
+    }
+    Ok(plan)
+}
 
+/// The poses' source: `io.pose_topic`, else the transforms when they reach the scans'
+/// frame, else the only Odometry topic.
+fn choose_poses(
+    c: &Collected,
+    tree: &TfTree,
+    fixed: &str,
+    sensor_frame: &str,
+    cfg: &IoConfig,
+    path: &Path,
+) -> Result<Poses> {
     let poses = match &cfg.pose_topic {
         Some(t) => {
-            let (_, base, series) = pose_series(&c, t, cfg, path)?;
+            let (_, base, series) = pose_series(c, t, cfg, path)?;
             Poses::Topic {
                 topic: t.clone(),
                 base,
                 series,
             }
         }
-        None if tree.connected(&fixed, &sensor_frame) => Poses::Tf,
+        None if tree.connected(fixed, sensor_frame) => Poses::Tf,
         None => {
             let odom: Vec<&String> = c
                 .poses
                 .keys()
-                .filter(|t| channel_of(&c, t).is_some_and(|i| i.schema == ODOMETRY))
+                .filter(|t| c.channel_of(t).is_some_and(|i| i.schema == ODOMETRY))
                 .collect();
             match odom.as_slice() {
                 [one] => {
-                    let (_, base, series) = pose_series(&c, one, cfg, path)?;
+                    let (_, base, series) = pose_series(c, one, cfg, path)?;
                     Poses::Topic {
                         topic: (*one).clone(),
                         base,
@@ -814,14 +881,11 @@ fn read_from<R: std::io::Read>(
             }
         }
     };
-    if let Poses::Topic { base, .. } = &poses {
-        no_cycle(&tree, base)?;
-    }
     if let Poses::Topic {
         topic: pt, base, ..
     } = &poses
-        && base != &sensor_frame
-        && !tree.connected(base, &sensor_frame)
+        && base != sensor_frame
+        && !tree.connected(base, sensor_frame)
     {
         return Err(bag_error(
             path,
@@ -832,16 +896,30 @@ fn read_from<R: std::io::Read>(
             ),
         ));
     }
+    Ok(poses)
+}
 
+/// A recording's messages as scans with their poses (see the module docs); `stats`
+/// names the input and its format.
+pub(crate) fn scans_from(
+    c: &Collected,
+    path: &Path,
+    cfg: &IoConfig,
+    mut stats: LoadStats,
+) -> Result<(Vec<Scan>, LoadStats)> {
+    let mut plan = plan(c, path, cfg)?;
+    let decoded = std::mem::take(&mut plan.decoded);
+    let (topic, fixed) = (plan.topic.clone(), plan.fixed.clone());
+    stats.log_range_ns = c.log_range_ns;
     let mut scans = Vec::with_capacity(decoded.len());
     let mut no_pose = 0u64;
     let mut why = Dropped::default();
     for (index, s) in decoded {
         let t = s.header.stamp_ns;
         let frame = trim(&s.header.frame_id);
-        no_cycle(&tree, frame)?;
-        let pose = match &poses {
-            Poses::Tf => match tree.lookup(&fixed, frame, t) {
+        plan.no_cycle(frame, path)?;
+        let pose = match &plan.poses {
+            Poses::Tf => match plan.tree.lookup(&fixed, frame, t) {
                 Ok(p) => Some(p),
                 Err(Lookup::OutOfRange) => None,
                 Err(Lookup::Unconnected) => {
@@ -857,7 +935,7 @@ fn read_from<R: std::io::Read>(
                 let sensor = if base == frame {
                     Some(IDENTITY)
                 } else {
-                    tree.lookup(base, frame, t).ok()
+                    plan.tree.lookup(base, frame, t).ok()
                 };
                 match (series.at(t), sensor) {
                     (Some(b), Some(o)) => Some(compose(&b, &o)),
