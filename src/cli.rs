@@ -172,7 +172,7 @@ pub struct ScanBenchArgs {
     pub json: Option<PathBuf>,
 }
 
-/// Reading ROS 2 bags (MCAP): which topic, which poses, which frame.
+/// Reading bags (which topic, which poses, which frame) and any input's time window.
 #[derive(Debug, Default, clap::Args)]
 pub struct BagArgs {
     /// The sensor_msgs/msg/LaserScan topic of a bag (default: the only one).
@@ -185,6 +185,13 @@ pub struct BagArgs {
     /// The frame the map is built in (default: map).
     #[arg(long, value_name = "FRAME")]
     pub fixed_frame: Option<String>,
+    /// Any input: only the scans from this time on: seconds from the recording's start,
+    /// or @STAMP (absolute, seconds; `linemap info` prints the range).
+    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Any input: only the scans up to this time, as --start.
+    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
+    pub end: Option<String>,
 }
 
 impl BagArgs {
@@ -198,6 +205,12 @@ impl BagArgs {
         }
         if let Some(f) = &self.fixed_frame {
             io.fixed_frame = f.clone();
+        }
+        if let Some(t) = &self.start {
+            io.start = Some(t.clone());
+        }
+        if let Some(t) = &self.end {
+            io.end = Some(t.clone());
         }
     }
 }

@@ -106,6 +106,12 @@ impl Config {
                 return Err(Error::Config(format!("{key} must name a frame, got '{v}'")));
             }
         }
+        for (key, v) in [("io.start", &io.start), ("io.end", &io.end)] {
+            if let Some(v) = v {
+                crate::io::window::TimeMark::parse(v)
+                    .map_err(|e| Error::Config(format!("{key}: {e}")))?;
+            }
+        }
         // The filter, offline and EM sections, whether this run uses them or not: a
         // batch of runs fails on its first build, not on the one that switches method.
         self.grid.validate()?;

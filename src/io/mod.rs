@@ -36,6 +36,7 @@ pub mod ros1;
 pub mod ros2;
 pub mod rosbag2;
 pub mod stream;
+pub mod window;
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -103,6 +104,13 @@ pub struct IoConfig {
     /// ROS 2 bags: the robot frame a PoseStamped pose topic places (an Odometry names
     /// its own `child_frame_id`). Default `base_link`.
     pub base_frame: String,
+    /// Any input: keep the scans stamped at or after this time (`--start`): seconds
+    /// from the recording's start (`30`), or `@` and an absolute stamp in seconds
+    /// (`@1103000000.5`); see [`window`]. Default none.
+    pub start: Option<String>,
+    /// Any input: keep the scans stamped at or before this time (`--end`), as `start`.
+    /// Default none.
+    pub end: Option<String>,
 }
 
 impl Default for IoConfig {
@@ -119,6 +127,8 @@ impl Default for IoConfig {
             pose_topic: None,
             fixed_frame: "map".into(),
             base_frame: "base_link".into(),
+            start: None,
+            end: None,
         }
     }
 }
@@ -197,9 +207,16 @@ pub enum Input {
 /// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
 /// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let out = load_any(path, cfg)?;
-    near_origin(&out.0, path)?;
-    Ok(out)
+    let (input, mut stats) = load_any(path, cfg)?;
+    let input = window::apply(
+        input,
+        &mut stats,
+        cfg.start.as_deref(),
+        cfg.end.as_deref(),
+        path,
+    )?;
+    near_origin(&input, path)?;
+    Ok((input, stats))
 }
 
 fn load_any(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
@@ -295,9 +312,16 @@ fn unknown_format(line: usize, path: &Path) -> Error {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let out = load_bytes_any(buf, path, cfg)?;
-    near_origin(&out.0, path)?;
-    Ok(out)
+    let (input, mut stats) = load_bytes_any(buf, path, cfg)?;
+    let input = window::apply(
+        input,
+        &mut stats,
+        cfg.start.as_deref(),
+        cfg.end.as_deref(),
+        path,
+    )?;
+    near_origin(&input, path)?;
+    Ok((input, stats))
 }
 
 /// Farthest a pose or point may lie from the origin, metres. An `f64` there resolves
