@@ -100,11 +100,11 @@ pub struct Info {
     pub warnings: Vec<String>,
 }
 
+/// A bag's messages, the reader's stats, its files and its format in words.
+type Bag = (Collected, LoadStats, Vec<PathBuf>, String);
+
 /// The messages of a bag at `path` (any kind), or `None` when it is not a bag.
-fn collect_bag(
-    path: &Path,
-    cfg: &IoConfig,
-) -> Result<Option<(Collected, LoadStats, Vec<PathBuf>, String)>> {
+fn collect_bag(path: &Path, cfg: &IoConfig) -> Result<Option<Bag>> {
     if let Some(yaml) = rosbag2::bag_yaml(path) {
         let (c, stats, meta) = rosbag2::collect_folder(&yaml, path, cfg)?;
         let format = meta.describe();

@@ -1,5 +1,5 @@
 //! ROS 1 bags (format 2.0, `#ROSBAG V2.0`), read record by record into the message
-//! stream the MCAP reader makes ([`ros2::messages`]); the messages are ROS 1 serialised
+//! stream the MCAP reader makes (`io/ros2/messages.rs`); the messages are ROS 1 serialised
 //! ([`ros2::cdr::Wire::Ros1`]): `sensor_msgs/LaserScan`, `tf/tfMessage`,
 //! `tf2_msgs/TFMessage`, `nav_msgs/Odometry`, `geometry_msgs/PoseStamped`.
 //!

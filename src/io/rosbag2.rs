@@ -1,6 +1,6 @@
 //! rosbag2's own layouts: a bag folder with its `metadata.yaml`, and the SQLite3 storage
 //! (`.db3`, ROS 2 Humble's default), read into the message stream the MCAP reader makes
-//! ([`ros2::messages`]), so the scans and poses come out as from an MCAP bag.
+//! (`io/ros2/messages.rs`), so the scans and poses come out as from an MCAP bag.
 //!
 //! **SQLite3** (rosbag2's `sqlite3` storage plugin): table `topics` (`id`, `name`,
 //! `type`, `serialization_format`, ...) and table `messages` (`id`, `topic_id`,
