@@ -379,13 +379,21 @@ pub fn static_points(
 }
 
 /// The output file stem of an input path: its file name without `.gz`, `.log`,
-/// `.txt` and `.carmen` suffixes.
+/// `.txt`, `.carmen` and bag suffixes (`.mcap`, `.db3`, `.bag`); a rosbag2
+/// `metadata.yaml` is named by its folder.
 pub fn output_stem(path: &Path) -> String {
-    let mut name = path
+    let yaml = path.file_name().is_some_and(|n| n == "metadata.yaml");
+    let named = match path.parent().and_then(Path::file_name) {
+        Some(folder) if yaml => Path::new(folder),
+        _ => path,
+    };
+    let mut name = named
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "input".into());
-    for suffix in [".gz", ".log", ".clf", ".txt", ".carmen", ".xy", ".mcap"] {
+    for suffix in [
+        ".gz", ".log", ".clf", ".txt", ".carmen", ".xy", ".mcap", ".db3", ".bag",
+    ] {
         if let Some(s) = name.strip_suffix(suffix) {
             name = s.to_string();
         }

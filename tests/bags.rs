@@ -288,6 +288,14 @@ fn topic_names_resolve_as_ros_does() {
         "{text}"
     );
     assert!(text.contains("Format:       ros1 bag"), "{text}");
+    // Output files are named by the bag (a rosbag2 yaml by its folder).
+    use linemap::pipeline::output_stem;
+    assert_eq!(output_stem(&bag), "r");
+    assert_eq!(
+        output_stem(&dir.path().join("robot").join("metadata.yaml")),
+        "robot"
+    );
+    assert_eq!(output_stem(Path::new("robot_0.db3")), "robot_0");
 }
 
 /// `--start`/`--end` on a bag and on the CARMEN log it came from: the same scans, those
