@@ -73,6 +73,9 @@ pub enum Command {
     /// Gather a plan's tasks into the output folder: the maps and `batch.json`, as
     /// `build` of the same inputs writes them (exit code 1 when an input failed).
     Stitch(StitchArgs),
+    /// What an input holds (format, time range, topics, transforms) and what `build`
+    /// would read from it.
+    Info(crate::info::InfoArgs),
 }
 
 /// Arguments of `linemap run-task`.
@@ -169,7 +172,7 @@ pub struct ScanBenchArgs {
     pub json: Option<PathBuf>,
 }
 
-/// Reading ROS 2 bags (MCAP): which topic, which poses, which frame.
+/// Reading bags (which topic, which poses, which frame) and any input's time window.
 #[derive(Debug, Default, clap::Args)]
 pub struct BagArgs {
     /// The sensor_msgs/msg/LaserScan topic of a bag (default: the only one).
@@ -182,6 +185,13 @@ pub struct BagArgs {
     /// The frame the map is built in (default: map).
     #[arg(long, value_name = "FRAME")]
     pub fixed_frame: Option<String>,
+    /// Any input: only the scans from this time on: seconds from the recording's start,
+    /// or @STAMP (absolute, seconds; `linemap info` prints the range).
+    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Any input: only the scans up to this time, as --start.
+    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
+    pub end: Option<String>,
 }
 
 impl BagArgs {
@@ -195,6 +205,12 @@ impl BagArgs {
         }
         if let Some(f) = &self.fixed_frame {
             io.fixed_frame = f.clone();
+        }
+        if let Some(t) = &self.start {
+            io.start = Some(t.clone());
+        }
+        if let Some(t) = &self.end {
+            io.end = Some(t.clone());
         }
     }
 }
@@ -551,6 +567,11 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plan(args) => plan(args),
         Command::RunTask(args) => run_task(args),
         Command::Stitch(args) => stitch(args),
+        Command::Info(args) => {
+            let text = crate::info::run(&args)?;
+            say!("{}", text.trim_end());
+            Ok(())
+        }
         Command::Config => {
             let text = serde_json::to_string_pretty(&Config::default())
                 .map_err(|e| Error::Config(e.to_string()))?;
@@ -1212,7 +1233,8 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     };
     let mut out = Vec::new();
     for input in inputs {
-        if !input.is_dir() {
+        // A rosbag2 folder (with metadata.yaml) is one recording, not a batch.
+        if !input.is_dir() || crate::io::rosbag2::bag_yaml(input).is_some() {
             out.push(input.clone());
             continue;
         }

@@ -32,8 +32,11 @@
 
 pub mod carmen;
 pub mod points;
+pub mod ros1;
 pub mod ros2;
+pub mod rosbag2;
 pub mod stream;
+pub mod window;
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -101,6 +104,13 @@ pub struct IoConfig {
     /// ROS 2 bags: the robot frame a PoseStamped pose topic places (an Odometry names
     /// its own `child_frame_id`). Default `base_link`.
     pub base_frame: String,
+    /// Any input: keep the scans stamped at or after this time (`--start`): seconds
+    /// from the recording's start (`30`), or `@` and an absolute stamp in seconds
+    /// (`@1103000000.5`); see [`window`]. Default none.
+    pub start: Option<String>,
+    /// Any input: keep the scans stamped at or before this time (`--end`), as `start`.
+    /// Default none.
+    pub end: Option<String>,
 }
 
 impl Default for IoConfig {
@@ -117,6 +127,8 @@ impl Default for IoConfig {
             pose_topic: None,
             fixed_frame: "map".into(),
             base_frame: "base_link".into(),
+            start: None,
+            end: None,
         }
     }
 }
@@ -188,6 +200,10 @@ pub struct LoadStats {
     /// each also has a warning.
     #[serde(default)]
     pub damaged_chunks: u64,
+    /// A bag's earliest and latest log time, nanoseconds (the recording's start for
+    /// `--start`/`--end`); not in the report.
+    #[serde(skip)]
+    pub log_range_ns: Option<(u64, u64)>,
     /// What loading could only partly read (a bag cut short, damaged chunks skipped,
     /// scans without a pose).
     pub warnings: Vec<String>,
@@ -211,6 +227,7 @@ impl Default for LoadStats {
             skipped_broken_lines: 0,
             broken_line_examples: Vec::new(),
             damaged_chunks: 0,
+            log_range_ns: None,
             warnings: Vec::new(),
         }
     }
@@ -231,10 +248,17 @@ pub enum Input {
 /// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
 /// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let mut out = load_any(path, cfg)?;
-    near_origin(&out.0, path)?;
-    out.1.stamps_s = stamp_range(&out.0);
-    Ok(out)
+    let (input, mut stats) = load_any(path, cfg)?;
+    let input = window::apply(
+        input,
+        &mut stats,
+        cfg.start.as_deref(),
+        cfg.end.as_deref(),
+        path,
+    )?;
+    near_origin(&input, path)?;
+    stats.stamps_s = stamp_range(&input);
+    Ok((input, stats))
 }
 
 /// The first and last scan stamps of `input` (see [`LoadStats::stamps_s`]).
@@ -249,16 +273,39 @@ fn stamp_range(input: &Input) -> Option<[f64; 2]> {
 }
 
 fn load_any(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
+    if let Some(yaml) = rosbag2::bag_yaml(path) {
+        let (scans, stats) = rosbag2::read_folder(&yaml, path, cfg)?;
+        return Ok((Input::Scans(scans), stats));
+    }
     let mut opened = stream::open(path)?;
-    let head = opened.peek(ros2::MAGIC.len()).map_err(|source| Error::Io {
-        action: if opened.gzip {
-            "decompressing gzip input (corrupt or truncated?)"
+    let head = opened
+        .peek(rosbag2::SQLITE_MAGIC.len())
+        .map_err(|source| Error::Io {
+            action: if opened.gzip {
+                "decompressing gzip input (corrupt or truncated?)"
+            } else {
+                "reading input"
+            },
+            source,
+            path: path.to_path_buf(),
+        })?;
+    let file = !opened.gzip && std::fs::metadata(path).is_ok_and(|m| m.is_file());
+    if file && rosbag2::is_sqlite(&head) {
+        let (scans, stats) = rosbag2::read_db3(path, cfg)?;
+        return Ok((Input::Scans(scans), stats));
+    }
+    if ros1::is_ros1(&head) {
+        let gzip = opened.gzip;
+        drop(opened);
+        let (scans, mut stats) = if file {
+            ros1::read_file(path, cfg)?
         } else {
-            "reading input"
-        },
-        source,
-        path: path.to_path_buf(),
-    })?;
+            let (buf, _) = read_input(path, cfg.max_input_bytes)?;
+            ros1::read(&buf, path, cfg)?
+        };
+        stats.gzip = gzip;
+        return Ok((Input::Scans(scans), stats));
+    }
     if ros2::is_mcap(&head) {
         let gzip = opened.gzip;
         drop(opened);
@@ -318,10 +365,17 @@ fn unknown_format(line: usize, path: &Path) -> Error {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let mut out = load_bytes_any(buf, path, cfg)?;
-    near_origin(&out.0, path)?;
-    out.1.stamps_s = stamp_range(&out.0);
-    Ok(out)
+    let (input, mut stats) = load_bytes_any(buf, path, cfg)?;
+    let input = window::apply(
+        input,
+        &mut stats,
+        cfg.start.as_deref(),
+        cfg.end.as_deref(),
+        path,
+    )?;
+    near_origin(&input, path)?;
+    stats.stamps_s = stamp_range(&input);
+    Ok((input, stats))
 }
 
 /// Farthest a pose or point may lie from the origin, metres. An `f64` there resolves
