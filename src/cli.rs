@@ -1269,9 +1269,9 @@ fn write_outputs(
         eprintln!("linemap: warning: {}: {w}", input.display());
     }
 
-    // The whole set is staged, then renamed into place with the map last
-    // (`crate::output`): a reader never sees a partial set.
-    let mut set = crate::output::OutputSet::new(&args.out_dir)?;
+    // The whole set is staged into a fresh folder, then one name is switched to it
+    // (`crate::output::linked`): a reader never sees a partial set, even after a kill.
+    let mut set = crate::output::LinkedSet::new(&args.out_dir)?;
     let stem = format!(
         "{}.{}",
         crate::pipeline::output_stem(input),

@@ -20,7 +20,8 @@
 //! 3. **Stitch** ([`stitch`]): checks that every task has a result (else it names the
 //!    missing tasks and writes nothing), then gathers the maps' output sets and
 //!    `batch.json` ([`batch_json`], the shape `build` writes) into `D` in one
-//!    all-or-nothing [`OutputSet`].
+//!    all-or-nothing [`LinkedSet`] (whole after a kill at any instant; the task
+//!    outputs it reads are checked against their sets' manifests).
 //!
 //! Plan, every task and stitch write the same bytes as `build INPUT... --out-dir D` for
 //! every file but those holding wall-clock times: `<stem>.<method>.report.json` (its
@@ -44,7 +45,7 @@ use sha2::Digest;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::extract::Method;
-use crate::output::{OutputSet, TEMP_PREFIX, json_bytes, write_json};
+use crate::output::{LinkedSet, OutputSet, TEMP_PREFIX, json_bytes, write_json};
 
 /// Version of the `plan.json` format; a plan of another version is refused.
 pub const PLAN_FORMAT: u32 = 1;
@@ -629,7 +630,8 @@ fn output_files(dir: &Path, stem: &str) -> Result<Vec<String>> {
     let prefix = format!("{stem}.");
     let mut names: Vec<String> = read
         .flatten()
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        // A set's files are links (`crate::output::linked`): followed.
+        .filter(|e| e.path().is_file())
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .filter(|n| n.starts_with(&prefix) && !n.starts_with(TEMP_PREFIX))
         .collect();
@@ -696,7 +698,7 @@ pub fn stitch(
     if !missing.is_empty() {
         return Err(plan_error(missing_tasks(&missing, plan, plan_path)));
     }
-    let mut set = OutputSet::new(out_dir)?;
+    let mut set = LinkedSet::new(out_dir)?;
     let mut entries = Vec::with_capacity(results.len());
     for (k, (task, r)) in plan.tasks.iter().zip(&results).enumerate() {
         match task {
@@ -711,11 +713,11 @@ pub fn stitch(
                     let dir = plan.task_dir(plan_path, k);
                     for name in &r.files {
                         let path = dir.join(name);
-                        let bytes = std::fs::read(&path).map_err(|source| Error::Io {
-                            action: "reading task output",
-                            source,
-                            path: path.clone(),
-                        })?;
+                        let bytes = crate::output::read_output(
+                            &path,
+                            plan.config.io.max_input_bytes,
+                            "reading task output",
+                        )?;
                         set.stage(name, &bytes)?;
                     }
                     let stem = plan.stem(input);

@@ -103,6 +103,15 @@ pub enum Error {
         /// The plan file.
         path: PathBuf,
     },
+    /// An output of a build is in an output set that is not whole (a file of the set
+    /// removed or changed by hand): refused rather than read beside files of another run.
+    #[error("output set not whole: {reason}: {}", path.display())]
+    NotWhole {
+        /// What is missing or differs, with the sizes or hashes.
+        reason: String,
+        /// The output asked for.
+        path: PathBuf,
+    },
     /// Rendering or encoding an image failed.
     #[error("image: {0}")]
     Image(String),

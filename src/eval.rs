@@ -654,7 +654,8 @@ pub fn evaluate_truth(
 /// at most `max_bytes` (`io.max_input_bytes`), after decompression for a gzip, from a
 /// file, a pipe or a device alike. Errors name the file, line and column.
 pub fn read_line_map(path: &Path, max_bytes: u64) -> Result<(LineMapJson, Vec<Segment>)> {
-    let (bytes, _) = crate::io::read_bounded(path, max_bytes, "reading map")?;
+    // An output set's map is checked against its set's manifest (`crate::output::linked`).
+    let bytes = crate::output::read_output(path, max_bytes, "reading map")?;
     let text = String::from_utf8(bytes).map_err(|e| Error::Parse {
         line: 0,
         field: "text".into(),

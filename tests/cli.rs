@@ -569,6 +569,7 @@ fn a_rebuild_removes_the_old_sets_optional_files() {
     assert_eq!(
         file_names(&out),
         [
+            ".linemap",
             "notes.txt",
             "office.incremental.lines.json",
             "office.incremental.report.json",
@@ -627,6 +628,7 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
     assert_eq!(
         file_names(&out),
         [
+            ".linemap",
             "office.incremental.lines.json",
             "office.incremental.png",
             "office.incremental.report.json",

@@ -182,6 +182,7 @@ fn a_rerun_task_rewrites_the_same_bytes() {
     assert_eq!(
         names(&t),
         [
+            ".linemap",
             "hall.incremental.lines.json",
             "hall.incremental.report.json",
             "task.json"

@@ -20,6 +20,7 @@ mod properties;
 mod register;
 mod ros2;
 mod scan_lines;
+mod sets;
 mod support;
 mod synth;
 mod tiles;

@@ -499,8 +499,12 @@ pub fn compare_map(
                     let plain = dir.join(format!("{name}.{method}.lines.json"));
                     let gz = dir.join(format!("{name}.{method}.lines.json.gz"));
                     let path = if plain.is_file() { plain } else { gz };
-                    let (_, mut segs) =
-                        crate::eval::read_line_map(&path, cfg.io.max_input_bytes).ok()?;
+                    let read = crate::eval::read_line_map(&path, cfg.io.max_input_bytes);
+                    // A baseline in a set that is not whole is left out, with a word.
+                    if let Err(e @ Error::NotWhole { .. }) = &read {
+                        eprintln!("linemap: warning: baseline left out: {e}");
+                    }
+                    let (_, mut segs) = read.ok()?;
                     crate::merge::observe(&mut segs, map, &cfg.merge);
                     Some(crate::eval::duplicates(&segs, &cfg.eval).share)
                 });

@@ -1,9 +1,20 @@
 //! Output sets written all or nothing.
 //!
 //! A build writes several files of one stem (map, report, pictures, exports). A reader
-//! (a batch job, a viewer watching the folder) must never see a set that is partly new:
-//! a PNG beside an old map, or a report without its map. [`OutputSet`] does it in two
-//! steps:
+//! (a batch job, a viewer watching the folder, `eval`) must never see a set that is
+//! partly new: a PNG beside an old map, or a report without its map. Two kinds of set:
+//!
+//! - [`LinkedSet`] (what `build`, `stitch` and `run-task` write; module [`linked`]): the
+//!   set is written into a fresh folder under `out/.linemap/` and one name,
+//!   `.linemap/current`, is switched to it by one rename; every visible file is a
+//!   relative link through that name. A kill at any instant leaves the old set or the
+//!   new one, and readers ([`read_output`]) check the set against its manifest.
+//! - [`OutputSet`] (what `synth` writes into `data/`, whose files the repository commits
+//!   and so must stay plain files): every file renamed into place, one after another.
+//!   A failed commit is rolled back, but a kill during the commit (a few milliseconds)
+//!   can leave new files beside old ones.
+//!
+//! [`OutputSet`] in two steps:
 //!
 //! 1. **Stage.** Every file is written to a temporary `.linemap-*` file in the output
 //!    folder and synced. Nothing visible changes; a failure (full disk, a bad image)
@@ -20,8 +31,8 @@
 //! files when it succeeds and puts them back when it fails, so no old picture or export
 //! stays beside a new map.
 //!
-//! A run that is killed mid-way leaves only `.linemap-*` temporary files. Each is named
-//! for its owner, `.linemap-<pid>-<start>-<random>` with the process's start time (in
+//! A run that is killed mid-way leaves only `.linemap-*` temporary files (and, of a
+//! [`LinkedSet`], `.linemap/set-*` folders). Each is named for its owner, `.linemap-<pid>-<start>-<random>` with the process's start time (in
 //! clock ticks since boot, from `/proc/<pid>/stat`), so any later run in that folder can
 //! tell whether its owner is gone: [`remove_stale`] removes the files whose owner no
 //! longer runs (a pid reused by another process has another start time), and files
@@ -37,6 +48,9 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use crate::error::{Error, Result};
+
+pub mod linked;
+pub use linked::{LinkedSet, SETS_DIR, is_set_link, read_output};
 
 /// Prefix of every temporary file linemap writes.
 pub const TEMP_PREFIX: &str = ".linemap-";
@@ -70,7 +84,10 @@ fn start_ticks(pid: u32) -> Option<u64> {
 /// name gives a pid and start time and no such process runs, `None` when that cannot
 /// be told (another naming, no `/proc`, a start time of 0).
 fn owner_alive(name: &str) -> Option<bool> {
-    let mut parts = name.strip_prefix(TEMP_PREFIX)?.splitn(3, '-');
+    let rest = name
+        .strip_prefix(TEMP_PREFIX)
+        .or_else(|| name.strip_prefix(linked::SET_PREFIX))?;
+    let mut parts = rest.splitn(3, '-');
     let pid: u32 = parts.next()?.parse().ok()?;
     let start: u64 = parts.next()?.parse().ok()?;
     parts.next()?;
@@ -237,26 +254,48 @@ pub(crate) fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     b.tempfile_in(dir)
 }
 
-/// Removes the `.linemap-*` files in `dir` whose owner no longer runs, and those whose
-/// owner cannot be told that were last modified more than `age` ago (see the module
-/// docs); returns how many. Errors (a file another run removed first) are ignored.
+/// Removes the `.linemap-*` files and links in `dir` and the sets of its
+/// `.linemap/` folder (other than the current one) whose owner no longer runs, and
+/// those whose owner cannot be told that were last modified more than `age` ago (see
+/// the module docs); returns how many. Errors (a file another run removed first) are
+/// ignored.
 pub fn remove_stale(dir: &Path, age: Duration) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    let now = std::time::SystemTime::now();
-    entries
+    let sets = dir.join(SETS_DIR);
+    let current = linked::current_name(&sets);
+    let in_sets = std::fs::read_dir(&sets).into_iter().flatten().flatten();
+    let stale = std::fs::read_dir(dir)
+        .into_iter()
         .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(TEMP_PREFIX))
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .flatten()
+        .chain(in_sets)
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Ok(t) = e.file_type() else {
+                return false;
+            };
+            (name.starts_with(TEMP_PREFIX) && (t.is_file() || t.is_symlink()))
+                || (name.starts_with(linked::SET_PREFIX)
+                    && t.is_dir()
+                    && e.path().parent() == Some(sets.as_path())
+                    && current.as_deref() != Some(e.file_name().as_os_str()))
+        });
+    let now = std::time::SystemTime::now();
+    stale
         .filter(|e| match owner_alive(&e.file_name().to_string_lossy()) {
             Some(alive) => !alive,
             None => e
-                .metadata()
+                .path()
+                .symlink_metadata()
                 .and_then(|m| m.modified())
                 .is_ok_and(|t| now.duration_since(t).is_ok_and(|d| d > age)),
         })
-        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .filter(|e| {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                std::fs::remove_dir_all(e.path()).is_ok()
+            } else {
+                std::fs::remove_file(e.path()).is_ok()
+            }
+        })
         .count()
 }
 
