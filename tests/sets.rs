@@ -17,7 +17,7 @@ fn office() -> PathBuf {
 /// The old set's flags (and a looser split, so its map differs) and the new set's: each
 /// has files the other lacks.
 const OLD: &[&str] = &["--png", "--svg", "--mcap"];
-const NEW: &[&str] = &["--png", "--dxf", "--geojson", "--mcap"];
+const NEW: &[&str] = &["--png", "--dxf", "--geojson"];
 
 fn build(out: &Path, flags: &[&str], config: Option<&Path>) -> Command {
     let mut c = linemap();
@@ -107,9 +107,10 @@ fn tree_state(dir: &Path, top_only: bool, into: &mut BTreeMap<PathBuf, (u64, Opt
 }
 
 /// Issue 32, must show: builds killed 0-5 ms after their first output lands leave the
-/// old set or the new one, byte for byte, 40 times; `eval` reads every one; the next
-/// build leaves no trace of the killed ones. Even trials watch the whole folder (the
-/// first staged file counts), odd ones the names a user sees.
+/// old set or the new one, byte for byte, 48 times; `eval` reads every one; the next
+/// build leaves no trace of the killed ones. 32 trials watch the names a user sees
+/// (the commit), 16 the whole folder (a first staged file counts); the delays crowd
+/// near 0 (`5 ms * (j / n)^2`), where a commit's few renames or its switch lie.
 #[test]
 fn a_build_killed_as_its_outputs_land_leaves_the_old_set_or_the_new() {
     let dir = tempfile::tempdir().unwrap();
@@ -138,13 +139,16 @@ fn a_build_killed_as_its_outputs_land_leaves_the_old_set_or_the_new() {
         new["office.incremental.lines.json"]
     );
 
-    const TRIALS: u32 = 40;
+    const TOP: u64 = 32;
+    const TREE: u64 = 16;
+    const TRIALS: u64 = TOP + TREE;
     let (mut saw_old, mut saw_new, mut killed) = (0, 0, 0);
     let mut out = PathBuf::new();
     for i in 0..TRIALS {
         out = dir.path().join(format!("out{i}"));
         copy_tree(&template, &out);
-        let top_only = i % 2 == 1;
+        let top_only = i < TOP;
+        let (j, n) = if top_only { (i, TOP) } else { (i - TOP, TREE) };
         let mut before = BTreeMap::new();
         tree_state(&out, top_only, &mut before);
         let mut child = build(&out, NEW, None).spawn().unwrap();
@@ -160,9 +164,7 @@ fn a_build_killed_as_its_outputs_land_leaves_the_old_set_or_the_new() {
                 "trial {i}: no output"
             );
         }
-        std::thread::sleep(Duration::from_micros(
-            u64::from(i / 2) * 5000 / u64::from(TRIALS / 2),
-        ));
+        std::thread::sleep(Duration::from_micros(5000 * j * j / (n * n)));
         let _ = child.kill();
         let status = child.wait().unwrap();
         if !status.success() {
