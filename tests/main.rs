@@ -10,6 +10,7 @@ mod damage;
 mod em;
 mod eval;
 mod fuzz;
+mod fuzz_bag;
 mod golden;
 mod grid;
 mod hough;
