@@ -822,7 +822,7 @@ fn scanbench(args: ScanBenchArgs) -> Result<()> {
         n => format!("averaged over seeds 1-{n}"),
     };
     say!(
-        "{what}: {} scans, {points} returns, {truth} truth lines; randomised extractors {seeds}\n",
+        "{what}: {} scans, {points} returns, {truth} truth pieces; randomised extractors {seeds}\n",
         scans.len(),
     );
     say!("{}", markdown(&rows));

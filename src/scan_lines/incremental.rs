@@ -2,7 +2,10 @@
 //!
 //! A line starts from two points and grows by `step` points at a time (Nguyen et al.
 //! add 5); after each addition the TLS line is refitted and the line condition checked:
-//! every point of the line within `line_m` of it. When a step of 5 fails, the line falls
+//! every point of the line within `line_m` of it and its rms residual within the rms
+//! limit ([`super::Common::max_rms_m`]): a line that would fail the rms filter ends
+//! where it stops being one, and the next starts there, instead of growing over a
+//! shallow bend and being dropped afterwards (issue 31). When a step of 5 fails, the line falls
 //! back to adding one point at a time; when a single point fails, the line ends before
 //! it and the next line starts there. Nguyen et al. do not give their line condition;
 //! `line_m` is split-and-merge's threshold (5 cm), so the two compare on equal terms.
@@ -40,11 +43,13 @@ impl ScanExtractor for Incremental {
         let n = pts.len();
         let prefix = Prefix::new(pts);
         let fits = |s: usize, e: usize| {
-            prefix.moments(s, e).fit_line().is_some_and(|l| {
+            prefix.moments(s, e).fit(0.0).is_some_and(|f| {
+                let l = f.line;
                 let (c, sn) = (l.alpha_rad.cos(), l.alpha_rad.sin());
-                pts[s..e]
-                    .iter()
-                    .all(|q| (q.x * c + q.y * sn - l.r_m).abs() <= self.line_m)
+                f.rms_residual_m <= common.max_rms_m
+                    && pts[s..e]
+                        .iter()
+                        .all(|q| (q.x * c + q.y * sn - l.r_m).abs() <= self.line_m)
             })
         };
         let mut s = 0;

@@ -12,7 +12,7 @@
 //!    The run's ends are trimmed of points farther than InlierThreshold from its fit
 //!    (its last windows reach round a corner).
 //! 4. Overlapping runs (neighbours share up to N_f - 1 points) are merged when their
-//!    joint line keeps every point within `line_m` ("merge overlapped line segments and
+//!    joint line keeps every point within `line_m` and its rms within the rms limit ("merge overlapped line segments and
 //!    recompute line parameters"), then the shared chi-square merge runs.
 //!
 //! Nguyen et al. list N_f = 9 among their parameters (7 in the text); 9 is used. Their
@@ -140,8 +140,11 @@ impl ScanExtractor for LineRegression {
         for (a, b) in runs {
             if let Some(last) = merged.last_mut()
                 && a <= last.1 + nf
-                && let Some(l) = prefix.moments(last.0, b).fit_line()
-                && pts[last.0..b].iter().all(|q| l.distance(q) <= self.line_m)
+                && let Some(f) = prefix.moments(last.0, b).fit(0.0)
+                && f.rms_residual_m <= common.max_rms_m
+                && pts[last.0..b]
+                    .iter()
+                    .all(|q| f.line.distance(q) <= self.line_m)
             {
                 last.1 = b;
                 continue;

@@ -21,15 +21,17 @@
 //! covariance ([`Segment::fit`]), and the chi-square merge of collinear segments of a scan
 //! ([`merge_collinear`], `ValidGate` 2.77) applied to every extractor's output, then
 //! `MinNumPoints` (9), `MinLength` (0.4 m) and an rms residual of at most
-//! InlierThreshold. Two additions to Nguyen et al., both measured in the benchmark:
+//! InlierThreshold. Additions to Nguyen et al., each measured in the benchmark:
 //! segments whose union is one line within the noise merge even when the gate refuses
-//! them ([`Common::union_rms_sigmas`]), and the points near a line that RANSAC, Hough or
-//! EM keep are removed within 3 InlierThresholds ([`Common::remove_factor`]). Points are in the sensor frame, in beam
-//! order; every randomised extractor takes its random numbers from a seeded generator.
+//! them ([`Common::union_rms_sigmas`]); a segment must be backed by returns along its
+//! whole length, so every extractor's segments are cut where more than a few beams miss
+//! the line (a door, an occlusion) and the merge never joins pieces across such a gap
+//! ([`gaps`], issue 31). Points are in the sensor frame, in beam order; every randomised extractor takes its random numbers from a seeded generator.
 //! [`mod@bench`] scores them against truth lines as Nguyen et al.'s Table I does.
 
 pub mod bench;
 pub mod em;
+pub mod gaps;
 pub mod hough;
 pub mod hough_ist;
 pub mod incremental;
@@ -61,10 +63,18 @@ pub struct Common {
     /// 0.02.
     pub inlier_m: f64,
     /// Points within this many InlierThresholds of a line that RANSAC, Hough or EM keep
-    /// are removed from the set (the IST paper's 3X). Nguyen et al. remove the inliers
-    /// only, which leaves a wall's noise tail beyond InlierThreshold (5 % of its points at
-    /// 1 cm noise and 2 cm) to form false lines beside it. Default 3.
+    /// are removed from the set. Default 1: the inliers only, as in Nguyen et al. The
+    /// IST paper's 3X (3) took the ends of the neighbouring walls at a shallow bend (at
+    /// 12.9 degrees a neighbour stays within 6 cm of the line for 26 cm past the corner;
+    /// issue 31); the noise tail it was meant to remove (returns 2-4 cm off a wall) now
+    /// forms at most a line beside the wall that the union test merges back into it.
     pub remove_factor: f64,
+    /// The gap rule ([`gaps`]): a segment is cut, and two segments are not merged,
+    /// where more than this many consecutive beams have no return within `gap_band_m`
+    /// of the line. Default 3.
+    pub max_gap_beams: usize,
+    /// The band of the gap rule, metres. Default 0.04 (2 InlierThresholds).
+    pub gap_band_m: f64,
     /// ValidGate: the chi-square gate of the merge (75 % for 2 degrees of freedom).
     /// Default 2.77.
     pub valid_gate: f64,
@@ -93,7 +103,9 @@ impl Default for Common {
             min_length_m: 0.4,
             sigma_m: 0.01,
             inlier_m: 0.02,
-            remove_factor: 3.0,
+            remove_factor: 1.0,
+            max_gap_beams: 3,
+            gap_band_m: 0.04,
             valid_gate: 2.77,
             union_rms_sigmas: 1.3,
             max_rms_m: 0.02,
@@ -217,13 +229,17 @@ pub fn chi2(a: &Segment, b: &Segment) -> f64 {
 }
 
 /// Nguyen et al.'s merge: while two segments' lines are within the chi-square gate (or
-/// their union is one line within the noise, [`Common::union_rms_sigmas`]), the closest
-/// pair is replaced by the fit of their points (the moments add exactly), its ends the
-/// extreme projections of both.
-pub fn merge_collinear(segs: &mut Vec<Segment>, common: &Common) {
+/// their union is one line within the noise, [`Common::union_rms_sigmas`]) and their
+/// union is backed by returns along its whole length ([`gaps`]: no door or occlusion
+/// between them) and within the rms limit, the closest pair is replaced by the fit of
+/// their points (the moments add exactly), its ends the extreme projections of both.
+pub fn merge_collinear(segs: &mut Vec<Segment>, gaps: &gaps::ScanGaps, common: &Common) {
+    let union_rms = common.union_rms_sigmas * common.sigma_m;
+    // Pairs found across a gap, by their segments' (support, r, alpha): not tried again.
+    let mut refused: Vec<[(u32, u64, u64); 2]> = Vec::new();
+    let key = |s: &Segment| (s.support, s.line.r_m.to_bits(), s.line.alpha_rad.to_bits());
     loop {
-        let mut best: Option<(usize, usize, f64)> = None;
-        let union_rms = common.union_rms_sigmas * common.sigma_m;
+        let mut cand: Vec<(f64, usize, usize)> = Vec::new();
         for i in 0..segs.len() {
             for j in i + 1..segs.len() {
                 let mut d = chi2(&segs[i], &segs[j]);
@@ -241,27 +257,47 @@ pub fn merge_collinear(segs: &mut Vec<Segment>, common: &Common) {
                     // gate itself accepts.
                     d = common.valid_gate * (1.0 - 1e-9);
                 }
-                if d < common.valid_gate && best.is_none_or(|(_, _, b)| d < b) {
-                    best = Some((i, j, d));
+                if d < common.valid_gate {
+                    cand.push((d, i, j));
                 }
             }
         }
-        let Some((i, j, _)) = best else { return };
-        let m = segs[i].moments.combine(&segs[j].moments);
-        let ends = [segs[i].start, segs[i].end, segs[j].start, segs[j].end];
-        match Segment::fit(m, &ends, common.sigma_m) {
-            Some(s) => {
-                segs[i] = s;
-                segs.swap_remove(j);
+        cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut merged = false;
+        for (_, i, j) in cand {
+            let pair = [key(&segs[i]), key(&segs[j])];
+            if refused.contains(&pair) {
+                continue;
             }
-            None => return,
+            let m = segs[i].moments.combine(&segs[j].moments);
+            let ends = [segs[i].start, segs[i].end, segs[j].start, segs[j].end];
+            // A union the rms filter would drop is no merge (it deleted both pieces).
+            let Some(u) = Segment::fit(m, &ends, common.sigma_m).filter(|u| {
+                u.moments
+                    .fit(0.0)
+                    .is_some_and(|f| f.rms_residual_m <= common.max_rms_m)
+            }) else {
+                continue;
+            };
+            if !gaps.backed(&u, (segs[i].support + segs[j].support) as usize, common) {
+                refused.push(pair);
+                continue;
+            }
+            segs[i] = u;
+            segs.swap_remove(j);
+            merged = true;
+            break;
+        }
+        if !merged {
+            return;
         }
     }
 }
 
 /// The lines of one scan: `points` in the sensor frame in beam order; with `cluster`,
-/// the extractor runs on each cluster, otherwise on the whole scan; then the merge and
-/// the MinNumPoints / MinLength filter.
+/// the extractor runs on each cluster, otherwise on the whole scan; each segment is cut
+/// at the gaps of its support ([`gaps`]); then the merge and the MinNumPoints /
+/// MinLength / rms filter.
 pub fn extract_scan(
     extractor: &dyn ScanExtractor,
     points: &[Point2],
@@ -269,15 +305,20 @@ pub fn extract_scan(
     common: &Common,
     rng: &mut Rng,
 ) -> Vec<Segment> {
-    let mut out = Vec::new();
+    let mut raw = Vec::new();
     if cluster {
         for c in clusters(points, common) {
-            extractor.extract(&points[c], common, rng, &mut out);
+            extractor.extract(&points[c], common, rng, &mut raw);
         }
     } else if points.len() >= common.min_points {
-        extractor.extract(points, common, rng, &mut out);
+        extractor.extract(points, common, rng, &mut raw);
     }
-    merge_collinear(&mut out, common);
+    let gaps = gaps::ScanGaps::new(points);
+    let mut out = Vec::with_capacity(raw.len());
+    for s in raw {
+        gaps.cut(s, common, &mut out);
+    }
+    merge_collinear(&mut out, &gaps, common);
     out.retain(|s| {
         s.support as usize >= common.min_points
             && s.length() >= common.min_length_m
@@ -395,8 +436,8 @@ pub(crate) mod tests {
     }
 
     /// Shallow bends (issue 31): rooms of 18, 28 and 36 walls of 0.9 m (bends of 20,
-    /// 12.9 and 10 degrees), 5 mm noise. Prints what each extractor finds (a table for
-    /// docs/, not a check: the extractors do not yet find these walls):
+    /// 12.9 and 10 degrees), 5 mm noise. Prints what each extractor finds (the table of
+    /// docs/runs/2026-12-20-scan-bends.md):
     /// `cargo test --release --lib shallow_bends_table -- --ignored --nocapture`.
     #[test]
     #[ignore = "a table, run by hand"]
@@ -416,6 +457,29 @@ pub(crate) mod tests {
                         lines.len()
                     );
                 }
+            }
+        }
+    }
+
+    /// Issue 31: at bends of 12.9 and 20 degrees IEPF finds at least 80 % of the walls
+    /// in view, each to within 5 cm at both ends (before the rms split: 9 of 13 at 12.9
+    /// degrees). The other extractors do not yet reach the bound (their segments run
+    /// past the corner by up to one neighbour's inlier stretch):
+    /// docs/runs/2026-12-20-scan-bends.md.
+    #[test]
+    fn iepf_finds_the_walls_at_shallow_bends() {
+        for sides in [18usize, 28] {
+            let (pts, walls) = polygon_room(sides, 0.9, 0.005, 1);
+            let common = Common::default();
+            let e = split_merge::SplitMerge::iepf();
+            for cluster in [false, true] {
+                let lines = extract_scan(&e, &pts, cluster, &common, &mut Rng::new(1));
+                let found = walls_found(&lines, &walls);
+                assert!(
+                    found as f64 >= 0.8 * walls.len() as f64,
+                    "{sides} walls, cluster {cluster}: {found} of {} found",
+                    walls.len()
+                );
             }
         }
     }
@@ -463,25 +527,46 @@ pub(crate) mod tests {
         }
     }
 
+    /// The merge joins collinear pieces of one wall when the returns between them lie on
+    /// the line, and keeps them apart across a door (beams through it hit a wall 2 m
+    /// behind) or a stretch of beams without returns, and never joins parallel walls.
     #[test]
-    fn merge_joins_collinear_pieces_only() {
+    fn merge_joins_collinear_pieces_only_where_returns_back_the_gap() {
         let common = Common::default();
-        let wall = |x0: f64, x1: f64, y: f64| {
-            let pts: Vec<Point2> = (0..=40)
-                .map(|i| Point2::new(x0 + (x1 - x0) * i as f64 / 40.0, y))
-                .collect();
-            fit(&pts, &common).unwrap()
+        // 0.5 degree beams from -60 to 60 degrees onto the wall y = 2; beams with
+        // |x| < 0.4 at the wall go through a door to y = 4 (or have no return).
+        let scan = |door: Option<f64>| -> Vec<Point2> {
+            (0..241)
+                .filter_map(|i| {
+                    let a = (30.0 + 0.5 * i as f64).to_radians();
+                    let x = 2.0 / a.tan();
+                    match door {
+                        Some(y) if x.abs() < 0.4 => Some(Point2::new(y / a.tan(), y)),
+                        None if x.abs() < 0.4 => None,
+                        _ => Some(Point2::new(x, 2.0)),
+                    }
+                })
+                .collect()
         };
-        let mut segs = vec![
-            wall(-2.0, -0.5, 2.0),
-            wall(0.5, 2.0, 2.0),
-            wall(-2.0, 2.0, 3.0),
-        ];
-        merge_collinear(&mut segs, &common);
-        assert_eq!(segs.len(), 2);
-        assert!(
-            segs.iter()
-                .any(|s| (s.length() - 4.0).abs() < 1e-9 && (s.line.r_m - 2.0).abs() < 1e-9)
-        );
+        let piece = |pts: &[Point2], lo: f64, hi: f64| {
+            let p: Vec<Point2> = pts
+                .iter()
+                .copied()
+                .filter(|p| p.y == 2.0 && p.x >= lo && p.x <= hi)
+                .collect();
+            fit(&p, &common).unwrap()
+        };
+        let wall = scan(Some(2.0));
+        for (pts, joined) in [(wall, true), (scan(Some(4.0)), false), (scan(None), false)] {
+            let gaps = gaps::ScanGaps::new(&pts);
+            let far = fit(&[Point2::new(-2.0, 3.0), Point2::new(2.0, 3.0)], &common).unwrap();
+            let mut segs = vec![piece(&pts, -4.0, -0.4), piece(&pts, 0.4, 4.0), far];
+            merge_collinear(&mut segs, &gaps, &common);
+            assert_eq!(segs.len(), if joined { 2 } else { 3 }, "joined {joined}");
+            assert!(
+                segs.iter()
+                    .all(|s| (s.line.r_m - 2.0).abs() < 1e-9 || s.line.r_m > 2.9)
+            );
+        }
     }
 }

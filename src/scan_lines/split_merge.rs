@@ -6,9 +6,16 @@
 //! ends, not the corner), `split-merge` splits by the end-point line instead. The split point is found with Nguyen et al.'s rule: two
 //! adjacent points on the same side of the line, both farther than `split_m`; a single
 //! far point is noise. Of all such pairs the farthest point splits, and belongs to both
-//! halves (it is the corner). Sets are final when no such pair exists; then adjacent
-//! final sets whose joint fit keeps every point within `split_m` are merged (line 6 of
-//! the algorithm), and each set becomes the TLS fit of its points. The moments of any
+//! halves (it is the corner). Sets are final when no such pair exists and their TLS
+//! line's rms residual is within the rms limit ([`super::Common::max_rms_m`], 2 cm); a
+//! set within `split_m` whose rms is above it (two walls meeting at a shallow bend: at
+//! 12.9 degrees two 0.9 m walls stay within 2.5 cm of their joint line) is split again by
+//! the same rule at the rms limit, or at its farthest point, instead of being dropped by
+//! the rms filter afterwards (issue 31), when both halves are lines: each half's rms
+//! within the limit or below 0.7 of the set's. A blurred or rough wall whose rms is above
+//! the limit from noise alone is not cut into fragments (its halves are as rough). Then adjacent final sets whose joint fit keeps
+//! every point within `split_m` and its rms within the limit are merged (line 6 of the
+//! algorithm), and each set becomes the TLS fit of its points. The moments of any
 //! index range come from prefix sums, so a fit costs O(1) and a scan O(n log n).
 //!
 //! `split_m` defaults to 5 cm (about 5 sigma of the 1 cm range noise: a real corner of
@@ -107,6 +114,15 @@ fn split_point(pts: &[Point2], s: usize, e: usize, l: &Line, thr: f64) -> Option
     best.map(|(i, _)| i)
 }
 
+/// An rms split is taken when both halves' rms residuals are at most this share of the
+/// set's (or within the rms limit).
+const RMS_SPLIT_GAIN: f64 = 0.7;
+
+/// The point of `s..e`, ends excluded, farthest from `l`.
+fn farthest(pts: &[Point2], s: usize, e: usize, l: &Line) -> Option<usize> {
+    (s + 1..e - 1).max_by(|&a, &b| l.distance(&pts[a]).total_cmp(&l.distance(&pts[b])))
+}
+
 impl ScanExtractor for SplitMerge {
     fn name(&self) -> &'static str {
         if self.end_point_line {
@@ -146,6 +162,26 @@ impl ScanExtractor for SplitMerge {
             if !self.end_point_line && split.is_some_and(|p| p <= s + 1 || p + 2 >= e) {
                 split = end_line().and_then(|l| split_point(pts, s, e, &l, thr));
             }
+            // A set that keeps every point within `split_m` but is no line within the rms
+            // limit (two walls at a shallow bend) is split again, not left to the filter.
+            if split.is_none()
+                && let Some(f) = prefix.moments(s, e).fit(0.0)
+                && f.rms_residual_m > common.max_rms_m
+            {
+                split = split_point(pts, s, e, &f.line, common.max_rms_m)
+                    .filter(|&p| p > s && p < e - 1)
+                    .or_else(|| farthest(pts, s, e, &f.line))
+                    .filter(|&p| {
+                        // Only where two lines explain the set: noise (a blurred wall)
+                        // split at its farthest point stays as far from its halves' lines.
+                        let rms = |a, b| prefix.moments(a, b).fit(0.0).map(|f| f.rms_residual_m);
+                        let limit = common.max_rms_m.max(RMS_SPLIT_GAIN * f.rms_residual_m);
+                        p >= s + 2
+                            && p + 3 <= e
+                            && rms(s, p + 1).is_some_and(|r| r <= limit)
+                            && rms(p, e).is_some_and(|r| r <= limit)
+                    });
+            }
             match split {
                 Some(p) if p > s && p < e - 1 => {
                     stack.push((p, e));
@@ -154,17 +190,39 @@ impl ScanExtractor for SplitMerge {
                 _ => done.push((s, e)),
             }
         }
-        // Merge adjacent final sets whose joint fit keeps every point within the threshold.
+        // Merge adjacent final sets whose joint fit keeps every point within the threshold
+        // and its rms residual within the rms limit.
         let mut merged: Vec<(usize, usize)> = Vec::with_capacity(done.len());
         for (s, e) in done {
             if let Some(last) = merged.last_mut()
-                && let Some(l) = prefix.moments(last.0, e).fit_line()
-                && pts[last.0..e].iter().all(|q| l.distance(q) <= thr)
+                && let Some(f) = prefix.moments(last.0, e).fit(0.0)
+                && f.rms_residual_m <= common.max_rms_m
+                && pts[last.0..e].iter().all(|q| f.line.distance(q) <= thr)
             {
                 last.1 = e;
                 continue;
             }
             merged.push((s, e));
+        }
+        // A split point belongs to both halves while splitting; in the end it goes to the
+        // half whose line it lies nearer (else the other half reaches one beam past the
+        // corner: 5-7 cm at grazing incidence).
+        for k in 1..merged.len() {
+            let ((a, b), (c, d)) = (merged[k - 1], merged[k]);
+            if b != c + 1 || b - a < 3 || d - c < 3 {
+                continue;
+            }
+            let dist = |x, y| {
+                prefix
+                    .moments(x, y)
+                    .fit_line()
+                    .map_or(f64::INFINITY, |l| l.distance(&pts[c]))
+            };
+            if dist(a, b) <= dist(c, d) {
+                merged[k].0 += 1;
+            } else {
+                merged[k - 1].1 -= 1;
+            }
         }
         for (s, e) in merged {
             if e - s >= common.min_points
