@@ -7,7 +7,7 @@
 //! the weighted TLS line. Up to `steps` (N2) iterations, until the line moves by less
 //! than 1e-6. A line is found when at least MinNumPoints remaining points lie within
 //! InlierThreshold of it: their TLS line is stored and the points within
-//! `remove_factor` InlierThresholds of it are removed; when no trial
+//! `remove_factor` InlierThresholds of it (default 1: its inliers) are removed; when no trial
 //! finds one, the search ends. N1 = 50 and N2 = 200 as in Nguyen et al.; sigma is
 //! sigma_sensor, the outlier level 3 sigma.
 

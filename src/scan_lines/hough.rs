@@ -5,7 +5,8 @@
 //! gives a line; below MinNumPoints votes the search ends. The remaining points within
 //! InlierThreshold of the cell's line are its inliers: with at least MinNumPoints of
 //! them their TLS line (Nguyen et al. fit it "to overcome" Hough's quantisation) is
-//! stored and the points within `remove_factor` InlierThresholds of it are removed, their
+//! stored and the points within `remove_factor` InlierThresholds of it (default 1: its
+//! inliers) are removed, their
 //! votes subtracted; with fewer, the cell is zeroed.
 //! Bins as in Nguyen et al.: 1 cm and 0.9 degrees.
 

@@ -6,8 +6,8 @@
 //! whether the first large enough consensus or the largest is taken: the first makes
 //! random lines through 9 points of different walls); with at least MinNumPoints of
 //! them the TLS line of the inliers is fitted, its inliers collected again, stored as a
-//! segment, and the points within `remove_factor` InlierThresholds of it are removed
-//! ([`super::Common::remove_factor`]). Stops when the trials are used up or fewer than MinNumPoints
+//! segment, and the points within `remove_factor` InlierThresholds of it (default 1: its
+//! inliers) are removed ([`super::Common::remove_factor`]). Stops when the trials are used up or fewer than MinNumPoints
 //! points remain, or a line's best consensus is too small. Nguyen et al. use 1,000
 //! trials.
 //!
@@ -16,7 +16,8 @@
 //! takes the remaining points within `inlier_m` (X) of it; with more than `consensus`
 //! (C) of them the TLS line of those is fitted and kept when its coefficient of
 //! determination r^2 (the share of the scatter along the line) is at least 0.9, and the
-//! points within 3X of it are removed. Defaults S = 6, D = 10 degrees, X = InlierThreshold, C =
+//! points within `remove_factor` X of it are removed (the paper's 3X took the ends of
+//! neighbouring walls at shallow bends; default 1, issue 31). Defaults S = 6, D = 10 degrees, X = InlierThreshold, C =
 //! MinNumPoints, N = 1,000. One addition: before the r^2 test the consensus is collected
 //! again around its own fit, up to `refits` times (3): a 6-point sample spread over 10
 //! degrees is too short to aim a 2 cm band along a whole wall, and the paper's single
@@ -24,7 +25,8 @@
 //!
 //! Neither uses the order of the points, so both can join collinear points of different
 //! walls into one segment across a gap: Nguyen et al.'s explanation of RANSAC's false
-//! positives, which clustering reduces.
+//! positives, which clustering reduces; the shared gap rule ([`super::gaps`]) then cuts
+//! such a segment where more than a few beams miss its line.
 
 use super::{Common, Rng, ScanExtractor, fit_indices};
 use crate::geom::{Line, Point2};
