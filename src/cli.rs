@@ -10,6 +10,8 @@ use crate::error::{Error, Result};
 use crate::extract::Method;
 use crate::output::{encode_png, json_bytes, write_json};
 
+pub mod info;
+
 /// `println!` that returns an error instead of panicking when stdout is closed (`linemap
 /// config | head`); `main` exits quietly on a broken pipe.
 macro_rules! say {
@@ -75,7 +77,7 @@ pub enum Command {
     Stitch(StitchArgs),
     /// What an input holds (format, time range, topics, transforms) and what `build`
     /// would read from it.
-    Info(crate::info::InfoArgs),
+    Info(info::InfoArgs),
 }
 
 /// Arguments of `linemap run-task`.
@@ -568,7 +570,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::RunTask(args) => run_task(args),
         Command::Stitch(args) => stitch(args),
         Command::Info(args) => {
-            let text = crate::info::run(&args)?;
+            let text = info::run(&args)?;
             say!("{}", text.trim_end());
             Ok(())
         }

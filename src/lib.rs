@@ -27,7 +27,6 @@ pub mod export;
 pub mod extract;
 pub mod geom;
 pub mod grid;
-pub mod info;
 pub mod io;
 pub mod merge;
 pub mod output;

@@ -186,7 +186,7 @@ fn bags_of_every_kind_from_rosbags_build_the_logs_map() {
 /// two transform edges, the scan topic and frames `build` picks; a split bag's two files
 /// as one recording.
 fn check_info(out: &Path, what: &str, kind: &str, flags: &[&str], io: &IoConfig) {
-    let info = linemap::info::info(out, io).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let info = linemap::cli::info::info(out, io).unwrap_or_else(|e| panic!("{what}: {e}"));
     let want = match kind {
         "ros1" => "ros1",
         "mcap" => "storage mcap",

@@ -248,7 +248,18 @@ pub enum Input {
 /// a file is read record by record ([`ros2::read_file`]): `io.max_input_bytes` bounds one
 /// record (a chunk); a gzipped bag or a bag from a pipe is read whole, within it.
 pub fn load(path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let (input, mut stats) = load_any(path, cfg)?;
+    let (input, stats) = load_any(path, cfg)?;
+    finish_load(input, stats, path, cfg)
+}
+
+/// What every loader's result goes through: the `--start`/`--end` window, the
+/// far-coordinate check and the stamp range.
+fn finish_load(
+    input: Input,
+    mut stats: LoadStats,
+    path: &Path,
+    cfg: &IoConfig,
+) -> Result<(Input, LoadStats)> {
     let input = window::apply(
         input,
         &mut stats,
@@ -365,17 +376,8 @@ fn unknown_format(line: usize, path: &Path) -> Error {
 /// Parses an already read (and decompressed) input; `path` is only used in messages
 /// and stats.
 pub fn load_bytes(buf: &[u8], path: &Path, cfg: &IoConfig) -> Result<(Input, LoadStats)> {
-    let (input, mut stats) = load_bytes_any(buf, path, cfg)?;
-    let input = window::apply(
-        input,
-        &mut stats,
-        cfg.start.as_deref(),
-        cfg.end.as_deref(),
-        path,
-    )?;
-    near_origin(&input, path)?;
-    stats.stamps_s = stamp_range(&input);
-    Ok((input, stats))
+    let (input, stats) = load_bytes_any(buf, path, cfg)?;
+    finish_load(input, stats, path, cfg)
 }
 
 /// Farthest a pose or point may lie from the origin, metres. An `f64` there resolves

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::cli::BagArgs;
+use super::BagArgs;
 use crate::error::{Error, Result};
 use crate::io::ros2::messages::Collected;
 use crate::io::{self, IoConfig, LoadStats, ros1, ros2, rosbag2};
