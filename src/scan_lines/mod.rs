@@ -436,8 +436,8 @@ pub(crate) mod tests {
     }
 
     /// Shallow bends (issue 31): rooms of 18, 28 and 36 walls of 0.9 m (bends of 20,
-    /// 12.9 and 10 degrees), 5 mm noise. Prints what each extractor finds (the table of
-    /// docs/runs/2026-12-20-scan-bends.md):
+    /// 12.9 and 10 degrees), 5 mm noise. Prints what each extractor finds (the table the
+    /// shallow-bends run linked from docs/design/scan-lines.md records):
     /// `cargo test --release --lib shallow_bends_table -- --ignored --nocapture`.
     #[test]
     #[ignore = "a table, run by hand"]
@@ -462,10 +462,9 @@ pub(crate) mod tests {
     }
 
     /// Issue 31: at bends of 12.9 and 20 degrees IEPF finds at least 80 % of the walls
-    /// in view, each to within 5 cm at both ends (before the rms split: 9 of 13 at 12.9
-    /// degrees). The other extractors do not yet reach the bound (their segments run
-    /// past the corner by up to one neighbour's inlier stretch):
-    /// docs/runs/2026-12-20-scan-bends.md.
+    /// in view, each to within 5 cm at both ends. The other extractors do not yet reach
+    /// the bound (their segments run past the corner by up to one neighbour's inlier
+    /// stretch); the measured counts are in the run docs/design/scan-lines.md links.
     #[test]
     fn iepf_finds_the_walls_at_shallow_bends() {
         for sides in [18usize, 28] {
