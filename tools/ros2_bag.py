@@ -18,7 +18,6 @@ as in linemap's loader.
 """
 
 import argparse
-import gzip
 import json
 import math
 import sys
@@ -26,6 +25,8 @@ import sys
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 from mcap.reader import make_reader
+
+from flaser import flaser_angles, read_flaser
 
 TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
 HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
@@ -46,28 +47,6 @@ TF_MESSAGE = (
     + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n" + SEP
     + HEADER + SEP + TIME
 )
-
-
-def flaser_angles(n):
-    if n in (180, 181):
-        return -math.pi / 2, math.radians(1.0)
-    if n in (360, 361):
-        return -math.pi / 2, math.radians(0.5)
-    return -math.pi / 2, math.pi / (n - 1)
-
-
-def read_flaser(path):
-    opener = gzip.open if path.endswith(".gz") else open
-    with opener(path, "rt") as f:
-        for line in f:
-            t = line.split()
-            if not t or t[0] != "FLASER":
-                continue
-            n = int(t[1])
-            ranges = [float(v) for v in t[2 : 2 + n]]
-            x, y, theta = (float(v) for v in t[2 + n : 5 + n])
-            stamp = float(t[8 + n]) if len(t) > 8 + n else 0.0
-            yield stamp, ranges, (x, y, theta)
 
 
 def stamp(ns):

@@ -22,7 +22,7 @@ span 180 degrees from -90 degrees, as in linemap's loader.
 """
 
 import argparse
-import gzip
+import itertools
 import json
 import math
 import shutil
@@ -33,31 +33,7 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-
-def read_flaser(path, limit):
-    opener = gzip.open if path.endswith(".gz") else open
-    out = []
-    with opener(path, "rt") as f:
-        for line in f:
-            t = line.split()
-            if not t or t[0] != "FLASER":
-                continue
-            n = int(t[1])
-            ranges = [float(v) for v in t[2 : 2 + n]]
-            x, y, theta = (float(v) for v in t[2 + n : 5 + n])
-            stamp = float(t[8 + n]) if len(t) > 8 + n else 0.0
-            out.append((stamp, ranges, (x, y, theta)))
-            if limit and len(out) >= limit:
-                break
-    return out
-
-
-def flaser_angles(n):
-    if n in (180, 181):
-        return -math.pi / 2, math.radians(1.0)
-    if n in (360, 361):
-        return -math.pi / 2, math.radians(0.5)
-    return -math.pi / 2, math.pi / (n - 1)
+from flaser import flaser_angles, read_flaser
 
 
 def messages(scans, ros1, ts, cut=None):
@@ -178,7 +154,7 @@ def main():
     p.add_argument("--scans", type=int, default=0)
     p.add_argument("--no-return-from", type=float)
     args = p.parse_args()
-    scans = read_flaser(args.log, args.scans)
+    scans = list(itertools.islice(read_flaser(args.log), args.scans or None))
     if not scans:
         sys.exit(f"{args.log}: no FLASER lines")
     if args.kind == "ros1":
