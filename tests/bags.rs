@@ -349,6 +349,34 @@ fn a_time_window_on_a_bag_and_a_log() {
         e.contains("no scan lies in --start/--end") && e.contains("192.715038"),
         "{e}"
     );
+    // `linemap info` with the window: the recording stays whole, the window tells the
+    // scans `build` keeps; an empty window is `build`'s error.
+    for path in [&bag, &repo(OFFICE)] {
+        let what = path.display();
+        let whole = linemap::cli::info::info(path, &IoConfig::default()).unwrap();
+        assert!(whole.window.is_none(), "{what}");
+        let info = linemap::cli::info::info(path, &window("20", "60")).unwrap();
+        assert_eq!(info.start_s, whole.start_s, "{what}");
+        assert_eq!(info.messages, whole.messages, "{what}");
+        let w = info.window.as_ref().expect("a window");
+        assert_eq!(w.scans as usize, want.len(), "{what}");
+        assert_eq!(w.outside as usize, all.len() - want.len(), "{what}");
+        assert!((w.start_s.unwrap() - want[0]).abs() < 1e-9, "{what}");
+        assert!(
+            (w.end_s.unwrap() - want[want.len() - 1]).abs() < 1e-9,
+            "{what}"
+        );
+        assert!(info.to_string().contains("outside --start/--end"), "{what}");
+        let empty = linemap::cli::info::info(path, &window("500", "600"));
+        match empty {
+            Ok(i) => assert!(
+                matches!(&i.build, Err(e) if e.contains("no scan lies")) && i.window.is_none(),
+                "{what}: {:?}",
+                i.build
+            ),
+            Err(e) => assert!(e.to_string().contains("no scan lies"), "{what}: {e}"),
+        }
+    }
 }
 
 /// Bad input, each a clear error naming the file: a `.db3` without its `topics` table,

@@ -8,6 +8,7 @@ mod blur;
 mod cli;
 mod cluster;
 mod damage;
+mod data_sources;
 mod em;
 mod eval;
 mod exports;

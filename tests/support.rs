@@ -25,8 +25,8 @@ pub fn shared_data_or_skip(test: &str) -> Option<PathBuf> {
     let _ = writeln!(
         std::io::stderr(),
         "SKIPPED {test}: {} holds no logs. It is the folder of real SLAM-corrected CARMEN \
-         logs beside the repository (each subfolder's SOURCE.md names its upstream; see \
-         tests/README.md); put it there to run this test.",
+         logs beside the repository; `python3 tools/get_data.py` fetches them (the sources \
+         are in tools/data_sources.tsv).",
         dir.display()
     );
     None
@@ -43,7 +43,8 @@ pub fn shared_file_or_skip(test: &str, rel: &str) -> Option<PathBuf> {
     }
     let _ = writeln!(
         std::io::stderr(),
-        "SKIPPED {test}: {} is missing (the real logs of ../shared/data; see tests/README.md)",
+        "SKIPPED {test}: {} is missing (the real logs of ../shared/data; \
+         `python3 tools/get_data.py` fetches them)",
         p.display()
     );
     None

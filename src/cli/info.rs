@@ -5,7 +5,10 @@
 //! transform edge, static or not, and its topics), and the scan topic, fixed frame,
 //! scan frame and pose source `build` would pick with the same flags, and why; when
 //! `build` would refuse the input, its error instead. A CARMEN log or point file gives
-//! its format, scan count and the scans' time range.
+//! its format, scan count and the scans' time range. With `--start`/`--end` the
+//! recording's figures stay whole and a `window` tells what `build` would keep: the
+//! scans in the window, their stamps and how many fall outside (the scans are read as
+//! `build` reads them, so this costs a full load).
 
 use std::path::{Path, PathBuf};
 
@@ -96,8 +99,42 @@ pub struct Info {
     pub transforms: Vec<EdgeInfo>,
     /// What `build` would read, or why it would refuse: `Err` holds the error text.
     pub build: std::result::Result<Pick, String>,
+    /// With `--start`/`--end`: the scans `build` would keep.
+    pub window: Option<WindowInfo>,
     /// Warnings of reading (a cut file, damaged chunks).
     pub warnings: Vec<String>,
+}
+
+/// The scans inside `--start`/`--end`, as `build` would read them.
+#[derive(Debug, Clone, Serialize)]
+pub struct WindowInfo {
+    /// Scans kept.
+    pub scans: u64,
+    /// Scans outside the window.
+    pub outside: u64,
+    /// First kept scan stamp, seconds.
+    pub start_s: Option<f64>,
+    /// Last kept scan stamp, seconds.
+    pub end_s: Option<f64>,
+}
+
+/// The scans `build` would keep from `path` under the window of `cfg`, or `None` when
+/// `cfg` has no window. A window that keeps nothing is `build`'s error.
+fn window_info(path: &Path, cfg: &IoConfig) -> Result<Option<WindowInfo>> {
+    if cfg.start.is_none() && cfg.end.is_none() {
+        return Ok(None);
+    }
+    let (_, stats) = io::load(path, cfg)?;
+    Ok(Some(WindowInfo {
+        scans: stats.scans,
+        outside: stats
+            .skipped_messages
+            .get(io::window::OUTSIDE)
+            .copied()
+            .unwrap_or(0),
+        start_s: stats.stamps_s.map(|r| r[0]),
+        end_s: stats.stamps_s.map(|r| r[1]),
+    }))
 }
 
 /// A bag's messages, the reader's stats, its files and its format in words.
@@ -176,6 +213,11 @@ pub fn info(path: &Path, cfg: &IoConfig) -> Result<Info> {
         }
         Err(e) => (Err(e.to_string()), Vec::new()),
     };
+    let (build, window) = match (build, window_info(path, cfg)) {
+        (Ok(pick), Ok(window)) => (Ok(pick), window),
+        (Ok(_), Err(e)) => (Err(e.to_string()), None),
+        (Err(e), _) => (Err(e), None),
+    };
     Ok(Info {
         input: path.display().to_string(),
         format,
@@ -187,13 +229,19 @@ pub fn info(path: &Path, cfg: &IoConfig) -> Result<Info> {
         topics,
         transforms,
         build,
+        window,
         warnings: stats.warnings,
     })
 }
 
 /// A CARMEN log or point file: loaded as `build` loads it.
 fn log_info(path: &Path, cfg: &IoConfig) -> Result<Info> {
-    let (input, stats) = io::load(path, cfg)?;
+    let whole = IoConfig {
+        start: None,
+        end: None,
+        ..cfg.clone()
+    };
+    let (input, stats) = io::load(path, &whole)?;
     let (messages, range, poses) = match &input {
         io::Input::Scans(scans) => {
             let lo = scans
@@ -234,6 +282,7 @@ fn log_info(path: &Path, cfg: &IoConfig) -> Result<Info> {
             scan_frame: None,
             poses: poses.into(),
         }),
+        window: window_info(path, cfg)?,
         warnings: stats.warnings,
     })
 }
@@ -286,6 +335,16 @@ impl std::fmt::Display for Info {
                 writeln!(f, "Poses:        {}", p.poses)?;
             }
             Err(e) => writeln!(f, "Build:        would fail: {e}")?,
+        }
+        if let Some(w) = &self.window {
+            writeln!(
+                f,
+                "Window:       {} scans, {} to {} ({} outside --start/--end)",
+                w.scans,
+                opt(w.start_s, "s"),
+                opt(w.end_s, "s"),
+                w.outside
+            )?;
         }
         for w in &self.warnings {
             writeln!(f, "Warning:      {w}")?;

@@ -14,6 +14,9 @@ use std::path::Path;
 use super::{Input, LoadStats};
 use crate::error::{Error, Result};
 
+/// The key of [`LoadStats::skipped_messages`] counting the scans outside the window.
+pub const OUTSIDE: &str = "scans outside --start/--end";
+
 /// One bound of the window.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TimeMark {
@@ -108,9 +111,7 @@ pub fn apply(
         });
     }
     if dropped > 0 {
-        stats
-            .skipped_messages
-            .insert("scans outside --start/--end".into(), dropped);
+        stats.skipped_messages.insert(OUTSIDE.into(), dropped);
     }
     // Scans, beams and valid points are those kept; the dropped readings by reason
     // stay the file's.

@@ -21,7 +21,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 repo=$(pwd)
-LINEMAP=${LINEMAP:-$repo/target/debug/linemap}
+LINEMAP=${LINEMAP:-$repo/target/release/linemap}
 case "$LINEMAP" in /*) ;; *) LINEMAP=$repo/$LINEMAP ;; esac
 export LINEMAP
 t0=$(date +%s)
