@@ -711,7 +711,12 @@ fn a_failed_build_leaves_the_old_output_set_and_no_temp_files() {
 #[test]
 fn a_failing_build_removes_the_temp_files_of_killed_runs() {
     if !Path::new("/proc/self/stat").exists() {
-        eprintln!("SKIPPED: no /proc on this machine, so owners cannot be told");
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED a_failing_build_removes_the_temp_files_of_killed_runs: no /proc on \
+             this machine, so owners cannot be told"
+        );
         return;
     }
     let dir = tempfile::tempdir().unwrap();
