@@ -1398,11 +1398,16 @@ fn write_outputs(
         .filter(|_| args.grid_png || args.filter_png)
     {
         if args.grid_png {
-            let png = encode_png(&crate::grid::render_grid(grid))?;
+            let png = encode_png(&crate::render::grid::grid_png(grid, &cfg.render))?;
             set.stage(&format!("{stem}.grid.png"), &png)?;
         }
         if let (true, Some(removed)) = (args.filter_png, out.removed.as_ref()) {
-            let png = encode_png(&crate::grid::render_filter(&out.map, removed, grid))?;
+            let png = encode_png(&crate::render::grid::filter_png(
+                &out.map,
+                removed,
+                grid,
+                &cfg.render,
+            ))?;
             set.stage(&format!("{stem}.filter.png"), &png)?;
         }
     }

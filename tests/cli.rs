@@ -579,8 +579,9 @@ fn a_far_stray_point_gives_a_map_or_a_clear_error() {
 }
 
 /// A map with far or absurdly long segments (a 5,000 km one, one at 1e300 m) gives
-/// `eval` figures in bounded time and `render` a clear error naming the map, never a
-/// panic (the samples along segments are capped, see `eval.sample_step_m`).
+/// `eval` figures in bounded time and `render` the picture of the log's building (the
+/// far segment's ends lie outside the map's core and are cut, and the legend says so),
+/// never a panic (the samples along segments are capped, see `eval.sample_step_m`).
 #[test]
 fn eval_and_render_of_far_segments_do_not_panic() {
     let dir = tempfile::tempdir().unwrap();
@@ -603,9 +604,14 @@ fn eval_and_render_of_far_segments_do_not_panic() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{name}: {err}");
-        assert!(err.contains(&format!("{name}.json")), "{name}: {err}");
-        assert!(!dir.path().join(format!("{name}.png")).exists());
+        assert_eq!(out.status.code(), Some(0), "{name}: {err}");
+        let png = image::open(dir.path().join(format!("{name}.png"))).unwrap();
+        assert!(
+            png.width() < 2000 && png.height() < 2000,
+            "{name}: the office's size, not the segment's: {} x {}",
+            png.width(),
+            png.height()
+        );
     }
 }
 

@@ -130,10 +130,39 @@ pub fn results_table(cmp: &Comparison) -> Table {
             }
         }
     }
-    Table {
+    drop_empty_columns(Table {
         header,
         right,
         rows,
+    })
+}
+
+/// `t` without the columns that hold no value in any row (only `-` or nothing: the
+/// truth columns when no dataset has truth, as on real logs).
+fn drop_empty_columns(t: Table) -> Table {
+    let keep: Vec<bool> = (0..t.header.len())
+        .map(|c| {
+            t.rows.is_empty()
+                || t.rows
+                    .iter()
+                    .any(|r| r.get(c).is_some_and(|v| !v.is_empty() && v != "-"))
+        })
+        .collect();
+    let pick = |v: Vec<String>| -> Vec<String> {
+        v.into_iter()
+            .zip(&keep)
+            .filter_map(|(x, k)| k.then_some(x))
+            .collect()
+    };
+    Table {
+        header: pick(t.header),
+        right: t
+            .right
+            .into_iter()
+            .zip(&keep)
+            .filter_map(|(x, k)| k.then_some(x))
+            .collect(),
+        rows: t.rows.into_iter().map(pick).collect(),
     }
 }
 
@@ -338,18 +367,52 @@ fn fmt_dup(f: &RunFigures) -> String {
     }
 }
 
-/// Seconds with three significant digits.
+/// Seconds in one format down a column: one decimal from 10 s, else three (to the
+/// millisecond), and `< 0.001` below a millisecond.
 fn fmt_secs(v: f64) -> String {
     if v >= 10.0 {
         format!("{v:.1}")
-    } else if v >= 0.01 {
+    } else if v >= 0.0005 {
         format!("{v:.3}")
     } else {
-        format!("{v:.2e}")
+        "< 0.001".into()
     }
 }
 
 /// Keeps a message on one table cell.
 fn md_escape(s: &str) -> String {
     s.replace('|', "\\|").replace('\n', " ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runtimes_share_one_format() {
+        assert_eq!(fmt_secs(0.027), "0.027");
+        assert_eq!(fmt_secs(0.00945), "0.009");
+        assert_eq!(fmt_secs(0.0001), "< 0.001");
+        assert_eq!(fmt_secs(9.45), "9.450");
+        assert_eq!(fmt_secs(12.34), "12.3");
+    }
+
+    /// A column of only `-` and empty cells goes; one value keeps it.
+    #[test]
+    fn columns_without_a_value_are_dropped() {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let t = Table {
+            header: s(&["dataset", "error", "coverage", "precision"]),
+            right: vec![false, true, true, true],
+            rows: vec![
+                s(&["fr079", "3.1", "-", "-"]),
+                s(&["broken", "failed: x", "", ""]),
+                s(&["office", "1.2", "-", "0.98"]),
+            ],
+        };
+        let t = drop_empty_columns(t);
+        assert_eq!(t.header, s(&["dataset", "error", "precision"]));
+        assert_eq!(t.right, [false, true, true]);
+        assert_eq!(t.rows[2], s(&["office", "1.2", "0.98"]));
+    }
 }

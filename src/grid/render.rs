@@ -1,5 +1,6 @@
 //! Pictures of the occupancy grid and of what the filter removed, one pixel per cell,
-//! north up (image row 0 is the grid's top row).
+//! north up (image row 0 is the grid's top row). `crate::render::grid` adds their
+//! scale bar and key.
 
 use image::{Rgb, RgbImage};
 
@@ -8,11 +9,11 @@ use crate::geom::Point2;
 use crate::point_map::PointMap;
 
 /// Grey of cells no beam touched.
-const UNKNOWN: Rgb<u8> = Rgb([200, 200, 215]);
+pub const UNKNOWN: Rgb<u8> = Rgb([200, 200, 215]);
 /// Kept points.
-const KEPT: Rgb<u8> = Rgb([70, 70, 70]);
+pub const KEPT: Rgb<u8> = Rgb([70, 70, 70]);
 /// Removed (dynamic) points.
-const REMOVED: Rgb<u8> = Rgb([230, 20, 20]);
+pub const REMOVED: Rgb<u8> = Rgb([230, 20, 20]);
 
 /// Renders the grid in grey levels: white = never hit, black = occupied (hit ratio at or
 /// above `occupied_ratio`), grey in between; light blue-grey = unknown.

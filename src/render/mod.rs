@@ -1,5 +1,7 @@
-//! PNG rendering of a line map over its points, with a legend and a scale bar, and the
-//! small raster toolkit it draws with (font text, anti-aliased lines, rectangles).
+//! PNG rendering of a line map over its points, with a legend and a scale bar; the
+//! grid's and the filter's pictures with their key ([`grid`]); the legend box
+//! ([`legend`]) and the small raster toolkit they draw with ([`raster`]: font text,
+//! anti-aliased lines, rectangles).
 //!
 //! Parameters ([`RenderConfig`]): scale `metres_per_pixel` (default 0.05),
 //! `margin_px` (default 20), `line_width_px` (default 2, accepted 0.5-8), `max_pixels`
@@ -8,11 +10,13 @@
 //!
 //! Algorithm:
 //!
-//! 1. Extent: `region` when given, else the bounding box of the finite points and all
-//!    segment end points; the image is that box at `metres_per_pixel` plus `margin_px`
-//!    on every side, and a strip below for the scale bar and the legend (sized in image
-//!    pixels from `text_px`). Images above `max_pixels` are refused with
-//!    [`Error::Limit`] before anything is allocated.
+//! 1. Extent: `region` when given, else the map's [`robust_extent`]: the bounding box
+//!    of the points and segment ends in the map's core, so that a few stray points far
+//!    away do not shrink the building (what it leaves out is counted in the legend). The
+//!    image is that box at `metres_per_pixel` plus `margin_px` on every side, and a
+//!    strip below for the scale bar and the legend (sized in image pixels from
+//!    `text_px`). Images above `max_pixels` are refused with [`Error::Limit`] before
+//!    anything is allocated. Only what lies inside the box is drawn.
 //! 2. Points: every point increments a counter in one flat `u32` buffer (no per-point
 //!    allocation; 1.7 M points take milliseconds); hit pixels are light grey, a little
 //!    darker where many points fall.
@@ -23,26 +27,30 @@
 //!    for width 1, but for any width), blended over what is below.
 //! 4. Scale bar (bottom left): the length among 1-2-5 steps closest (in log) to a fifth
 //!    of the image width, with end and middle ticks and its length as a label.
-//! 5. Legend (bottom right, [`Legend`]): method, segment count and total length, the
+//! 5. Legend (bottom right, [`Legend`]): for a region, the box; method, segment count
+//!    and total length, the key of the colours (a stroke per wall direction), the
 //!    per-point error (mean, share within the cut-off) when known, the scale bar's
-//!    length.
+//!    length, and what lies outside the picture. A region's figures are the region's
+//!    ([`Legend::in_region`]).
 //!
 //! Text is DejaVu Sans (bundled by the `dejavu` crate, so no system font is needed),
-//! rasterised by `ab_glyph` at `text_px` image pixels whatever the map's scale; each
-//! glyph's antialiased coverage is blended over the image.
+//! rasterised by `ab_glyph` at `text_px` image pixels whatever the map's scale.
 //!
 //! World y points up in the image: [`Frame::pixel_from_world`] flips y.
 
-use std::sync::OnceLock;
+pub mod grid;
+pub mod legend;
+pub mod raster;
 
-use ab_glyph::{Font, FontRef, Glyph, GlyphId, PxScale, ScaleFont, point};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::geom::Point2;
+use crate::geom::{Point2, segment_in_box};
 use crate::point_map::PointMap;
-use crate::report::{ErrorStats, ReportConfig};
 use crate::segment::Segment;
+pub use legend::{Legend, Row, direction_colour};
+use legend::{draw_legend, legend_box, legend_height};
+pub use raster::{draw_line, draw_text_px, fill_rect, text_size};
 
 /// Parameters of the PNG rendering.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -227,13 +235,129 @@ pub fn extent(map: &PointMap, segments: &[Segment]) -> Option<(Point2, Point2)> 
     (lo.x <= hi.x).then_some((lo, hi))
 }
 
+/// What the picture of a whole map leaves out ([`robust_extent`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Cut {
+    /// Points outside the picture.
+    pub points: u64,
+    /// Segments with an end outside the picture (drawn cut at its edge, or not at all).
+    pub segments: usize,
+}
+
+/// Below this many points every point counts: too few to tell strays from the map.
+const ROBUST_MIN_POINTS: usize = 1000;
+/// The share of points at each side of each axis that may lie beyond the core box.
+const ROBUST_TAIL: f64 = 0.001;
+/// Bins of the histograms the core box is read from.
+const ROBUST_BINS: usize = 4096;
+
+/// The box a picture of the whole map shows: [`extent`] of what lies in the map's core,
+/// so that a few stray points far away (a reflection, a beam through a window) do not
+/// shrink the building to a corner of a mostly empty image. The core: per axis, the
+/// range holding all but [`ROBUST_TAIL`] of the points at each end (read from a
+/// histogram of [`ROBUST_BINS`] bins, so no copy of the points is made), widened on every
+/// side by a tenth of its larger side plus 1 m. Points and segment ends inside the core
+/// give the box; what lies outside is counted in the [`Cut`] (and named in the legend).
+/// With fewer than [`ROBUST_MIN_POINTS`] points, or nothing outside, this is [`extent`].
+pub fn robust_extent(map: &PointMap, segments: &[Segment]) -> Option<(Point2, Point2, Cut)> {
+    let (lo, hi) = extent(map, segments)?;
+    let finite = || {
+        map.points
+            .iter()
+            .filter(|p| p.x.is_finite() && p.y.is_finite())
+    };
+    let n = finite().count();
+    if n < ROBUST_MIN_POINTS {
+        return Some((lo, hi, Cut::default()));
+    }
+    let core_axis = |coord: fn(&Point2) -> f64, lo: f64, hi: f64| -> (f64, f64) {
+        let w = (hi - lo) / ROBUST_BINS as f64;
+        if !(w > 0.0 && w.is_finite()) {
+            return (lo, hi);
+        }
+        let mut bins = vec![0u64; ROBUST_BINS];
+        for p in finite() {
+            let k = ((coord(p) - lo) / w) as usize;
+            bins[k.min(ROBUST_BINS - 1)] += 1;
+        }
+        let tail = (ROBUST_TAIL * n as f64) as u64;
+        let first = edge_bin(bins.iter(), tail);
+        let last = ROBUST_BINS - 1 - edge_bin(bins.iter().rev(), tail);
+        (lo + first as f64 * w, lo + (last + 1) as f64 * w)
+    };
+    let (x0, x1) = core_axis(|p| p.x, lo.x, hi.x);
+    let (y0, y1) = core_axis(|p| p.y, lo.y, hi.y);
+    let pad = 0.1 * (x1 - x0).max(y1 - y0) + 1.0;
+    let core = [x0 - pad, y0 - pad, x1 + pad, y1 + pad];
+    let inside = |p: &Point2| p.x >= core[0] && p.x <= core[2] && p.y >= core[1] && p.y <= core[3];
+    let kept = PointMap {
+        points: finite().filter(|p| inside(p)).copied().collect(),
+        scans: Vec::new(),
+    };
+    let ends: Vec<Segment> = segments
+        .iter()
+        .filter(|s| inside(&s.start) && inside(&s.end))
+        .cloned()
+        .collect();
+    let (klo, khi) = extent(&kept, &ends).unwrap_or((lo, hi));
+    let cut = Cut {
+        points: (n - kept.points.len()) as u64,
+        segments: segments.len() - ends.len(),
+    };
+    Some((klo, khi, cut))
+}
+
+/// The first bin (in the order of `bins`) where the count passes `tail`.
+fn edge_bin<'a>(bins: impl Iterator<Item = &'a u64>, tail: u64) -> usize {
+    let mut sum = 0;
+    for (k, &c) in bins.enumerate() {
+        sum += c;
+        if sum > tail {
+            return k;
+        }
+    }
+    0
+}
+
 /// Renders points in light grey and segments in colour, with a scale bar and a legend
 /// of the segments' count and length ([`Legend::of`]).
 pub fn render(map: &PointMap, segments: &[Segment], cfg: &RenderConfig) -> Result<image::RgbImage> {
     render_with_legend(map, segments, cfg, &Legend::of(segments))
 }
 
-/// [`render`] with the given legend (drawn when `cfg.legend`).
+/// The rows of a map's legend box: the region when the picture is a crop, the legend's
+/// lines with the key of the segments' colours after the segment count (when there are
+/// segments), and what the picture leaves out.
+pub(crate) fn map_rows(
+    legend: &Legend,
+    region: Option<[f64; 4]>,
+    cut: Cut,
+    scale_bar_m: Option<f64>,
+) -> Vec<Row> {
+    let mut rows = Vec::new();
+    if let Some([x0, y0, x1, y1]) = region {
+        rows.push(Row::Text(format!("region: {x0}, {y0} to {x1}, {y1} m")));
+    }
+    for line in legend.lines(scale_bar_m) {
+        let segments_line = line.starts_with("segments:");
+        rows.push(Row::Text(line));
+        if segments_line && legend.segments > 0 {
+            rows.push(Row::Directions);
+        }
+    }
+    if cut != Cut::default() {
+        rows.push(Row::Text(format!(
+            "not drawn, far outside: {} points, {} segments",
+            cut.points, cut.segments
+        )));
+    }
+    rows
+}
+
+/// [`render`] with the given legend (drawn when `cfg.legend`). With `cfg.region` the
+/// picture shows that box and the legend gives the box's figures
+/// ([`Legend::in_region`]); without, the map's [`robust_extent`]. Points and segments are
+/// drawn only inside the box shown (segments cut at its edge).
 pub fn render_with_legend(
     map: &PointMap,
     segments: &[Segment],
@@ -241,26 +365,84 @@ pub fn render_with_legend(
     legend: &Legend,
 ) -> Result<image::RgbImage> {
     cfg.validate()?;
-    let (lo, hi) = match cfg.region {
-        Some([x0, y0, x1, y1]) => (Point2::new(x0, y0), Point2::new(x1, y1)),
-        None => extent(map, segments).unwrap_or((Point2::origin(), Point2::origin())),
+    let (view, cut) = match cfg.region {
+        Some(r) => (r, Cut::default()),
+        None => {
+            let (lo, hi, cut) = robust_extent(map, segments).unwrap_or((
+                Point2::origin(),
+                Point2::origin(),
+                Cut::default(),
+            ));
+            ([lo.x, lo.y, hi.x, hi.y], cut)
+        }
+    };
+    let legend = match cfg.region {
+        Some(r) => legend.in_region(r, &map.points, segments),
+        None => legend.clone(),
     };
     // The strip below the map holds the scale bar (bottom left) and the legend (bottom
     // right); both are sized in image pixels, whatever the map's scale.
     let text_px = cfg.text_px;
     let bar_strip = SCALE_STRIP_PX.max(text_px.ceil() as u32 + 10);
-    let legend_lines = legend.lines(cfg.scale_bar.then_some(1.0)).len();
+    let rows = map_rows(&legend, cfg.region, cut, cfg.scale_bar.then_some(1.0)).len();
     let strip = match (cfg.legend, cfg.scale_bar) {
-        (true, _) => bar_strip.max(legend_height(legend_lines, text_px).ceil() as u32 + 8),
+        (true, _) => bar_strip.max(legend_height(rows, text_px).ceil() as u32 + 8),
         (false, true) => bar_strip,
         (false, false) => 0,
     };
+    let (lo, hi) = (Point2::new(view[0], view[1]), Point2::new(view[2], view[3]));
     let frame = Frame::fit(lo, hi, strip, cfg)?;
-    let (w, h) = (frame.width as usize, frame.height as usize);
+    let mut img = draw_points(&map.points, &frame, &view);
 
-    // Points: hit counts in one flat buffer, then shaded.
+    // Segments, coloured by orientation: parallel walls share a colour, walls at right
+    // angles get opposite ones, so a skewed duplicate or a kink stands out.
+    for s in segments {
+        let Some((t0, t1)) = segment_in_box(s.start, s.end, &view).filter(|(a, b)| a < b) else {
+            continue;
+        };
+        let d = s.end - s.start;
+        let a = frame.pixel_from_world(&(s.start + d * t0));
+        let b = frame.pixel_from_world(&(s.start + d * t1));
+        draw_line(
+            &mut img,
+            a,
+            b,
+            cfg.line_width_px,
+            orientation_colour(s.line.alpha_rad),
+        );
+    }
+
+    // The strip is cleared of what ran into it (a segment's round cap).
+    let strip_top = f64::from(frame.height - strip);
+    fill_rect(
+        &mut img,
+        0.0,
+        strip_top,
+        f64::from(frame.width),
+        f64::from(strip),
+        [255; 3],
+    );
+    let bar_m = scale_bar_length(f64::from(frame.width) * frame.metres_per_pixel / 5.0);
+    if cfg.scale_bar {
+        draw_scale_bar(&mut img, &frame, bar_m, text_px);
+    }
+    if cfg.legend {
+        let rows = map_rows(&legend, cfg.region, cut, cfg.scale_bar.then_some(bar_m));
+        let rect = legend_box(frame.width, frame.height, &rows, text_px);
+        draw_legend(&mut img, rect, &rows, text_px);
+    }
+    Ok(img)
+}
+
+/// The points inside the world box `view`, light grey on white in `frame`, a little
+/// darker where many fall: hit counts in one flat buffer, then shaded.
+fn draw_points(points: &[Point2], frame: &Frame, view: &[f64; 4]) -> image::RgbImage {
+    let (w, h) = (frame.width as usize, frame.height as usize);
     let mut counts = vec![0u32; w * h];
-    for p in &map.points {
+    for p in points {
+        if !(p.x >= view[0] && p.x <= view[2] && p.y >= view[1] && p.y <= view[3]) {
+            continue;
+        }
         let (px, py) = frame.pixel_from_world(p);
         if px >= 0.0 && py >= 0.0 && px < w as f64 && py < h as f64 {
             let k = py as usize * w + px as usize;
@@ -276,44 +458,8 @@ pub fn render_with_legend(
             buf[3 * k..3 * k + 3].copy_from_slice(&[g, g, g]);
         }
     }
-    drop(counts);
-    let mut img = image::RgbImage::from_raw(frame.width, frame.height, buf)
-        .expect("buffer sized width * height * 3");
-
-    // Segments, coloured by orientation: parallel walls share a colour, walls at right
-    // angles get opposite ones, so a skewed duplicate or a kink stands out.
-    for s in segments {
-        let a = frame.pixel_from_world(&s.start);
-        let b = frame.pixel_from_world(&s.end);
-        draw_line(
-            &mut img,
-            a,
-            b,
-            cfg.line_width_px,
-            orientation_colour(s.line.alpha_rad),
-        );
-    }
-
-    // The strip is cleared of what a region left outside itself (segments running on).
-    let strip_top = f64::from(frame.height - strip);
-    fill_rect(
-        &mut img,
-        0.0,
-        strip_top,
-        f64::from(frame.width),
-        f64::from(strip),
-        [255; 3],
-    );
-    let bar_m = scale_bar_length(f64::from(frame.width) * frame.metres_per_pixel / 5.0);
-    if cfg.scale_bar {
-        draw_scale_bar(&mut img, &frame, bar_m, text_px);
-    }
-    if cfg.legend {
-        let lines = legend.lines(cfg.scale_bar.then_some(bar_m));
-        let rect = legend_box(frame.width, frame.height, &lines, text_px);
-        draw_legend(&mut img, rect, &lines, text_px);
-    }
-    Ok(img)
+    image::RgbImage::from_raw(frame.width, frame.height, buf)
+        .expect("buffer sized width * height * 3")
 }
 
 /// The scale-bar length: among 1-2-5 steps, the one closest in log to `target_m`.
@@ -335,7 +481,7 @@ pub fn scale_bar_length(target_m: f64) -> f64 {
 }
 
 /// Formats a length for the scale-bar label: `"5 m"`, `"0.5 m"`, `"20 m"`.
-fn length_label(m: f64) -> String {
+pub(crate) fn length_label(m: f64) -> String {
     if m >= 1.0 {
         format!("{} m", m.round() as u64)
     } else {
@@ -345,7 +491,7 @@ fn length_label(m: f64) -> String {
 }
 
 /// Draws a scale bar of `len_m` metres at the bottom left, labelled at `px` pixels.
-fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame, len_m: f64, px: f64) {
+pub(crate) fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame, len_m: f64, px: f64) {
     let len_px = (len_m / frame.metres_per_pixel).round();
     let x0 = frame.margin_px.max(4.0);
     let y = f64::from(frame.height) - 8.0;
@@ -361,255 +507,9 @@ fn draw_scale_bar(img: &mut image::RgbImage, frame: &Frame, len_m: f64, px: f64)
     draw_text_px(img, x0 + len_px + 6.0, top, &length_label(len_m), px, black);
 }
 
-/// Fills the axis-aligned pixel rectangle at `(x, y)` of size `w` x `h` (clipped).
-pub fn fill_rect(img: &mut image::RgbImage, x: f64, y: f64, w: f64, h: f64, c: [u8; 3]) {
-    let (iw, ih) = (i64::from(img.width()), i64::from(img.height()));
-    let x0 = (x.floor() as i64).clamp(0, iw);
-    let y0 = (y.floor() as i64).clamp(0, ih);
-    let x1 = ((x + w).ceil() as i64).clamp(0, iw);
-    let y1 = ((y + h).ceil() as i64).clamp(0, ih);
-    for j in y0..y1 {
-        for i in x0..x1 {
-            img.put_pixel(i as u32, j as u32, image::Rgb(c));
-        }
-    }
-}
-
-/// Blends colour `c` with coverage `a` in `[0, 1]` over pixel `(i, j)`, when inside.
-#[inline]
-fn blend(img: &mut image::RgbImage, i: i64, j: i64, c: [u8; 3], a: f64) {
-    if i < 0 || j < 0 || i >= i64::from(img.width()) || j >= i64::from(img.height()) || a <= 0.0 {
-        return;
-    }
-    let p = img.get_pixel_mut(i as u32, j as u32);
-    for (v, &ck) in p.0.iter_mut().zip(&c) {
-        let b = f64::from(*v) * (1.0 - a) + f64::from(ck) * a;
-        *v = b.round().clamp(0.0, 255.0) as u8;
-    }
-}
-
-/// Draws an anti-aliased line of `width` pixels from `a` to `b` (continuous pixel
-/// coordinates) with round caps. Each pixel near the line is visited once; its coverage
-/// is `clamp(width/2 + 0.5 - d, 0, 1)` for the distance `d` of its centre to the
-/// segment. Non-finite coordinates draw nothing.
-pub fn draw_line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), width: f64, c: [u8; 3]) {
-    if !(a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite()) {
-        return;
-    }
-    let hw = width / 2.0;
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    // Iterate the major axis; `steep` swaps x and y.
-    let steep = dy.abs() > dx.abs();
-    let (a, b) = if steep {
-        ((a.1, a.0), (b.1, b.0))
-    } else {
-        (a, b)
-    };
-    let (a, b) = if a.0 <= b.0 { (a, b) } else { (b, a) };
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    let len2 = dx * dx + dy * dy;
-    let slope = if dx > 0.0 { dy / dx } else { 0.0 };
-    // Half the vertical extent of the capsule in a column, plus a pixel.
-    let ext = hw * (1.0 + slope * slope).sqrt() + hw + 1.5;
-    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
-    let (lim_major, lim_minor) = if steep { (h, w) } else { (w, h) };
-    let i0 = (a.0 - hw - 1.0).floor().max(0.0) as i64;
-    let i1 = (b.0 + hw + 1.0).ceil().min(lim_major) as i64;
-    for i in i0..i1 {
-        let xc = i as f64 + 0.5;
-        let yl = a.1 + (xc.clamp(a.0, b.0) - a.0) * slope;
-        let j0 = (yl - ext).floor().max(0.0) as i64;
-        let j1 = (yl + ext).ceil().min(lim_minor) as i64;
-        for j in j0..j1 {
-            let yc = j as f64 + 0.5;
-            let t = if len2 > 0.0 {
-                (((xc - a.0) * dx + (yc - a.1) * dy) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let (qx, qy) = (a.0 + t * dx - xc, a.1 + t * dy - yc);
-            let d = (qx * qx + qy * qy).sqrt();
-            let cov = (hw + 0.5 - d).clamp(0.0, 1.0);
-            if steep {
-                blend(img, j, i, c, cov);
-            } else {
-                blend(img, i, j, c, cov);
-            }
-        }
-    }
-}
-
-/// The bundled font: DejaVu Sans (from the `dejavu` crate, DejaVu font licence), parsed
-/// once. `None` only if the bundled bytes failed to parse (then text draws nothing).
-fn font() -> Option<&'static FontRef<'static>> {
-    static FONT: OnceLock<Option<FontRef<'static>>> = OnceLock::new();
-    FONT.get_or_init(|| FontRef::try_from_slice(dejavu::sans::regular()).ok())
-        .as_ref()
-}
-
-/// Lays out `text` on one line at `px` pixels (ascent minus descent), its top-left
-/// corner at `(x, y)`: the positioned glyphs and the pen's end x.
-fn layout(f: &FontRef<'static>, x: f64, y: f64, text: &str, px: f64) -> (Vec<Glyph>, f64) {
-    let scale = PxScale::from(px as f32);
-    let sf = f.as_scaled(scale);
-    let (mut pen, base) = (x as f32, y as f32 + sf.ascent());
-    let mut prev: Option<GlyphId> = None;
-    let mut glyphs = Vec::with_capacity(text.len());
-    for ch in text.chars() {
-        let id = sf.glyph_id(ch);
-        if let Some(p) = prev {
-            pen += sf.kern(p, id);
-        }
-        glyphs.push(id.with_scale_and_position(scale, point(pen, base)));
-        pen += sf.h_advance(id);
-        prev = Some(id);
-    }
-    (glyphs, f64::from(pen))
-}
-
-/// Width and height of `text` drawn at `px` pixels: the advance width and the line
-/// height (ascent minus descent, which is `px`), pixels.
-pub fn text_size(text: &str, px: f64) -> (f64, f64) {
-    match font() {
-        Some(f) => (layout(f, 0.0, 0.0, text, px).1, px),
-        None => (0.0, px),
-    }
-}
-
-/// Draws `text` in DejaVu Sans at `px` pixels (ascent minus descent, fixed in image
-/// pixels whatever the map's scale) with its line's top-left corner at `(x, y)`; each
-/// glyph's antialiased coverage is blended over the image (clipped at the border).
-pub fn draw_text_px(img: &mut image::RgbImage, x: f64, y: f64, text: &str, px: f64, c: [u8; 3]) {
-    let Some(f) = font() else { return };
-    if !(x.is_finite() && y.is_finite() && px.is_finite() && px > 0.0) {
-        return;
-    }
-    for g in layout(f, x, y, text, px).0 {
-        if let Some(o) = f.outline_glyph(g) {
-            let b = o.px_bounds();
-            let (bx, by) = (b.min.x as i64, b.min.y as i64);
-            o.draw(|gx, gy, cov| {
-                let a = f64::from(cov).min(1.0);
-                blend(img, bx + i64::from(gx), by + i64::from(gy), c, a);
-            });
-        }
-    }
-}
-
-/// What the legend box of a map PNG says (its scale-bar line is added by the renderer).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Legend {
-    /// The extraction method that made the map, when known.
-    pub method: Option<String>,
-    /// Number of segments.
-    pub segments: usize,
-    /// Total segment length, metres.
-    pub total_length_m: f64,
-    /// Sack & Burgard's per-point error of the map against the drawn points, when
-    /// known.
-    pub error: Option<ErrorStats>,
-}
-
-impl Legend {
-    /// The legend of `segments` alone: count and length, no method or error.
-    pub fn of(segments: &[Segment]) -> Legend {
-        Legend {
-            method: None,
-            segments: segments.len(),
-            // `abs`: the sum of no lengths is -0.0, shown as "-0.0 m".
-            total_length_m: crate::segment::total_length(segments).abs(),
-            error: None,
-        }
-    }
-
-    /// The legend of `segments` made by `method`, with the per-point error measured
-    /// against `points` under `report` (as `linemap build` measures it).
-    pub fn measured(
-        method: Option<&str>,
-        segments: &[Segment],
-        points: &[Point2],
-        report: &ReportConfig,
-    ) -> Legend {
-        Legend {
-            method: method.map(str::to_string),
-            error: Some(crate::report::evaluate(points, segments, report)),
-            ..Legend::of(segments)
-        }
-    }
-
-    /// The legend's lines, the scale bar's length last when there is one.
-    pub fn lines(&self, scale_bar_m: Option<f64>) -> Vec<String> {
-        let mut lines = Vec::new();
-        if let Some(m) = &self.method {
-            lines.push(format!("method: {m}"));
-        }
-        lines.push(format!(
-            "segments: {} ({:.1} m)",
-            self.segments, self.total_length_m
-        ));
-        if let Some(e) = self.error.as_ref().filter(|e| e.points > 0) {
-            // In centimetres, as the summary line says it.
-            lines.push(format!(
-                "error: mean {:.2} cm, {} within {}",
-                e.mean_m * 100.0,
-                crate::report::percent(e.fraction_within),
-                length_label(e.max_distance_m)
-            ));
-        }
-        if let Some(m) = scale_bar_m {
-            lines.push(format!("scale bar: {}", length_label(m)));
-        }
-        lines
-    }
-}
-
-/// Padding inside the legend box, in units of the text size.
-const LEGEND_PAD: f64 = 0.5;
-/// Line spacing of the legend, in units of the text size.
-const LEGEND_LEADING: f64 = 1.2;
-
-/// Height of the legend box of `n` lines at `px` pixels, pixels.
-fn legend_height(n: usize, px: f64) -> f64 {
-    (2.0 * LEGEND_PAD + LEGEND_LEADING * n as f64) * px
-}
-
-/// The legend box `(x, y, width, height)` of `lines` in the bottom-right corner of a
-/// `width` x `height` image, pixels (in the strip below the map, see [`render`]).
-pub(crate) fn legend_box(width: u32, height: u32, lines: &[String], px: f64) -> [f64; 4] {
-    let text_w = lines.iter().map(|l| text_size(l, px).0).fold(0.0, f64::max);
-    let (w, h) = (
-        (text_w + 2.0 * LEGEND_PAD * px).ceil(),
-        legend_height(lines.len(), px).ceil(),
-    );
-    let gap = 4.0;
-    [
-        (f64::from(width) - w - gap).max(0.0),
-        (f64::from(height) - h - gap).max(0.0),
-        w,
-        h,
-    ]
-}
-
-/// Draws the legend box: a white box with a grey border and the lines in black.
-fn draw_legend(img: &mut image::RgbImage, rect: [f64; 4], lines: &[String], px: f64) {
-    let [x, y, w, h] = rect;
-    let grey = [120, 120, 120];
-    fill_rect(img, x, y, w, h, grey);
-    fill_rect(img, x + 1.0, y + 1.0, w - 2.0, h - 2.0, [255, 255, 255]);
-    for (k, l) in lines.iter().enumerate() {
-        let ty = y + LEGEND_PAD * px + LEGEND_LEADING * px * k as f64 + 0.1 * px;
-        draw_text_px(
-            img,
-            (x + LEGEND_PAD * px).round(),
-            ty.round(),
-            l,
-            px,
-            [0, 0, 0],
-        );
-    }
-}
 #[cfg(test)]
 mod tests {
+    use super::legend::{LEGEND_LEADING, LEGEND_PAD};
     use super::*;
     use crate::segment::segment_between;
 
@@ -730,10 +630,9 @@ mod tests {
         let mut heights = Vec::new();
         for w in [10.0, 240.0] {
             let img = render_with_legend(&box_map(w, 6.0), &[], &cfg, &legend).unwrap();
-            let lines = legend.lines(Some(scale_bar_length(
-                f64::from(img.width()) * cfg.metres_per_pixel / 5.0,
-            )));
-            let rect = legend_box(img.width(), img.height(), &lines, cfg.text_px);
+            let bar = scale_bar_length(f64::from(img.width()) * cfg.metres_per_pixel / 5.0);
+            let rows = map_rows(&legend, None, Cut::default(), Some(bar));
+            let rect = legend_box(img.width(), img.height(), &rows, cfg.text_px);
             // The first line only: the box's top padding plus one line.
             let first = [
                 rect[0],
@@ -762,8 +661,8 @@ mod tests {
             ..RenderConfig::default()
         };
         let img = render(&map, &[], &on).unwrap();
-        let lines = Legend::of(&[]).lines(None);
-        let rect = legend_box(img.width(), img.height(), &lines, on.text_px);
+        let rows = map_rows(&Legend::of(&[]), None, Cut::default(), None);
+        let rect = legend_box(img.width(), img.height(), &rows, on.text_px);
         let [x, y, w, h] = rect.map(|v| v as u32);
         let inside = (y..y + h)
             .flat_map(|j| (x..x + w).map(move |i| (i, j)))
@@ -778,56 +677,77 @@ mod tests {
         assert_eq!(img.pixels().filter(|p| is_dark(p)).count(), 0);
     }
 
+    /// Three points 500 m away from a 10 m x 6 m building of 10,400 points: the picture shows the
+    /// building and the legend counts the three; without them the picture is as wide.
     #[test]
-    fn lowercase_letters_and_digits_render() {
-        let blank = |ch: char| {
-            let mut img = image::RgbImage::from_pixel(30, 30, image::Rgb([255, 255, 255]));
-            draw_text_px(&mut img, 4.0, 4.0, &ch.to_string(), 20.0, [0, 0, 0]);
-            img
-        };
-        for ch in ('a'..='z').chain('0'..='9') {
-            let img = blank(ch);
-            let dark = img.pixels().filter(|p| p.0[0] < 128).count();
-            assert!(dark >= 4, "{ch:?} draws {dark} dark pixels");
-            // Antialiased: some pixels only partly covered.
-            assert!(img.pixels().any(|p| p.0[0] > 0 && p.0[0] < 255), "{ch:?}");
-            if ch.is_ascii_lowercase() {
-                assert_ne!(img, blank(ch.to_ascii_uppercase()), "{ch:?} is its capital");
-            }
+    fn stray_far_points_do_not_shrink_the_building() {
+        let mut map = box_map(10.0, 6.0);
+        for _ in 0..12 {
+            map.points.extend(box_map(10.0, 6.0).points);
         }
-        // Wider text is wider; the height is the size asked for.
-        let (w1, h1) = text_size("10 m", 14.0);
-        let (w2, h2) = text_size("100 m", 14.0);
-        assert!(w2 > w1 && w1 > 14.0, "{w1} {w2}");
-        assert_eq!((h1, h2), (14.0, 14.0));
+        let cfg = RenderConfig::default();
+        let plain = render(&map, &[], &cfg).unwrap();
+        let (_, _, cut) = robust_extent(&map, &[]).unwrap();
+        assert_eq!(cut, Cut::default());
+        map.points.extend([Point2::new(500.0, 500.0); 3]);
+        let img = render(&map, &[], &cfg).unwrap();
+        // As wide; taller by at most the legend's extra row.
+        assert_eq!(img.width(), plain.width());
+        let row = (LEGEND_LEADING * cfg.text_px).ceil() as u32 + 1;
+        assert!(
+            img.height() <= plain.height() + row,
+            "{:?}",
+            img.dimensions()
+        );
+        let (lo, hi, cut) = robust_extent(&map, &[]).unwrap();
+        assert_eq!((cut.points, cut.segments), (3, 0), "{lo:?} {hi:?}");
+        let rows = map_rows(&Legend::of(&[]), None, cut, None);
+        assert_eq!(
+            rows.last(),
+            Some(&Row::Text(
+                "not drawn, far outside: 3 points, 0 segments".into()
+            ))
+        );
+        // Under a thousand points every point counts.
+        let few = PointMap {
+            points: vec![Point2::new(0.0, 0.0), Point2::new(500.0, 500.0)],
+            scans: vec![],
+        };
+        assert_eq!(robust_extent(&few, &[]).unwrap().2, Cut::default());
     }
 
+    /// A region crop draws the segments with a part inside the box, cut at its edge, and
+    /// its legend counts exactly those.
     #[test]
-    fn legend_lines_say_what_is_known() {
-        let e = ErrorStats {
-            points: 100,
-            points_within: 97,
-            fraction_within: 0.97,
-            mean_m: 0.0123,
-            max_distance_m: 1.0,
-            ..ErrorStats::default()
+    fn a_region_legend_counts_the_segments_drawn() {
+        let segs = vec![
+            segment_between(Point2::new(0.0, 0.0), Point2::new(10.0, 0.0)),
+            segment_between(Point2::new(2.0, -3.0), Point2::new(2.0, 3.0)),
+            segment_between(Point2::new(20.0, 0.0), Point2::new(23.0, 3.0)),
+        ];
+        let cfg = RenderConfig {
+            region: Some([0.0, -2.0, 8.0, 2.0]),
+            ..RenderConfig::default()
         };
-        let l = Legend {
-            method: Some("em".into()),
-            segments: 3,
-            total_length_m: 12.34,
-            error: Some(e),
+        let img = render(&PointMap::default(), &segs, &cfg).unwrap();
+        let shown = Legend::of(&segs).in_region([0.0, -2.0, 8.0, 2.0], &[], &segs);
+        // The map part of the image, above the strip.
+        let (lo, hi) = (Point2::new(0.0, -2.0), Point2::new(8.0, 2.0));
+        let frame = Frame::fit(lo, hi, 0, &cfg).unwrap();
+        let has = |c: [u8; 3], rows: std::ops::Range<u32>| {
+            rows.into_iter()
+                .any(|j| (0..img.width()).any(|i| img.get_pixel(i, j).0 == c))
         };
-        assert_eq!(
-            l.lines(Some(5.0)),
-            [
-                "method: em",
-                "segments: 3 (12.3 m)",
-                "error: mean 1.23 cm, 97.0 % within 1 m",
-                "scale bar: 5 m",
-            ]
-        );
-        assert_eq!(Legend::of(&[]).lines(None), ["segments: 0 (0.0 m)"]);
+        let drawn = segs
+            .iter()
+            .filter(|s| has(orientation_colour(s.line.alpha_rad), 0..frame.height))
+            .count();
+        assert_eq!(shown.segments, 2);
+        assert_eq!(drawn, shown.segments);
+        assert!((shown.total_length_m - 12.0).abs() < 1e-9, "{shown:?}");
+        // The vertical wall is cut at the box: nothing of it in the margin above y = 2 m.
+        let top = frame.pixel_from_world(&Point2::new(2.0, 2.0)).1 as u32;
+        assert!(!has(orientation_colour(segs[1].line.alpha_rad), 0..top - 2));
     }
 
     #[test]
