@@ -119,6 +119,11 @@ pub struct DriftArgs {
     /// Seed of the drift.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The drift model: `scale` (increments scaled by 1 + N(0, --scale-sigma), rotations
+    /// biased by --rotation-bias) or `slip` (wheel-slip bursts and a heading bias that
+    /// changes sign; the two options below do not apply).
+    #[arg(long, value_enum, default_value_t = crate::register::DriftModel::Scale)]
+    pub model: crate::register::DriftModel,
     /// Standard deviation of the increments' scale error.
     #[arg(long, default_value_t = 0.03)]
     pub scale_sigma: f64,
@@ -717,7 +722,12 @@ fn drift(args: DriftArgs) -> Result<()> {
         }
     }
     let scans = log_scans(&args.log, &BagArgs::default())?;
-    let drifted = crate::register::drift(&scans, args.seed, args.scale_sigma, args.rotation_bias);
+    let drifted = match args.model {
+        crate::register::DriftModel::Scale => {
+            crate::register::drift(&scans, args.seed, args.scale_sigma, args.rotation_bias)
+        }
+        crate::register::DriftModel::Slip => crate::register::drift_slip(&scans, args.seed),
+    };
     let is_mcap = args.output.extension().is_some_and(|e| e == "mcap");
     let bytes = if is_mcap {
         crate::io::ros2::write_bag(&drifted, &crate::io::ros2::BagOptions::default())?

@@ -139,7 +139,7 @@ pub fn run_input(input: Input, load_stats: LoadStats, cfg: &Config) -> Result<Ou
 /// [`run_input`], telling `on_stage` as each stage ends.
 pub fn run_input_observed(
     input: Input,
-    load_stats: LoadStats,
+    mut load_stats: LoadStats,
     cfg: &Config,
     on_stage: StageObserver,
 ) -> Result<Output> {
@@ -150,6 +150,10 @@ pub fn run_input_observed(
     // Registration of odometry-only poses (scan-to-map ICP), before everything else.
     let (input, register, registered) = match (input, cfg.register.method) {
         (Input::Scans(mut scans), Some(method)) => {
+            // The logged poses as odometry: none, or never moving, is an error; a jump
+            // is taken as a reset, with a warning naming the scan (`register::odometry`).
+            let warnings = crate::register::check_odometry(&mut scans)?;
+            load_stats.warnings.extend(warnings);
             let stats = match method {
                 crate::register::Register::Icp => crate::register::icp(&mut scans, &cfg.register),
                 crate::register::Register::Fastslam => {

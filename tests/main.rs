@@ -21,6 +21,7 @@ mod layout;
 mod pipeline;
 mod properties;
 mod register;
+mod register_unseen;
 mod ros2;
 mod scan_lines;
 mod sets;

@@ -47,6 +47,9 @@
 
 pub mod fastslam;
 mod graph;
+pub mod odometry;
+
+pub use odometry::{DriftModel, check_odometry, drift_slip};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -133,6 +136,14 @@ pub struct RegisterConfig {
     /// residual, it gave fr079 false closures along its corridors (0.53-0.56 m); as it
     /// is, drifted aces goes from 1.95 to 0.19 m.
     pub loop_wide_m: f64,
+    /// Verify each loop closure before the pose graph trusts it (see `verify_closures`):
+    /// a closure is kept only when another closure within [`LOOP_GROUP_SCANS`] scans of
+    /// it closes the same loop (their cycle through the trajectory within
+    /// [`LOOP_CYCLE_M`] and [`LOOP_CYCLE_DEG`]), and, after the graph is solved, only
+    /// when the solution meets it within [`LOOP_RESIDUAL_M`] (else it is dropped and the
+    /// graph solved again). The rejected closures are counted in the report
+    /// (`loop_rejected`). Default true.
+    pub loop_verify: bool,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
 }
@@ -153,6 +164,7 @@ impl Default for RegisterConfig {
             loop_closure: true,
             loop_search_m: 8.0,
             loop_wide_m: 5.0,
+            loop_verify: true,
             fastslam: fastslam::FastSlamConfig::default(),
         }
     }
@@ -314,6 +326,10 @@ pub struct RegisterStats {
     /// ICP trajectory already agreed with its loop closures and was kept).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loop_graph_solved: Option<bool>,
+    /// ICP with loop closure: loop closures that matched but failed verification (no
+    /// consistent neighbour, or too far from the solved graph), over both solves.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loop_rejected: Option<usize>,
     /// FastSLAM: landmarks of the best particle.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landmarks: Option<usize>,
@@ -622,6 +638,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         scans: scans.len(),
         loop_closures: cfg.loop_closure.then_some(loops.closures),
         loop_graph_solved: cfg.loop_closure.then_some(loops.solved),
+        loop_rejected: cfg.loop_closure.then_some(loops.rejected),
         matched_share: matched as f64 / used.max(1) as f64,
         mean_residual_m: Some(resid_sum / matched.max(1) as f64),
         iterations: Some(iters),
@@ -639,6 +656,8 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
 #[derive(Debug, Default)]
 struct LoopStats {
     closures: usize,
+    /// Closures rejected by `verify_closures` or the residual check.
+    rejected: usize,
     /// The graph's solution replaced the ICP trajectory.
     solved: bool,
 }
@@ -954,6 +973,7 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
         path[k] = path[k - 1] + (x[k].x_m - x[k - 1].x_m).hypot(x[k].y_m - x[k - 1].y_m);
     }
     let mut closures = Vec::new();
+    let mut rejected = 0;
     for round in 0..2 {
         let cell = cfg.loop_search_m;
         let key = |p: &Pose2| ((p.x_m / cell).floor() as i64, (p.y_m / cell).floor() as i64);
@@ -1026,6 +1046,11 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
                 })
             })
             .collect();
+        if cfg.loop_verify {
+            let (kept, dropped) = verify_closures(closures, &x);
+            closures = kept;
+            rejected += dropped;
+        }
         // An ICP trajectory that already agrees with its loop closures is kept: where
         // no loop is open, scan-to-map ICP is locally better than the graph's
         // scan-to-scans chain.
@@ -1033,21 +1058,108 @@ fn close_loops(scans: &mut [Scan], cfg: &RegisterConfig, iters: &mut u64) -> Loo
             if agrees(&closures, &x) {
                 return LoopStats {
                     closures: closures.len(),
+                    rejected,
                     solved: false,
                 };
             }
             local_edges = scan_to_scans_edges(&locals, &x, cfg);
         }
+        let before = x.clone();
         let edges: Vec<graph::Edge> = local_edges.iter().chain(&closures).cloned().collect();
         *iters += graph::optimise(&mut x, &edges, 30).iterations as u64;
+        if cfg.loop_verify {
+            // The solved graph must meet every closure it keeps: one it pulled against is
+            // dropped and the graph solved again from the trajectory before.
+            let (kept, far) = off_solution(closures, &x);
+            closures = kept;
+            rejected += far;
+            if far > 0 {
+                x = before;
+                let edges: Vec<graph::Edge> =
+                    local_edges.iter().chain(&closures).cloned().collect();
+                *iters += graph::optimise(&mut x, &edges, 30).iterations as u64;
+            }
+        }
     }
     for (s, p) in scans.iter_mut().zip(&x) {
         s.world_from_sensor = *p;
     }
     LoopStats {
         closures: closures.len(),
+        rejected,
         solved: true,
     }
+}
+
+/// Scans either side of a loop closure (by its later end) within which another closure
+/// must confirm it (`RegisterConfig::loop_verify`).
+pub const LOOP_GROUP_SCANS: usize = 15;
+/// Two closures confirm each other when the cycle of the one closure, the trajectory
+/// between their later ends, the other closure backwards and the trajectory between
+/// their earlier ends comes back within this, metres (and [`LOOP_CYCLE_DEG`]). The
+/// trajectory between two scans 15 apart drifts by millimetres to centimetres; a false
+/// closure along a corridor or in a repeated room is off by a metre or more from a true
+/// neighbour, and two false ones rarely agree.
+pub const LOOP_CYCLE_M: f64 = 0.15;
+/// See [`LOOP_CYCLE_M`], degrees.
+pub const LOOP_CYCLE_DEG: f64 = 2.0;
+/// After the pose graph is solved, a kept closure must be within this of the relative
+/// pose the solution gives its ends, metres (the Cauchy kernel has already pulled the
+/// solution away from closures that disagree with the rest).
+pub const LOOP_RESIDUAL_M: f64 = 0.3;
+
+/// The closures (in the order of their later end) each confirmed by another within
+/// [`LOOP_GROUP_SCANS`] scans whose cycle through the trajectory `x` closes (see
+/// [`LOOP_CYCLE_M`]), and the number rejected. Consistency of pairs, as Olson's
+/// single-cluster grouping of loop hypotheses (2009) and Cartographer's and
+/// slam_toolbox's requirement of a chain of matches, in its simplest form: one match,
+/// however good its score, is not trusted alone.
+fn verify_closures(closures: Vec<graph::Edge>, x: &[Pose2]) -> (Vec<graph::Edge>, usize) {
+    let n = closures.len();
+    // The closures come in the order of their later end (one per scan at most), so the
+    // neighbours of each lie in a window of at most 2 LOOP_GROUP_SCANS + 1.
+    debug_assert!(closures.windows(2).all(|w| w[0].to < w[1].to));
+    let confirmed: Vec<bool> = (0..n)
+        .map(|a| {
+            let e = &closures[a];
+            let lo = closures.partition_point(|f| f.to + LOOP_GROUP_SCANS < e.to);
+            let hi = closures.partition_point(|f| f.to <= e.to + LOOP_GROUP_SCANS);
+            (lo..hi).any(|b| b != a && cycle_closes(e, &closures[b], x))
+        })
+        .collect();
+    let kept: Vec<graph::Edge> = closures
+        .into_iter()
+        .zip(&confirmed)
+        .filter_map(|(e, &ok)| ok.then_some(e))
+        .collect();
+    let rejected = n - kept.len();
+    (kept, rejected)
+}
+
+/// Whether the cycle `e.z^-1 * X(e.from -> f.from) * f.z * X(f.to -> e.to)` through the
+/// trajectory `x` is within [`LOOP_CYCLE_M`] and [`LOOP_CYCLE_DEG`] of no motion.
+fn cycle_closes(e: &graph::Edge, f: &graph::Edge, x: &[Pose2]) -> bool {
+    let rel = |a: usize, b: usize| graph::between(&x[a], &x[b]);
+    let c = compose(
+        &compose(&inverse(&e.z), &rel(e.from, f.from)),
+        &compose(&f.z, &rel(f.to, e.to)),
+    );
+    c.x_m.hypot(c.y_m) <= LOOP_CYCLE_M && c.theta_rad.abs().to_degrees() <= LOOP_CYCLE_DEG
+}
+
+/// The closures within [`LOOP_RESIDUAL_M`] of the relative pose the solved trajectory
+/// `x` gives their ends, and the number of the others.
+fn off_solution(closures: Vec<graph::Edge>, x: &[Pose2]) -> (Vec<graph::Edge>, usize) {
+    let n = closures.len();
+    let kept: Vec<graph::Edge> = closures
+        .into_iter()
+        .filter(|e| {
+            let d = graph::between(&e.z, &graph::between(&x[e.from], &x[e.to]));
+            d.x_m.hypot(d.y_m) <= LOOP_RESIDUAL_M
+        })
+        .collect();
+    let far = n - kept.len();
+    (kept, far)
 }
 
 /// Information matrix of independent x, y (`sigma_t`, metres) and θ (`sigma_r`, radians).
@@ -1228,6 +1340,118 @@ mod tests {
         bent[49].y_m += 1.0;
         let e = ate_rmse(&bent, &reference);
         assert!(e > 0.05 && e < 0.2, "{e}");
+    }
+
+    /// A scan from `at` (world) of the walls `y = -1`, `y = 1` and, when `ends`, `x = -4`
+    /// and `x = 4`: 720 beams over 360 degrees, returns beyond 6 m left out.
+    fn walls_scan(at: Pose2, ends: bool) -> Scan {
+        let ranges_m = (0..720)
+            .map(|i| {
+                let a = at.theta_rad - std::f64::consts::PI + f64::from(i) * 0.5f64.to_radians();
+                let (c, s) = (a.cos(), a.sin());
+                let mut t = f64::INFINITY;
+                for (dir, at_w, wall) in [(s, at.y_m, -1.0), (s, at.y_m, 1.0)].into_iter().chain(
+                    ends.then_some([(c, at.x_m, -4.0), (c, at.x_m, 4.0)])
+                        .into_iter()
+                        .flatten(),
+                ) {
+                    let d = (wall - at_w) / dir;
+                    if dir != 0.0 && d > 0.0 {
+                        t = t.min(d);
+                    }
+                }
+                if t <= 6.0 { t as f32 } else { 0.0 }
+            })
+            .collect();
+        Scan {
+            stamp_s: 0.0,
+            world_from_sensor: at,
+            angle_min_rad: -std::f64::consts::PI,
+            angle_increment_rad: 0.5f64.to_radians(),
+            ranges_m,
+        }
+    }
+
+    /// A loop-closure match is verified before it counts: in a corridor (walls `y = ±1`
+    /// only) ICP slides the scan along it without a residual, and the spread of the map
+    /// normals refuses it; with end walls the same match is accepted and lands on the
+    /// true relative pose. Fails if the match's checks accept everything.
+    #[test]
+    fn a_corridor_match_is_refused_and_a_room_s_accepted() {
+        let truth = [pose(0.0, 0.0, 0.0), pose(1.0, 0.2, 0.05)];
+        let estimate = [truth[0], pose(1.2, 0.23, 0.05)];
+        let rule = MatchRule {
+            max_move: (1.5, 15f64.to_radians()),
+            min_share: 0.6,
+            max_residual_m: MATCH_MAX_RESIDUAL_M,
+            wide: None,
+        };
+        let cfg = RegisterConfig::default();
+        for ends in [false, true] {
+            let locals: Vec<_> = truth
+                .iter()
+                .map(|p| points_with_normals(&walls_scan(*p, ends), 2))
+                .collect();
+            let z = match_to(&locals, &estimate, (1, 0), 0..1, &cfg, &[rule]);
+            if ends {
+                let z = z.expect("the room's match refused");
+                let d = graph::between(&z, &graph::between(&truth[0], &truth[1]));
+                assert!(
+                    d.x_m.hypot(d.y_m) < 0.02 && d.theta_rad.abs() < 0.005,
+                    "{d:?}"
+                );
+            } else {
+                assert!(z.is_none(), "a corridor match accepted: {z:?}");
+            }
+        }
+    }
+
+    /// The loop closure `j -> k` of a straight trajectory (0.1 m steps) reporting the loop
+    /// off by `off`.
+    fn closure(x: &[Pose2], j: usize, k: usize, off: Pose2) -> graph::Edge {
+        graph::Edge {
+            from: j,
+            to: k,
+            z: compose(&graph::between(&x[j], &x[k]), &off),
+            info: information(MATCH_SIGMA.0, MATCH_SIGMA.1),
+            robust: true,
+        }
+    }
+
+    /// Per-closure verification: two neighbouring closures that report the same loop
+    /// error confirm each other; one beside them reporting another (a false match), and
+    /// one alone 40 scans on, are rejected. After a solve, a closure the solution misses
+    /// by more than 0.3 m is dropped. Fails if verification keeps everything.
+    #[test]
+    fn closures_are_kept_only_when_confirmed() {
+        let x: Vec<Pose2> = (0..100)
+            .map(|i| pose(0.1 * f64::from(i), 0.0, 0.0))
+            .collect();
+        let (o, other) = (pose(0.8, -0.5, 0.0), pose(-0.4, 0.6, 0.0));
+        let closures = vec![
+            closure(&x, 0, 50, o),
+            closure(&x, 1, 51, o),
+            closure(&x, 2, 53, other),
+            closure(&x, 10, 90, o),
+        ];
+        let (kept, rejected) = verify_closures(closures.clone(), &x);
+        assert_eq!(kept.iter().map(|e| e.to).collect::<Vec<_>>(), [50, 51]);
+        assert_eq!(rejected, 2);
+        // The cycle tolerance: the same loop error 10 cm apart still confirms, 30 cm not.
+        for (dy, ok) in [(0.1, true), (0.3, false)] {
+            let near = vec![
+                closure(&x, 0, 50, o),
+                closure(&x, 1, 51, pose(0.8, -0.5 + dy, 0.0)),
+            ];
+            assert_eq!(verify_closures(near, &x).1 == 0, ok, "{dy}");
+        }
+        let fits = vec![
+            closure(&x, 0, 50, pose(0.1, 0.0, 0.0)),
+            closure(&x, 1, 51, o),
+        ];
+        let (kept, far) = off_solution(fits, &x);
+        assert_eq!((kept.len(), far), (1, 1));
+        assert_eq!(kept[0].to, 50);
     }
 
     #[test]
