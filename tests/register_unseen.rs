@@ -33,10 +33,10 @@ fn build(scans: Vec<Scan>, method: Option<Register>) -> linemap::Result<Output> 
         ..Config::default()
     };
     cfg.register.method = method;
-    // For the tables' before-and-after: `LINEMAP_LOOP_VERIFY=0` turns the per-closure
-    // verification off.
-    if std::env::var("LINEMAP_LOOP_VERIFY").is_ok_and(|v| v == "0") {
-        cfg.register.loop_verify = false;
+    // For the tables' before-and-after: `LINEMAP_LOOP_VERIFY=1` (or `0`) turns the
+    // per-closure verification on (off).
+    if let Ok(v) = std::env::var("LINEMAP_LOOP_VERIFY") {
+        cfg.register.loop_verify = v == "1";
     }
     with_threads(2, || {
         run_input(Input::Scans(scans), LoadStats::default(), &cfg)

@@ -31,7 +31,13 @@
 //! residual instead of 3 cm: in the second solve too (seed 1: 0.56 m) or at 3 cm (seed
 //! 2: 0.53 m), fr079's corridors gave false closures metres along themselves. An ICP
 //! trajectory that already agrees with its loop closures (90 % of them within 0.25 m)
-//! is kept. The correlative score adds eight neighbouring offsets at once (each in its
+//! is kept. With `loop_verify` (off by default: it did not pay on the drifted logs)
+//! each closure is verified before that rule and the graph
+//! see it: another closure within 15 scans must close the same loop, and the solved
+//! graph must meet it within 0.3 m (else it is dropped and the graph solved again);
+//! the rejected closures are counted (issue 34; one match alone is not trusted, as in
+//! Olson's grouping of loop hypotheses and the match chains of Cartographer and
+//! slam_toolbox). The correlative score adds eight neighbouring offsets at once (each in its
 //! own lane, in the same order as alone, so the same scores to the bit): a
 //! registration of drifted fr079 with the wide search in both solves took 66 s instead
 //! of 109 s.
@@ -142,7 +148,9 @@ pub struct RegisterConfig {
     /// [`LOOP_CYCLE_M`] and [`LOOP_CYCLE_DEG`]), and, after the graph is solved, only
     /// when the solution meets it within [`LOOP_RESIDUAL_M`] (else it is dropped and the
     /// graph solved again). The rejected closures are counted in the report
-    /// (`loop_rejected`). Default true.
+    /// (`loop_rejected`). Default false: on the drifted logs it did not pay (intel,
+    /// drift seed 1: 0.103 -> 0.134 m; with the slip model aces 1.99 -> 2.41 m; no log
+    /// better by more than 1.2 cm; docs/runs/2026-12-20-registration-generalisation.md).
     pub loop_verify: bool,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,
@@ -164,7 +172,7 @@ impl Default for RegisterConfig {
             loop_closure: true,
             loop_search_m: 8.0,
             loop_wide_m: 5.0,
-            loop_verify: true,
+            loop_verify: false,
             fastslam: fastslam::FastSlamConfig::default(),
         }
     }
@@ -638,7 +646,7 @@ pub fn icp(scans: &mut [Scan], cfg: &RegisterConfig) -> RegisterStats {
         scans: scans.len(),
         loop_closures: cfg.loop_closure.then_some(loops.closures),
         loop_graph_solved: cfg.loop_closure.then_some(loops.solved),
-        loop_rejected: cfg.loop_closure.then_some(loops.rejected),
+        loop_rejected: (cfg.loop_closure && cfg.loop_verify).then_some(loops.rejected),
         matched_share: matched as f64 / used.max(1) as f64,
         mean_residual_m: Some(resid_sum / matched.max(1) as f64),
         iterations: Some(iters),

@@ -115,7 +115,9 @@ pub fn check_odometry(scans: &mut [Scan]) -> Result<Vec<String>> {
     let mut warnings = Vec::new();
     for (i, &d) in steps.iter().enumerate() {
         let k = i + 1;
-        if d <= limit {
+        // A non-finite pose is not a jump: the pipeline refuses it after registration,
+        // naming the scan.
+        if d.is_nan() || d <= limit {
             continue;
         }
         let inc = compose(&inverse(&odom[k - 1]), &odom[k]);
