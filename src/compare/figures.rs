@@ -340,7 +340,8 @@ impl Plot for BarChart {
             };
             let mut chart = ChartBuilder::on(area)
                 .caption(metric.title, font(22.0))
-                .margin_right(30)
+                .margin_left(20)
+                .margin_right(40)
                 .x_label_area_size(AXIS_PX)
                 .build_cartesian_2d(lo..hi, 0.0..n)?;
             let linear_label = |v: &f64| range_label(*v, hi - lo);
@@ -461,6 +462,57 @@ struct PointLabel {
     text: String,
 }
 
+/// The pixel box `[x0, y0, x1, y1]` of a label of size `size` drawn at offset `off` from
+/// its point `at`, anchored at its bottom left.
+fn label_box(at: (i32, i32), off: (i32, i32), size: (i32, i32)) -> [i32; 4] {
+    let (x, y) = (at.0 + off.0, at.1 + off.1);
+    [x, y - size.1, x + size.0, y]
+}
+
+/// The offset of a label from its point: the first of right-above, right-below,
+/// left-above, left-below and then farther above or below that overlaps no box of
+/// `placed` and stays inside `bounds`; else the one that overlaps least.
+fn place_label(
+    at: (i32, i32),
+    size: (i32, i32),
+    placed: &[[i32; 4]],
+    bounds: [i32; 4],
+) -> (i32, i32) {
+    let (w, h) = size;
+    let candidates = [
+        (6, -4),
+        (6, h + 4),
+        (-6 - w, -4),
+        (-6 - w, h + 4),
+        (6, -h - 8),
+        (6, 2 * h + 8),
+        (-6 - w, -h - 8),
+        (-6 - w, 2 * h + 8),
+    ];
+    let overlap = |a: &[i32; 4], b: &[i32; 4]| {
+        let dx = (a[2].min(b[2]) - a[0].max(b[0])).max(0);
+        let dy = (a[3].min(b[3]) - a[1].max(b[1])).max(0);
+        i64::from(dx) * i64::from(dy)
+    };
+    let cost = |off: (i32, i32)| {
+        let b = label_box(at, off, size);
+        let inside = [
+            bounds[0].max(b[0]),
+            bounds[1].max(b[1]),
+            bounds[2].min(b[2]),
+            bounds[3].min(b[3]),
+        ];
+        let outside = i64::from(w) * i64::from(h)
+            - i64::from((inside[2] - inside[0]).max(0)) * i64::from((inside[3] - inside[1]).max(0));
+        placed.iter().map(|p| overlap(p, &b)).sum::<i64>() + outside
+    };
+    candidates
+        .iter()
+        .copied()
+        .min_by_key(|&off| cost(off))
+        .unwrap_or((6, -4))
+}
+
 /// Error versus number of segments: a panel per dataset, a line per method.
 struct SweepChart {
     /// Legend entries: the method's colour and what was swept.
@@ -527,6 +579,12 @@ impl Plot for SweepChart {
                 )))?;
                 continue;
             }
+            // Lines and points first, then every label of the panel, each placed where
+            // it overlaps no label placed before it (and stays in the plot).
+            let mut placed: Vec<[i32; 4]> = Vec::new();
+            let plot = chart.plotting_area().get_pixel_range();
+            let bounds = [plot.0.start, plot.1.start, plot.0.end, plot.1.end];
+            let mut texts = Vec::new();
             for line in lines {
                 let c = method_colour(line.colour);
                 let pts: Vec<(f64, f64, f64)> = line
@@ -543,7 +601,7 @@ impl Plot for SweepChart {
                         .map(|&(x, y, _)| Circle::new((x, y), 4, c.filled())),
                 )?;
                 // One label per place: runs within a few pixels of each other (often
-                // the same map) share one, so labels do not print over each other.
+                // the same map) share one.
                 let mut labels: Vec<PointLabel> = Vec::new();
                 for &(x, y, v) in &pts {
                     let px = chart.backend_coord(&(x, y));
@@ -559,14 +617,16 @@ impl Plot for SweepChart {
                         }),
                     }
                 }
-                chart.draw_series(labels.into_iter().map(|l| {
-                    EmptyElement::at(l.at)
-                        + Text::new(
-                            l.text,
-                            (6, -4),
-                            font(14.0).color(&c).pos(Pos::new(HPos::Left, VPos::Bottom)),
-                        )
-                }))?;
+                texts.extend(labels.into_iter().map(|l| (l, c)));
+            }
+            for (l, c) in texts {
+                let style = font(14.0).color(&c).pos(Pos::new(HPos::Left, VPos::Bottom));
+                let (w, h) = area.estimate_text_size(&l.text, &style)?;
+                let off = place_label(l.px, (w as i32, h as i32), &placed, bounds);
+                placed.push(label_box(l.px, off, (w as i32, h as i32)));
+                chart.draw_series(std::iter::once(
+                    EmptyElement::at(l.at) + Text::new(l.text, off, style),
+                ))?;
             }
         }
         Ok(())
