@@ -1187,9 +1187,9 @@ const DENSE_BOX_CELLS: usize = 4_000_000;
 trait MissGrid: Sync {
     /// A worker's empty counts, and the flat index of each hit cell in them.
     fn counts(&self, hit_coords: &[(usize, usize)]) -> (Vec<u32>, Vec<usize>);
-    /// Counts the segment `a -> b` (cell units); false when some cells went to the
-    /// sink (see [`blocks::count_ray`]).
-    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool;
+    /// Counts the segment `a -> b` (cell units): the cells it visited, and false when
+    /// some went to the sink (see [`blocks::count_ray`]).
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> (u64, bool);
 }
 
 /// The box as one row-major grid.
@@ -1207,9 +1207,8 @@ impl MissGrid for DenseMisses {
         (vec![0; self.width * self.height], flat)
     }
     #[inline]
-    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool {
-        raycast::count_cells(counts, self.width, a, b);
-        true
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> (u64, bool) {
+        (raycast::count_cells(counts, self.width, a, b), true)
     }
 }
 
@@ -1227,8 +1226,11 @@ impl MissGrid for SparseMisses<'_> {
         (vec![0; self.layout.len() + BLOCK_CELLS], flat)
     }
     #[inline]
-    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> bool {
-        blocks::count_ray(self.layout, counts, a, b)
+    fn count(&self, counts: &mut [u32], a: [f64; 2], b: [f64; 2]) -> (u64, bool) {
+        (
+            walk_cells(a, b),
+            blocks::count_ray(self.layout, counts, a, b),
+        )
     }
 }
 
@@ -1251,11 +1253,12 @@ fn sum_parts(parts: MissParts, len: usize) -> Vec<u32> {
     misses.unwrap_or_else(|| vec![0; len])
 }
 
-/// Cells the walk of the segment `a -> b` (cell units) visits: one per cell boundary
-/// crossed, plus the first ([`raycast::traverse`]).
+/// Cells the walk of the segment `a -> b` (cell units, non-negative: inside the grid)
+/// visits: one per cell boundary crossed, plus the first ([`raycast::traverse`]).
+/// Truncation is floor here (`f64::floor` was a library call, 3 % of fr079's run).
 #[inline]
 fn walk_cells(a: [f64; 2], b: [f64; 2]) -> u64 {
-    let steps = |p: f64, q: f64| (q.floor() - p.floor()).abs() as u64;
+    let steps = |p: f64, q: f64| (q as u64).abs_diff(p as u64);
     steps(a[0], b[0]) + steps(a[1], b[1]) + 1
 }
 
@@ -1317,8 +1320,9 @@ impl MissPass<'_> {
                             };
                             if let Some(e) = r.free_end {
                                 let (a, b) = ((self.to_grid)(r.origin), (self.to_grid)(e));
-                                visits += walk_cells(a, b);
-                                if !grid.count(&mut misses, a, b) && self.keep_sunk {
+                                let (n, complete) = grid.count(&mut misses, a, b);
+                                visits += n;
+                                if !complete && self.keep_sunk {
                                     sunk.push([a, b]);
                                 }
                             }
@@ -1440,46 +1444,74 @@ pub(crate) fn filter_dynamic_on(
             dynamic_from(state[c], near[c])
         })
     };
-    // Per scan: the flags, and the kept and removed end points (from the same
-    // directions, so they are the points `Scan::endpoint_in_world` gives).
-    type PerScan = (Vec<bool>, Vec<Point2>, Vec<Point2>);
-    let per_scan: Vec<PerScan> = scans
+    // Per scan and beam: dynamic or not. Then the kept and removed end points go
+    // straight into the two maps (from the same directions, so they are the points
+    // `Scan::endpoint_in_world` gives): per-scan point vectors copied into the maps
+    // after were 4 % of fr079's run in page faults alone.
+    let hit_of = |scan: &Scan, i: usize, d: (f64, f64)| {
+        ray(scan, i, d, cfg)
+            .and_then(|r| r.hit)
+            .map(|p| Point2::new(p[0], p[1]))
+    };
+    // Per scan: the flags, and how many end points it keeps and removes.
+    let (dynamic, counts): (Vec<Vec<bool>>, Vec<[usize; 2]>) = scans
         .par_iter()
         .zip(dirs)
         .map(|(scan, dirs)| {
-            let mut out: PerScan = (Vec::with_capacity(dirs.len()), Vec::new(), Vec::new());
-            for (i, &d) in dirs.iter().enumerate() {
-                let hit = ray(scan, i, d, cfg).and_then(|r| r.hit);
-                let Some(p) = hit.map(|p| Point2::new(p[0], p[1])) else {
-                    out.0.push(false);
-                    continue;
-                };
-                let dynamic = is_dynamic(&p);
-                out.0.push(dynamic);
-                if dynamic { &mut out.2 } else { &mut out.1 }.push(p);
-            }
-            out
+            let mut n = [0, 0];
+            let mut flag = |(i, &d): (usize, &(f64, f64))| {
+                hit_of(scan, i, d).is_some_and(|p| {
+                    let dynamic = is_dynamic(&p);
+                    n[usize::from(dynamic)] += 1;
+                    dynamic
+                })
+            };
+            let flags = dirs.iter().enumerate().map(&mut flag).collect();
+            (flags, n)
         })
-        .collect();
-    let point_map = |pick: fn(&PerScan) -> &Vec<Point2>| {
-        let mut map = PointMap {
-            points: Vec::with_capacity(per_scan.iter().map(|p| pick(p).len()).sum()),
-            scans: Vec::with_capacity(scans.len()),
-        };
-        for (scan, p) in scans.iter().zip(&per_scan) {
-            let start = map.points.len();
-            map.points.extend_from_slice(pick(p));
-            map.scans.push(crate::point_map::ScanSpan {
+        .unzip();
+    let point_map = |removed: bool| {
+        let mut spans = Vec::with_capacity(scans.len());
+        let mut start = 0;
+        for (scan, n) in scans.iter().zip(&counts) {
+            let n = n[usize::from(removed)];
+            let origin = scan.world_from_sensor.origin();
+            spans.push(crate::point_map::ScanSpan {
                 start,
-                end: map.points.len(),
-                origin: scan.world_from_sensor.origin(),
+                end: start + n,
+                origin,
             });
+            start += n;
         }
-        map
+        let mut points = vec![Point2::origin(); start];
+        let mut parts = Vec::with_capacity(scans.len());
+        let mut rest = points.as_mut_slice();
+        for span in &spans {
+            let (mine, more) = rest.split_at_mut(span.end - span.start);
+            parts.push(mine);
+            rest = more;
+        }
+        parts
+            .into_par_iter()
+            .zip(scans.par_iter().zip(dirs).zip(&dynamic))
+            .for_each(|(out, ((scan, dirs), flags))| {
+                let mut k = 0;
+                for (i, &d) in dirs.iter().enumerate() {
+                    if flags[i] == removed
+                        && let Some(p) = hit_of(scan, i, d)
+                    {
+                        out[k] = p;
+                        k += 1;
+                    }
+                }
+            });
+        PointMap {
+            points,
+            scans: spans,
+        }
     };
-    let map = point_map(|p| &p.1);
-    let removed = point_map(|p| &p.2);
-    let dynamic: Vec<Vec<bool>> = per_scan.into_iter().map(|p| p.0).collect();
+    let map = point_map(false);
+    let removed = point_map(true);
     let beams: u64 = scans.iter().map(|s| s.ranges_m.len() as u64).sum();
     let no_returns: u64 = scans
         .iter()

@@ -57,40 +57,104 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
 
 /// [`traverse`] for a row-major grid of `width` columns: adds one to
 /// `counts[j * width + i]` for every visited cell, visiting exactly the cells `traverse`
-/// visits. Both end points must lie in the grid (non-negative cell coordinates, inside
-/// `width` columns and `counts.len() / width` rows); a cell outside panics through the
-/// slice index, which callers rule out by construction.
+/// visits, and returns how many it visited. Both end points must lie in the grid
+/// (non-negative cell coordinates, inside `width` columns and `counts.len() / width`
+/// rows); a cell outside panics through the slice index, which callers rule out by
+/// construction.
 ///
-/// The cell moves as a flat index by `±1` or `±width` (no multiply per cell). The step
-/// choice stays a branch: a branch-free select was 25 % slower on 1.7 M random rays
-/// (it turns the `t_max` comparison into a serial dependency chain); this form ran as
-/// fast as the closure over [`traverse`], memory being the limit.
+/// The cell moves as a flat index by `±1` or `±width` (no multiply per cell). The walk
+/// goes along the *major* axis (the one with more steps) in runs: an inner loop takes
+/// major steps while the major boundary comes first, then one minor step; once one axis
+/// has no steps left the rest is a straight run. The decisions are `traverse`'s own
+/// (the same `t_max` sums, compared the same way, ties to y), so the cells are the same;
+/// the inner loop's exit is the only data-dependent branch left. On fr079's 1.7 M free
+/// segments (117 M cells) this took 0.28-0.30 s of CPU against 0.31-0.35 s for the
+/// one-loop form (docs/runs/2026-12-20-speed-at-scale.md). A branch-free select was
+/// slower still (it turns the `t_max` comparison into a serial dependency chain), and so
+/// was an integer (fixed-point) walk, which also changes the cells at corners.
 #[inline]
-pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) {
+pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) -> u64 {
     // Non-negative coordinates: truncation is floor.
     let (i, j) = (a[0] as i64, a[1] as i64);
     let (ei, ej) = (b[0] as i64, b[1] as i64);
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let (sx, t_delta_x, mut t_max_x) = axis(a[0], dx, i);
-    let (sy, t_delta_y, mut t_max_y) = axis(a[1], dy, j);
-    let mut idx = j as usize * width + i as usize;
+    let (sx, t_delta_x, t_max_x) = axis(a[0], dx, i);
+    let (sy, t_delta_y, t_max_y) = axis(a[1], dy, j);
+    let idx = j as usize * width + i as usize;
     counts[idx] += 1;
-    // Remaining x and y steps; the walk takes exactly these, like `traverse`'s guards.
-    let mut nx = (ei - i).unsigned_abs();
-    let mut ny = (ej - j).unsigned_abs();
+    let nx = (ei - i).unsigned_abs();
+    let ny = (ej - j).unsigned_abs();
     let step_i = sx as isize;
     let step_j = sy as isize * width as isize;
-    for _ in 0..nx + ny {
-        if nx != 0 && (ny == 0 || t_max_x < t_max_y) {
-            idx = idx.wrapping_add_signed(step_i);
-            t_max_x += t_delta_x;
-            nx -= 1;
+    let x = Axis {
+        step: step_i,
+        t_max: t_max_x,
+        t_delta: t_delta_x,
+        left: nx,
+    };
+    let y = Axis {
+        step: step_j,
+        t_max: t_max_y,
+        t_delta: t_delta_y,
+        left: ny,
+    };
+    if nx >= ny {
+        major_runs::<true>(counts, idx, x, y);
+    } else {
+        major_runs::<false>(counts, idx, y, x);
+    }
+    nx + ny + 1
+}
+
+/// One axis of a [`count_cells`] walk: the flat-index step, the parameter of the next
+/// boundary and between boundaries, and the steps left.
+#[derive(Clone, Copy)]
+struct Axis {
+    step: isize,
+    t_max: f64,
+    t_delta: f64,
+    left: u64,
+}
+
+/// The walk of [`count_cells`] after its first cell at flat index `idx`, along the
+/// `major` axis in runs. `MAJOR_IS_X`: the major axis is x, which steps when its boundary
+/// comes strictly first (`traverse`'s `t_max_x < t_max_y`); else it is y, which steps
+/// on ties too.
+#[inline]
+fn major_runs<const MAJOR_IS_X: bool>(
+    counts: &mut [u32],
+    mut idx: usize,
+    mut major: Axis,
+    mut minor: Axis,
+) {
+    let major_first = |major: &Axis, minor: &Axis| {
+        if MAJOR_IS_X {
+            major.t_max < minor.t_max
         } else {
-            idx = idx.wrapping_add_signed(step_j);
-            t_max_y += t_delta_y;
-            ny -= 1;
+            !(minor.t_max < major.t_max)
         }
+    };
+    while minor.left != 0 {
+        while major.left != 0 && major_first(&major, &minor) {
+            idx = idx.wrapping_add_signed(major.step);
+            counts[idx] += 1;
+            major.t_max += major.t_delta;
+            major.left -= 1;
+        }
+        if major.left == 0 {
+            break;
+        }
+        idx = idx.wrapping_add_signed(minor.step);
         counts[idx] += 1;
+        minor.t_max += minor.t_delta;
+        minor.left -= 1;
+    }
+    // One axis is done: the rest is a straight run along the other.
+    for axis in [major, minor] {
+        for _ in 0..axis.left {
+            idx = idx.wrapping_add_signed(axis.step);
+            counts[idx] += 1;
+        }
     }
 }
 
@@ -215,8 +279,9 @@ mod tests {
             let mut want = vec![0u32; w * w];
             traverse(a, b, |i, j| want[j as usize * w + i as usize] += 1);
             let mut got = vec![0u32; w * w];
-            count_cells(&mut got, w, a, b);
+            let visits = count_cells(&mut got, w, a, b);
             assert_eq!(got, want, "{a:?} -> {b:?}");
+            assert_eq!(visits, cells(a, b).len() as u64, "{a:?} -> {b:?}");
         }
     }
 
