@@ -133,6 +133,7 @@
 //! is a per-scan parallel map collected in order.
 
 pub mod blocks;
+pub mod rank;
 pub mod raycast;
 pub mod render;
 #[cfg(test)]
@@ -149,6 +150,7 @@ use crate::geom::Point2;
 use crate::point_map::PointMap;
 use crate::scan::Scan;
 use blocks::{BLOCK_CELLS, BlockCounts, BlockLayout};
+use rank::HitRank;
 
 pub use render::{render_filter, render_grid};
 
@@ -404,8 +406,8 @@ pub struct OccupancyGrid {
     pub epochs: usize,
     /// Flat indices of the cells with at least one hit, ascending.
     pub hit_cells: Vec<usize>,
-    /// Per cell, its index in `hit_cells` (`u32::MAX` for cells never hit).
-    slot_of: Vec<u32>,
+    /// Per cell, its index in `hit_cells` (none for cells never hit).
+    slot_of: HitRank,
     /// Per hit cell (same order): its evidence over time, judged and transient flags.
     change: Vec<u8>,
     /// Where the misses were kept: with [`FreeSpace::Judged`] only the blocks holding a
@@ -451,10 +453,7 @@ impl OccupancyGrid {
 
     /// The evidence-over-time flags of cell `idx` (0 for cells never hit).
     fn change_of(&self, idx: usize) -> u8 {
-        match self.slot_of[idx] {
-            NO_SLOT => 0,
-            s => self.change[s as usize],
-        }
+        self.slot_of.rank(idx).map_or(0, |s| self.change[s])
     }
 
     /// True when cell `idx` was judged over time and found transient: hit in too few of
@@ -928,10 +927,10 @@ fn build_grid_on(
     // box is counted densely, as a flat row-major grid (the fastest walk); where they
     // do not (a campus, a long corridor), only the blocks a free segment passes get
     // storage. Both count exactly the same cells; the choice follows the data alone.
-    let mut hit_rank = vec![NO_SLOT; hits.counts.len()];
-    for (s, &(i, j)) in hit_coords.iter().enumerate() {
-        hit_rank[hits.layout.index(i, j)] = s as u32;
-    }
+    let hit_rank = HitRank::new(
+        hits.counts.len(),
+        hit_coords.iter().map(|&(i, j)| hits.layout.index(i, j)),
+    );
     let box_cells = width * height;
     let dense = dense_misses.unwrap_or(
         box_cells <= DENSE_BOX_CELLS || box_cells <= DENSE_BOX_PER_HIT_CELL * hits.layout.len(),
@@ -1067,11 +1066,10 @@ fn build_grid_on(
     } else {
         drop(hit_rank);
         let hits = BlockCounts::sum(layout.clone(), std::slice::from_ref(&hits)).counts;
-        // Slots fit u32: there are fewer hit cells than beams, and beams < u32::MAX.
-        let mut slot_of = vec![NO_SLOT; layout.len()];
-        for (s, &(i, j)) in hit_coords.iter().enumerate() {
-            slot_of[layout.index(i, j)] = s as u32;
-        }
+        let slot_of = HitRank::new(
+            layout.len(),
+            hit_coords.iter().map(|&(i, j)| layout.index(i, j)),
+        );
         (hits, slot_of)
     };
     let hit_cells: Vec<usize> = hit_coords
@@ -1133,12 +1131,14 @@ fn build_grid_on(
                 pooled.fill(0);
                 for jj in j.saturating_sub(1)..=(j + 1).min(height - 1) {
                     for ii in i.saturating_sub(1)..=(i + 1).min(width - 1) {
-                        let n = slot_of[layout.index(ii, jj)];
-                        if n == NO_SLOT || change[n as usize] & TRANSIENT != 0 {
+                        let Some(n) = slot_of.rank(layout.index(ii, jj)) else {
+                            continue;
+                        };
+                        if change[n] & TRANSIENT != 0 {
                             continue;
                         }
                         for (e, h) in pooled.iter_mut().enumerate() {
-                            *h += per_epoch[e * slots + n as usize][0];
+                            *h += per_epoch[e * slots + n][0];
                         }
                     }
                 }
@@ -1275,7 +1275,7 @@ struct MissPass<'a> {
     hit_coords: &'a [(usize, usize)],
     hits: &'a BlockCounts,
     /// Per flat index of the hit layout, the cell's rank among the hit cells.
-    hit_rank: &'a [u32],
+    hit_rank: &'a HitRank,
     to_grid: &'a (dyn Fn([f64; 2]) -> [f64; 2] + Sync),
     epoch_beams: &'a (dyn Fn(std::ops::Range<usize>) -> u64 + Sync),
 }
@@ -1329,7 +1329,7 @@ impl MissPass<'_> {
                             if let Some(p) = r.hit {
                                 let g = (self.to_grid)(p);
                                 let c = self.hits.layout.index(g[0] as usize, g[1] as usize);
-                                row[self.hit_rank[c] as usize][0] += 1;
+                                row[self.hit_rank.rank_of_hit(c)][0] += 1;
                             }
                         }
                     }
@@ -1371,9 +1371,6 @@ pub const CELL_PERSISTENT: u8 = 2;
 pub const CELL_FREE: u8 = 4;
 /// [`OccupancyGrid::cell_state`] bit: transient ([`OccupancyGrid::is_transient`]).
 pub const CELL_TRANSIENT: u8 = 8;
-
-/// The slot of a cell never hit.
-const NO_SLOT: u32 = u32::MAX;
 
 /// Flag of a hit cell with at least `min_absent_epochs` clear absences.
 const TRANSIENT: u8 = 1;
