@@ -1255,7 +1255,7 @@ fn sum_parts(parts: MissParts, len: usize) -> Vec<u32> {
 
 /// Cells the walk of the segment `a -> b` (cell units, non-negative: inside the grid)
 /// visits: one per cell boundary crossed, plus the first ([`raycast::traverse`]).
-/// Truncation is floor here (`f64::floor` was a library call, 3 % of fr079's run).
+/// Truncation is floor here (`f64::floor` is a library call on the baseline x86-64).
 #[inline]
 fn walk_cells(a: [f64; 2], b: [f64; 2]) -> u64 {
     let steps = |p: f64, q: f64| (q as u64).abs_diff(p as u64);
@@ -1443,8 +1443,8 @@ pub(crate) fn filter_dynamic_on(
     };
     // Per scan and beam: dynamic or not. Then the kept and removed end points go
     // straight into the two maps (from the same directions, so they are the points
-    // `Scan::endpoint_in_world` gives): per-scan point vectors copied into the maps
-    // after were 4 % of fr079's run in page faults alone.
+    // `Scan::endpoint_in_world` gives), with no per-scan point vectors copied into the
+    // maps after (fresh memory: page faults).
     let hit_of = |scan: &Scan, i: usize, d: (f64, f64)| {
         ray(scan, i, d, cfg)
             .and_then(|r| r.hit)

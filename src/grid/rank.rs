@@ -2,11 +2,11 @@
 //!
 //! The occupancy grid keeps its evidence over time per *hit cell* (a cell at least one
 //! return ended in), in the order of their flat indices; a cell's slot is the number of
-//! hit cells before it. The grid used to hold that slot as a `u32` per stored cell,
-//! `u32::MAX` for the cells never hit: 4 bytes a cell, 15.7 MB for the Freiburg campus's
-//! 3.9 M stored cells, held twice at the filter's peak (docs/runs/2026-12-20-speed-at-scale.md).
-//! Here it is a bit per cell (hit or not) and, per 64 cells, the hit cells before them
-//! (a `u32`): 1.5 bits a cell. A slot is one look-up and a population count.
+//! hit cells before it. Held as a `u32` per stored cell, that slot would cost as much as
+//! the counts themselves, and most stored cells are never hit. Here it is a bit per cell
+//! (hit or not) and, per 64 cells, the hit cells before them (a `u32`): 1.5 bits a cell.
+//! A slot is one look-up and a population count. What it saves:
+//! docs/runs/2026-12-20-speed-at-scale.md.
 
 /// Which stored cells are hit, and each hit cell's slot ([`HitRank::rank`]).
 #[derive(Debug, Clone, PartialEq, Eq)]

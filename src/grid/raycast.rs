@@ -67,11 +67,11 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
 /// major steps while the major boundary comes first, then one minor step; once one axis
 /// has no steps left the rest is a straight run. The decisions are `traverse`'s own
 /// (the same `t_max` sums, compared the same way, ties to y), so the cells are the same;
-/// the inner loop's exit is the only data-dependent branch left. On fr079's 1.7 M free
-/// segments (117 M cells) this took 0.28-0.30 s of CPU against 0.31-0.35 s for the
-/// one-loop form (docs/runs/2026-12-20-speed-at-scale.md). A branch-free select was
-/// slower still (it turns the `t_max` comparison into a serial dependency chain), and so
-/// was an integer (fixed-point) walk, which also changes the cells at corners.
+/// the inner loop's exit is the only data-dependent branch left. It was a little faster
+/// than one loop choosing the axis at every cell; a branch-free select was slower (it
+/// turns the `t_max` comparison into a serial dependency chain), and so was an integer
+/// (fixed-point) walk, which also changes the cells at corners
+/// (docs/runs/2026-12-20-speed-at-scale.md).
 #[inline]
 pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) -> u64 {
     // Non-negative coordinates: truncation is floor.
@@ -131,7 +131,9 @@ fn major_runs<const MAJOR_IS_X: bool>(
         if MAJOR_IS_X {
             major.t_max < minor.t_max
         } else {
-            !(minor.t_max < major.t_max)
+            // `traverse` steps y unless `t_max_x < t_max_y`; neither is NaN (finite
+            // or infinite for an axis without steps), so that is `<=` here.
+            major.t_max <= minor.t_max
         }
     };
     while minor.left != 0 {
