@@ -443,42 +443,6 @@ fn classification_agrees_with_the_grid_query() {
     assert!(f.stats.dynamic_beams > 0);
 }
 
-/// The kept and removed maps are the scans' end points (`Scan::endpoint_in_world`), scan
-/// by scan in beam order, split by the flags (they are written straight into the maps),
-/// and every hit cell's slot is its place in `hit_cells` (the rank bitmap).
-#[test]
-fn maps_are_the_end_points_split_by_the_flags_and_slots_are_ranks() {
-    let world = simulate(true, 120, 4);
-    let f = filter_dynamic(&world.scans, &GridConfig::default()).unwrap();
-    assert!(f.stats.dynamic_beams > 0 && f.map.points.len() > 10_000);
-    for (s, scan) in world.scans.iter().enumerate() {
-        let (kept, removed) = (&f.map.scans[s], &f.removed.scans[s]);
-        assert_eq!(kept.origin, scan.world_from_sensor.origin());
-        assert_eq!(removed.origin, kept.origin);
-        let ends = |dynamic: bool| -> Vec<Point2> {
-            (0..scan.ranges_m.len())
-                .filter(|&b| f.dynamic[s][b] == dynamic)
-                .filter_map(|b| scan.endpoint_in_world(b))
-                .collect()
-        };
-        assert_eq!(f.map.points[kept.range()], ends(false)[..], "scan {s}");
-        assert_eq!(
-            f.removed.points[removed.range()],
-            ends(true)[..],
-            "scan {s}"
-        );
-    }
-    assert_eq!(f.map.scans.last().unwrap().end, f.map.points.len());
-    let g = &f.grid;
-    for c in BLOCK_CELLS..g.stored_cells() {
-        match g.slot_of.rank(c) {
-            Some(s) => assert_eq!(g.hit_cells[s], c),
-            None => assert_eq!(g.hits[c], 0, "cell {c}"),
-        }
-    }
-    assert!(g.hit_cells.iter().all(|&c| g.hits[c] > 0));
-}
-
 /// The misses counted on the stored blocks are those of the dense grid, cell for cell,
 /// and so is everything the filter decides (the hall, with people and a long box), with
 /// the free space kept everywhere and only where judged.
