@@ -456,6 +456,14 @@ pub struct SynthArgs {
     /// path, as in SLAM-corrected logs. Real logs match about `0.02 0.3`.
     #[arg(long, num_args = 2, value_names = ["SIGMA_M", "SIGMA_DEG"])]
     pub pose_noise: Option<Vec<f64>>,
+    /// Memory of the `--pose-noise` error, in scans: its correlation falls to 1/e over
+    /// this many scans (0: over 5 m of travel). `50` keeps one error over about 12 m of
+    /// the hall's path, so far walls come out of whole stretches beside the near views.
+    #[arg(long, default_value_t = 0.0, value_name = "SCANS")]
+    pub pose_noise_memory: f64,
+    /// Max range of the simulated sensor, metres, at most 80 (0: 30 m).
+    #[arg(long, default_value_t = 0.0, value_name = "M")]
+    pub max_range: f64,
     /// Wall thickness, metres: the office's walls and free-standing wall pieces get two
     /// faces this far apart, at most 0.5 (0: walls without thickness).
     #[arg(long, default_value_t = 0.0)]
@@ -1658,6 +1666,8 @@ fn synth(args: SynthArgs) -> Result<()> {
         ("--pose-noise SIGMA_M", pose_noise_m),
         ("--pose-noise SIGMA_DEG", pose_noise_deg),
         ("--wall-thickness", args.wall_thickness),
+        ("--pose-noise-memory", args.pose_noise_memory),
+        ("--max-range", args.max_range),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(Error::Config(format!(
@@ -1674,6 +1684,13 @@ fn synth(args: SynthArgs) -> Result<()> {
             args.wall_thickness
         )));
     }
+    // Below the log's no-return sentinel (81.91 m), so a return is never read as none.
+    if args.max_range > 80.0 {
+        return Err(Error::Config(format!(
+            "--max-range must be at most 80 m, got {}",
+            args.max_range
+        )));
+    }
     for (name, v) in [("--glass", args.glass), ("--parked", args.parked)] {
         if !(0.0..=1.0).contains(&v) {
             return Err(Error::Config(format!(
@@ -1687,6 +1704,8 @@ fn synth(args: SynthArgs) -> Result<()> {
         wall_thickness_m: args.wall_thickness,
         glass_return_share: args.glass,
         parked_share: args.parked,
+        pose_noise_memory_scans: args.pose_noise_memory,
+        max_range_m: args.max_range,
     };
     let name = args
         .name

@@ -276,6 +276,8 @@ const CHANGING_HALL: SimOptions = SimOptions {
     wall_thickness_m: 0.0,
     glass_return_share: 0.1,
     parked_share: 0.4,
+    pose_noise_memory_scans: 0.0,
+    max_range_m: 0.0,
 };
 
 /// Sack & Burgard: the offline methods can "retrospectively identify measurements as

@@ -46,7 +46,14 @@
 //! since the last scan plus [`POSE_NOISE_TURN_M_PER_RAD`] × the turn, `L` =
 //! [`POSE_NOISE_CORRELATION_M`] = 5 m, `σ` the given standard deviation per axis and `z` a
 //! standard normal truncated at 4σ, from its own stream (so the range noise of a blurred
-//! run is the same as the clean run's). With `wall_thickness_m` set, the office's walls and
+//! run is the same as the clean run's). With [`SimOptions::pose_noise_memory_scans`] set,
+//! `ρ = exp(-1 / M)` per scan instead: the error's memory is `M` scans whatever the robot
+//! travelled. Real SLAM-corrected logs keep one error over tens of scans (between two
+//! loop closures or scan-matcher corrections); 50 scans of the hall are about 12 m of
+//! travel, so whole stretches of the path see a wall 20 m away rotated by the same 0.3
+//! degrees, 10 cm beside where the stretch near it sees it (Sack & Burgard's maps are
+//! built from such logs; `SimOptions::FAR_BLUR`). [`SimOptions::max_range_m`] sets the
+//! sensor's max range (30 m by default). With `wall_thickness_m` set, the office's walls and
 //! the free-standing wall pieces of the office and hall become solid: two faces that far
 //! apart and end caps at doors and free ends, each face a truth wall (faces run on through
 //! the walls they meet by half the thickness, where they cannot be seen).
@@ -104,11 +111,14 @@ pub enum World {
     Circle,
     /// A large hall with people walking.
     Hall,
+    /// A long hall (28 m × 12 m) with people walking, whose end walls are seen from up
+    /// to 25 m and whose long walls at grazing angles over 25 m: far views under blur.
+    LongHall,
 }
 
 impl World {
     /// All worlds.
-    pub const ALL: [World; 3] = [World::Office, World::Circle, World::Hall];
+    pub const ALL: [World; 4] = [World::Office, World::Circle, World::Hall, World::LongHall];
 
     /// Lower-case name, the stem of the world's files.
     pub fn name(self) -> &'static str {
@@ -116,6 +126,7 @@ impl World {
             World::Office => "office",
             World::Circle => "circle",
             World::Hall => "hall",
+            World::LongHall => "long-hall",
         }
     }
 }
@@ -149,6 +160,15 @@ pub struct SimOptions {
     /// then it is gone (0: no cart; worlds without one ignore it).
     #[serde(default)]
     pub parked_share: f64,
+    /// Memory of the logged pose error, in scans: the error's correlation falls to `1/e`
+    /// over this many scans, whatever the robot travelled between them (0: the error
+    /// wanders over [`POSE_NOISE_CORRELATION_M`] of travel, the default).
+    #[serde(default)]
+    pub pose_noise_memory_scans: f64,
+    /// Max range of the simulated sensor, metres: beams that hit nothing closer are
+    /// no-returns (0: [`MAX_RANGE_M`], the default).
+    #[serde(default)]
+    pub max_range_m: f64,
 }
 
 impl SimOptions {
@@ -160,11 +180,45 @@ impl SimOptions {
         wall_thickness_m: 0.15,
         glass_return_share: 0.0,
         parked_share: 0.0,
+        pose_noise_memory_scans: 0.0,
+        max_range_m: 0.0,
+    };
+
+    /// Far walls under blur ([`World::LongHall`]): the [`SimOptions::BLURRED`] blur
+    /// without thick walls, but with an error that wanders over 50 scans (about 12 m of
+    /// travel instead of 5 m) and a 25 m max range, so whole runs of scans see a far wall
+    /// 5-13 cm beside where the near scans see it (`linemap synth --world long-hall
+    /// --pose-noise 0.02 0.3 --pose-noise-memory 50 --max-range 25`).
+    pub const FAR_BLUR: SimOptions = SimOptions {
+        wall_thickness_m: 0.0,
+        pose_noise_memory_scans: 50.0,
+        max_range_m: 25.0,
+        ..SimOptions::BLURRED
     };
 
     /// True when the logged poses carry an error.
     pub fn has_pose_noise(&self) -> bool {
         self.pose_noise_m > 0.0 || self.pose_noise_deg > 0.0
+    }
+
+    /// The sensor's max range, metres ([`SimOptions::max_range_m`], or [`MAX_RANGE_M`]).
+    pub fn max_range(&self) -> f64 {
+        if self.max_range_m > 0.0 {
+            self.max_range_m
+        } else {
+            MAX_RANGE_M
+        }
+    }
+
+    /// The correlation of the pose error between two scans `ds` metres of travel (with
+    /// turns counted) apart: `exp(-1 / memory)` with a memory in scans, else
+    /// `exp(-ds / L)`.
+    fn pose_noise_rho(&self, ds: f64) -> f64 {
+        if self.pose_noise_memory_scans > 0.0 {
+            (-1.0 / self.pose_noise_memory_scans).exp()
+        } else {
+            (-ds / POSE_NOISE_CORRELATION_M).exp()
+        }
     }
 }
 
@@ -183,6 +237,8 @@ const CLEAN: SimOptions = SimOptions {
     wall_thickness_m: 0.0,
     glass_return_share: 0.0,
     parked_share: 0.0,
+    pose_noise_memory_scans: 0.0,
+    max_range_m: 0.0,
 };
 
 /// A static wall or furniture edge of a simulated world, world frame, metres.
@@ -343,7 +399,7 @@ fn logged_poses(
             let ds = (p.origin() - q.origin()).norm()
                 + POSE_NOISE_TURN_M_PER_RAD
                     * crate::geom::wrap_angle(p.theta_rad - q.theta_rad).abs();
-            draw(&mut e, (-ds / POSE_NOISE_CORRELATION_M).exp());
+            draw(&mut e, opts.pose_noise_rho(ds));
         }
         out.push(crate::scan::Pose2 {
             x_m: p.x_m + e[0],
@@ -429,7 +485,7 @@ pub fn simulate_with(world: World, seed: u64, opts: &SimOptions) -> Sim {
             // beam order whatever the beam meets.
             let glass_returns =
                 !glass.is_empty() && glass_draws.uniform(0.0, 1.0) < opts.glass_return_share;
-            match scene.cast(&origin, &dir, MAX_RANGE_M, glass_returns) {
+            match scene.cast(&origin, &dir, opts.max_range(), glass_returns) {
                 Some((t, hit)) => {
                     let z = noise.truncated_normal(NOISE_TRUNCATION_SIGMAS);
                     ranges_m.push((t + RANGE_SIGMA_M * z) as f32);
@@ -621,12 +677,21 @@ pub fn log_gz(sim: &Sim) -> std::io::Result<Vec<u8>> {
         sim.scans.len(),
     )?;
     let o = &sim.options;
-    if o.has_pose_noise() {
+    if o.has_pose_noise() && o.pose_noise_memory_scans > 0.0 {
+        writeln!(
+            text,
+            "# logged poses blurred: sigma {} m, {} deg, wandering over {} scans",
+            o.pose_noise_m, o.pose_noise_deg, o.pose_noise_memory_scans
+        )?;
+    } else if o.has_pose_noise() {
         writeln!(
             text,
             "# logged poses blurred: sigma {} m, {} deg, wandering over {POSE_NOISE_CORRELATION_M} m of travel",
             o.pose_noise_m, o.pose_noise_deg
         )?;
+    }
+    if o.max_range_m > 0.0 {
+        writeln!(text, "# sensor max range {} m", o.max_range_m)?;
     }
     if o.wall_thickness_m > 0.0 {
         writeln!(text, "# walls {} m thick", o.wall_thickness_m)?;

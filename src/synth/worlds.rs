@@ -65,6 +65,7 @@ pub(crate) fn layout(world: World, thickness_m: f64) -> Layout {
         World::Office => office(thickness_m),
         World::Circle => circle(),
         World::Hall => hall(thickness_m),
+        World::LongHall => long_hall(),
     }
 }
 
@@ -342,6 +343,40 @@ fn hall(thickness_m: f64) -> Layout {
         // A 1 m x 0.6 m cart 0.9 m beside the middle row, seen from the first two legs
         // while it stands and from the last two after it left.
         parked: rect(11.5, 8.4, 12.5, 9.0),
+    }
+}
+
+/// A 28 m × 12 m hall with two rows of three square pillars; the robot drives a
+/// serpentine of three 23 m legs while people walk. From the ends of the legs the far
+/// end wall is 25.5 m away, and the long walls are seen at grazing angles over 25 m, so
+/// a heading error moves their far points by up to 13 cm (0.3 degree at 25 m).
+fn long_hall() -> Layout {
+    let mut walls = rect(0.0, 0.0, 28.0, 12.0);
+    for y in [4.25, 7.75] {
+        for x in [7.0, 14.0, 21.0] {
+            walls.extend(rect(x - 0.3, y - 0.3, x + 0.3, y + 0.3));
+        }
+    }
+    let waypoints = [
+        (2.5, 2.2),
+        (25.5, 2.2),
+        (25.5, 6.0),
+        (2.5, 6.0),
+        (2.5, 9.8),
+        (25.5, 9.8),
+    ]
+    .iter()
+    .map(|&(x, y)| Point2::new(x, y))
+    .collect();
+    Layout {
+        walls,
+        round_walls: Vec::new(),
+        waypoints,
+        start_heading_rad: 0.0,
+        people: HALL_PEOPLE,
+        people_area: (Point2::new(1.0, 1.0), Point2::new(27.0, 11.0)),
+        glass: Vec::new(),
+        parked: Vec::new(),
     }
 }
 
