@@ -227,6 +227,13 @@ impl Config {
                 b.opposite_max_m >= 0.0,
                 ">= 0",
             )?;
+            check(
+                &format!("{pre}.expected_max_m"),
+                "m",
+                b.expected_max_m,
+                (0.0..=MAX_BAND_M).contains(&b.expected_max_m),
+                "within 0..=1 (a band wider than a metre is not one wall)",
+            )?;
         }
         check(
             "merge.max_angle_deg",
@@ -270,6 +277,34 @@ impl Config {
             m.view_distance_m,
             m.view_distance_m > 0.0,
             "> 0",
+        )?;
+        check(
+            "merge.heading_sigma_deg",
+            "degrees",
+            m.heading_sigma_deg,
+            (0.0..=10.0).contains(&m.heading_sigma_deg),
+            "within 0..=10",
+        )?;
+        check(
+            "merge.position_sigma_m",
+            "m",
+            m.position_sigma_m,
+            (0.0..=1.0).contains(&m.position_sigma_m),
+            "within 0..=1",
+        )?;
+        check(
+            "merge.support_bin_m",
+            "m",
+            m.support_bin_m,
+            m.support_bin_m >= 0.01,
+            ">= 0.01",
+        )?;
+        check(
+            "merge.min_supported_share",
+            "share",
+            m.min_supported_share,
+            (0.0..=1.0).contains(&m.min_supported_share),
+            "within 0..=1",
         )?;
         check(
             "report.max_distance_m",

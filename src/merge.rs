@@ -74,6 +74,23 @@ pub struct MergeConfig {
     /// Points this close to a segment tell from where it was seen (offline and EM,
     /// whose segments do not come from one scan), metres. Default 0.10.
     pub view_distance_m: f64,
+    /// Standard deviation of the logged poses' heading error, degrees: each point near a
+    /// segment is weighted by its expected precision `σ_r² / (σ_r² + (ρ σ_θ)²)` (`ρ` its
+    /// range, `σ_r` = `sigma_floor_m`) where segments are refitted and where the band
+    /// decides one wall or two ([`observe`]). Default 0.3 (SLAM-corrected logs); 0: every
+    /// point weighs the same, as before.
+    pub heading_sigma_deg: f64,
+    /// Standard deviation of the logged poses' position error, metres, which every point
+    /// has whatever its range (`σ_p` of [`Segment::wmoments`]). Default 0.02
+    /// (SLAM-corrected logs).
+    pub position_sigma_m: f64,
+    /// Length of the bins along a segment for its support, metres ([`refuse_unsupported`]).
+    /// Default 0.25.
+    pub support_bin_m: f64,
+    /// Share of a segment's bins that must hold a point of the map, or the segment is
+    /// refused as a phantom through open floor ([`refuse_unsupported`]). Default 0.5; 0
+    /// keeps every segment.
+    pub min_supported_share: f64,
 }
 
 impl Default for MergeConfig {
@@ -92,6 +109,10 @@ impl Default for MergeConfig {
             max_trim_m: 0.03,
             sigma_floor_m: 0.01,
             view_distance_m: 0.10,
+            heading_sigma_deg: 0.3,
+            position_sigma_m: 0.02,
+            support_bin_m: 0.25,
+            min_supported_share: 0.5,
         }
     }
 }
@@ -124,8 +145,10 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     if segments.is_empty() || map.points.is_empty() {
         return;
     }
-    let (view_distance_m, band_max_m) = (cfg.view_distance_m, cfg.band.max_m);
-    if map.has_scans() && segments.iter().any(|s| s.view.norm() == 0.0) {
+    let view_distance_m = cfg.view_distance_m;
+    let need_views = map.has_scans() && segments.iter().any(|s| s.view.norm() == 0.0);
+    let weigh = map.has_scans() && cfg.heading_sigma_deg > 0.0;
+    if need_views || weigh {
         let grid = crate::segment_index::SegmentGrid::new(segments, view_distance_m);
         let nearest: Vec<u32> = map
             .points
@@ -133,6 +156,87 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
             .with_min_len(4096)
             .map(|p| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32))
             .collect();
+        if weigh {
+            refit_weighted(segments, map, &nearest, cfg);
+        }
+        if need_views {
+            add_views(segments, map, &nearest);
+        }
+    }
+    band_spreads(segments, map, cfg);
+}
+
+/// Points within this many range-noise sigmas of a segment's line count for its
+/// median range ([`Segment::expected_m`]).
+const OWN_LINE_SIGMAS: f64 = 3.0;
+
+/// Points whose precision-weighted moments refit a segment: at least this many.
+const MIN_WEIGHTED_POINTS: f64 = 3.0;
+
+impl MergeConfig {
+    /// The error every point has whatever its range: `sqrt(σ_r² + σ_p²)`, metres.
+    fn sigma0_m(&self) -> f64 {
+        self.sigma_floor_m.hypot(self.position_sigma_m)
+    }
+
+    /// The precision weight `u² / σ²` of a point at range `range_m` ([`Segment::wmoments`]).
+    fn precision_weight(&self, range_m: f64) -> f64 {
+        let u = crate::segment::WEIGHT_UNIT_M;
+        let s0 = self.sigma0_m();
+        let h = range_m * self.heading_sigma_deg.to_radians();
+        u * u / (s0 * s0 + h * h)
+    }
+}
+
+/// Sets each segment's [`Segment::wmoments`] and [`Segment::expected_m`] from the points
+/// nearest to it (`nearest`, `u32::MAX` for none), each weighted by its expected
+/// precision. The expected error is `σ_θ` × the median range: a harmonic mean of the
+/// points' variances was tried and is ruled by the few near points of the neighbouring
+/// wall that lie nearer to a far view's line (docs/design/merge.md). The segment's own
+/// line stays (refitting every line on the weighted points tilted walls seen closely
+/// from few poses); unions are fitted on them ([`crate::segment_index`]). Summed in point
+/// order, so the result does not depend on the number of threads.
+fn refit_weighted(segments: &mut [Segment], map: &PointMap, nearest: &[u32], cfg: &MergeConfig) {
+    let mut wm = vec![crate::geom::Moments::default(); segments.len()];
+    let mut ranges: Vec<Vec<f32>> = vec![Vec::new(); segments.len()];
+    let mut count = vec![0.0f64; segments.len()];
+    for span in &map.scans {
+        for k in span.range() {
+            let i = nearest[k];
+            if i == u32::MAX {
+                continue;
+            }
+            let p = &map.points[k];
+            let range = (p - span.origin).norm();
+            wm[i as usize].push(p, cfg.precision_weight(range));
+            count[i as usize] += 1.0;
+            // The median range counts only points on the segment's own line, so the few
+            // near points of a neighbouring wall that lie nearer to a far view do not
+            // make it look near.
+            if segments[i as usize].line.distance(p) <= OWN_LINE_SIGMAS * cfg.sigma_floor_m {
+                ranges[i as usize].push(range as f32);
+            }
+        }
+    }
+    let heading = cfg.heading_sigma_deg.to_radians();
+    for (((s, m), mut r), n) in segments.iter_mut().zip(wm).zip(ranges).zip(count) {
+        if n < MIN_WEIGHTED_POINTS || m.weight <= 0.0 {
+            continue;
+        }
+        s.wmoments = m;
+        s.wpoints = n;
+        if !r.is_empty() {
+            let mid = r.len() / 2;
+            let (_, median, _) = r.select_nth_unstable_by(mid, f32::total_cmp);
+            s.expected_m = f64::from(*median) * heading;
+        }
+    }
+}
+
+/// Adds to each segment without a view the unit vectors from its nearest points towards
+/// their scans' sensors.
+fn add_views(segments: &mut [Segment], map: &PointMap, nearest: &[u32]) {
+    {
         let mut views = vec![Vector2::zeros(); segments.len()];
         for span in &map.scans {
             for k in span.range() {
@@ -153,6 +257,13 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
             }
         }
     }
+}
+
+/// Sets [`Segment::band_m`] of the segments with a possible merge partner (see
+/// [`observe`]).
+fn band_spreads(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
+    use rayon::prelude::*;
+    let band_max_m = cfg.band.max_m;
     // The sensor of each point, for the side test (none for point files).
     let mut origin_of: Vec<u32> = Vec::new();
     if map.has_scans() {
@@ -269,6 +380,9 @@ pub struct MergeStats {
     pub extended_ends: usize,
     /// Segments after merging.
     pub segments_out: usize,
+    /// Segments refused as phantoms: most of their length holds no point
+    /// ([`refuse_unsupported`]).
+    pub refused_unsupported: usize,
 }
 
 /// Extensions at most (each followed by a merge pass).
@@ -309,6 +423,83 @@ pub fn merge_and_extend(segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segme
     (out, stats)
 }
 
+/// Points looked at in one piece of the support pass.
+const SUPPORT_CHUNK: usize = 1 << 16;
+
+/// Refuses phantom segments, lines through open floor: each segment's length is cut into
+/// bins of `support_bin_m` (at least one), a bin is supported when a point of `map` lies
+/// within `view_distance_m` of the segment's line inside it, and a segment with less
+/// than `min_supported_share` of its bins supported is dropped. A wall seen at all is
+/// seen along its length (its points are at most a beam spacing apart, and merging
+/// bridges at most `max_gap_m`), so it keeps nearly every bin; a line fitted through
+/// scattered clutter or across a room from the ends of two walls keeps few. Returns the
+/// kept segments, in their order, and how many were refused. The bins are marked from
+/// every point (no sampling: a wall seen once from afar has few points a bin), per chunk
+/// of points in parallel; a mark is a set, so the result does not depend on the number
+/// of threads.
+pub fn refuse_unsupported(
+    segments: Vec<Segment>,
+    map: &PointMap,
+    cfg: &MergeConfig,
+) -> (Vec<Segment>, usize) {
+    use rayon::prelude::*;
+    if cfg.min_supported_share <= 0.0 || segments.is_empty() || map.points.is_empty() {
+        return (segments, 0);
+    }
+    let bin = cfg.support_bin_m;
+    let mut offsets = Vec::with_capacity(segments.len() + 1);
+    offsets.push(0usize);
+    for s in &segments {
+        let n = ((s.length() / bin).ceil() as usize).max(1);
+        offsets.push(offsets[offsets.len() - 1] + n);
+    }
+    let reach = cfg.view_distance_m;
+    let grid = crate::segment_index::SegmentGrid::new(&segments, reach);
+    let pieces: Vec<Vec<u32>> = map
+        .points
+        .par_chunks(SUPPORT_CHUNK)
+        .map(|chunk| {
+            let mut hit = Vec::new();
+            for p in chunk {
+                grid.for_each_near(p, |i| {
+                    let s = &segments[i];
+                    if s.line.distance(p) > reach {
+                        return;
+                    }
+                    let (lo, hi) = s.interval();
+                    let t = s.line.along(p);
+                    if t < lo || t > hi {
+                        return;
+                    }
+                    let n = offsets[i + 1] - offsets[i];
+                    let b = (((t - lo) / bin) as usize).min(n - 1);
+                    hit.push((offsets[i] + b) as u32);
+                });
+            }
+            hit.sort_unstable();
+            hit.dedup();
+            hit
+        })
+        .collect();
+    let mut supported = vec![false; offsets[segments.len()]];
+    for b in pieces.into_iter().flatten() {
+        supported[b as usize] = true;
+    }
+    let before = segments.len();
+    let kept: Vec<Segment> = segments
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| {
+            let bins = &supported[offsets[*i]..offsets[i + 1]];
+            let held = bins.iter().filter(|&&b| b).count();
+            held as f64 >= cfg.min_supported_share * bins.len() as f64
+        })
+        .map(|(_, s)| s)
+        .collect();
+    let refused = before - kept.len();
+    (kept, refused)
+}
+
 /// The union of `a` and `b` when they are one wall.
 fn fuse(a: &Segment, b: &Segment, cfg: &MergeConfig) -> Option<Segment> {
     let (long, short) = if b.length() > a.length() {
@@ -322,11 +513,14 @@ fn fuse(a: &Segment, b: &Segment, cfg: &MergeConfig) -> Option<Segment> {
     {
         return None;
     }
-    let w = cfg.band.width(long, short, cfg.sigma_floor_m);
+    let expected = cfg.heading_sigma_deg > 0.0;
+    let w = cfg
+        .band
+        .width_with(long, short, cfg.sigma_floor_m, expected);
     if long.line.distance(&short.start) > w || long.line.distance(&short.end) > w {
         return None;
     }
-    cfg.band.fuse(long, short, cfg.sigma_floor_m)
+    cfg.band.fuse_with(long, short, cfg.sigma_floor_m, expected)
 }
 
 fn merge_collinear(mut segments: Vec<Segment>, cfg: &MergeConfig) -> (Vec<Segment>, usize) {
@@ -543,6 +737,37 @@ mod tests {
             let (want, tol) = if trimmed { (3.0, 0.01) } else { (3.08, 1e-6) };
             assert!((far - want).abs() < tol, "offset {offset}: {w:?}");
         }
+    }
+
+    /// Issue 31 item 3: a line across open floor, from one wall's end to the other's
+    /// (what EM drew through the blurred long hall), has points only at its two ends: it
+    /// is refused, and the two walls, seen along their length, stay. With the check off
+    /// (`min_supported_share = 0`, the code before) all three stay.
+    #[test]
+    fn a_line_without_support_along_most_of_its_length_is_refused() {
+        let wall = |y: f64| (0..200).map(move |i| Point2::new(i as f64 * 0.025, y));
+        let map = PointMap {
+            points: wall(0.0).chain(wall(4.0)).collect(),
+            scans: Vec::new(),
+        };
+        let segs = vec![
+            seg((0.0, 0.0), (4.975, 0.0), 200),
+            seg((0.0, 4.0), (4.975, 4.0), 200),
+            seg((0.0, 0.0), (4.975, 4.0), 40),
+        ];
+        let cfg = MergeConfig::default();
+        let (kept, refused) = refuse_unsupported(segs.clone(), &map, &cfg);
+        assert_eq!(refused, 1);
+        assert_eq!(kept.len(), 2);
+        assert!(
+            kept.iter().all(|s| s.line.alpha_rad.sin().abs() > 0.999),
+            "{kept:?}"
+        );
+        let off = MergeConfig {
+            min_supported_share: 0.0,
+            ..cfg
+        };
+        assert_eq!(refuse_unsupported(segs, &map, &off).1, 0);
     }
 
     #[test]

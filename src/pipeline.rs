@@ -244,7 +244,10 @@ pub fn run_input_observed(
     // to know from which side each segment was seen.
     let t = Instant::now();
     crate::merge::observe(&mut raw, &map, &cfg.merge);
-    let (segments, merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
+    let (segments, mut merge) = crate::merge::merge_and_extend(raw, &cfg.merge);
+    let (segments, refused) = crate::merge::refuse_unsupported(segments, &map, &cfg.merge);
+    merge.refused_unsupported = refused;
+    merge.segments_out = segments.len();
     timings.merge = t.elapsed().as_secs_f64();
     on_stage("merge", timings.merge);
 

@@ -4,6 +4,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::geom::{Line, Moments, Point2, Vector2, point_segment_distance};
 
+/// The unit of the precision weights of [`Segment::wmoments`], metres: a point whose
+/// expected error is this has weight 1.
+pub const WEIGHT_UNIT_M: f64 = 0.01;
+
 /// One wall segment: a piece of a fitted line between two end points.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
@@ -30,6 +34,24 @@ pub struct Segment {
     /// [`crate::merge::observe`]: under registration blur it is the width of the wall's
     /// band, which the segment's own points may not show.
     pub band_m: f64,
+    /// Moments of the points near the segment, each weighted by its expected precision
+    /// `u² / σᵢ²` with `σᵢ² = σ_r² + σ_p² + (ρᵢ σ_θ)²` (`ρᵢ` the point's range, `σ_θ` and
+    /// `σ_p` the logged poses' heading and position error, `σ_r` the range noise, `u` =
+    /// [`WEIGHT_UNIT_M`]), so a far, blurred view weighs little against a near, sharp
+    /// one when segments are refitted as one; zero weight when not measured (point files,
+    /// or before [`crate::merge::observe`]).
+    #[serde(default)]
+    pub wmoments: Moments,
+    /// How many points `wmoments` holds (their unweighted count).
+    #[serde(default)]
+    pub wpoints: f64,
+    /// The expected error of the segment's position from heading blur, metres: `σ_θ` ×
+    /// the median range of its points (a far view's points are sharp, but the whole view
+    /// may lie that far beside the wall); 0 when not measured. Set by
+    /// [`crate::merge::observe`]; a union takes the count-weighted harmonic mean of its
+    /// parts' (it is known as well as its surer part).
+    #[serde(default)]
+    pub expected_m: f64,
 }
 
 impl Segment {
@@ -60,7 +82,20 @@ impl Segment {
             moments: m,
             view: Vector2::zeros(),
             band_m: 0.0,
+            wmoments: Moments::default(),
+            wpoints: 0.0,
+            expected_m: 0.0,
         })
+    }
+
+    /// The precision-weighted moments and their point count ([`Segment::wmoments`]), or
+    /// the own points' moments with unit weights when none were measured.
+    pub fn weighted(&self) -> (Moments, f64) {
+        if self.wmoments.weight > 0.0 && self.wpoints > 0.0 {
+            (self.wmoments, self.wpoints)
+        } else {
+            (self.moments, self.moments.weight)
+        }
     }
 
     /// This segment with `view` set to `support` unit vectors from its midpoint towards
@@ -224,6 +259,9 @@ impl SegmentJson {
             moments: m,
             view,
             band_m: 0.0,
+            wmoments: Moments::default(),
+            wpoints: 0.0,
+            expected_m: 0.0,
         }
     }
 }

@@ -54,6 +54,14 @@ pub struct BandConfig {
     pub max_m: f64,
     /// Widest band between segments seen from opposite sides, metres. Default 0.05.
     pub opposite_max_m: f64,
+    /// Widest band when a segment's expected error ([`Segment::expected_m`], far views
+    /// under heading blur) asks for more than `max_m`, metres. Default 0.30.
+    #[serde(default = "default_expected_max_m")]
+    pub expected_max_m: f64,
+}
+
+fn default_expected_max_m() -> f64 {
+    0.30
 }
 
 impl Default for BandConfig {
@@ -63,6 +71,7 @@ impl Default for BandConfig {
             min_m: 0.02,
             max_m: 0.10,
             opposite_max_m: 0.05,
+            expected_max_m: default_expected_max_m(),
         }
     }
 }
@@ -86,14 +95,29 @@ impl BandConfig {
     /// The band half-width `w` of the pair, metres, for point noise at least
     /// `sigma_floor_m`; capped at `opposite_max_m` for segments seen from opposite sides.
     pub fn width(&self, a: &Segment, b: &Segment, sigma_floor_m: f64) -> f64 {
+        self.width_with(a, b, sigma_floor_m, false)
+    }
+
+    /// [`BandConfig::width`], with each segment's expected error
+    /// ([`Segment::expected_m`]) counted as its spread when `expected` is set: a far
+    /// view's own points are sharp, but under heading blur the whole view may lie that
+    /// far beside the wall. The band may then grow past `max_m` to `sigmas` expected
+    /// errors, at most `expected_max_m`.
+    pub fn width_with(&self, a: &Segment, b: &Segment, sigma_floor_m: f64, expected: bool) -> f64 {
         let m = midpoint(b);
+        let (ea, eb) = if expected {
+            (a.expected_m, b.expected_m)
+        } else {
+            (0.0, 0.0)
+        };
         let (sa, sb) = (
-            a.spread_m(sigma_floor_m).max(a.band_m),
-            b.spread_m(sigma_floor_m).max(b.band_m),
+            a.spread_m(sigma_floor_m).max(a.band_m).max(ea),
+            b.spread_m(sigma_floor_m).max(b.band_m).max(eb),
         );
         let (pa, pb) = (a.position_sigma_at(&m), b.position_sigma_at(&m));
+        let far = (self.sigmas * (ea * ea + eb * eb).sqrt()).min(self.expected_max_m);
         let w = (self.sigmas * (sa * sa + sb * sb + pa * pa + pb * pb).sqrt())
-            .clamp(self.min_m, self.max_m.max(self.min_m));
+            .clamp(self.min_m, self.max_m.max(self.min_m).max(far));
         if opposite_sides(a, b) {
             w.min(self.opposite_max_m)
         } else {
@@ -104,7 +128,18 @@ impl BandConfig {
     /// The union of `a` and `b` when they are one wall: the refit on their points keeps
     /// all four end points within the pair's band. `None` otherwise.
     pub fn fuse(&self, a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
-        let w = self.width(a, b, sigma_floor_m);
+        self.fuse_with(a, b, sigma_floor_m, false)
+    }
+
+    /// [`BandConfig::fuse`] with the band of [`BandConfig::width_with`].
+    pub fn fuse_with(
+        &self,
+        a: &Segment,
+        b: &Segment,
+        sigma_floor_m: f64,
+        expected: bool,
+    ) -> Option<Segment> {
+        let w = self.width_with(a, b, sigma_floor_m, expected);
         let u = combine(a, b, sigma_floor_m)?;
         [a.start, a.end, b.start, b.end]
             .iter()
@@ -137,12 +172,42 @@ pub(crate) fn box_entry(s: &Segment, slot: usize) -> BoxEntry {
 
 /// Combines two segments: the exact TLS line of the union of their points, with end
 /// points the extreme projections of all four end points onto it.
+///
+/// When either carries precision-weighted moments ([`Segment::wmoments`]), the line is
+/// the weighted fit of the union (scaled to the points' count for the covariance), so a
+/// far, blurred view hardly moves a near, sharp one.
 pub(crate) fn combine(a: &Segment, b: &Segment, sigma_floor_m: f64) -> Option<Segment> {
     let m = a.moments.combine(&b.moments);
-    let mut s = Segment::fit(m, [&a.start, &a.end, &b.start, &b.end], sigma_floor_m)?;
+    let ends = [&a.start, &a.end, &b.start, &b.end];
+    let weighted = a.wmoments.weight > 0.0 || b.wmoments.weight > 0.0;
+    if !weighted {
+        let mut s = Segment::fit(m, ends, sigma_floor_m)?;
+        s.view = a.view + b.view;
+        s.band_m = a.band_m.max(b.band_m);
+        return Some(s);
+    }
+    let ((wa, na), (wb, nb)) = (a.weighted(), b.weighted());
+    let wm = wa.combine(&wb);
+    let mut s = Segment::fit(wm.scaled(m.weight / wm.weight), ends, sigma_floor_m)?;
+    s.moments = m;
+    s.support = m.weight.round().max(0.0) as u32;
+    s.wmoments = wm;
+    s.wpoints = na + nb;
+    s.expected_m = harmonic_expected(a, b);
     s.view = a.view + b.view;
     s.band_m = a.band_m.max(b.band_m);
     Some(s)
+}
+
+/// The count-weighted harmonic mean of the expected errors of `a` and `b`
+/// ([`Segment::expected_m`]), 0 when either is unmeasured.
+fn harmonic_expected(a: &Segment, b: &Segment) -> f64 {
+    let (ea, eb) = (a.expected_m, b.expected_m);
+    if ea <= 0.0 || eb <= 0.0 {
+        return 0.0;
+    }
+    let (na, nb) = (a.moments.weight.max(1.0), b.moments.weight.max(1.0));
+    ((na + nb) / (na / (ea * ea) + nb / (eb * eb))).sqrt()
 }
 
 /// Overlap of `s` with `target` along `target`'s line, metres (negative: a gap).

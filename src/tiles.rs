@@ -421,6 +421,7 @@ pub fn run_tile(
             .extract(&map, &mut stats)?;
         crate::merge::observe(&mut raw, &map, &cfg.merge);
         let (merged, _) = crate::merge::merge_and_extend(raw, &cfg.merge);
+        let (merged, _) = crate::merge::refuse_unsupported(merged, &map, &cfg.merge);
         extracted = merged.len();
         segments = merged
             .into_iter()

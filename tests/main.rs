@@ -11,6 +11,7 @@ mod damage;
 mod em;
 mod eval;
 mod exports;
+mod far_walls;
 mod fuzz;
 mod fuzz_bag;
 mod golden;

@@ -673,6 +673,9 @@ impl Run<'_> {
             moments: c.moments,
             view: crate::geom::Vector2::zeros(),
             band_m: 0.0,
+            wmoments: Moments::default(),
+            wpoints: 0.0,
+            expected_m: 0.0,
         };
         // Heaviest first; ties by index, so the order is canonical.
         let mut order: Vec<usize> = (0..model.comps.len()).collect();
