@@ -24,6 +24,17 @@
 //! - `view_distance_m` (default 0.10): for methods whose segments do not come from one scan
 //!   (offline, EM), each point this close to a segment tells from where it was seen
 //!   ([`observe`]).
+//! - `heading_sigma_deg` (default 0.3), `position_sigma_m` (default 0.02): the blur of the
+//!   logged poses of SLAM-corrected logs. Each point near a segment is weighted by its
+//!   expected precision `1 / (σ_r² + σ_p² + (ρ σ_θ)²)` (`σ_r` = `sigma_floor_m`, `ρ` its
+//!   range), unions are fitted on the weighted points, and each segment's expected error
+//!   `σ_θ` × the median range of its points widens the band (up to
+//!   `band.expected_max_m`, 0.30 m), so a far view, rotated by the heading error as a
+//!   whole, joins the near views of its wall instead of staying beside it ([`observe`],
+//!   [`crate::segment_index`]). 0 turns the weights off.
+//! - `support_bin_m` (default 0.25), `min_supported_share` (default 0.5): after merge and
+//!   extend, a segment with fewer than half of its bins holding a point is refused as a
+//!   phantom ([`refuse_unsupported`]).
 //!
 //! Merge: segments are taken by support, largest first. Each absorbs every neighbour
 //! (found in an R*-tree) with which it is one wall, refitting its line exactly from the

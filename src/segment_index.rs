@@ -33,6 +33,13 @@
 //! were seen from ([`Segment::view`]); when two were seen from opposite sides of their
 //! common line, the band is capped at `opposite_max_m` (5 cm: a wall without thickness
 //! seen from both sides still becomes one line, two faces 10 cm apart stay two).
+//!
+//! Far views: a heading error rotates a whole scan about its sensor, so a wall seen from
+//! range `ρ` may lie `ρ σ_θ` beside its near views though its own points are sharp. The
+//! merge step gives each segment that expected error ([`Segment::expected_m`]) and its
+//! precision-weighted moments ([`Segment::wmoments`]); [`BandConfig::width_with`] counts the
+//! expected error as spread and lets the band pass `max_m`, up to `expected_max_m`, and
+//! the union refit uses the weighted moments.
 
 use rstar::{AABB, Envelope, RTree, primitives::GeomWithData, primitives::Rectangle};
 use serde::{Deserialize, Serialize};
