@@ -159,19 +159,25 @@ pub fn observe(segments: &mut [Segment], map: &PointMap, cfg: &MergeConfig) {
     let view_distance_m = cfg.view_distance_m;
     let need_views = map.has_scans() && segments.iter().any(|s| s.view.norm() == 0.0);
     let weigh = map.has_scans() && cfg.heading_sigma_deg > 0.0;
+    // The weights need no million points: every `stride`-th (about BAND_SAMPLE), as the
+    // band spreads below.
+    let stride = map.points.len().div_ceil(BAND_SAMPLE).max(1);
     if need_views || weigh {
         let grid = crate::segment_index::SegmentGrid::new(segments, view_distance_m);
-        let nearest: Vec<u32> = map
-            .points
-            .par_iter()
-            .with_min_len(4096)
-            .map(|p| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32))
-            .collect();
-        if weigh {
-            refit_weighted(segments, map, &nearest, cfg);
-        }
-        if need_views {
+        let near = |p: &crate::geom::Point2| grid.nearest(p).map_or(u32::MAX, |(i, _)| i as u32);
+        let sampled: Vec<u32> = if need_views {
+            let nearest: Vec<u32> = map.points.par_iter().with_min_len(4096).map(near).collect();
             add_views(segments, map, &nearest);
+            nearest.into_iter().step_by(stride).collect()
+        } else {
+            let idx: Vec<usize> = (0..map.points.len()).step_by(stride).collect();
+            idx.par_iter()
+                .with_min_len(4096)
+                .map(|&k| near(&map.points[k]))
+                .collect()
+        };
+        if weigh {
+            refit_weighted(segments, map, &sampled, stride, cfg);
         }
     }
     band_spreads(segments, map, cfg);
@@ -199,21 +205,31 @@ impl MergeConfig {
     }
 }
 
-/// Sets each segment's [`Segment::wmoments`] and [`Segment::expected_m`] from the points
-/// nearest to it (`nearest`, `u32::MAX` for none), each weighted by its expected
+/// Sets each segment's [`Segment::wmoments`] and [`Segment::expected_m`] from every
+/// `stride`-th point nearest to it (`nearest[k / stride]` for point `k`, `u32::MAX` for
+/// none), each weighted by its expected
 /// precision. The expected error is `σ_θ` × the median range: a harmonic mean of the
 /// points' variances was tried and is ruled by the few near points of the neighbouring
 /// wall that lie nearer to a far view's line (docs/design/merge.md). The segment's own
 /// line stays (refitting every line on the weighted points tilted walls seen closely
 /// from few poses); unions are fitted on them ([`crate::segment_index`]). Summed in point
 /// order, so the result does not depend on the number of threads.
-fn refit_weighted(segments: &mut [Segment], map: &PointMap, nearest: &[u32], cfg: &MergeConfig) {
+fn refit_weighted(
+    segments: &mut [Segment],
+    map: &PointMap,
+    nearest: &[u32],
+    stride: usize,
+    cfg: &MergeConfig,
+) {
     let mut wm = vec![crate::geom::Moments::default(); segments.len()];
     let mut ranges: Vec<Vec<f32>> = vec![Vec::new(); segments.len()];
     let mut count = vec![0.0f64; segments.len()];
     for span in &map.scans {
         for k in span.range() {
-            let i = nearest[k];
+            if !k.is_multiple_of(stride) {
+                continue;
+            }
+            let i = nearest[k / stride];
             if i == u32::MAX {
                 continue;
             }
@@ -453,7 +469,6 @@ pub fn refuse_unsupported(
     map: &PointMap,
     cfg: &MergeConfig,
 ) -> (Vec<Segment>, usize) {
-    use rayon::prelude::*;
     if cfg.min_supported_share <= 0.0 || segments.is_empty() || map.points.is_empty() {
         return (segments, 0);
     }
@@ -464,15 +479,66 @@ pub fn refuse_unsupported(
         let n = ((s.length() / bin).ceil() as usize).max(1);
         offsets.push(offsets[offsets.len() - 1] + n);
     }
+    // First every `stride`-th point for all segments; then every point, for the segments
+    // that came out short of support (few: a grid of them alone, so most points find an
+    // empty cell).
+    let stride = map.points.len().div_ceil(BAND_SAMPLE).max(1);
+    let mut supported = vec![false; offsets[segments.len()]];
+    let all: Vec<usize> = (0..segments.len()).collect();
+    mark_support(&segments, &all, &offsets, map, stride, cfg, &mut supported);
+    let short = |supported: &[bool], i: usize| {
+        let bins = &supported[offsets[i]..offsets[i + 1]];
+        let held = bins.iter().filter(|&&b| b).count();
+        (held as f64) < cfg.min_supported_share * bins.len() as f64
+    };
+    let doubtful: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&i| short(&supported, i))
+        .collect();
+    if stride > 1 && !doubtful.is_empty() {
+        mark_support(&segments, &doubtful, &offsets, map, 1, cfg, &mut supported);
+    }
+    let before = segments.len();
+    let kept: Vec<Segment> = segments
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| !short(&supported, *i))
+        .map(|(_, s)| s)
+        .collect();
+    let refused = before - kept.len();
+    (kept, refused)
+}
+
+/// Marks in `supported` the bins (`offsets`, see [`refuse_unsupported`]) of the segments
+/// `which` that hold one of every `stride`-th point of `map`.
+#[allow(clippy::too_many_arguments)]
+fn mark_support(
+    segments: &[Segment],
+    which: &[usize],
+    offsets: &[usize],
+    map: &PointMap,
+    stride: usize,
+    cfg: &MergeConfig,
+    supported: &mut [bool],
+) {
+    use rayon::prelude::*;
+    let bin = cfg.support_bin_m;
     let reach = cfg.view_distance_m;
-    let grid = crate::segment_index::SegmentGrid::new(&segments, reach);
+    let subset: Vec<Segment> = which.iter().map(|&i| segments[i].clone()).collect();
+    let grid = crate::segment_index::SegmentGrid::new(&subset, reach);
     let pieces: Vec<Vec<u32>> = map
         .points
         .par_chunks(SUPPORT_CHUNK)
-        .map(|chunk| {
+        .enumerate()
+        .map(|(ci, chunk)| {
             let mut hit = Vec::new();
-            for p in chunk {
-                grid.for_each_near(p, |i| {
+            for (k, p) in chunk.iter().enumerate() {
+                if !(ci * SUPPORT_CHUNK + k).is_multiple_of(stride) {
+                    continue;
+                }
+                grid.for_each_near(p, |j| {
+                    let i = which[j];
                     let s = &segments[i];
                     if s.line.distance(p) > reach {
                         return;
@@ -492,23 +558,9 @@ pub fn refuse_unsupported(
             hit
         })
         .collect();
-    let mut supported = vec![false; offsets[segments.len()]];
     for b in pieces.into_iter().flatten() {
         supported[b as usize] = true;
     }
-    let before = segments.len();
-    let kept: Vec<Segment> = segments
-        .into_iter()
-        .enumerate()
-        .filter(|(i, _)| {
-            let bins = &supported[offsets[*i]..offsets[i + 1]];
-            let held = bins.iter().filter(|&&b| b).count();
-            held as f64 >= cfg.min_supported_share * bins.len() as f64
-        })
-        .map(|(_, s)| s)
-        .collect();
-    let refused = before - kept.len();
-    (kept, refused)
 }
 
 /// The union of `a` and `b` when they are one wall.
@@ -748,37 +800,6 @@ mod tests {
             let (want, tol) = if trimmed { (3.0, 0.01) } else { (3.08, 1e-6) };
             assert!((far - want).abs() < tol, "offset {offset}: {w:?}");
         }
-    }
-
-    /// Issue 31 item 3: a line across open floor, from one wall's end to the other's
-    /// (what EM drew through the blurred long hall), has points only at its two ends: it
-    /// is refused, and the two walls, seen along their length, stay. With the check off
-    /// (`min_supported_share = 0`, the code before) all three stay.
-    #[test]
-    fn a_line_without_support_along_most_of_its_length_is_refused() {
-        let wall = |y: f64| (0..200).map(move |i| Point2::new(i as f64 * 0.025, y));
-        let map = PointMap {
-            points: wall(0.0).chain(wall(4.0)).collect(),
-            scans: Vec::new(),
-        };
-        let segs = vec![
-            seg((0.0, 0.0), (4.975, 0.0), 200),
-            seg((0.0, 4.0), (4.975, 4.0), 200),
-            seg((0.0, 0.0), (4.975, 4.0), 40),
-        ];
-        let cfg = MergeConfig::default();
-        let (kept, refused) = refuse_unsupported(segs.clone(), &map, &cfg);
-        assert_eq!(refused, 1);
-        assert_eq!(kept.len(), 2);
-        assert!(
-            kept.iter().all(|s| s.line.alpha_rad.sin().abs() > 0.999),
-            "{kept:?}"
-        );
-        let off = MergeConfig {
-            min_supported_share: 0.0,
-            ..cfg
-        };
-        assert_eq!(refuse_unsupported(segs, &map, &off).1, 0);
     }
 
     #[test]

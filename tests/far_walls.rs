@@ -7,7 +7,10 @@
 //! along most of their length are refused.
 
 use linemap::eval::{EvalConfig, TruthEval, evaluate_truth};
+use linemap::geom::{Moments, Point2};
 use linemap::io::{Input, LoadStats};
+use linemap::merge::{MergeConfig, refuse_unsupported};
+use linemap::point_map::PointMap;
 use linemap::segment::segment_between;
 use linemap::synth::{SimOptions, World, simulate_with};
 use linemap::{Config, Method};
@@ -126,4 +129,44 @@ fn pose_noise_memory_is_counted_in_scans() {
         longest > 24.0 && longest <= 25.05,
         "longest return {longest}"
     );
+}
+
+/// A segment through the points of `a`-`b`, `n` of them.
+fn fitted(a: (f64, f64), b: (f64, f64), n: usize) -> linemap::Segment {
+    let (pa, pb) = (Point2::new(a.0, a.1), Point2::new(b.0, b.1));
+    let pts: Vec<Point2> = (0..n)
+        .map(|i| pa + (pb - pa) * (i as f64 / (n - 1) as f64))
+        .collect();
+    linemap::Segment::fit(Moments::of_points(&pts), &pts, 0.01).unwrap()
+}
+
+/// Item 3, phantoms: a line across open floor, from one wall's end to the other's (what
+/// EM drew through the blurred hall of the issue), has points only at its two ends: it is
+/// refused, and the two walls, seen along their length, stay. With the check off
+/// (`min_supported_share = 0`, the code before) all three stay.
+#[test]
+fn a_line_without_support_along_most_of_its_length_is_refused() {
+    let wall = |y: f64| (0..200).map(move |i| Point2::new(i as f64 * 0.025, y));
+    let map = PointMap {
+        points: wall(0.0).chain(wall(4.0)).collect(),
+        scans: Vec::new(),
+    };
+    let segs = vec![
+        fitted((0.0, 0.0), (4.975, 0.0), 200),
+        fitted((0.0, 4.0), (4.975, 4.0), 200),
+        fitted((0.0, 0.0), (4.975, 4.0), 40),
+    ];
+    let cfg = MergeConfig::default();
+    let (kept, refused) = refuse_unsupported(segs.clone(), &map, &cfg);
+    assert_eq!(refused, 1);
+    assert_eq!(kept.len(), 2);
+    assert!(
+        kept.iter().all(|s| s.line.alpha_rad.sin().abs() > 0.999),
+        "{kept:?}"
+    );
+    let off = MergeConfig {
+        min_supported_share: 0.0,
+        ..cfg
+    };
+    assert_eq!(refuse_unsupported(segs, &map, &off).1, 0);
 }

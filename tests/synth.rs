@@ -101,7 +101,7 @@ fn every_return_lies_on_a_truth_wall_or_a_person() {
             returns > 100 * sim.scans.len(),
             "{world}: {returns} returns"
         );
-        if world == World::Hall {
+        if matches!(world, World::Hall | World::LongHall) {
             assert!(dynamic > 1000, "people are seen: {dynamic}");
         } else {
             assert_eq!(dynamic, 0, "{world} has no people");
