@@ -12,6 +12,7 @@ mod data_sources;
 mod em;
 mod eval;
 mod exports;
+mod far_walls;
 mod fuzz;
 mod fuzz_bag;
 mod golden;
