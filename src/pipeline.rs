@@ -148,71 +148,7 @@ pub fn run_input_observed(
     let mut timings = StageTimings::default();
 
     // Registration of odometry-only poses (scan-to-map ICP), before everything else.
-    let (input, register, registered) = match (input, cfg.register.method) {
-        (Input::Scans(mut scans), Some(method)) => {
-            let stats = match method {
-                crate::register::Register::Icp => crate::register::icp(&mut scans, &cfg.register),
-                crate::register::Register::Fastslam => {
-                    let t = Instant::now();
-                    let f = crate::register::fastslam_registration(&mut scans, &cfg.register);
-                    let fc = &cfg.register.fastslam;
-                    crate::register::RegisterStats {
-                        method: format!(
-                            "fastslam ({} proposal, {}, {}, {} particles{})",
-                            crate::register::value_name(fc.proposal),
-                            fc.landmarks,
-                            crate::register::value_name(fc.association),
-                            fc.particles,
-                            match fc.motion {
-                                crate::register::fastslam::Motion::Odometry => "",
-                                crate::register::fastslam::Motion::Icp => ", on icp's poses",
-                            }
-                        ),
-                        scans: scans.len(),
-                        matched_share: f.matched_share,
-                        landmarks: Some(f.landmarks),
-                        resamplings: Some(f.resamplings),
-                        diverse_scans: Some(f.diverse_scans),
-                        polish_shift_m: fc.polish.then_some(f.polish_shift_m),
-                        time_s: t.elapsed().as_secs_f64(),
-                        ..Default::default()
-                    }
-                }
-            };
-            // A non-finite pose would be written into the TUM file and place the scan
-            // nowhere: an error, not output.
-            if let Some((k, (field, v))) = scans
-                .iter()
-                .enumerate()
-                .find_map(|(k, s)| s.world_from_sensor.non_finite().map(|f| (k, f)))
-            {
-                return Err(Error::Method {
-                    method: "register",
-                    reason: format!(
-                        "{}: scan {k}: the registered pose has {field} = {v}, expected finite \
-                         (no poses written)",
-                        stats.method
-                    ),
-                });
-            }
-            let poses = scans
-                .iter()
-                .map(|s| crate::scan::Scan {
-                    ranges_m: Vec::new(),
-                    ..s.clone()
-                })
-                .collect();
-            on_stage("register", stats.time_s);
-            (Input::Scans(scans), Some(stats), Some(poses))
-        }
-        (Input::Points(_), Some(_)) => {
-            return Err(Error::Method {
-                method: "register",
-                reason: "registration needs scans (a log), not a point file".into(),
-            });
-        }
-        (input, _) => (input, None, None),
-    };
+    let (input, register, registered) = register_input(input, cfg, on_stage)?;
 
     // Sack & Burgard s2.2: occupancy grid over all scans, drop beams ending in free space.
     let t = Instant::now();
@@ -277,6 +213,85 @@ pub fn run_input_observed(
         grid,
         removed,
         registered,
+    })
+}
+
+/// The scans registered first when `cfg.register.method` is set (their logged poses
+/// become odometry), with the registration's statistics and the registered poses;
+/// other inputs unchanged.
+fn register_input(
+    input: Input,
+    cfg: &Config,
+    on_stage: StageObserver,
+) -> Result<(
+    Input,
+    Option<crate::register::RegisterStats>,
+    Option<Vec<crate::scan::Scan>>,
+)> {
+    Ok(match (input, cfg.register.method) {
+        (Input::Scans(mut scans), Some(method)) => {
+            let stats = match method {
+                crate::register::Register::Icp => crate::register::icp(&mut scans, &cfg.register),
+                crate::register::Register::Fastslam => {
+                    let t = Instant::now();
+                    let f = crate::register::fastslam_registration(&mut scans, &cfg.register);
+                    let fc = &cfg.register.fastslam;
+                    crate::register::RegisterStats {
+                        method: format!(
+                            "fastslam ({} proposal, {}, {}, {} particles{})",
+                            crate::register::value_name(fc.proposal),
+                            fc.landmarks,
+                            crate::register::value_name(fc.association),
+                            fc.particles,
+                            match fc.motion {
+                                crate::register::fastslam::Motion::Odometry => "",
+                                crate::register::fastslam::Motion::Icp => ", on icp's poses",
+                            }
+                        ),
+                        scans: scans.len(),
+                        matched_share: f.matched_share,
+                        landmarks: Some(f.landmarks),
+                        resamplings: Some(f.resamplings),
+                        diverse_scans: Some(f.diverse_scans),
+                        polish_shift_m: fc.polish.then_some(f.polish_shift_m),
+                        time_s: t.elapsed().as_secs_f64(),
+                        ..Default::default()
+                    }
+                }
+            };
+            // A non-finite pose would be written into the TUM file and place the scan
+            // nowhere: an error, not output.
+            if let Some((k, (field, v))) = scans
+                .iter()
+                .enumerate()
+                .find_map(|(k, s)| s.world_from_sensor.non_finite().map(|f| (k, f)))
+            {
+                return Err(Error::Method {
+                    method: "register",
+                    reason: format!(
+                        "{}: scan {k}: the registered pose has {field} = {v}, expected finite \
+                         (no poses written)",
+                        stats.method
+                    ),
+                });
+            }
+            let poses = scans
+                .iter()
+                .map(|s| crate::scan::Scan {
+                    ranges_m: Vec::new(),
+                    ..s.clone()
+                })
+                .collect();
+            on_stage("register", stats.time_s);
+            (Input::Scans(scans), Some(stats), Some(poses))
+        }
+        (Input::Points(_), Some(_)) => {
+            return Err(Error::Method {
+                method: "register",
+                reason: "registration needs scans (a log), not a point file".into(),
+            });
+        }
+        (input, _) => (input, None, None),
     })
 }
 
