@@ -306,7 +306,9 @@ fn directory_input_exits_non_zero() {
     assert!(!res.status.success());
     let err = String::from_utf8_lossy(&res.stderr);
     assert!(
-        err.contains("no .log, .log.gz, .clf or .carmen files"),
+        err.contains(
+            "no .log, .log.gz, .clf, .clf.gz, .carmen, .carmen.gz, .mcap, .db3 or .bag files"
+        ),
         "{err}"
     );
     assert!(!dir.path().join("out").exists());

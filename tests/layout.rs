@@ -204,3 +204,62 @@ fn modules_use_only_their_floor_and_below() {
     }
     assert!(problems.is_empty(), "layout:\n{}", problems.join("\n"));
 }
+
+/// Lines of `text` before its `#[cfg(test)]` module, and its functions longer than
+/// `max_fn` lines (a function runs from its `fn` line to the `}` at its indentation).
+fn code_size(text: &str, max_fn: usize) -> (usize, Vec<String>) {
+    let code: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.starts_with("#[cfg(test)]"))
+        .collect();
+    let mut long = Vec::new();
+    for (i, line) in code.iter().enumerate() {
+        let body = line.trim_start();
+        let indent = line.len() - body.len();
+        let is_fn = ["fn ", "pub fn ", "pub(super) fn ", "pub(crate) fn "]
+            .iter()
+            .any(|p| body.starts_with(p));
+        // A declaration without a body (a trait's) ends on its own line.
+        if !is_fn || body.ends_with(';') {
+            continue;
+        }
+        let end = code[i..]
+            .iter()
+            .position(|l| {
+                l.len() > indent && l[..indent].trim().is_empty() && l[indent..].starts_with('}')
+            })
+            .map_or(code.len() - i, |k| k + 1);
+        if end > max_fn {
+            long.push(format!(
+                "{} ({end} lines)",
+                body.split('(').next().unwrap_or(body)
+            ));
+        }
+    }
+    (code.len(), long)
+}
+
+/// The command line stays in rooms one can hold in the head (issue 35): no file of
+/// `src/cli/` over 700 lines of non-test code, no function there over 100 lines.
+#[test]
+fn cli_files_and_functions_stay_small() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("src/cli");
+    let mut files = Vec::new();
+    rust_files(&dir, &mut files);
+    assert!(files.len() > 10, "src/cli/ holds one file per command");
+    let mut problems = Vec::new();
+    for f in files {
+        let (lines, long) = code_size(&std::fs::read_to_string(&f).unwrap(), 100);
+        if lines > 700 {
+            problems.push(format!("{}: {lines} lines of non-test code", f.display()));
+        }
+        for l in long {
+            problems.push(format!("{}: {l}", f.display()));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+    // The measure itself: a 101-line function is found, a 100-line one is not.
+    let body = |n: usize| format!("fn f() {{\n{}}}\n", "    x;\n".repeat(n - 2));
+    assert_eq!(code_size(&body(101), 100).1.len(), 1);
+    assert!(code_size(&body(100), 100).1.is_empty());
+}

@@ -15,6 +15,7 @@ mod fuzz;
 mod fuzz_bag;
 mod golden;
 mod grid;
+mod help;
 mod hough;
 mod io;
 mod layout;

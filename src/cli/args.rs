@@ -1,26 +1,37 @@
 //! Argument groups shared by several commands: reading bags and time windows
 //! ([`BagArgs`]), the part of a map a PNG shows ([`ViewArgs`]).
 
-/// Reading bags (which topic, which poses, which frame) and any input's time window.
+/// Reading bags (which topic, which poses, which frame: help heading "Bags") and any
+/// input's time window (heading "Input").
 #[derive(Debug, Default, clap::Args)]
 pub struct BagArgs {
+    /// Any input: only the scans from this time on: seconds from the recording's start,
+    /// or @STAMP (absolute, seconds; `linemap info` prints the range).
+    #[arg(
+        long,
+        value_name = "S|@STAMP",
+        allow_hyphen_values = true,
+        help_heading = "Input"
+    )]
+    pub start: Option<String>,
+    /// Any input: only the scans up to this time, as --start.
+    #[arg(
+        long,
+        value_name = "S|@STAMP",
+        allow_hyphen_values = true,
+        help_heading = "Input"
+    )]
+    pub end: Option<String>,
     /// The sensor_msgs/msg/LaserScan topic of a bag (default: the only one).
-    #[arg(long, value_name = "TOPIC")]
+    #[arg(long, value_name = "TOPIC", help_heading = "Bags")]
     pub topic: Option<String>,
     /// Take the robot's pose from this Odometry, PoseStamped or PoseWithCovarianceStamped
     /// topic instead of /tf (the laser's offset still comes from /tf_static).
-    #[arg(long, value_name = "TOPIC")]
+    #[arg(long, value_name = "TOPIC", help_heading = "Bags")]
     pub pose_topic: Option<String>,
     /// The frame the map is built in (default: map).
-    #[arg(long, value_name = "FRAME")]
+    #[arg(long, value_name = "FRAME", help_heading = "Bags")]
     pub fixed_frame: Option<String>,
-    /// Any input: only the scans from this time on: seconds from the recording's start,
-    /// or @STAMP (absolute, seconds; `linemap info` prints the range).
-    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
-    pub start: Option<String>,
-    /// Any input: only the scans up to this time, as --start.
-    #[arg(long, value_name = "S|@STAMP", allow_hyphen_values = true)]
-    pub end: Option<String>,
 }
 
 impl BagArgs {

@@ -73,12 +73,9 @@ pub(super) fn distinct_stems(inputs: &[PathBuf], out_dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The inputs with folders replaced by the logs in them, sorted (not recursive).
+/// The inputs with folders replaced by the logs in them ([`crate::io::inputs`]), sorted
+/// (not recursive).
 pub(super) fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let is_log = |p: &Path| {
-        p.file_name()
-            .is_some_and(|n| crate::compare::is_log_name(&n.to_string_lossy().to_lowercase()))
-    };
     let mut out = Vec::new();
     for input in inputs {
         // A rosbag2 folder (with metadata.yaml) is one recording, not a batch.
@@ -86,23 +83,16 @@ pub(super) fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
             out.push(input.clone());
             continue;
         }
-        let read = std::fs::read_dir(input).map_err(|source| Error::Io {
-            action: "listing input folder",
-            source,
-            path: input.clone(),
-        })?;
-        let mut logs: Vec<PathBuf> = read
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.is_file() && is_log(p))
-            .collect();
+        let logs = crate::io::inputs::logs_in(input, false)?;
         if logs.is_empty() {
             return Err(Error::EmptyInput {
-                reason: "no .log, .log.gz, .clf or .carmen files in this folder".into(),
+                reason: format!(
+                    "no {} files in this folder",
+                    crate::io::inputs::suffixes_text(false)
+                ),
                 path: input.clone(),
             });
         }
-        logs.sort();
         out.extend(logs);
     }
     Ok(out)

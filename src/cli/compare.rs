@@ -11,9 +11,9 @@ use super::with_threads;
 /// Arguments of `linemap compare`.
 #[derive(Debug, clap::Args)]
 pub struct CompareArgs {
-    /// Logs or point files, or folders searched (recursively) for `*.log`, `*.log.gz`,
-    /// `*.clf`, `*.clf.gz`, `*.carmen`, `*.carmen.gz`.
-    #[arg(required = true)]
+    /// Logs, bags or point files, or folders searched recursively for logs (the
+    /// suffixes of [`crate::io::inputs`]).
+    #[arg(required = true, help = inputs_help())]
     pub inputs: Vec<PathBuf>,
     /// Methods to run, comma-separated.
     #[arg(
@@ -54,6 +54,14 @@ pub struct CompareArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// The help of `compare`'s inputs, with the suffixes of [`crate::io::inputs`].
+fn inputs_help() -> String {
+    format!(
+        "Logs, bags or point files, or folders searched (recursively) for every {} file",
+        crate::io::inputs::suffixes_text(true)
+    )
 }
 
 pub(super) fn compare(args: CompareArgs) -> Result<()> {

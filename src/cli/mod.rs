@@ -41,10 +41,13 @@ mod run_task;
 mod scanbench;
 mod scanlines;
 mod stitch;
+mod suggest;
 mod synth;
 
 pub use args::{BagArgs, ViewArgs};
-pub use build::{BuildArgs, build_config};
+pub use build::{
+    BuildArgs, InputArgs, MethodArgs, OutputArgs, PerformanceArgs, RegisterArgs, build_config,
+};
 pub use compare::CompareArgs;
 pub use convert::{BagCompression, ConvertArgs};
 pub use drift::DriftArgs;
@@ -110,6 +113,28 @@ pub enum Command {
     /// What an input holds (format, time range, topics, transforms) and what `build`
     /// would read from it.
     Info(info::InfoArgs),
+}
+
+/// Parses the command line, as [`clap::Parser::try_parse`] does, with a suggestion for a
+/// mistyped long flag where clap has none (see `suggest.rs`).
+pub fn parse() -> std::result::Result<Cli, clap::Error> {
+    parse_from(std::env::args_os())
+}
+
+/// [`parse`] of the given command line (the program name first).
+pub fn parse_from<I, T>(argv: I) -> std::result::Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString>,
+{
+    use clap::CommandFactory as _;
+    let argv: Vec<std::ffi::OsString> = argv.into_iter().map(Into::into).collect();
+    let words: Vec<String> = argv
+        .iter()
+        .skip(1)
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    Cli::try_parse_from(&argv).map_err(|e| suggest::suggest_flag(e, &Cli::command(), &words))
 }
 
 /// Runs a parsed command line.

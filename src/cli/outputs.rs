@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::output::{encode_png, json_bytes};
 
-use super::build::BuildArgs;
+use super::build::OutputArgs;
 
 /// The suffixes of the files `build` writes only on request (`<stem>.<suffix>`).
 pub const OPTIONAL_OUTPUTS: [&str; 10] = [
@@ -24,8 +24,8 @@ pub const OPTIONAL_OUTPUTS: [&str; 10] = [
 ];
 
 /// The `build` arguments that write a plan's outputs into `out_dir`.
-pub(super) fn outputs_args(o: crate::cluster::Outputs, out_dir: &Path, quiet: bool) -> BuildArgs {
-    BuildArgs {
+pub(super) fn outputs_args(o: crate::cluster::Outputs, out_dir: &Path, quiet: bool) -> OutputArgs {
+    OutputArgs {
         out_dir: out_dir.to_path_buf(),
         png: o.png,
         svg: o.svg,
@@ -44,14 +44,14 @@ pub(super) fn outputs_args(o: crate::cluster::Outputs, out_dir: &Path, quiet: bo
         grid_png: o.grid_png,
         filter_png: o.filter_png,
         quiet,
-        ..BuildArgs::default()
+        ..OutputArgs::default()
     }
 }
 
 /// Writes the output set of a built map (`out`, of `input`) into `args.out_dir` and
 /// prints the summary line; returns the report.
 pub(super) fn write_outputs(
-    args: &BuildArgs,
+    args: &OutputArgs,
     cfg: &Config,
     input: &Path,
     mut out: crate::pipeline::Output,
@@ -104,7 +104,7 @@ pub(super) fn write_outputs(
 /// Stages the vector exports asked for: SVG, DXF, GeoJSON and the MCAP scene.
 fn stage_exports(
     set: &mut crate::output::LinkedSet,
-    args: &BuildArgs,
+    args: &OutputArgs,
     cfg: &Config,
     input: &Path,
     out: &crate::pipeline::Output,
@@ -163,7 +163,7 @@ fn stage_exports(
 /// filter PNGs), which a map built in tiles does not have.
 fn stage_grids(
     set: &mut crate::output::LinkedSet,
-    args: &BuildArgs,
+    args: &OutputArgs,
     input: &Path,
     out: &crate::pipeline::Output,
     stem: &str,
@@ -212,7 +212,7 @@ fn stage_grids(
 /// The one line `build` prints per map: points, dynamic share, segments, error, time
 /// and the files written.
 fn summary_line(
-    args: &BuildArgs,
+    args: &OutputArgs,
     cfg: &Config,
     input: &Path,
     r: &crate::pipeline::Report,

@@ -14,20 +14,21 @@ pub(super) fn plan(args: BuildArgs) -> Result<()> {
         ));
     }
     let inputs = expand_inputs(&args.inputs)?;
-    distinct_stems(&inputs, &args.out_dir)?;
+    distinct_stems(&inputs, &args.outputs.out_dir)?;
     let outputs = crate::cluster::Outputs {
-        png: args.png,
-        svg: args.svg,
-        svg_points: args.svg_points,
+        png: args.outputs.png,
+        svg: args.outputs.svg,
+        svg_points: args.outputs.svg_points,
         geo_origin: args
+            .outputs
             .geo_origin
             .map(|o| [o.lat_deg, o.lon_deg, o.heading_deg]),
-        dxf: args.dxf,
-        geojson: args.geojson,
-        mcap: args.mcap,
-        ros_map: args.ros_map,
-        grid_png: args.grid_png,
-        filter_png: args.filter_png,
+        dxf: args.outputs.dxf,
+        geojson: args.outputs.geojson,
+        mcap: args.outputs.mcap,
+        ros_map: args.outputs.ros_map,
+        grid_png: args.outputs.grid_png,
+        filter_png: args.outputs.filter_png,
     };
     // One log with a tile size (given, or automatic for a log that large): its tiles.
     let tiled = match inputs.as_slice() {
@@ -55,8 +56,8 @@ pub(super) fn plan(args: BuildArgs) -> Result<()> {
         }
         None => crate::cluster::Plan::new(&inputs, cfg, outputs)?,
     };
-    let path = plan.write(&args.out_dir)?;
-    if !args.quiet {
+    let path = plan.write(&args.outputs.out_dir)?;
+    if !args.outputs.quiet {
         say!(
             "plan {}: {} tasks (0 to {}); run `linemap run-task {} --task K` for each (or as \
              a job array), then `linemap stitch {}`",

@@ -368,47 +368,14 @@ impl CompareOutcome {
     }
 }
 
-/// File names that count as logs when a folder is searched.
-pub(crate) fn is_log_name(name: &str) -> bool {
-    [
-        ".log",
-        ".log.gz",
-        ".clf",
-        ".clf.gz",
-        ".carmen",
-        ".carmen.gz",
-        ".mcap",
-    ]
-    .iter()
-    .any(|s| name.ends_with(s))
-}
-
-/// Expands folders into the log files below them (sorted); files are kept as given.
+/// Expands folders into the log files below them (sorted, by
+/// [`crate::io::inputs::LOG_SUFFIXES`]); files are kept as given.
 pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-        let rd = std::fs::read_dir(dir).map_err(|source| Error::Io {
-            action: "listing folder",
-            source,
-            path: dir.to_path_buf(),
-        })?;
-        let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
-        entries.sort();
-        for p in entries {
-            if p.is_dir() {
-                walk(&p, out)?;
-            } else if p
-                .file_name()
-                .is_some_and(|n| is_log_name(&n.to_string_lossy()))
-            {
-                out.push(p);
-            }
-        }
-        Ok(())
-    }
     let mut out = Vec::new();
     for p in inputs {
-        if p.is_dir() {
-            walk(p, &mut out)?;
+        // A rosbag2 folder (with metadata.yaml) is one recording.
+        if p.is_dir() && crate::io::rosbag2::bag_yaml(p).is_none() {
+            out.extend(crate::io::inputs::logs_in(p, true)?);
         } else {
             out.push(p.clone());
         }

@@ -31,6 +31,7 @@
 //! [`IoConfig::max_beams_per_scan`].
 
 pub mod carmen;
+pub mod inputs;
 pub mod points;
 pub mod ros1;
 pub mod ros2;
