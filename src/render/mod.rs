@@ -254,11 +254,12 @@ const ROBUST_BINS: usize = 4096;
 /// The box a picture of the whole map shows: [`extent`] of what lies in the map's core,
 /// so that a few stray points far away (a reflection, a beam through a window) do not
 /// shrink the building to a corner of a mostly empty image. The core: per axis, the
-/// range holding all but [`ROBUST_TAIL`] of the points at each end (read from a
-/// histogram of [`ROBUST_BINS`] bins, so no copy of the points is made), widened on every
+/// range holding all but 0.1 % of the points at each end (`ROBUST_TAIL`, read from a
+/// histogram of 4,096 bins, so no copy of the points is made), widened on every
 /// side by a tenth of its larger side plus 1 m. Points and segment ends inside the core
 /// give the box; what lies outside is counted in the [`Cut`] (and named in the legend).
-/// With fewer than [`ROBUST_MIN_POINTS`] points, or nothing outside, this is [`extent`].
+/// With fewer than 1,000 points (`ROBUST_MIN_POINTS`), or nothing outside, this is
+/// [`extent`].
 pub fn robust_extent(map: &PointMap, segments: &[Segment]) -> Option<(Point2, Point2, Cut)> {
     let (lo, hi) = extent(map, segments)?;
     let finite = || {
