@@ -5,8 +5,7 @@
 //! hit cells before it. Held as a `u32` per stored cell, that slot would cost as much as
 //! the counts themselves, and most stored cells are never hit. Here it is a bit per cell
 //! (hit or not) and, per 64 cells, the hit cells before them (a `u32`): 1.5 bits a cell.
-//! A slot is one look-up and a population count. What it saves:
-//! docs/runs/2026-12-20-speed-at-scale.md.
+//! A slot is one look-up and a population count. What it saves: docs/design/filter.md.
 
 /// Which stored cells are hit, and each hit cell's slot ([`HitRank::rank`]).
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -70,8 +70,8 @@ pub fn traverse(a: [f64; 2], b: [f64; 2], mut visit: impl FnMut(i64, i64)) {
 /// the inner loop's exit is the only data-dependent branch left. It was a little faster
 /// than one loop choosing the axis at every cell; a branch-free select was slower (it
 /// turns the `t_max` comparison into a serial dependency chain), and so was an integer
-/// (fixed-point) walk, which also changes the cells at corners
-/// (docs/runs/2026-12-20-speed-at-scale.md).
+/// (fixed-point) walk, which also changes the cells at corners (the measurements:
+/// docs/design/filter.md).
 #[inline]
 pub fn count_cells(counts: &mut [u32], width: usize, a: [f64; 2], b: [f64; 2]) -> u64 {
     // Non-negative coordinates: truncation is floor.

@@ -62,7 +62,7 @@ use std::path::{Path, PathBuf};
 
 use sha2::Digest;
 
-use super::{STALE_AFTER, TEMP_PREFIX, owner_tag, remove_stale};
+use super::{TEMP_PREFIX, owner_tag};
 use crate::error::{Error, Result};
 
 /// The folder, inside an output folder, that holds its sets.
@@ -120,18 +120,13 @@ impl LinkedSet {
     /// A set written into `dir` (created if missing); removes stale temporary files and
     /// sets of killed runs.
     pub fn new(dir: &Path) -> Result<LinkedSet> {
-        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-            action: "creating output folder",
-            source,
-            path: dir.to_path_buf(),
-        })?;
         Ok(LinkedSet {
             dir: dir.to_path_buf(),
             set: None,
             staged: Vec::new(),
             manifest: Manifest::default(),
             superseded: Vec::new(),
-            stale_removed: remove_stale(dir, STALE_AFTER),
+            stale_removed: super::open_folder(dir)?,
         })
     }
 
@@ -655,6 +650,7 @@ fn read_in_set(
 #[cfg(test)]
 #[cfg(unix)]
 mod tests {
+    use super::super::{STALE_AFTER, remove_stale};
     use super::*;
 
     fn names(dir: &Path) -> Vec<String> {

@@ -112,16 +112,11 @@ pub struct OutputSet {
 impl OutputSet {
     /// A set written into `dir` (created if missing); removes stale temporary files.
     pub fn new(dir: &Path) -> Result<OutputSet> {
-        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-            action: "creating output folder",
-            source,
-            path: dir.to_path_buf(),
-        })?;
         Ok(OutputSet {
             dir: dir.to_path_buf(),
             staged: Vec::new(),
             superseded: Vec::new(),
-            stale_removed: remove_stale(dir, STALE_AFTER),
+            stale_removed: open_folder(dir)?,
         })
     }
 
@@ -242,6 +237,17 @@ fn roll_back(done: Vec<(PathBuf, Option<tempfile::TempPath>)>) {
 
 /// A new `.linemap-<pid>-<start>-*` temporary file in `dir` (see the module docs),
 /// readable by all (0644 on Unix).
+/// Opens `dir` for a set of outputs: creates it if missing and removes the stale
+/// temporary files and sets of killed runs there; returns how many it removed.
+pub(crate) fn open_folder(dir: &Path) -> Result<usize> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+        action: "creating output folder",
+        source,
+        path: dir.to_path_buf(),
+    })?;
+    Ok(remove_stale(dir, STALE_AFTER))
+}
+
 pub(crate) fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let mut b = tempfile::Builder::new();
     let prefix = format!("{TEMP_PREFIX}{}-", owner_tag());

@@ -148,9 +148,8 @@ pub struct RegisterConfig {
     /// [`LOOP_CYCLE_M`] and [`LOOP_CYCLE_DEG`]), and, after the graph is solved, only
     /// when the solution meets it within [`LOOP_RESIDUAL_M`] (else it is dropped and the
     /// graph solved again). The rejected closures are counted in the report
-    /// (`loop_rejected`). Default false: on the drifted logs it did not pay (intel,
-    /// drift seed 1: 0.103 -> 0.134 m; with the slip model aces 1.99 -> 2.41 m; no log
-    /// better by more than 1.2 cm; docs/runs/2026-12-20-registration-generalisation.md).
+    /// (`loop_rejected`). Default false: on the drifted logs it did not pay (the
+    /// figures: docs/design/registration.md).
     pub loop_verify: bool,
     /// FastSLAM's settings.
     pub fastslam: fastslam::FastSlamConfig,

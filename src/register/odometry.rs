@@ -33,8 +33,8 @@
 //!   degrees per metre (one wheel slips more than the other).
 //!
 //! The figures are chosen so the odometry's error is of the default model's order on
-//! the shared logs (measured in docs/runs/2026-12-20-registration-generalisation.md),
-//! not tuned on any registration result.
+//! the shared logs (the measurement: docs/design/registration.md), not tuned on any
+//! registration result.
 
 use crate::error::{Error, Result};
 use crate::geom::wrap_angle;

@@ -291,19 +291,30 @@ pub fn robust_extent(map: &PointMap, segments: &[Segment]) -> Option<(Point2, Po
     let pad = 0.1 * (x1 - x0).max(y1 - y0) + 1.0;
     let core = [x0 - pad, y0 - pad, x1 + pad, y1 + pad];
     let inside = |p: &Point2| p.x >= core[0] && p.x <= core[2] && p.y >= core[1] && p.y <= core[3];
-    let kept = PointMap {
-        points: finite().filter(|p| inside(p)).copied().collect(),
-        scans: Vec::new(),
+    // The bounding box of the points and whole segments inside the core.
+    let mut bx: Option<(Point2, Point2)> = None;
+    let mut grow = |p: Point2| {
+        let (l, h) = bx.get_or_insert((p, p));
+        *l = Point2::new(l.x.min(p.x), l.y.min(p.y));
+        *h = Point2::new(h.x.max(p.x), h.y.max(p.y));
     };
-    let ends: Vec<Segment> = segments
+    let (mut kept, mut whole) = (0usize, 0usize);
+    for p in finite().filter(|p| inside(p)) {
+        kept += 1;
+        grow(*p);
+    }
+    for s in segments
         .iter()
         .filter(|s| inside(&s.start) && inside(&s.end))
-        .cloned()
-        .collect();
-    let (klo, khi) = extent(&kept, &ends).unwrap_or((lo, hi));
+    {
+        whole += 1;
+        grow(s.start);
+        grow(s.end);
+    }
+    let (klo, khi) = bx.unwrap_or((lo, hi));
     let cut = Cut {
-        points: (n - kept.points.len()) as u64,
-        segments: segments.len() - ends.len(),
+        points: (n - kept) as u64,
+        segments: segments.len() - whole,
     };
     Some((klo, khi, cut))
 }
